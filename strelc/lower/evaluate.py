@@ -66,6 +66,69 @@ def prepare(B: Any, shape: tuple[int, ...], signal_names: Sequence[str], edge_na
     return Inputs(sig, signs, bcast(adjacency, shape), edg, zero)
 
 
+#: IR nodes whose value can be known before a call, when every operand's is (no signals, no graph).
+_HOST_KINDS = (ir.Const, ir.Truth, ir.Attr, ir.Neg, ir.NaryMax, ir.NaryMin, ir.Temporal, ir.Until,
+               ir.Arith, ir.Cmp)
+
+#: Static per-call facts: ((reach node, rho1 per agent), ...); hashable, so a jit can key on it.
+Hints = tuple[tuple[int, tuple[float, ...]], ...]
+
+
+def hinted_reaches(graph: ir.Graph) -> tuple[tuple[int, int], ...]:
+    """(reach node, its rho1 node) for the live reaches whose rho1 reads only attribute labels and constants."""
+    host: set[int] = set()
+    out = []
+    for i in graph.live():
+        n = graph[i]
+        if isinstance(n, _HOST_KINDS) and all(a in host for a in ir.operands(n)):
+            host.add(i)
+        if isinstance(n, ir.Reach) and n.x1 is not None and n.x1 in host:
+            out.append((i, n.x1))
+    return tuple(out)
+
+
+def host_values(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], T: int,
+                wanted: Sequence[int]) -> dict[int, np.ndarray]:
+    """Values (T, N) of the host-known nodes ``wanted`` (and what they read), in NumPy, float64."""
+    keys = graph.attributes()
+    n_agents = len(np.asarray(attributes[keys[0][0]])) if keys else 1
+    HB = _host_backend()
+    signs = {(a, lbl): np.where(np.asarray(attributes[a]) == lbl, 1.0, -1.0) for a, lbl in keys}
+    inp = Inputs({}, signs, None, {}, np.zeros((T, n_agents)))
+    kp = kernel_params(params)
+    need: set[int] = set()
+    stack = list(wanted)
+    while stack:
+        i = stack.pop()
+        if i not in need:
+            need.add(i)
+            stack.extend(ir.operands(graph[i]))
+    vals: dict[int, Any] = {}
+    for i in sorted(need):
+        vals[i] = _node(graph[i], vals, HB, kp, params.semantics == "boolean", inp, None)
+    return {i: np.broadcast_to(vals[i], (T, n_agents)) for i in wanted}
+
+
+def reach_hints(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], T: int) -> Hints:
+    """For each hinted reach (:func:`hinted_reaches`) whose rho1 is the same at every step: rho1 per agent."""
+    pairs = hinted_reaches(graph)
+    if not pairs:
+        return ()
+    vals = host_values(graph, params, attributes, T, [x1 for _, x1 in pairs])
+    out = []
+    for i, x1 in pairs:
+        h = vals[x1]
+        if np.all(h == h[:1]) and np.all(np.isfinite(h)):
+            out.append((i, tuple(float(v) for v in h[0])))
+    return tuple(out)
+
+
+def _host_backend() -> Any:
+    from strelc.backends.numpy import NumpyBackend
+
+    return NumpyBackend()
+
+
 def kernel_params(params: Params) -> Params:
     """Params the kernels see: boolean semantics runs the exact robust kernels on +-1 atoms."""
     if params.semantics == "boolean":
@@ -73,20 +136,29 @@ def kernel_params(params: Params) -> Params:
     return params
 
 
-def evaluate(graph: ir.Graph, B: Any, params: Params, inputs: Inputs) -> Array:
+def evaluate(graph: ir.Graph, B: Any, params: Params, inputs: Inputs, hints: Hints = ()) -> Array:
     """The value (*batch, T, N) of ``graph.root`` (robustness; +-1-valued for boolean)."""
     kp = kernel_params(params)
     vals: dict[int, Any] = {}
     for i in graph.live():
-        vals[i] = _node(graph[i], vals, B, kp, params.semantics == "boolean", inputs)
+        vals[i] = _node(graph[i], vals, B, kp, params.semantics == "boolean", inputs, hint(hints, i))
     return vals[graph.root]
+
+
+def hint(hints: Hints, i: int) -> tuple[float, ...] | None:
+    """The hint recorded for node ``i``, if any."""
+    for j, h in hints:
+        if j == i:
+            return h
+    return None
 
 
 def _arr(x: Any, zero: Array) -> Array:
     return zero + x if isinstance(x, float) else x
 
 
-def _node(n: ir.Node, v: dict[int, Any], B: Any, kp: Params, boolean: bool, inp: Inputs) -> Any:
+def _node(n: ir.Node, v: dict[int, Any], B: Any, kp: Params, boolean: bool, inp: Inputs,
+          h: tuple[float, ...] | None) -> Any:
     z = inp.zero
     rho = kp.rho_max
     beta = kp.beta
@@ -117,7 +189,7 @@ def _node(n: ir.Node, v: dict[int, Any], B: Any, kp: Params, boolean: bool, inp:
         return kernels.until(B, v[n.x1], v[n.x2], n.lo, n.hi, past=n.past, beta=beta)
     if isinstance(n, ir.Reach):
         w = None if n.fn is None else inp.edges[n.fn]
-        return kernels.reach(B, None if n.x1 is None else v[n.x1], v[n.x2], inp.adjacency, w, n.bound, kp)
+        return kernels.reach(B, None if n.x1 is None else v[n.x1], v[n.x2], inp.adjacency, w, n.bound, kp, h)
     if isinstance(n, ir.Escape):
         w = None if n.fn is None else inp.edges[n.fn]
         return kernels.escape(B, v[n.x], inp.adjacency, w, n.bound, kp)

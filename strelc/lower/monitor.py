@@ -20,7 +20,7 @@ from strelc.checker.model import CheckedProgram, CheckedSpec, Declarations
 from strelc.diagnostics import StrelError
 from strelc.lower import ir
 from strelc.lower.config import Params
-from strelc.lower.evaluate import Inputs, evaluate, prepare
+from strelc.lower.evaluate import Hints, Inputs, evaluate, hinted_reaches, prepare, reach_hints
 from strelc.lower.lower import lower_spec
 from strelc.traces import Trace, check_structure
 
@@ -56,6 +56,7 @@ class Monitor:
     decls: Declarations | None = None
     _B: Any = field(default=None, repr=False)
     _run: Any = field(default=None, repr=False)
+    _hint_cache: dict[Any, Hints] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         if self._B is None:
@@ -66,14 +67,14 @@ class Monitor:
         if self.backend == "jax":  # eager jax re-traces every lax loop on every call: jit the evaluation once
             import jax
 
-            self._run = jax.jit(self._core)
+            self._run = jax.jit(self._core, static_argnames=("hints",))
 
     def _core(self, signals: Mapping[str, Array], signs: Mapping[tuple[str, str], Array], adjacency: Array,
-              edges: Mapping[str, Array], zero: Array) -> tuple[Array, Array]:
+              edges: Mapping[str, Array], zero: Array, hints: Hints = ()) -> tuple[Array, Array]:
         from strelc.lower import kernels
         from strelc.lower.evaluate import kernel_params
 
-        values = evaluate(self.ir, self._B, self.params, Inputs(signals, signs, adjacency, edges, zero))
+        values = evaluate(self.ir, self._B, self.params, Inputs(signals, signs, adjacency, edges, zero), hints)
         return values, kernels.team(self._B, values, kernel_params(self.params))
 
     @cached_property
@@ -90,10 +91,25 @@ class Monitor:
                    edges: Mapping[str, Array] | None = None) -> MonitorResult:
         """Values (*batch, T, N) and team value (*batch, T) of the spec on these arrays."""
         inp = self._inputs(signals, attributes, adjacency, edges or {})
-        values, team = self._run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero)
+        hints = self._hints(attributes, self._B.shape(inp.zero)[-2])
+        values, team = self._run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero,
+                                 hints=hints)
         if self.params.semantics == "boolean":
             return MonitorResult(values > 0, team > 0)
         return MonitorResult(values, team)
+
+    def _hints(self, attributes: Mapping[str, Any], T: int) -> Hints:
+        """Host-known reach operands (pivot orders), computed before the call; cached per labels and T."""
+        if not self._hinted:
+            return ()
+        key = (T, tuple((a, tuple(str(x) for x in attributes[a])) for a, _ in self.ir.attributes()))
+        if key not in self._hint_cache:
+            self._hint_cache[key] = reach_hints(self.ir, self.params, attributes, T)
+        return self._hint_cache[key]
+
+    @cached_property
+    def _hinted(self) -> bool:
+        return bool(hinted_reaches(self.ir))
 
     def _inputs(self, signals: Mapping[str, Array], attributes: Mapping[str, Any], adjacency: Array,
                 edges: Mapping[str, Array]) -> Inputs:

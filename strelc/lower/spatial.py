@@ -13,13 +13,15 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from strelc.diagnostics import UnsupportedError
 from strelc.lower.config import Params
 from strelc.lower.smooth import (
     BIG,
     broadcast_shapes,
-    guarded_smin2,
     masked_smax,
+    masked_smax_smin2,
     sigma_dist_gt,
     sigma_dist_le,
     sigma_routes,
@@ -38,6 +40,7 @@ from strelc.lower.spatial_sparse import (
 Array = Any
 HALF = BIG / 2  # anything above is "no route"
 BLOCK_MIN_N = 8  # below this many agents the dense sweep is as fast as the sparse-block one
+STATIC_MAX_N = 16  # up to this many agents a host-known pivot order is unrolled into straight-line code
 
 
 @dataclass(frozen=True)
@@ -155,10 +158,12 @@ def reach_bottlenecks(B: Any, rho1: Array | None, rho2: Array, adjacency: Array,
 
 
 def _reach_parts(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
-                 bound: Bound, want_pred: bool) -> tuple[Array, Array, tuple[Array, Array] | None]:
+                 bound: Bound, want_pred: bool,
+                 hint: tuple[float, ...] | None = None) -> tuple[Array, Array, tuple[Array, Array] | None]:
     """(Bt, D_S, paths): as :func:`reach_bottlenecks`, plus ``(D0, pred)`` where D_S came from the index sweep.
 
     ``pred[l, l']`` is the node before l' on a shortest route l -> l' (see :func:`_path_lengths`).
+    ``hint``: rho1 per agent, known on the host (see :func:`_reach_static_sweep`).
     """
     full = _full_shape(B, rho2, adjacency)
     n = full[-1]
@@ -181,7 +186,10 @@ def _reach_parts(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weig
         D = closure(B, D0)
         Bt = B.where(bound.admits(D), D * 0.0 + BIG, D * 0.0 - BIG)
     else:
-        Bt, D, pred = _reach_sorted_sweep(B, r1, D0, bound, want_pred)
+        if hint is not None and len(hint) == n and n <= STATIC_MAX_N:
+            Bt, D, pred = _reach_static_sweep(B, r1, D0, bound, hint, want_pred)
+        else:
+            Bt, D, pred = _reach_sorted_sweep(B, r1, D0, bound, want_pred)
         paths = None if pred is None else (D0, pred)
     if bound.zero_ok:
         Bt = B.where(eye, Bt * 0.0 + BIG, Bt)
@@ -221,6 +229,45 @@ def _reach_sorted_sweep(B: Any, r1: Array, D0: Array, bound: Bound,
     g = B.take_along_axis(B.broadcast_to(r1[..., None, :], full), idx, -1)
     Bt = B.where(ok, B.minimum(B.broadcast_to(r1[..., :, None], full), g), g * 0.0 - BIG)
     return Bt + D0 * 0.0, D, pred  # + 0: the edge lengths stay in the graph (zero gradient, as before)
+
+
+def _reach_static_sweep(B: Any, r1: Array, D0: Array, bound: Bound, hint: tuple[float, ...],
+                        want_pred: bool) -> tuple[Array, Array, Array | None]:
+    """The sorted-pivot sweep when rho1 is known on the host (``hint``: its value per agent, the same
+    at every batch entry and step, e.g. an attribute test such as ``endDevice``).
+
+    The pivot order is then a constant: no sort, and each pivot's row and column are plain slices,
+    not per-entry gathers.  Pivots with equal rho1 form a group; a pair first admissible after
+    group g has bottleneck min(rho1(l), v_g), v_g read from ``r1`` itself (the same bits as the
+    dynamic sweep, whose pivot at that point has the same value).  D (no gradient) and ``pred`` as
+    there.  (A loop, not unrolled code: XLA would fuse an unrolled sweep into each consumer and
+    recompute earlier pivots there.)
+    """
+    n = len(hint)
+    order = sorted(range(n), key=lambda i: -hint[i])  # stable: ties keep index order, as argsort
+    ends = [m == n - 1 or hint[order[m + 1]] != hint[order[m]] for m in range(n)]
+    shape = B.shape(D0)
+    ar = B.arange(n, like=D0)
+    porder = B.take(ar, np.asarray(order), 0)
+    pend = B.take(ar, np.flatnonzero(ends), 0)  # the last pivot of each group
+    row_l = B.broadcast_to(r1[..., :, None], shape)
+    pred = B.broadcast_to(ar[:, None], shape) if want_pred else None
+    D = B.stop_gradient(D0)
+
+    def body(m: Any, carry: tuple[Array, Array, Array | None]) -> tuple[Array, Array, Array | None]:
+        D, Bt, pred = carry
+        p = porder[m]
+        via = D[..., :, p][..., :, None] + D[..., p, :][..., None, :]
+        if pred is not None:
+            pred = B.where(via < D, B.broadcast_to(pred[..., p, :][..., None, :], shape), pred)
+        D = B.minimum(D, via)
+        last = B.any(pend == p, -1)
+        new = (Bt < -HALF) & bound.admits(D) & last
+        Bt = B.where(new, B.minimum(row_l, r1[..., p][..., None, None]), Bt)
+        return D, Bt, pred
+
+    D, Bt, pred = B.loop(n, body, (D, D * 0.0 - BIG, pred))
+    return Bt + D0 * 0.0, D, pred
 
 
 def _index_sweep(B: Any, D0: Array, order: Array, bound: Bound,
@@ -384,16 +431,20 @@ def _empty_value(B: Any, params: Params, *xs: Array | None) -> Array:
 
 
 def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
-          bound: Bound, params: Params) -> Array:
-    """rho1 reach[bound] rho2 at every (t, l); ``rho1=None`` means no constraint (somewhere)."""
+          bound: Bound, params: Params, hint: tuple[float, ...] | None = None) -> Array:
+    """rho1 reach[bound] rho2 at every (t, l); ``rho1=None`` means no constraint (somewhere).
+
+    ``hint``: rho1's value per agent when it is known before the call (it reads only attribute
+    labels and constants; :func:`strelc.lower.evaluate.reach_hints`); it fixes the pivot order.
+    """
     beta = None if params.semantics == "boolean" else params.beta
     counting = params.semantics == "counting"
     want = counting and not math.isinf(bound.hi) and _may_need_grad(weights)
-    Bt, D, paths = _reach_parts(B, rho1, rho2, adjacency, weights, bound, want)
+    Bt, D, paths = _reach_parts(B, rho1, rho2, adjacency, weights, bound, want, hint)
     mask = Bt > -HALF
     target = rho2[..., None, :]
     empty = _empty_value(B, params, rho1, rho2)
-    val = masked_smax(B, guarded_smin2(B, Bt, target, beta), mask, -1, beta, empty)
+    val = masked_smax_smin2(B, Bt, target, mask, beta, empty)
     if params.semantics != "counting":
         return val
     exact = B.minimum(Bt, target)
