@@ -186,8 +186,8 @@ def _line(i: int, n: ir.Node, boolean: bool) -> str:
     if isinstance(n, ir.Neg):
         return f"{v} = -v{n.x}"
     if isinstance(n, ir.NaryMax | ir.NaryMin):
-        fn = "smax" if isinstance(n, ir.NaryMax) else "smin"
-        return f"{v} = {fn}(B, B.stack([{', '.join(f'v{a}' for a in n.args)}], -1), -1, BETA)"
+        fn = "smax_all" if isinstance(n, ir.NaryMax) else "smin_all"
+        return f"{v} = {fn}(B, [{', '.join(f'v{a}' for a in n.args)}], BETA)"
     if isinstance(n, ir.Temporal):
         return f"{v} = temporal(B, v{n.x}, {n.lo}, {n.hi}, past={n.past}, reduce={n.reduce!r}, beta=BETA)"
     if isinstance(n, ir.Until):

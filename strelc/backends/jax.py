@@ -68,5 +68,9 @@ class JaxBackend(NumpyBackend):
     def stop_gradient(self, x: Array) -> Array:
         return lax.stop_gradient(x)
 
+    def guarded(self, fast: Callable[[], tuple[Array, Array]], slow: Callable[[], Array]) -> Array:
+        value, ok = fast()
+        return lax.cond(jnp.all(ok), lambda: value, slow)
+
     def to_numpy(self, x: Array) -> np.ndarray:
         return np.asarray(x)

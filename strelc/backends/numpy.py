@@ -177,5 +177,21 @@ class NumpyBackend:
     def stop_gradient(self, x: Array) -> Array:
         return x
 
+    def matmul(self, a: Array, b: Array) -> Array:
+        return self.xp.matmul(a, b)
+
+    def tiny(self, x: Array) -> float:
+        """Smallest positive normal number of ``x``'s floating dtype."""
+        return float(np.finfo(np.dtype(str(x.dtype))).tiny)
+
+    def guarded(self, fast: Callable[[], tuple[Array, Array]], slow: Callable[[], Array]) -> Array:
+        """``fast()`` gives (value, ok): the value where ``ok`` holds everywhere, else ``slow()``.
+
+        For a cheap formula that is exact except in rare inputs it can detect (jax: ``lax.cond``,
+        so only the branch taken runs)."""
+        with np.errstate(all="ignore"):  # a failing fast form may overflow or meet inf - inf: it is checked
+            value, ok = fast()
+        return value if bool(self.xp.all(ok)) else slow()
+
     def to_numpy(self, x: Array) -> np.ndarray:
         return np.asarray(x)

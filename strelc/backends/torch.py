@@ -6,7 +6,7 @@ Only what differs from NumPy is overridden; autograd flows through every primiti
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -191,6 +191,18 @@ class TorchBackend(NumpyBackend):
 
     def stop_gradient(self, x: Array) -> Array:
         return x.detach()
+
+    def matmul(self, a: Array, b: Array) -> Array:
+        return torch.matmul(a, b)
+
+    def tiny(self, x: Array) -> float:
+        return float(torch.finfo(x.dtype).tiny)
+
+    def guarded(self, fast: Callable[[], tuple[Array, Array]], slow: Callable[[], Array]) -> Array:
+        value, ok = fast()
+        if ok.device.type == "meta":
+            return value  # shapes only: both branches have the same
+        return value if bool(torch.all(ok)) else slow()
 
     def to_numpy(self, x: Array) -> np.ndarray:
         return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)

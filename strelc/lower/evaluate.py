@@ -180,9 +180,9 @@ def _node(n: ir.Node, v: dict[int, Any], B: Any, kp: Params, boolean: bool, inp:
     if isinstance(n, ir.Neg):
         return -v[n.x]
     if isinstance(n, ir.NaryMax):
-        return kernels.smax(B, B.stack([v[a] for a in n.args], -1), -1, beta)
+        return kernels.smax_all(B, [v[a] for a in n.args], beta)
     if isinstance(n, ir.NaryMin):
-        return kernels.smin(B, B.stack([v[a] for a in n.args], -1), -1, beta)
+        return kernels.smin_all(B, [v[a] for a in n.args], beta)
     if isinstance(n, ir.Temporal):
         return kernels.temporal(B, v[n.x], n.lo, n.hi, past=n.past, reduce=n.reduce, beta=beta)
     if isinstance(n, ir.Until):

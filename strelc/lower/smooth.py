@@ -31,18 +31,41 @@ def smin(B: Any, x: Array, axis: int, beta: float | None) -> Array:
 
 
 def logaddexp(B: Any, a: Array, b: Array, beta: float = 1.0) -> Array:
-    """(1/beta) ln(e^{beta a} + e^{beta b}), elementwise: m + ln(e^{beta (a - m)} + e^{beta (b - m)})/beta.
+    """(1/beta) ln(e^{beta a} + e^{beta b}), elementwise (see :func:`smax_all`)."""
+    return smax_all(B, [a, b], beta)
 
-    No stacked size-2 axis (XLA on CPU reduces those slowly).  m = max(a, b) is held out of the
-    gradient, so the backward pass is the softmax weight pair only (no max/min selects, which
-    made long chains such as the until prefix slow to differentiate under jax); a non-finite m
-    counts as 0, so infinities give +-inf (never NaN, never log(0)), as logsumexp does.
+
+def smax_all(B: Any, xs: list[Array], beta: float | None) -> Array:
+    """Elementwise (smooth) max of a few arrays: m + ln(sum_i e^{beta (x_i - m)})/beta.
+
+    No stacked short axis (XLA on CPU reduces those slowly): one elementwise expression.
+    m = max_i x_i is held out of the gradient, so the backward pass is the softmax weights only
+    (no max/min selects, which made long chains such as the until prefix slow to differentiate
+    under jax); a non-finite m counts as 0, so infinities give +-inf (never NaN, never log(0)),
+    as logsumexp does.
     """
-    top = B.stop_gradient(B.maximum(a, b))
+    top = xs[0]
+    for x in xs[1:]:
+        top = B.maximum(top, x)
+    if beta is None or len(xs) == 1:
+        return top
+    top = B.stop_gradient(top)
     m = B.where(B.isfinite(top), top, B.full_like(top, 0.0))
-    total = B.exp((a - m) * beta) + B.exp((b - m) * beta)
-    some = total > 0.0  # false only when a = b = -inf: the value is -inf, without log(0)
+    total = B.exp((xs[0] - m) * beta)
+    for x in xs[1:]:
+        total = total + B.exp((x - m) * beta)
+    some = total > 0.0  # false only when every x is -inf: the value is -inf, without log(0)
     return B.where(some, m + B.log(B.where(some, total, B.full_like(total, 1.0))) / beta, top)
+
+
+def smin_all(B: Any, xs: list[Array], beta: float | None) -> Array:
+    """Elementwise (smooth) min of a few arrays: -smax_all(-x)."""
+    if beta is None:
+        out = xs[0]
+        for x in xs[1:]:
+            out = B.minimum(out, x)
+        return out
+    return -smax_all(B, [-x for x in xs], beta)
 
 
 def smax2(B: Any, a: Array, b: Array, beta: float | None) -> Array:

@@ -249,7 +249,7 @@ def _reach_static_sweep(B: Any, r1: Array, D0: Array, bound: Bound, hint: tuple[
     shape = B.shape(D0)
     ar = B.arange(n, like=D0)
     porder = B.take(ar, np.asarray(order), 0)
-    pend = B.take(ar, np.flatnonzero(ends), 0)  # the last pivot of each group
+    pend = B.take(ar, np.asarray(order)[np.asarray(ends)], 0)  # the last pivot (node) of each group
     row_l = B.broadcast_to(r1[..., :, None], shape)
     pred = B.broadcast_to(ar[:, None], shape) if want_pred else None
     D = B.stop_gradient(D0)

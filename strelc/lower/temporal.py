@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 from strelc.lower.smooth import logaddexp, smax, smin
 
 Array = Any
@@ -35,16 +37,51 @@ def _index(B: Any, T: int, lo: int, hi: int, past: bool, like: Array = None) -> 
 
 def temporal(B: Any, x: Array, lo: int, hi: float, *, past: bool, reduce: str, beta: float | None) -> Array:
     """Windowed ``reduce`` ('max' for F/O, 'min' for G/H) over t+[lo,hi] (future) or t-[lo,hi] (past)."""
+    if reduce not in ("max", "min"):
+        raise ValueError(f"unknown reduce {reduce!r}")
     T = B.shape(x)[-2]
     lo, hi = _offsets(T, lo, hi)
     if lo == hi:
         return B.take(x, _index(B, T, lo, hi, past, x)[:, 0], -2)
-    win = B.take(x, _index(B, T, lo, hi, past, x), -2)  # (..., T, W, N)
-    if reduce == "max":
-        return smax(B, win, -2, beta)
-    if reduce == "min":
-        return smin(B, win, -2, beta)
-    raise ValueError(f"unknown reduce {reduce!r}")
+
+    def windows() -> Array:
+        win = B.take(x, _index(B, T, lo, hi, past, x), -2)  # (..., T, W, N)
+        return smax(B, win, -2, beta) if reduce == "max" else smin(B, win, -2, beta)
+
+    if beta is None:
+        return windows()
+    return B.guarded(lambda: _window_lse(B, x, lo, hi, past, reduce, beta), windows)
+
+
+def _window_lse(B: Any, x: Array, lo: int, hi: int, past: bool, reduce: str, beta: float) -> tuple[Array, Array]:
+    """The smooth window as one exponential per sample: (value, ok).
+
+    With c the largest beta*(+-x) of each agent's trace (out of the gradient), the window sums
+    S_t = sum_k e^{beta (+-x(t+-k)) - c} are one (T, T) count-matrix product, so a window costs no
+    exponential of its own (W per window in :func:`temporal`'s dense form).  Exact while the
+    largest term of every window is a normal number (S_t well above the dtype's tiny); ``ok``
+    says so, else the caller takes the dense form (far-apart values, e.g. spread > 700/beta in
+    float64, or non-finite samples).
+    """
+    T = B.shape(x)[-2]
+    sign = 1.0 if reduce == "max" else -1.0
+    y = x * (sign * beta)
+    c = B.stop_gradient(B.expand_dims(B.max(y, -2), -2))
+    e = B.exp(y - c)
+    S = B.matmul(B.asarray(_counts(T, lo, hi, past), like=x), e)
+    ok = S > B.tiny(x) ** 0.9
+    S = B.where(ok, S, S * 0.0 + 1.0)  # the unused entries stay finite (no NaN gradient)
+    return (B.log(S) + c) * (sign / beta), ok
+
+
+def _counts(T: int, lo: int, hi: int, past: bool) -> np.ndarray:
+    """C[t, s]: how many k in [lo, hi] have clip(t +- k) = s (the held end samples count repeatedly)."""
+    t = np.arange(T)[:, None]
+    k = np.arange(lo, hi + 1)[None, :]
+    s = np.clip(t - k if past else t + k, 0, T - 1)
+    C = np.zeros((T, T))
+    np.add.at(C, (np.broadcast_to(t, s.shape), s), 1.0)
+    return C
 
 
 def until(B: Any, x1: Array, x2: Array, lo: int, hi: float, *, past: bool, beta: float | None) -> Array:
