@@ -68,6 +68,11 @@ class JaxBackend(NumpyBackend):
     def stop_gradient(self, x: Array) -> Array:
         return lax.stop_gradient(x)
 
+    def linearized(self, value: Callable[..., Array], lin: Callable[..., Array], *args: Array) -> Array:
+        f = jax.custom_jvp(value)
+        f.defjvp(lambda primals, tangents: (value(*primals), jax.jvp(lin, primals, tangents)[1]))
+        return f(*args)
+
     def guarded(self, fast: Callable[[], tuple[Array, Array]], slow: Callable[[], Array]) -> Array:
         value, ok = fast()
         return lax.cond(jnp.all(ok), lambda: value, slow)

@@ -184,6 +184,13 @@ class NumpyBackend:
         """Smallest positive normal number of ``x``'s floating dtype."""
         return float(np.finfo(np.dtype(str(x.dtype))).tiny)
 
+    def linearized(self, value: Callable[..., Array], lin: Callable[..., Array], *args: Array) -> Array:
+        """``value(*args)``, differentiated as ``lin(*args)`` (same value, dearer, carries the gradient).
+
+        jax: a custom JVP, so ``lin`` runs only under differentiation; torch: ``lin`` when an
+        argument requires grad; NumPy has no gradients."""
+        return value(*args)
+
     def guarded(self, fast: Callable[[], tuple[Array, Array]], slow: Callable[[], Array]) -> Array:
         """``fast()`` gives (value, ok): the value where ``ok`` holds everywhere, else ``slow()``.
 

@@ -198,6 +198,10 @@ class TorchBackend(NumpyBackend):
     def tiny(self, x: Array) -> float:
         return float(torch.finfo(x.dtype).tiny)
 
+    def linearized(self, value: Callable[..., Array], lin: Callable[..., Array], *args: Array) -> Array:
+        needs = any(isinstance(a, torch.Tensor) and a.requires_grad for a in args)
+        return lin(*args) if needs and torch.is_grad_enabled() else value(*args)
+
     def guarded(self, fast: Callable[[], tuple[Array, Array]], slow: Callable[[], Array]) -> Array:
         value, ok = fast()
         if ok.device.type == "meta":

@@ -151,18 +151,18 @@ def reach_bottlenecks(B: Any, rho1: Array | None, rho2: Array, adjacency: Array,
     """(Bt, D_S): best admissible bottleneck per pair (see module doc) and shortest distances d_S.
 
     On the dense index sweep (jax, torch, small-N numpy) D_S is a value without gradient; :func:`reach`
-    gets the gradient of the distances it uses from :func:`_reach_parts`'s predecessors.
+    gets the gradient of the distances it uses from one shortest route (:func:`_path_lengths`).
     """
     Bt, D, _ = _reach_parts(B, rho1, rho2, adjacency, weights, bound, False)
     return Bt, D
 
 
 def _reach_parts(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
-                 bound: Bound, want_pred: bool,
-                 hint: tuple[float, ...] | None = None) -> tuple[Array, Array, tuple[Array, Array] | None]:
-    """(Bt, D_S, paths): as :func:`reach_bottlenecks`, plus ``(D0, pred)`` where D_S came from the index sweep.
+                 bound: Bound, want_lengths: bool,
+                 hint: tuple[float, ...] | None = None) -> tuple[Array, Array, Array | None]:
+    """(Bt, D_S, D0): as :func:`reach_bottlenecks`, plus the edge lengths D0 where D_S came from a dense
+    sweep without gradient and ``want_lengths`` asks for the route lengths' gradient (:func:`_path_lengths`).
 
-    ``pred[l, l']`` is the node before l' on a shortest route l -> l' (see :func:`_path_lengths`).
     ``hint``: rho1 per agent, known on the host (see :func:`_reach_static_sweep`).
     """
     full = _full_shape(B, rho2, adjacency)
@@ -187,17 +187,16 @@ def _reach_parts(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weig
         Bt = B.where(bound.admits(D), D * 0.0 + BIG, D * 0.0 - BIG)
     else:
         if hint is not None and len(hint) == n and n <= STATIC_MAX_N:
-            Bt, D, pred = _reach_static_sweep(B, r1, D0, bound, hint, want_pred)
+            (Bt, D), dense = _reach_static_sweep(B, r1, D0, bound, hint), True
         else:
-            Bt, D, pred = _reach_sorted_sweep(B, r1, D0, bound, want_pred)
-        paths = None if pred is None else (D0, pred)
+            Bt, D, dense = _reach_sorted_sweep(B, r1, D0, bound)
+        paths = D0 if dense and want_lengths else None
     if bound.zero_ok:
         Bt = B.where(eye, Bt * 0.0 + BIG, Bt)
     return Bt, B.where(eye, D * 0.0, D), paths
 
 
-def _reach_sorted_sweep(B: Any, r1: Array, D0: Array, bound: Bound,
-                        want_pred: bool = False) -> tuple[Array, Array, Array | None]:
+def _reach_sorted_sweep(B: Any, r1: Array, D0: Array, bound: Bound) -> tuple[Array, Array, bool]:
     """Floyd-Warshall with pivots in decreasing rho1 order (lower bound 0).
 
     After the first m pivots, D[l, l'] is the shortest route whose interior lies in the top-m
@@ -210,7 +209,7 @@ def _reach_sorted_sweep(B: Any, r1: Array, D0: Array, bound: Bound,
     The dense form (jax, small N) sweeps without gradient and records only *which* node is each
     pair's bottleneck; Bt is then one gather of rho1 (the route structure has zero gradient: lengths
     enter only through comparisons with the bound), so the backward pass is one scatter, not N.
-    Returns (Bt, D, pred); pred (shortest-route predecessors) only from the dense form when asked.
+    Returns (Bt, D, dense): dense says D came from the dense form (a value without gradient).
     """
     order = B.argsort(r1, -1, descending=True)
     vals = B.take_along_axis(r1, order, -1)
@@ -221,25 +220,24 @@ def _reach_sorted_sweep(B: Any, r1: Array, D0: Array, bound: Bound,
         row_l = r1[..., :, None]
         Bt = B.where(bound.admits(D0), row_l + D0 * 0.0, D0 * 0.0 - BIG)
         Bt, D = _sweep(B, D0, order, vals, r1, Bt, bound, cap)
-        return Bt, D, None
-    D, piv, pred = _index_sweep(B, B.stop_gradient(D0), B.stop_gradient(order), bound, want_pred)
+        return Bt, D, False
+    D, piv = _index_sweep(B, B.stop_gradient(D0), B.stop_gradient(order), bound)
     ok = piv < n
     idx = B.where(ok, piv, piv * 0)
     full = B.shape(D0)
     g = B.take_along_axis(B.broadcast_to(r1[..., None, :], full), idx, -1)
     Bt = B.where(ok, B.minimum(B.broadcast_to(r1[..., :, None], full), g), g * 0.0 - BIG)
-    return Bt + D0 * 0.0, D, pred  # + 0: the edge lengths stay in the graph (zero gradient, as before)
+    return Bt + D0 * 0.0, D, True  # + 0: the edge lengths stay in the graph (zero gradient, as before)
 
 
-def _reach_static_sweep(B: Any, r1: Array, D0: Array, bound: Bound, hint: tuple[float, ...],
-                        want_pred: bool) -> tuple[Array, Array, Array | None]:
+def _reach_static_sweep(B: Any, r1: Array, D0: Array, bound: Bound, hint: tuple[float, ...]) -> tuple[Array, Array]:
     """The sorted-pivot sweep when rho1 is known on the host (``hint``: its value per agent, the same
     at every batch entry and step, e.g. an attribute test such as ``endDevice``).
 
     The pivot order is then a constant: no sort, and each pivot's row and column are plain slices,
     not per-entry gathers.  Pivots with equal rho1 form a group; a pair first admissible after
     group g has bottleneck min(rho1(l), v_g), v_g read from ``r1`` itself (the same bits as the
-    dynamic sweep, whose pivot at that point has the same value).  D (no gradient) and ``pred`` as
+    dynamic sweep, whose pivot at that point has the same value).  D has no gradient, as
     there.  (A loop, not unrolled code: XLA would fuse an unrolled sweep into each consumer and
     recompute earlier pivots there.)
     """
@@ -251,28 +249,21 @@ def _reach_static_sweep(B: Any, r1: Array, D0: Array, bound: Bound, hint: tuple[
     porder = B.take(ar, np.asarray(order), 0)
     pend = B.take(ar, np.asarray(order)[np.asarray(ends)], 0)  # the last pivot (node) of each group
     row_l = B.broadcast_to(r1[..., :, None], shape)
-    pred = B.broadcast_to(ar[:, None], shape) if want_pred else None
     D = B.stop_gradient(D0)
 
-    def body(m: Any, carry: tuple[Array, Array, Array | None]) -> tuple[Array, Array, Array | None]:
-        D, Bt, pred = carry
+    def body(m: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
+        D, Bt = carry
         p = porder[m]
-        via = D[..., :, p][..., :, None] + D[..., p, :][..., None, :]
-        if pred is not None:
-            pred = B.where(via < D, B.broadcast_to(pred[..., p, :][..., None, :], shape), pred)
-        D = B.minimum(D, via)
-        last = B.any(pend == p, -1)
-        new = (Bt < -HALF) & bound.admits(D) & last
-        Bt = B.where(new, B.minimum(row_l, r1[..., p][..., None, None]), Bt)
-        return D, Bt, pred
+        D = B.minimum(D, D[..., :, p][..., :, None] + D[..., p, :][..., None, :])
+        new = (Bt < -HALF) & bound.admits(D) & B.any(pend == p, -1)
+        return D, B.where(new, B.minimum(row_l, r1[..., p][..., None, None]), Bt)
 
-    D, Bt, pred = B.loop(n, body, (D, D * 0.0 - BIG, pred))
-    return Bt + D0 * 0.0, D, pred
+    D, Bt = B.loop(n, body, (D, D * 0.0 - BIG))
+    return Bt + D0 * 0.0, D
 
 
-def _index_sweep(B: Any, D0: Array, order: Array, bound: Bound,
-                 want_pred: bool) -> tuple[Array, Array, Array | None]:
-    """Dense sorted-pivot sweep on gradient-free data: (D, piv, pred).
+def _index_sweep(B: Any, D0: Array, order: Array, bound: Bound) -> tuple[Array, Array]:
+    """Dense sorted-pivot sweep on gradient-free data: (D, piv).
 
     ``piv[l, l']``: the node whose rho1 bounds the best admissible route (l itself for an admissible
     direct edge, the pivot at which l' first becomes admissible otherwise, N for none);
@@ -284,35 +275,42 @@ def _index_sweep(B: Any, D0: Array, order: Array, bound: Bound,
     rows = B.broadcast_to(ar[:, None], shape)
     none = rows * 0 + n
     piv = B.where(bound.admits(D0), rows, none)
-    pred = rows if want_pred else None
 
-    def body(m: Any, carry: tuple[Array, Array, Array | None]) -> tuple[Array, Array, Array | None]:
-        D, piv, pred = carry
+    def body(m: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
+        D, piv = carry
         p = order[..., m]
         col, row = _gather_pivot(B, D, p)
-        via = col + row
-        if pred is not None:
-            prow = B.take_along_axis(pred, B.broadcast_to(p[..., None, None], (*shape[:-2], 1, n)), -2)
-            pred = B.where(via < D, B.broadcast_to(prow, shape), pred)
-        D = B.minimum(D, via)
+        D = B.minimum(D, col + row)
         piv = B.where((piv == n) & bound.admits(D), B.broadcast_to(p[..., None, None], shape), piv)
-        return D, piv, pred
+        return D, piv
 
-    return B.loop(n, body, (D0, piv, pred))
+    return B.loop(n, body, (D0, piv))
 
 
-def _path_lengths(B: Any, D: Array, paths: tuple[Array, Array], best: Array) -> Array:
+def _path_lengths(B: Any, D: Array, D0: Array, best: Array) -> Array:
     """d_S(l, best(l)) with the value of ``D`` and the gradient of the edge lengths on one shortest route.
 
-    Walks ``pred`` back from best(l) to l (gradient-free), gathers the route's edge lengths in one
-    gather and adds their sum minus its stop_gradient, which is exactly 0 in value.
+    The route is found without gradient, and only under differentiation (``B.linearized``):
+    pred[l, j] = argmin_k D[l, k] + D0[k, j] is a node before j on a shortest route l -> j (D is
+    the closure, diagonal 0); walking pred back from best(l) to l gives the route's edges, whose
+    lengths are gathered at once and added as their sum minus its stop_gradient (0 in value).
     """
-    D0, pred = paths
+    n = B.shape(D0)[-1]
+
+    def value(D0: Array, D: Array, best: Array) -> Array:
+        return B.take_along_axis(D, best[..., None], -1)[..., 0]
+
+    if n < 2:
+        return value(D0, D, best)
+    return B.linearized(value, lambda D0, D, best: _route_lengths(B, D0, D, best), D0, B.stop_gradient(D), best)
+
+
+def _route_lengths(B: Any, D0: Array, D: Array, best: Array) -> Array:
+    """:func:`_path_lengths`'s value with the gradient of the edge lengths on one shortest route."""
     shape = B.shape(D0)
     n = shape[-1]
     f = B.take_along_axis(D, best[..., None], -1)[..., 0]
-    if n < 2:
-        return f
+    pred = B.argmax(-(D[..., :, :, None] + B.stop_gradient(D0)[..., None, :, :]), -2)
     l = B.broadcast_to(B.arange(n, like=D0), B.shape(best))
     cur = best
     edges, used = [], []
@@ -581,11 +579,11 @@ def _simple_escape_counts(B: Any, params: Params, rho: Array, adjacency: Array,
 
 def _counting(B: Any, val: Array, exact: Array, mask: Array, D: Array, scale: float, sigma_dist: Any,
               params: Params, beta: float | None, counts: tuple[Array, Array] | None = None,
-              paths: tuple[Array, Array] | None = None) -> Array:
+              paths: Array | None = None) -> Array:
     """min(sigma_routes(R+, R-) * val, sigma_dist(d_S(l, l*) / d)) with l* the best admissible target.
 
     R+ / R- count the admissible targets l' != l by the sign of their best value ('targets'),
-    unless ``counts`` gives them (route_count='simple').  With ``paths`` (D0, predecessors), D is a
+    unless ``counts`` gives them (route_count='simple').  With ``paths`` (the edge lengths D0), D is a
     gradient-free value and d_S(l, l*) takes its gradient from one shortest route (:func:`_path_lengths`).
     """
     n = B.shape(mask)[-1]
