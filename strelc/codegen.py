@@ -20,7 +20,7 @@ from typing import Any
 
 from strelc.lower import evaluate, ir
 from strelc.lower.config import Params
-from strelc.lower.evaluate import kernel_params
+from strelc.lower.evaluate import hinted_reaches, host_closure, kernel_params
 
 _BACKEND_MODULES = {
     "numpy": ("strelc.backends.numpy",),
@@ -28,7 +28,8 @@ _BACKEND_MODULES = {
     "jax": ("strelc.backends.numpy", "strelc.backends.jax"),
 }
 _BACKEND_CLASS = {"numpy": "NumpyBackend", "torch": "TorchBackend", "jax": "JaxBackend"}
-_EVALUATE_PARTS = ("Inputs", "input_shape", "prepare", "_arr", "arith", "atom_verdict")
+_EVALUATE_PARTS = ("Inputs", "input_shape", "prepare", "_arr", "arith", "atom_verdict", "hint", "host_signs",
+                   "collect_hints")
 
 
 def generate(monitor: Any) -> str:
@@ -54,6 +55,7 @@ def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: st
     parts.append(f"# {'-' * 20} from strelc/lower/evaluate.py\n\n" +
                  "\n\n".join(textwrap.dedent(inspect.getsource(getattr(evaluate, n))) for n in _EVALUATE_PARTS))
     parts.append(_formula_code(graph, kp, params.semantics == "boolean"))
+    parts.append(_hints_code(graph, params.semantics == "boolean"))
     parts.append(_entry_code(graph, kp, params, backend))
     return "\n\n".join(p.rstrip() + "\n" for p in parts)
 
@@ -159,47 +161,68 @@ def _bound(b: Any) -> str:
     return f"Bound({num(b.lo)}, {num(b.hi)}, lo_open={b.lo_open}, hi_open={b.hi_open})"
 
 
-def _line(i: int, n: ir.Node, boolean: bool) -> str:
-    v = f"v{i}"
+def _line(i: int, n: ir.Node, boolean: bool, B: str = "B", pre: str = "v") -> str:
+    """The statement computing node ``i``: backend variable ``B``, values named ``{pre}{index}``."""
+    def V(j: int) -> str:
+        return f"{pre}{j}"
+
+    v = V(i)
     if isinstance(n, ir.Signal):
         return f"{v} = signals[{n.name!r}]"
     if isinstance(n, ir.Const):
         return f"{v} = {n.value!r}" if math.isfinite(n.value) else f"{v} = float({str(n.value)!r})"
     if isinstance(n, ir.Arith):
-        args = [f"v{a}" for a in n.args]
+        args = [V(a) for a in n.args]
         if n.op in ("+", "-", "*", "/"):
             return f"{v} = {args[0]} {n.op} {args[1]}"
         if n.op == "neg":
             return f"{v} = -{args[0]}"
         if n.op == "^":
             return f"{v} = _arr({args[0]}, zero) ** {args[1]}"
-        return f"{v} = arith(B, {n.op!r}, [{', '.join(args)}], zero)"
+        return f"{v} = arith({B}, {n.op!r}, [{', '.join(args)}], zero)"
     if isinstance(n, ir.Truth):
         return f"{v} = zero + {'RHO' if n.value else '-RHO'}"
     if isinstance(n, ir.Attr):
         return f"{v} = zero + RHO * signs[({n.name!r}, {n.label!r})]"
     if isinstance(n, ir.Cmp):
-        le, ri = f"v{n.left}", f"v{n.right}"
+        le, ri = V(n.left), V(n.right)
         if boolean:
-            return f"{v} = atom_verdict(B, {n.op!r}, {n.strict}, _arr({le}, zero), {ri}, zero)"
+            return f"{v} = atom_verdict({B}, {n.op!r}, {n.strict}, _arr({le}, zero), {ri}, zero)"
         return f"{v} = zero + ({le} - {ri})" if n.op == ">" else f"{v} = zero + ({ri} - {le})"
     if isinstance(n, ir.Neg):
-        return f"{v} = -v{n.x}"
+        return f"{v} = -{V(n.x)}"
     if isinstance(n, ir.NaryMax | ir.NaryMin):
         fn = "smax_all" if isinstance(n, ir.NaryMax) else "smin_all"
-        return f"{v} = {fn}(B, [{', '.join(f'v{a}' for a in n.args)}], BETA)"
+        return f"{v} = {fn}({B}, [{', '.join(V(a) for a in n.args)}], BETA)"
     if isinstance(n, ir.Temporal):
-        return f"{v} = temporal(B, v{n.x}, {n.lo}, {n.hi}, past={n.past}, reduce={n.reduce!r}, beta=BETA)"
+        return f"{v} = temporal({B}, {V(n.x)}, {n.lo}, {n.hi}, past={n.past}, reduce={n.reduce!r}, beta=BETA)"
     if isinstance(n, ir.Until):
-        return f"{v} = until(B, v{n.x1}, v{n.x2}, {n.lo}, {n.hi}, past={n.past}, beta=BETA)"
+        return f"{v} = until({B}, {V(n.x1)}, {V(n.x2)}, {n.lo}, {n.hi}, past={n.past}, beta=BETA)"
     if isinstance(n, ir.Reach):
         w = "None" if n.fn is None else f"edges[{n.fn!r}]"
-        x1 = "None" if n.x1 is None else f"v{n.x1}"
-        return f"{v} = reach(B, {x1}, v{n.x2}, adjacency, {w}, {_bound(n.bound)}, PARAMS)"
+        x1 = "None" if n.x1 is None else V(n.x1)
+        return f"{v} = reach({B}, {x1}, {V(n.x2)}, adjacency, {w}, {_bound(n.bound)}, PARAMS, hint(hints, {i}))"
     if isinstance(n, ir.Escape):
         w = "None" if n.fn is None else f"edges[{n.fn!r}]"
-        return f"{v} = escape(B, v{n.x}, adjacency, {w}, {_bound(n.bound)}, PARAMS)"
+        return f"{v} = escape({B}, {V(n.x)}, adjacency, {w}, {_bound(n.bound)}, PARAMS)"
     raise AssertionError(f"unknown IR node {n!r}")
+
+
+def _hints_code(graph: ir.Graph, boolean: bool) -> str:
+    """``_hints(attributes, T)``: the host-known reach operands (the embedding's ``reach_hints``)."""
+    pairs = hinted_reaches(graph)
+    head = (f"HINTED = {pairs!r}  # (reach node, its rho1 node): rho1 reads only labels and constants\n\n\n"
+            "def _hints(attributes, T):\n"
+            "    \"\"\"rho1 per agent of each hinted reach, computed with NumPy before the call.\"\"\"\n")
+    if not pairs:
+        return head + "    return ()\n"
+    keys = graph.attributes()
+    lines = [f"signs = host_signs(attributes, {keys!r})",
+             f"zero = np.zeros((T, len(attributes[{keys[0][0]!r}])))"]
+    lines += [_line(i, graph[i], boolean, B="HB", pre="h") for i in host_closure(graph, [x1 for _, x1 in pairs])]
+    vals = ", ".join(f"{x1}: h{x1}" for x1 in dict.fromkeys(x1 for _, x1 in pairs))
+    lines.append(f"return collect_hints(HINTED, {{{vals}}})")
+    return head + "\n".join(f"    {ln}" for ln in lines) + "\n"
 
 
 def _formula_code(graph: ir.Graph, kp: Params, boolean: bool) -> str:
@@ -207,7 +230,7 @@ def _formula_code(graph: ir.Graph, kp: Params, boolean: bool) -> str:
     body = "\n".join(f"    {ln}" for ln in lines)
     return (f"# {'-' * 20} the formula, one line per IR node\n\n"
             f"PARAMS = {_params_repr(kp)}\nRHO = PARAMS.rho_max\nBETA = PARAMS.beta\n\n\n"
-            "def _formula(signals, signs, adjacency, edges, zero):\n"
+            "def _formula(signals, signs, adjacency, edges, zero, hints=()):\n"
             f"    \"\"\"Robustness (*batch, T, N) of the spec.\"\"\"\n{body}\n    return v{graph.root}\n")
 
 
@@ -217,20 +240,21 @@ def _params_repr(p: Params) -> str:
 
 
 def _entry_code(graph: ir.Graph, kp: Params, params: Params, backend: str) -> str:
-    jit = "jax.jit(_core)" if backend == "jax" else "_core"
+    jit = 'jax.jit(_core, static_argnames=("hints",))' if backend == "jax" else "_core"
     verdict = ("    return values > 0, team > 0\n" if params.semantics == "boolean"
                else "    return values, team\n")
     return f'''# {'-' * 20} entry point
 
 B = {_BACKEND_CLASS[backend]}()
+HB = NumpyBackend()  # host-side label arithmetic (_hints)
 SIGNALS = {graph.signals()!r}
 EDGES = {graph.edge_functions()!r}
 ATTRIBUTES = {graph.attributes()!r}
 SEMANTICS = {params.semantics!r}
 
 
-def _core(signals, signs, adjacency, edges, zero):
-    values = _formula(signals, signs, adjacency, edges, zero)
+def _core(signals, signs, adjacency, edges, zero, hints=()):
+    values = _formula(signals, signs, adjacency, edges, zero, hints)
     return values, team(B, values, PARAMS)
 
 
@@ -246,7 +270,9 @@ def robustness(signals, attributes, adjacency, edges=None):
     edges = edges or {{}}
     shape = input_shape(B, signals, adjacency, edges, SIGNALS, EDGES)
     inp = prepare(B, shape, SIGNALS, EDGES, ATTRIBUTES, signals, attributes, adjacency, edges)
-    values, team = _run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero)
+    hints = _hints(attributes, B.shape(inp.zero)[-2])
+    values, team = _run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero,
+                        hints=hints)
 {verdict}'''
 
 

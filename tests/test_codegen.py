@@ -102,7 +102,8 @@ def test_torch_and_jax_modules_equal_embedding(tmp_path: Path, backend: str) -> 
 def test_embedding_source_is_the_same_text() -> None:
     m = compile_monitor(str(SPEC), semantics="robust")
     assert "def robustness(signals, attributes, adjacency, edges=None):" in m.source
-    call = "reach(B, v4, v6, adjacency, edges['dist'], Bound(0.0, 2.0, lo_open=False, hi_open=False), PARAMS)"
+    call = ("reach(B, v4, v6, adjacency, edges['dist'], Bound(0.0, 2.0, lo_open=False, hi_open=False), PARAMS, "
+            "hint(hints, 7))")
     assert call in m.source
     compile(m.source, "<generated>", "exec")
 

@@ -4,6 +4,10 @@ values and gradients, on every backend, with groups of equal values in any agent
 
 from __future__ import annotations
 
+import importlib.util
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -104,3 +108,21 @@ def test_hinted_equals_dynamic_jax_values_and_gradients(spec: str) -> None:
             outs.append((np.asarray(val), *(np.asarray(g) for g in grads)))
         for a, b in zip(*outs, strict=True):
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("spec", SPECS)
+@pytest.mark.parametrize("semantics,beta", [("counting", 8.0), ("boolean", None)])
+def test_generated_module_computes_the_same_hints(spec: str, semantics: str, beta: float | None,
+                                                  tmp_path: Path) -> None:
+    m = compile_monitor(DECLS + f"spec phi = {spec};", backend="numpy", semantics=semantics, beta=beta)
+    path = tmp_path / "monitor_hints.py"
+    path.write_text(m.source, encoding="utf-8")
+    loaded = importlib.util.spec_from_file_location("monitor_hints", path)
+    assert loaded is not None and loaded.loader is not None
+    mod = importlib.util.module_from_spec(loaded)
+    sys.modules["monitor_hints"] = mod  # its dataclasses look their module up
+    loaded.loader.exec_module(mod)
+    tr = random_trace(3)
+    assert mod._hints(tr.attributes, 4) == m._hints(tr.attributes, 4) != ()
+    values, _ = mod.robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges)
+    np.testing.assert_array_equal(values, m(tr).values)

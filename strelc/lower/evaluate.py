@@ -87,15 +87,8 @@ def hinted_reaches(graph: ir.Graph) -> tuple[tuple[int, int], ...]:
     return tuple(out)
 
 
-def host_values(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], T: int,
-                wanted: Sequence[int]) -> dict[int, np.ndarray]:
-    """Values (T, N) of the host-known nodes ``wanted`` (and what they read), in NumPy, float64."""
-    keys = graph.attributes()
-    n_agents = len(np.asarray(attributes[keys[0][0]])) if keys else 1
-    HB = _host_backend()
-    signs = {(a, lbl): np.where(np.asarray(attributes[a]) == lbl, 1.0, -1.0) for a, lbl in keys}
-    inp = Inputs({}, signs, None, {}, np.zeros((T, n_agents)))
-    kp = kernel_params(params)
+def host_closure(graph: ir.Graph, wanted: Sequence[int]) -> list[int]:
+    """The nodes ``wanted`` and everything they read, in topological order."""
     need: set[int] = set()
     stack = list(wanted)
     while stack:
@@ -103,10 +96,26 @@ def host_values(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], 
         if i not in need:
             need.add(i)
             stack.extend(ir.operands(graph[i]))
+    return sorted(need)
+
+
+def host_signs(attributes: Mapping[str, Any], keys: Sequence[tuple[str, str]]) -> dict[tuple[str, str], np.ndarray]:
+    """The +-1 label tests as NumPy arrays (N,)."""
+    return {(a, lbl): np.where(np.asarray(attributes[a]) == lbl, 1.0, -1.0) for a, lbl in keys}
+
+
+def host_values(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], T: int,
+                wanted: Sequence[int]) -> dict[int, np.ndarray]:
+    """Values (T, N) of the host-known nodes ``wanted`` (and what they read), in NumPy, float64."""
+    keys = graph.attributes()
+    n_agents = len(np.asarray(attributes[keys[0][0]])) if keys else 1
+    HB = _host_backend()
+    inp = Inputs({}, host_signs(attributes, keys), None, {}, np.zeros((T, n_agents)))
+    kp = kernel_params(params)
     vals: dict[int, Any] = {}
-    for i in sorted(need):
+    for i in host_closure(graph, wanted):
         vals[i] = _node(graph[i], vals, HB, kp, params.semantics == "boolean", inp, None)
-    return {i: np.broadcast_to(vals[i], (T, n_agents)) for i in wanted}
+    return {i: vals[i] for i in wanted}
 
 
 def reach_hints(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], T: int) -> Hints:
@@ -114,10 +123,15 @@ def reach_hints(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], 
     pairs = hinted_reaches(graph)
     if not pairs:
         return ()
-    vals = host_values(graph, params, attributes, T, [x1 for _, x1 in pairs])
+    return collect_hints(pairs, host_values(graph, params, attributes, T, [x1 for _, x1 in pairs]))
+
+
+def collect_hints(pairs: Sequence[tuple[int, int]], vals: Mapping[int, Any]) -> Hints:
+    """The hints of :func:`reach_hints` from host values (T, N) of each reach's rho1 node."""
     out = []
     for i, x1 in pairs:
-        h = vals[x1]
+        h = np.asarray(vals[x1])
+        h = h.reshape(-1, h.shape[-1]) if h.ndim else h.reshape(1, 1)
         if np.all(h == h[:1]) and np.all(np.isfinite(h)):
             out.append((i, tuple(float(v) for v in h[0])))
     return tuple(out)

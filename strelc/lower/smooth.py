@@ -103,30 +103,33 @@ def masked_smax(B: Any, x: Array, mask: Array, axis: int, beta: float | None, em
     return B.where(anyok, val, empty)
 
 
-def masked_smax_smin2(B: Any, a: Array, b: Array, mask: Array, beta: float | None, empty: Array) -> Array:
-    """masked_smax(guarded_smin2(a, b)) over the last axis, with two exponentials per entry, not four.
+def masked_smax_smin2(B: Any, a: Array, b: Array, mask: Array, beta: float | None, empty: Array | None,
+                      axis: int = -1) -> Array:
+    """masked_smax(guarded_smin2(a, b)) over ``axis``, with two exponentials per entry, not four.
 
     e^{beta smin2(a, b)} = e^{beta min(a, b)} / (1 + e^{-beta |a - b|}), so the outer log-sum-exp
     takes the inner soft-min's terms directly: value = M + ln sum e^{beta (min - M)} / (1 + e^{-beta gap})
     / beta, with M the largest admissible min(a, b) (held out of the gradient; the value does not
     depend on it).  Every exponent is <= 0: nothing overflows.  ``a`` = +BIG gives b exactly,
-    -BIG entries must be masked out (as in :func:`guarded_smin2`).
+    -BIG entries must be masked out (as in :func:`guarded_smin2`).  ``empty`` where no entry is
+    admissible (None: the caller masks; those entries are finite).
     """
-    if beta is None:
-        return masked_smax(B, B.minimum(a, b), mask, -1, None, empty)
     a, b = _broadcast_pair(B, a, b)
-    half = BIG / 2
     lo = B.minimum(a, b)
+    filled = B.where(mask, lo, -BIG)
+    top = B.max(filled, axis)
+    anyok = B.any(mask, axis)
+    if beta is None:
+        return top if empty is None else B.where(anyok, top, empty)
+    half = BIG / 2
     finite = B.abs(a) < half
     gap = B.where(finite, B.abs(a - B.where(finite, b, a)), a * 0.0 + BIG)
-    filled = B.where(mask, lo, -BIG)
-    top = B.max(filled, -1)
-    anyok = B.any(mask, -1)
-    m = B.expand_dims(B.stop_gradient(top), -1)
+    m = B.expand_dims(B.stop_gradient(top), axis)
     terms = B.where(mask, B.exp((filled - m) * beta) / (B.exp(gap * (-beta)) + 1.0), filled * 0.0)
-    total = B.sum(terms, -1)
+    total = B.sum(terms, axis)
     total = B.where(anyok, total, total * 0.0 + 1.0)
-    return B.where(anyok, B.stop_gradient(top) + B.log(total) / beta, empty)
+    val = B.stop_gradient(top) + B.log(total) / beta
+    return val if empty is None else B.where(anyok, val, empty)
 
 
 def guarded_smin2(B: Any, a: Array, b: Array, beta: float | None) -> Array:

@@ -13,10 +13,9 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from strelc.diagnostics import UnsupportedError
 from strelc.lower.config import Params
+from strelc.lower.reach_dense import dense_reach
 from strelc.lower.smooth import (
     BIG,
     broadcast_shapes,
@@ -40,7 +39,6 @@ from strelc.lower.spatial_sparse import (
 Array = Any
 HALF = BIG / 2  # anything above is "no route"
 BLOCK_MIN_N = 8  # below this many agents the dense sweep is as fast as the sparse-block one
-STATIC_MAX_N = 16  # up to this many agents a host-known pivot order is unrolled into straight-line code
 
 
 @dataclass(frozen=True)
@@ -146,186 +144,55 @@ def _gather_pivot(B: Any, M: Array, p: Array) -> tuple[Array, Array]:
 # reach
 
 
-def reach_bottlenecks(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
-                      bound: Bound) -> tuple[Array, Array]:
-    """(Bt, D_S): best admissible bottleneck per pair (see module doc) and shortest distances d_S.
+def _reach_parts(B: Any, r1: Array, rho1: Array | None, D0: Array, weights: Array | None,
+                 bound: Bound, eye: Array) -> tuple[Array, Array] | None:
+    """(Bt, D_S) for the batch-first forms (hop walks, somewhere, NumPy's capped sweep and the
+    sparse-block sweep on concrete data), or None where the dense kernel
+    (:mod:`strelc.lower.reach_dense`) takes the reach.
 
-    On the dense index sweep (jax, torch, small-N numpy) D_S is a value without gradient; :func:`reach`
-    gets the gradient of the distances it uses from one shortest route (:func:`_path_lengths`).
+    Bt[l, l']: best bottleneck of an admissible route l -> l' (see the module doc); D_S: d_S.
     """
-    Bt, D, _ = _reach_parts(B, rho1, rho2, adjacency, weights, bound, False)
-    return Bt, D
-
-
-def _reach_parts(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
-                 bound: Bound, want_lengths: bool,
-                 hint: tuple[float, ...] | None = None) -> tuple[Array, Array, Array | None]:
-    """(Bt, D_S, D0): as :func:`reach_bottlenecks`, plus the edge lengths D0 where D_S came from a dense
-    sweep without gradient and ``want_lengths`` asks for the route lengths' gradient (:func:`_path_lengths`).
-
-    ``hint``: rho1 per agent, known on the host (see :func:`_reach_static_sweep`).
-    """
-    full = _full_shape(B, rho2, adjacency)
-    n = full[-1]
-    D0 = _lengths(B, adjacency, weights, rho2, full)
-    r1 = B.broadcast_to(rho2 * 0.0 + BIG if rho1 is None else rho1, full[:-1])
-    eye = _eye(B, n, D0)
+    n = B.shape(D0)[-1]
     if weights is None:
         kmin, kmax = bound.hop_range()
         if kmin >= 1:
-            return _reach_hops_walks(B, r1, D0, eye, kmin, kmax), shortest_paths(B, D0), None
+            return _reach_hops_walks(B, r1, D0, eye, kmin, kmax), shortest_paths(B, D0)
     elif bound.lo > 0:
         raise UnsupportedError(
             f"error: reach with a lower distance bound > 0 ({bound.lo}) on real edge weights is not supported: "
             "routes are walks, so admissible walk lengths are unbounded in number; use hops, or a lower bound of 0")
-    if not math.isinf(bound.hi) and n > BLOCK_MIN_N and np_fast_ok(B, D0, r1):
-        Bt, D = np_reach_capped(None if rho1 is None else r1, D0, bound)  # NumPy: same values, fewer passes
-        return Bt, D, None
-    paths = None
+    finite = not math.isinf(bound.hi)
+    if finite and n > BLOCK_MIN_N and np_fast_ok(B, D0, r1):
+        return np_reach_capped(None if rho1 is None else r1, D0, bound)  # NumPy: same values, fewer passes
     if rho1 is None:
         D = closure(B, D0)
         Bt = B.where(bound.admits(D), D * 0.0 + BIG, D * 0.0 - BIG)
+    elif finite and n > BLOCK_MIN_N and B.dynamic_size(r1[..., :1], -1) >= 0:  # concrete data (not jax)
+        Bt, D = _reach_sorted_sweep(B, r1, D0, bound)
     else:
-        if hint is not None and len(hint) == n and n <= STATIC_MAX_N:
-            (Bt, D), dense = _reach_static_sweep(B, r1, D0, bound, hint), True
-        else:
-            Bt, D, dense = _reach_sorted_sweep(B, r1, D0, bound)
-        paths = D0 if dense and want_lengths else None
+        return None
     if bound.zero_ok:
         Bt = B.where(eye, Bt * 0.0 + BIG, Bt)
-    return Bt, B.where(eye, D * 0.0, D), paths
+    return Bt, B.where(eye, D * 0.0, D)
 
 
-def _reach_sorted_sweep(B: Any, r1: Array, D0: Array, bound: Bound) -> tuple[Array, Array, bool]:
-    """Floyd-Warshall with pivots in decreasing rho1 order (lower bound 0).
+def _reach_sorted_sweep(B: Any, r1: Array, D0: Array, bound: Bound) -> tuple[Array, Array]:
+    """Floyd-Warshall with pivots in decreasing rho1 order (lower bound 0, finite upper bound c).
 
     After the first m pivots, D[l, l'] is the shortest route whose interior lies in the top-m
     nodes, so every admissible pair gets bottleneck >= min(rho1(l), v_m) with v_m the m-th
     largest rho1; the first m at which a pair becomes admissible gives its exact best bottleneck.
-    With a finite upper bound c only lengths <= c matter, so each pivot p only updates the block
-    {l : D[l,p] <= c} x {l' : D[p,l'] <= c}; where the data is concrete (numpy, eager torch) that
-    block is gathered at its actual size, which makes sparse geometric graphs cheap.
-
-    The dense form (jax, small N) sweeps without gradient and records only *which* node is each
-    pair's bottleneck; Bt is then one gather of rho1 (the route structure has zero gradient: lengths
-    enter only through comparisons with the bound), so the backward pass is one scatter, not N.
-    Returns (Bt, D, dense): dense says D came from the dense form (a value without gradient).
+    Only lengths <= c matter, so each pivot p only updates the block {l : D[l,p] <= c} x
+    {l' : D[p,l'] <= c}; on concrete data (NumPy, eager torch) that block is gathered at its
+    actual size, which makes sparse geometric graphs cheap.  (The dense form of the same sweep
+    is :mod:`strelc.lower.reach_dense`.)
     """
     order = B.argsort(r1, -1, descending=True)
     vals = B.take_along_axis(r1, order, -1)
-    n = B.shape(D0)[-1]
-    cap = None if math.isinf(bound.hi) else float(bound.hi)
-    concrete = B.dynamic_size(order[..., :1], -1) >= 0  # jax answers -1: keep shapes static, sweep densely
-    if cap is not None and concrete and n > BLOCK_MIN_N:
-        row_l = r1[..., :, None]
-        Bt = B.where(bound.admits(D0), row_l + D0 * 0.0, D0 * 0.0 - BIG)
-        Bt, D = _sweep(B, D0, order, vals, r1, Bt, bound, cap)
-        return Bt, D, False
-    D, piv = _index_sweep(B, B.stop_gradient(D0), B.stop_gradient(order), bound)
-    ok = piv < n
-    idx = B.where(ok, piv, piv * 0)
-    full = B.shape(D0)
-    g = B.take_along_axis(B.broadcast_to(r1[..., None, :], full), idx, -1)
-    Bt = B.where(ok, B.minimum(B.broadcast_to(r1[..., :, None], full), g), g * 0.0 - BIG)
-    return Bt + D0 * 0.0, D, True  # + 0: the edge lengths stay in the graph (zero gradient, as before)
+    row_l = r1[..., :, None]
+    Bt = B.where(bound.admits(D0), row_l + D0 * 0.0, D0 * 0.0 - BIG)
+    return _sweep(B, D0, order, vals, r1, Bt, bound, float(bound.hi))
 
-
-def _reach_static_sweep(B: Any, r1: Array, D0: Array, bound: Bound, hint: tuple[float, ...]) -> tuple[Array, Array]:
-    """The sorted-pivot sweep when rho1 is known on the host (``hint``: its value per agent, the same
-    at every batch entry and step, e.g. an attribute test such as ``endDevice``).
-
-    The pivot order is then a constant: no sort, and each pivot's row and column are plain slices,
-    not per-entry gathers.  Pivots with equal rho1 form a group; a pair first admissible after
-    group g has bottleneck min(rho1(l), v_g), v_g read from ``r1`` itself (the same bits as the
-    dynamic sweep, whose pivot at that point has the same value).  D has no gradient, as
-    there.  (A loop, not unrolled code: XLA would fuse an unrolled sweep into each consumer and
-    recompute earlier pivots there.)
-    """
-    n = len(hint)
-    order = sorted(range(n), key=lambda i: -hint[i])  # stable: ties keep index order, as argsort
-    ends = [m == n - 1 or hint[order[m + 1]] != hint[order[m]] for m in range(n)]
-    shape = B.shape(D0)
-    ar = B.arange(n, like=D0)
-    porder = B.take(ar, np.asarray(order), 0)
-    pend = B.take(ar, np.asarray(order)[np.asarray(ends)], 0)  # the last pivot (node) of each group
-    row_l = B.broadcast_to(r1[..., :, None], shape)
-    D = B.stop_gradient(D0)
-
-    def body(m: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
-        D, Bt = carry
-        p = porder[m]
-        D = B.minimum(D, D[..., :, p][..., :, None] + D[..., p, :][..., None, :])
-        new = (Bt < -HALF) & bound.admits(D) & B.any(pend == p, -1)
-        return D, B.where(new, B.minimum(row_l, r1[..., p][..., None, None]), Bt)
-
-    D, Bt = B.loop(n, body, (D, D * 0.0 - BIG))
-    return Bt + D0 * 0.0, D
-
-
-def _index_sweep(B: Any, D0: Array, order: Array, bound: Bound) -> tuple[Array, Array]:
-    """Dense sorted-pivot sweep on gradient-free data: (D, piv).
-
-    ``piv[l, l']``: the node whose rho1 bounds the best admissible route (l itself for an admissible
-    direct edge, the pivot at which l' first becomes admissible otherwise, N for none);
-    min(rho1(l), rho1(piv)) is bit for bit the bottleneck the value-carrying sweep would keep.
-    """
-    shape = B.shape(D0)
-    n = shape[-1]
-    ar = B.arange(n, like=D0)
-    rows = B.broadcast_to(ar[:, None], shape)
-    none = rows * 0 + n
-    piv = B.where(bound.admits(D0), rows, none)
-
-    def body(m: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
-        D, piv = carry
-        p = order[..., m]
-        col, row = _gather_pivot(B, D, p)
-        D = B.minimum(D, col + row)
-        piv = B.where((piv == n) & bound.admits(D), B.broadcast_to(p[..., None, None], shape), piv)
-        return D, piv
-
-    return B.loop(n, body, (D0, piv))
-
-
-def _path_lengths(B: Any, D: Array, D0: Array, best: Array) -> Array:
-    """d_S(l, best(l)) with the value of ``D`` and the gradient of the edge lengths on one shortest route.
-
-    The route is found without gradient, and only under differentiation (``B.linearized``):
-    pred[l, j] = argmin_k D[l, k] + D0[k, j] is a node before j on a shortest route l -> j (D is
-    the closure, diagonal 0); walking pred back from best(l) to l gives the route's edges, whose
-    lengths are gathered at once and added as their sum minus its stop_gradient (0 in value).
-    """
-    n = B.shape(D0)[-1]
-
-    def value(D0: Array, D: Array, best: Array) -> Array:
-        return B.take_along_axis(D, best[..., None], -1)[..., 0]
-
-    if n < 2:
-        return value(D0, D, best)
-    return B.linearized(value, lambda D0, D, best: _route_lengths(B, D0, D, best), D0, B.stop_gradient(D), best)
-
-
-def _route_lengths(B: Any, D0: Array, D: Array, best: Array) -> Array:
-    """:func:`_path_lengths`'s value with the gradient of the edge lengths on one shortest route."""
-    shape = B.shape(D0)
-    n = shape[-1]
-    f = B.take_along_axis(D, best[..., None], -1)[..., 0]
-    pred = B.argmax(-(D[..., :, :, None] + B.stop_gradient(D0)[..., None, :, :]), -2)
-    l = B.broadcast_to(B.arange(n, like=D0), B.shape(best))
-    cur = best
-    edges, used = [], []
-    for _ in range(n - 1):
-        on = cur != l
-        prev = B.take_along_axis(pred, cur[..., None], -1)[..., 0]
-        edges.append(prev * n + cur)
-        used.append(on)
-        cur = B.where(on, prev, cur)
-    flat = B.reshape(D0, (*shape[:-2], n * n))
-    k = B.concat(edges, -1)  # (..., N * (N - 1)): step-major
-    w = B.take_along_axis(flat, k, -1)
-    w = B.where(B.concat(used, -1), w, w * 0.0)
-    lin = B.sum(B.reshape(w, (*shape[:-2], n - 1, n)), -2)
-    return f + (lin - B.stop_gradient(lin))
 
 
 def _sweep(B: Any, D0: Array, order: Array, vals: Array, r1: Array, Bt: Array | None, bound: Bound,
@@ -437,18 +304,29 @@ def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Ar
     """
     beta = None if params.semantics == "boolean" else params.beta
     counting = params.semantics == "counting"
-    want = counting and not math.isinf(bound.hi) and _may_need_grad(weights)
-    Bt, D, paths = _reach_parts(B, rho1, rho2, adjacency, weights, bound, want, hint)
-    mask = Bt > -HALF
-    target = rho2[..., None, :]
+    full = _full_shape(B, rho2, adjacency)
+    D0 = _lengths(B, adjacency, weights, rho2, full)
+    r1 = B.broadcast_to(rho2 * 0.0 + BIG if rho1 is None else rho1, full[:-1])
+    eye = _eye(B, full[-1], D0)
     empty = _empty_value(B, params, rho1, rho2)
-    val = masked_smax_smin2(B, Bt, target, mask, beta, empty)
-    if params.semantics != "counting":
-        return val
-    exact = B.minimum(Bt, target)
     scale = bound.hi if not math.isinf(bound.hi) else 0.0
     counts = _simple_reach_counts(B, params, rho1, rho2, adjacency, weights, bound)
-    return _counting(B, val, exact, mask, D, scale, sigma_dist_le, params, beta, counts, paths)
+    parts = _reach_parts(B, r1, rho1, D0, weights, bound, eye)
+    if parts is None:
+        want = counting and _may_need_grad(weights)
+        d = dense_reach(B, r1, rho2, D0, bound, beta, counting, want, hint)
+        val = B.where(d.anyok, d.value, empty)
+        if not counting:
+            return val
+        return _count_finish(B, val, d.r_plus, d.r_minus, d.dist, d.anyok, scale, sigma_dist_le, params, beta,
+                             counts)
+    Bt, D = parts
+    mask = Bt > -HALF
+    target = rho2[..., None, :]
+    val = masked_smax_smin2(B, Bt, target, mask, beta, empty)
+    if not counting:
+        return val
+    return _counting(B, val, B.minimum(Bt, target), mask, D, scale, sigma_dist_le, params, beta, counts)
 
 
 def _may_need_grad(x: Array | None) -> bool:
@@ -578,28 +456,32 @@ def _simple_escape_counts(B: Any, params: Params, rho: Array, adjacency: Array,
 
 
 def _counting(B: Any, val: Array, exact: Array, mask: Array, D: Array, scale: float, sigma_dist: Any,
-              params: Params, beta: float | None, counts: tuple[Array, Array] | None = None,
-              paths: Array | None = None) -> Array:
+              params: Params, beta: float | None, counts: tuple[Array, Array] | None = None) -> Array:
     """min(sigma_routes(R+, R-) * val, sigma_dist(d_S(l, l*) / d)) with l* the best admissible target.
 
     R+ / R- count the admissible targets l' != l by the sign of their best value ('targets'),
-    unless ``counts`` gives them (route_count='simple').  With ``paths`` (the edge lengths D0), D is a
-    gradient-free value and d_S(l, l*) takes its gradient from one shortest route (:func:`_path_lengths`).
+    unless ``counts`` gives them (route_count='simple').
     """
     n = B.shape(mask)[-1]
     other = mask & B.logical_not(_eye(B, n, mask))
     zero = exact * 0.0
-    pos = B.where(other & (exact > 0), zero + 1.0, zero)
-    neg = B.where(other & (exact <= 0), zero + 1.0, zero)
-    r_plus = B.stop_gradient(B.sum(pos, -1))
-    r_minus = B.stop_gradient(B.sum(neg, -1))
+    r_plus = B.stop_gradient(B.sum(B.where(other & (exact > 0), zero + 1.0, zero), -1))
+    r_minus = B.stop_gradient(B.sum(B.where(other & (exact <= 0), zero + 1.0, zero), -1))
+    f = None
+    if scale != 0.0:
+        best = B.argmax(B.where(mask, exact, zero - BIG), -1)
+        f = B.take_along_axis(D, best[..., None], -1)[..., 0]
+    return _count_finish(B, val, r_plus, r_minus, f, B.any(mask, -1), scale, sigma_dist, params, beta, counts)
+
+
+def _count_finish(B: Any, val: Array, r_plus: Array, r_minus: Array, f: Array | None, anyok: Array, scale: float,
+                  sigma_dist: Any, params: Params, beta: float | None,
+                  counts: tuple[Array, Array] | None) -> Array:
+    """The counting value from per-agent parts: R+, R- (or ``counts``), d_S(l, l*) = ``f``, the plain value."""
     if counts is not None:
         r_plus, r_minus = counts
     out = sigma_routes(B, r_plus, r_minus, params.k_R) * val
-    if scale == 0.0:
+    if scale == 0.0 or f is None:
         return out
-    best = B.argmax(B.where(mask, exact, exact * 0.0 - BIG), -1)
-    f = B.take_along_axis(D, best[..., None], -1)[..., 0] if paths is None else _path_lengths(B, D, paths, best)
-    anyok = B.any(mask, -1)
     d_norm = B.where(anyok, B.minimum(f, f * 0.0 + HALF) / scale, f * 0.0 + 2.0)
     return smin2(B, out, sigma_dist(B, d_norm, params.k_d), beta)

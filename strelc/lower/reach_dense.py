@@ -1,0 +1,179 @@
+"""The dense reach kernel (jax, torch, small graphs on NumPy), in a nodes-first layout.
+
+Arrays here put the agent axes first and every batch axis (batch..., T) flattened into one last
+axis M: pair arrays are (N, N, M), node arrays (N, M).  Elementwise work and the reductions over
+targets then run along M, the long axis, not along N (7 in the case study): on XLA's CPU backend
+that is about twice as fast as the (..., N, N) layout, and NumPy gains the same way.
+
+The sorted-pivot sweep (see :func:`strelc.lower.spatial._reach_sorted_sweep` for the argument)
+runs without gradient and gives, per pair, the node whose rho1 bounds the best admissible route;
+values and gradients then come from plain arrays of rho1 and rho2, never through the sweep.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from strelc.lower.smooth import BIG, masked_smax_smin2
+
+Array = Any
+HALF = BIG / 2
+
+
+class DenseReach(NamedTuple):
+    """Per agent, batch-first (..., N): the smooth or exact reach value where ``anyok`` (some target
+    admissible), and for counting R+, R- and d_S(l, l*) to the best target l* (else None)."""
+
+    value: Array
+    anyok: Array
+    r_plus: Array | None
+    r_minus: Array | None
+    dist: Array | None
+
+
+def to_nodes_first(B: Any, x: Array, pair: bool) -> Array:
+    """(..., N) -> (N, M) or (..., N, N) -> (N, N, M), M the product of the leading axes."""
+    shape = B.shape(x)
+    n = shape[-1]
+    head = shape[:-2] if pair else shape[:-1]
+    M = int(np.prod(head, dtype=np.int64))
+    if not pair:
+        return B.swapaxes(B.reshape(x, (M, n)), 0, 1)
+    return B.reshape(B.swapaxes(B.reshape(x, (M, n * n)), 0, 1), (n, n, M))  # one 2-D transpose
+
+
+def from_nodes_first(B: Any, y: Array, head: tuple[int, ...]) -> Array:
+    """(N, M) -> (*head, N)."""
+    return B.reshape(B.swapaxes(y, 0, 1), (*head, B.shape(y)[0]))
+
+
+def dense_reach(B: Any, r1: Array, rho2: Array, D0: Array, bound: Any, beta: float | None, counting: bool,
+                want_lengths: bool, hint: tuple[float, ...] | None) -> DenseReach:
+    """rho1 reach[bound] rho2 (lower bound 0) on the full pair arrays: r1, rho2 (..., N), D0 (..., N, N).
+
+    ``hint``: rho1 per agent known on the host (fixes the pivot order, :func:`_static_sweep`);
+    ``want_lengths``: d_S(l, l*) carries the gradient of the edge lengths on one shortest route.
+    """
+    head = B.shape(D0)[:-2]
+    n = B.shape(D0)[-1]
+    Dn0 = to_nodes_first(B, D0, True)
+    r1n = to_nodes_first(B, r1, False)
+    r2n = to_nodes_first(B, B.broadcast_to(rho2, B.shape(r1)), False)
+    Dsg = B.stop_gradient(Dn0)
+    if hint is not None and len(hint) == n:
+        Bt, D, Dsg = _static_sweep(B, r1n, Dsg, bound, hint)
+    else:
+        Bt, D, Dsg = _sorted_sweep(B, r1n, Dsg, bound)
+    Bt = Bt + Dn0 * 0.0  # the edge lengths stay in the graph (zero gradient, not none: torch's .grad is set)
+    eye = B.expand_dims(B.eye(n, like=D0), -1)
+    if bound.zero_ok:
+        Bt = B.where(eye, Bt * 0.0 + BIG, Bt)
+    D = B.where(eye, D * 0.0, D)
+    mask = Bt > -HALF
+    target = B.expand_dims(r2n, 0)
+    value = masked_smax_smin2(B, Bt, target, mask, beta, None, axis=1)
+    anyok = B.any(mask, 1)
+
+    def back(y: Array) -> Array:
+        return from_nodes_first(B, y, head)
+
+    if not counting:
+        return DenseReach(back(value), back(anyok), None, None, None)
+    exact = B.minimum(Bt, target)
+    other = mask & B.logical_not(eye)
+    zero = exact * 0.0
+    r_plus = B.stop_gradient(B.sum(B.where(other & (exact > 0), zero + 1.0, zero), 1))
+    r_minus = B.stop_gradient(B.sum(B.where(other & (exact <= 0), zero + 1.0, zero), 1))
+    best = B.argmax(B.where(mask, exact, zero - BIG), 1)
+
+    def value_at_best(Dn0: Array, D: Array, best: Array, Dsg: Array) -> Array:
+        return B.take_along_axis(D, B.expand_dims(best, 1), 1)[:, 0]
+
+    if want_lengths and n > 1 and not math.isinf(bound.hi):
+        f = B.linearized(value_at_best, lambda *a: _route_lengths(B, *a), Dn0, D, best, Dsg)
+    else:
+        f = value_at_best(Dn0, D, best, Dsg)
+    return DenseReach(back(value), back(anyok), back(r_plus), back(r_minus), back(f))
+
+
+def _static_sweep(B: Any, r1: Array, D: Array, bound: Any, hint: tuple[float, ...]) -> tuple[Array, Array, Array]:
+    """The sorted-pivot sweep when rho1 is known on the host (``hint``: its value per agent, the same
+    at every batch entry and step, e.g. an attribute test such as ``endDevice``).
+
+    The pivot order is then a constant: no sort, and each pivot's row and column are plain slices,
+    not per-entry gathers.  Pivots with equal rho1 form a group; a pair first admissible after
+    group g has bottleneck min(rho1(l), v_g), v_g read from ``r1`` itself (the same bits as the
+    dynamic sweep, whose pivot at that point has the same value).  (A loop, not unrolled code:
+    XLA would fuse an unrolled sweep into each consumer and recompute earlier pivots there.)
+    Returns (Bt, D, D0): the loop also hands back its input, as a buffer XLA will not recompute.
+    """
+    n = len(hint)
+    order = sorted(range(n), key=lambda i: -hint[i])  # stable: ties keep index order, as argsort
+    ends = [m == n - 1 or hint[order[m + 1]] != hint[order[m]] for m in range(n)]
+    ar = B.arange(n, like=D)
+    porder = B.take(ar, np.asarray(order), 0)
+    pend = B.take(ar, np.asarray(order)[np.asarray(ends)], 0)  # the last pivot (node) of each group
+    row_l = B.expand_dims(r1, 1)
+
+    def body(m: Any, carry: tuple[Array, Array, Array]) -> tuple[Array, Array, Array]:
+        D, Bt, D0 = carry
+        p = porder[m]
+        D = B.minimum(D, B.expand_dims(D[:, p], 1) + B.expand_dims(D[p], 0))
+        new = (Bt < -HALF) & bound.admits(D) & B.any(pend == p, -1)
+        return D, B.where(new, B.minimum(row_l, r1[p]), Bt), D0
+
+    D, Bt, D0 = B.loop(n, body, (D, D * 0.0 - BIG, D))
+    return Bt, D, D0
+
+
+def _sorted_sweep(B: Any, r1: Array, D: Array, bound: Any) -> tuple[Array, Array, Array]:
+    """Pivots in decreasing rho1 order, per batch entry: piv[l, l'] is the node whose rho1 bounds the
+    best admissible route (l for an admissible direct edge, N for none); Bt = min(rho1(l), rho1(piv))."""
+    shape = B.shape(D)
+    n = shape[0]
+    order = B.stop_gradient(B.argsort(r1, 0, descending=True))  # (N, M)
+    rows = B.broadcast_to(B.reshape(B.arange(n, like=D), (n, 1, 1)), shape)
+    piv = B.where(bound.admits(D), rows, rows * 0 + n)
+
+    def body(m: Any, carry: tuple[Array, Array, Array]) -> tuple[Array, Array, Array]:
+        D, piv, D0 = carry
+        p = B.expand_dims(B.expand_dims(order[m], 0), 0)  # (1, 1, M)
+        col = B.take_along_axis(D, B.broadcast_to(p, (n, 1, shape[2])), 1)
+        row = B.take_along_axis(D, B.broadcast_to(p, (1, n, shape[2])), 0)
+        D = B.minimum(D, col + row)
+        return D, B.where((piv == n) & bound.admits(D), B.broadcast_to(p, shape), piv), D0
+
+    D, piv, D0 = B.loop(n, body, (D, piv, D))
+    ok = piv < n
+    g = B.take_along_axis(B.broadcast_to(B.expand_dims(r1, 0), shape), B.where(ok, piv, piv * 0), 1)
+    return B.where(ok, B.minimum(B.broadcast_to(B.expand_dims(r1, 1), shape), g), g * 0.0 - BIG), D, D0
+
+
+def _route_lengths(B: Any, D0: Array, D: Array, best: Array, D0sg: Array) -> Array:
+    """d_S(l, best(l)): the value of ``D`` with the gradient of the edge lengths on one shortest route.
+
+    The route is found without gradient: pred[l, j] = argmin_k D[l, k] + D0[k, j] is a node before
+    j on a shortest route l -> j (D is the closure, diagonal 0); walking pred back from best(l) to l
+    gives the route's edges, whose lengths are gathered at once and added as their sum minus its
+    stop_gradient (0 in value).  Called only under differentiation (``B.linearized``).
+    """
+    n, _, M = B.shape(D0)
+    f = B.take_along_axis(D, B.expand_dims(best, 1), 1)[:, 0]
+    pred = B.argmax(-(B.expand_dims(D, 2) + B.expand_dims(D0sg, 0)), 1)  # (l, j, M)
+    l = B.broadcast_to(B.reshape(B.arange(n, like=D0), (n, 1)), (n, M))
+    cur = best
+    edges, used = [], []
+    for _ in range(n - 1):
+        on = cur != l
+        prev = B.take_along_axis(pred, B.expand_dims(cur, 1), 1)[:, 0]
+        edges.append(prev * n + cur)
+        used.append(on)
+        cur = B.where(on, prev, cur)
+    w = B.take_along_axis(B.reshape(D0, (n * n, M)), B.concat(edges, 0), 0)  # (steps * N, M)
+    w = B.where(B.concat(used, 0), w, w * 0.0)
+    lin = B.sum(B.reshape(w, (n - 1, n, M)), 0)
+    return f + (lin - B.stop_gradient(lin))
+
