@@ -64,9 +64,9 @@ def dense_reach(B: Any, r1: Array, rho2: Array, D0: Array, bound: Any, beta: flo
     r2n = to_nodes_first(B, B.broadcast_to(rho2, B.shape(r1)), False)
     Dsg = B.stop_gradient(Dn0)
     if hint is not None and len(hint) == n:
-        Bt, D, Dsg = _static_sweep(B, r1n, Dsg, bound, hint)
+        Bt, D = _static_sweep(B, r1n, Dsg, bound, hint)
     else:
-        Bt, D, Dsg = _sorted_sweep(B, r1n, Dsg, bound)
+        Bt, D = _sorted_sweep(B, r1n, Dsg, bound)
     Bt = Bt + Dn0 * 0.0  # the edge lengths stay in the graph (zero gradient, not none: torch's .grad is set)
     eye = B.expand_dims(B.eye(n, like=D0), -1)
     if bound.zero_ok:
@@ -99,7 +99,7 @@ def dense_reach(B: Any, r1: Array, rho2: Array, D0: Array, bound: Any, beta: flo
     return DenseReach(back(value), back(anyok), back(r_plus), back(r_minus), back(f))
 
 
-def _static_sweep(B: Any, r1: Array, D: Array, bound: Any, hint: tuple[float, ...]) -> tuple[Array, Array, Array]:
+def _static_sweep(B: Any, r1: Array, D: Array, bound: Any, hint: tuple[float, ...]) -> tuple[Array, Array]:
     """The sorted-pivot sweep when rho1 is known on the host (``hint``: its value per agent, the same
     at every batch entry and step, e.g. an attribute test such as ``endDevice``).
 
@@ -108,7 +108,6 @@ def _static_sweep(B: Any, r1: Array, D: Array, bound: Any, hint: tuple[float, ..
     group g has bottleneck min(rho1(l), v_g), v_g read from ``r1`` itself (the same bits as the
     dynamic sweep, whose pivot at that point has the same value).  (A loop, not unrolled code:
     XLA would fuse an unrolled sweep into each consumer and recompute earlier pivots there.)
-    Returns (Bt, D, D0): the loop also hands back its input, as a buffer XLA will not recompute.
     """
     n = len(hint)
     order = sorted(range(n), key=lambda i: -hint[i])  # stable: ties keep index order, as argsort
@@ -118,18 +117,18 @@ def _static_sweep(B: Any, r1: Array, D: Array, bound: Any, hint: tuple[float, ..
     pend = B.take(ar, np.asarray(order)[np.asarray(ends)], 0)  # the last pivot (node) of each group
     row_l = B.expand_dims(r1, 1)
 
-    def body(m: Any, carry: tuple[Array, Array, Array]) -> tuple[Array, Array, Array]:
-        D, Bt, D0 = carry
+    def body(m: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
+        D, Bt = carry
         p = porder[m]
         D = B.minimum(D, B.expand_dims(D[:, p], 1) + B.expand_dims(D[p], 0))
         new = (Bt < -HALF) & bound.admits(D) & B.any(pend == p, -1)
-        return D, B.where(new, B.minimum(row_l, r1[p]), Bt), D0
+        return D, B.where(new, B.minimum(row_l, r1[p]), Bt)
 
-    D, Bt, D0 = B.loop(n, body, (D, D * 0.0 - BIG, D))
-    return Bt, D, D0
+    D, Bt = B.loop(n, body, (D, D * 0.0 - BIG))
+    return Bt, D
 
 
-def _sorted_sweep(B: Any, r1: Array, D: Array, bound: Any) -> tuple[Array, Array, Array]:
+def _sorted_sweep(B: Any, r1: Array, D: Array, bound: Any) -> tuple[Array, Array]:
     """Pivots in decreasing rho1 order, per batch entry: piv[l, l'] is the node whose rho1 bounds the
     best admissible route (l for an admissible direct edge, N for none); Bt = min(rho1(l), rho1(piv))."""
     shape = B.shape(D)
@@ -138,31 +137,30 @@ def _sorted_sweep(B: Any, r1: Array, D: Array, bound: Any) -> tuple[Array, Array
     rows = B.broadcast_to(B.reshape(B.arange(n, like=D), (n, 1, 1)), shape)
     piv = B.where(bound.admits(D), rows, rows * 0 + n)
 
-    def body(m: Any, carry: tuple[Array, Array, Array]) -> tuple[Array, Array, Array]:
-        D, piv, D0 = carry
+    def body(m: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
+        D, piv = carry
         p = B.expand_dims(B.expand_dims(order[m], 0), 0)  # (1, 1, M)
         col = B.take_along_axis(D, B.broadcast_to(p, (n, 1, shape[2])), 1)
         row = B.take_along_axis(D, B.broadcast_to(p, (1, n, shape[2])), 0)
         D = B.minimum(D, col + row)
-        return D, B.where((piv == n) & bound.admits(D), B.broadcast_to(p, shape), piv), D0
+        return D, B.where((piv == n) & bound.admits(D), B.broadcast_to(p, shape), piv)
 
-    D, piv, D0 = B.loop(n, body, (D, piv, D))
+    D, piv = B.loop(n, body, (D, piv))
     ok = piv < n
     g = B.take_along_axis(B.broadcast_to(B.expand_dims(r1, 0), shape), B.where(ok, piv, piv * 0), 1)
-    return B.where(ok, B.minimum(B.broadcast_to(B.expand_dims(r1, 1), shape), g), g * 0.0 - BIG), D, D0
+    return B.where(ok, B.minimum(B.broadcast_to(B.expand_dims(r1, 1), shape), g), g * 0.0 - BIG), D
 
 
 def _route_lengths(B: Any, D0: Array, D: Array, best: Array, D0sg: Array) -> Array:
     """d_S(l, best(l)): the value of ``D`` with the gradient of the edge lengths on one shortest route.
 
-    The route is found without gradient: pred[l, j] = argmin_k D[l, k] + D0[k, j] is a node before
-    j on a shortest route l -> j (D is the closure, diagonal 0); walking pred back from best(l) to l
+    The route is found without gradient (:func:`_predecessors`); walking it back from best(l) to l
     gives the route's edges, whose lengths are gathered at once and added as their sum minus its
     stop_gradient (0 in value).  Called only under differentiation (``B.linearized``).
     """
     n, _, M = B.shape(D0)
     f = B.take_along_axis(D, B.expand_dims(best, 1), 1)[:, 0]
-    pred = B.argmax(-(B.expand_dims(D, 2) + B.expand_dims(D0sg, 0)), 1)  # (l, j, M)
+    pred = _predecessors(B, D0sg)
     l = B.broadcast_to(B.reshape(B.arange(n, like=D0), (n, 1)), (n, M))
     cur = best
     edges, used = [], []
@@ -177,3 +175,21 @@ def _route_lengths(B: Any, D0: Array, D: Array, best: Array, D0sg: Array) -> Arr
     lin = B.sum(B.reshape(w, (n - 1, n, M)), 0)
     return f + (lin - B.stop_gradient(lin))
 
+
+def _predecessors(B: Any, D0: Array) -> Array:
+    """pred[l, j]: the node before j on a shortest route l -> j (Floyd-Warshall with path tracking).
+
+    O(N^2 M) memory, where the one-shot argmin_k D[l, k] + D0[k, j] would hold N^3 M (800 MB for
+    100 agents x 100 steps) for the same time on small graphs.
+    """
+    shape = B.shape(D0)
+    n = shape[0]
+    pred = B.broadcast_to(B.reshape(B.arange(n, like=D0), (n, 1, 1)), shape)
+
+    def body(p: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
+        D, pred = carry
+        via = B.expand_dims(D[:, p], 1) + B.expand_dims(D[p], 0)
+        pred = B.where(via < D, B.broadcast_to(B.expand_dims(pred[p], 0), shape), pred)
+        return B.minimum(D, via), pred
+
+    return B.loop(n, body, (D0, pred))[1]
