@@ -7,11 +7,11 @@ Workloads (issue 4):
 * ``100 agents x 100 steps``: agents random-walking in the unit square, an edge wherever two
   agents are closer than 0.165 (about 380 undirected edges per step), weight = distance.
 
-Semantics: counting with smooth max/min (beta = 10), float64.  The gradient is that of the
-summed team robustness with respect to the signals and the edge weights (the adjacency is an
-input, held fixed).  NumPy has no autodiff: its value+grad column is empty.  Everything runs on
-one thread (set below, before the libraries are imported).  Target: jax value+grad of the
-case-study spec for 64 particles under 2 ms.
+Semantics: counting with smooth max/min (beta = 10), float64 (jax also in float32, its own
+row).  The gradient is that of the summed team robustness with respect to the signals and the
+edge weights (the adjacency is an input, held fixed).  NumPy has no autodiff: its value+grad
+column is empty.  Everything runs on one thread (set below, before the libraries are
+imported).  Target: jax value+grad of the case-study spec for 64 particles under 2 ms.
 
     python benchmarks/backends.py [--repeat 20] [--quick]
 """
@@ -102,16 +102,16 @@ def bench_torch(tr: Trace, repeat: int) -> dict[str, float | None]:
     return {"value": timeit(value, repeat), "value+grad": timeit(value_grad, repeat)}
 
 
-def bench_jax(tr: Trace, repeat: int) -> dict[str, float | None]:
+def bench_jax(tr: Trace, repeat: int, dtype: str = "float64") -> dict[str, float | None]:
     import jax
     import jax.numpy as jnp
 
     import strelc.backends.jax  # noqa: F401  (float64)
 
     m = compile_monitor(str(SPEC), backend="jax", semantics="counting", beta=BETA)
-    sig = {k: jnp.asarray(v) for k, v in tr.signals.items()}
+    sig = {k: jnp.asarray(v, dtype=dtype) for k, v in tr.signals.items()}
     adj = jnp.asarray(tr.adjacency)
-    dist = jnp.asarray(tr.edges["dist"])
+    dist = jnp.asarray(tr.edges["dist"], dtype=dtype)
 
     def team(s: dict, d: object) -> object:
         return m.robustness(s, tr.attributes, adj, {"dist": d}).team
@@ -134,14 +134,15 @@ def main() -> int:
     for wname, tr in workloads.items():
         edges = int(tr.adjacency.sum() / 2 / np.prod(tr.adjacency.shape[:-2]))
         results[wname] = {}
-        for bname, fn in (("numpy", bench_numpy), ("torch", bench_torch), ("jax (jit)", bench_jax)):
+        for bname, fn in (("numpy", bench_numpy), ("torch", bench_torch), ("jax (jit)", bench_jax),
+                          ("jax f32", lambda tr, r: bench_jax(tr, r, "float32"))):
             results[wname][bname] = fn(tr, repeat)
         results[wname]["_shape"] = {"shape": list(tr.adjacency.shape), "edges_per_step": edges}  # type: ignore[dict-item]
 
     def ms(v: float | None) -> str:
         return "-" if v is None else f"{v * 1e3:9.2f}"
 
-    print(f"counting semantics, beta={BETA}, float64, one thread; median of {repeat} runs (ms)")
+    print(f"counting semantics, beta={BETA}, float64 unless marked f32, one thread; median of {repeat} runs (ms)")
     print(f"{'workload':<24} {'backend':<10} {'value':>9} {'value+grad':>11}")
     for wname, row in results.items():
         for bname, r in row.items():
