@@ -209,16 +209,16 @@ def _line(i: int, n: ir.Node, boolean: bool, B: str = "B", pre: str = "v") -> st
 
 
 def _hints_code(graph: ir.Graph, boolean: bool) -> str:
-    """``_hints(attributes, T)``: the host-known reach operands (the embedding's ``reach_hints``)."""
+    """``_hints(attributes, T, N)``: the host-known reach operands (the embedding's ``reach_hints``)."""
     pairs = hinted_reaches(graph)
     head = (f"HINTED = {pairs!r}  # (reach node, its rho1 node): rho1 reads only labels and constants\n\n\n"
-            "def _hints(attributes, T):\n"
+            "def _hints(attributes, T, N):\n"
             "    \"\"\"rho1 per agent of each hinted reach, computed with NumPy before the call.\"\"\"\n")
     if not pairs:
         return head + "    return ()\n"
     keys = graph.attributes()
     lines = [f"signs = host_signs(attributes, {keys!r})",
-             f"zero = np.zeros((T, len(attributes[{keys[0][0]!r}])))"]
+             "zero = np.zeros((T, N))"]
     lines += [_line(i, graph[i], boolean, B="HB", pre="h") for i in host_closure(graph, [x1 for _, x1 in pairs])]
     vals = ", ".join(f"{x1}: h{x1}" for x1 in dict.fromkeys(x1 for _, x1 in pairs))
     lines.append(f"return collect_hints(HINTED, {{{vals}}})")
@@ -270,7 +270,7 @@ def robustness(signals, attributes, adjacency, edges=None):
     edges = edges or {{}}
     shape = input_shape(B, signals, adjacency, edges, SIGNALS, EDGES)
     inp = prepare(B, shape, SIGNALS, EDGES, ATTRIBUTES, signals, attributes, adjacency, edges)
-    hints = _hints(attributes, B.shape(inp.zero)[-2])
+    hints = _hints(attributes, *B.shape(inp.zero)[-2:])
     values, team = _run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero,
                         hints=hints)
 {verdict}'''

@@ -49,7 +49,7 @@ def test_every_spec_is_hinted(spec: str) -> None:
     m = compile_monitor(DECLS + f"spec phi = {spec};", semantics="counting")
     pairs = hinted_reaches(m.ir)
     assert len(pairs) == 1 and isinstance(m.ir[pairs[0][0]], ir.Reach)
-    hints = reach_hints(m.ir, m.params, {"role": np.array(["a", "b", "c", "b"])}, T=3)
+    hints = reach_hints(m.ir, m.params, {"role": np.array(["a", "b", "c", "b"])}, T=3, N=4)
     assert len(hints) == 1 and len(hints[0][1]) == 4
 
 
@@ -65,7 +65,7 @@ def test_hinted_equals_dynamic_numpy(spec: str, semantics: str, beta: float | No
     m0 = unhinted(m)
     for seed in range(6):
         tr = random_trace(seed)
-        assert m._hints(tr.attributes, 4), "the hinted path was not taken"
+        assert m._hints(tr.attributes, 4, 6), "the hinted path was not taken"
         np.testing.assert_array_equal(np.asarray(m(tr).values), np.asarray(m0(tr).values), err_msg=f"seed {seed}")
 
 
@@ -123,6 +123,20 @@ def test_generated_module_computes_the_same_hints(spec: str, semantics: str, bet
     sys.modules["monitor_hints"] = mod  # its dataclasses look their module up
     loaded.loader.exec_module(mod)
     tr = random_trace(3)
-    assert mod._hints(tr.attributes, 4) == m._hints(tr.attributes, 4) != ()
+    assert mod._hints(tr.attributes, 4, 6) == m._hints(tr.attributes, 4, 6) != ()
     values, _ = mod.robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges)
+    np.testing.assert_array_equal(values, m(tr).values)
+
+
+def test_constant_operand_without_attributes_is_hinted_and_generated() -> None:
+    """`true reach ...` reads no label: the hint still has one value per agent, in both paths."""
+    src = "signal x; edge w; spec phi = true reach[w <= 1] x > 0;"
+    m = compile_monitor(src, backend="numpy", semantics="counting", beta=8.0)
+    tr = random_trace(4)
+    tr = Trace(tr.signals, {}, tr.adjacency, tr.edges)
+    (reach_node, _), = hinted_reaches(m.ir)
+    assert m._hints({}, 4, 6) == ((reach_node, (1.0,) * 6),)  # rho_max at every agent
+    ns: dict[str, object] = {}
+    exec(compile(m.source, "<generated>", "exec"), ns)
+    values, _ = ns["robustness"](tr.signals, {}, tr.adjacency, tr.edges)  # type: ignore[operator]
     np.testing.assert_array_equal(values, m(tr).values)

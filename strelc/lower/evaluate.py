@@ -104,13 +104,11 @@ def host_signs(attributes: Mapping[str, Any], keys: Sequence[tuple[str, str]]) -
     return {(a, lbl): np.where(np.asarray(attributes[a]) == lbl, 1.0, -1.0) for a, lbl in keys}
 
 
-def host_values(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], T: int,
+def host_values(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], T: int, N: int,
                 wanted: Sequence[int]) -> dict[int, np.ndarray]:
     """Values (T, N) of the host-known nodes ``wanted`` (and what they read), in NumPy, float64."""
-    keys = graph.attributes()
-    n_agents = len(np.asarray(attributes[keys[0][0]])) if keys else 1
     HB = _host_backend()
-    inp = Inputs({}, host_signs(attributes, keys), None, {}, np.zeros((T, n_agents)))
+    inp = Inputs({}, host_signs(attributes, graph.attributes()), None, {}, np.zeros((T, N)))
     kp = kernel_params(params)
     vals: dict[int, Any] = {}
     for i in host_closure(graph, wanted):
@@ -118,12 +116,12 @@ def host_values(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], 
     return {i: vals[i] for i in wanted}
 
 
-def reach_hints(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], T: int) -> Hints:
+def reach_hints(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], T: int, N: int) -> Hints:
     """For each hinted reach (:func:`hinted_reaches`) whose rho1 is the same at every step: rho1 per agent."""
     pairs = hinted_reaches(graph)
     if not pairs:
         return ()
-    return collect_hints(pairs, host_values(graph, params, attributes, T, [x1 for _, x1 in pairs]))
+    return collect_hints(pairs, host_values(graph, params, attributes, T, N, [x1 for _, x1 in pairs]))
 
 
 def collect_hints(pairs: Sequence[tuple[int, int]], vals: Mapping[int, Any]) -> Hints:

@@ -91,20 +91,20 @@ class Monitor:
                    edges: Mapping[str, Array] | None = None) -> MonitorResult:
         """Values (*batch, T, N) and team value (*batch, T) of the spec on these arrays."""
         inp = self._inputs(signals, attributes, adjacency, edges or {})
-        hints = self._hints(attributes, self._B.shape(inp.zero)[-2])
+        hints = self._hints(attributes, *self._B.shape(inp.zero)[-2:])
         values, team = self._run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero,
                                  hints=hints)
         if self.params.semantics == "boolean":
             return MonitorResult(values > 0, team > 0)
         return MonitorResult(values, team)
 
-    def _hints(self, attributes: Mapping[str, Any], T: int) -> Hints:
+    def _hints(self, attributes: Mapping[str, Any], T: int, N: int) -> Hints:
         """Host-known reach operands (pivot orders), computed before the call; cached per labels and T."""
         if not self._hinted:
             return ()
-        key = (T, tuple((a, tuple(str(x) for x in attributes[a])) for a, _ in self.ir.attributes()))
+        key = (T, N, tuple((a, tuple(str(x) for x in attributes[a])) for a, _ in self.ir.attributes()))
         if key not in self._hint_cache:
-            self._hint_cache[key] = reach_hints(self.ir, self.params, attributes, T)
+            self._hint_cache[key] = reach_hints(self.ir, self.params, attributes, T, N)
         return self._hint_cache[key]
 
     @cached_property
