@@ -511,3 +511,25 @@ def test_sparse_block_sweep_and_sorted_escape_match_dense(monkeypatch):
         mask = b.admits(D)
         dense = np.where(mask.any(-1), np.where(mask, W, -np.inf).max(-1), np.minimum(-1.0, r1.min(-1, keepdims=True)))
         np.testing.assert_allclose(fast, dense, atol=1e-12)
+
+
+@pytest.mark.parametrize("beta", [None, 0.7, 10.0, 300.0])
+def test_fused_smooth_max_of_smooth_mins_equals_the_composition(beta: float | None) -> None:
+    """masked_smax_smin2 == smooth max over the mask of smin2(a, b), with +BIG meaning "b exactly"."""
+    from strelc.lower.smooth import BIG, masked_smax, masked_smax_smin2, smin2
+
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(4, 6, 6))
+    a[0, 0, 0] = BIG  # an empty route: the pair's value is b
+    a[1, 2, :] = -BIG  # no admissible route (masked)
+    a[2, 3, 3] = a[2, 3, 4] = 0.25  # ties with b below
+    b = rng.normal(size=(4, 1, 6))
+    b[2, 0, 3] = 0.25
+    mask = a > -BIG / 2
+    mask[3, 1, :] = False  # a whole row without targets: the empty value
+    empty = np.full((4, 6), -7.0)
+    inner = np.where(a > BIG / 2, np.broadcast_to(b, a.shape), smin2(B, np.where(a > BIG / 2, 0.0, a), b, beta))
+    want = masked_smax(B, inner, mask, -1, beta, empty)
+    got = masked_smax_smin2(B, a, b, mask, beta, empty)
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
+    assert got[3, 1] == -7.0

@@ -105,13 +105,14 @@ def masked_smax(B: Any, x: Array, mask: Array, axis: int, beta: float | None, em
 
 def masked_smax_smin2(B: Any, a: Array, b: Array, mask: Array, beta: float | None, empty: Array | None,
                       axis: int = -1) -> Array:
-    """masked_smax(guarded_smin2(a, b)) over ``axis``, with two exponentials per entry, not four.
+    """Smooth max over ``axis``, of the entries where ``mask`` holds, of smin2(a, b); two exponentials
+    per entry, where the smooth max of separately computed smooth mins takes four.
 
     e^{beta smin2(a, b)} = e^{beta min(a, b)} / (1 + e^{-beta |a - b|}), so the outer log-sum-exp
     takes the inner soft-min's terms directly: value = M + ln sum e^{beta (min - M)} / (1 + e^{-beta gap})
     / beta, with M the largest admissible min(a, b) (held out of the gradient; the value does not
-    depend on it).  Every exponent is <= 0: nothing overflows.  ``a`` = +BIG gives b exactly,
-    -BIG entries must be masked out (as in :func:`guarded_smin2`).  ``empty`` where no entry is
+    depend on it).  Every exponent is <= 0: nothing overflows.  ``a`` may hold the sentinels: +BIG
+    (an empty route) gives b exactly, -BIG entries must be masked out.  ``empty`` where no entry is
     admissible (None: the caller masks; those entries are finite).
     """
     a, b = _broadcast_pair(B, a, b)
@@ -130,17 +131,6 @@ def masked_smax_smin2(B: Any, a: Array, b: Array, mask: Array, beta: float | Non
     total = B.where(anyok, total, total * 0.0 + 1.0)
     val = B.stop_gradient(top) + B.log(total) / beta
     return val if empty is None else B.where(anyok, val, empty)
-
-
-def guarded_smin2(B: Any, a: Array, b: Array, beta: float | None) -> Array:
-    """smin2(a, b) where ``a`` may hold the sentinels +-BIG: +BIG gives b, -BIG gives -BIG, exactly."""
-    if beta is None:
-        return B.minimum(a, b)
-    a, b = _broadcast_pair(B, a, b)
-    half = BIG / 2
-    clean = B.where(B.abs(a) < half, a, b)
-    soft = smin2(B, clean, b, beta)
-    return B.where(a > half, b, B.where(a < -half, a, soft))
 
 
 def sigma_dist_le(B: Any, d_norm: Array, k_d: float) -> Array:
