@@ -17,7 +17,7 @@ WINDOWS = [(0, 4, False), (1, 3, False), (0, 9, False), (2, 2, False), (0, 3, Tr
 def dense(x: np.ndarray, lo: int, hi: int, past: bool, reduce: str, beta: float) -> np.ndarray:
     T = x.shape[-2]
     hi = min(hi, max(lo, T - 1))
-    win = x[..., np.asarray(_index(B, T, lo, hi, past)), :]
+    win = x[..., _index(T, lo, hi, past), :]
     return smax(B, win, -2, beta) if reduce == "max" else smin(B, win, -2, beta)
 
 
@@ -57,7 +57,7 @@ def test_jax_gradient_equals_dense_gradient(spread: float) -> None:
     jnp = jax.numpy
     x = np.random.default_rng(1).normal(size=(8, 3))
     x[:3, 0] += spread
-    idx = np.asarray(_index(B, 8, 0, 3, False))
+    idx = _index(8, 0, 3, False)
 
     def fast(x: object) -> object:
         return jnp.sum(jnp.tanh(temporal(J, x, 0, 3, past=False, reduce="min", beta=10.0) / 100))

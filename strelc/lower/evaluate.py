@@ -61,8 +61,7 @@ def prepare(B: Any, shape: tuple[int, ...], signal_names: Sequence[str], edge_na
     if like is None:
         like = B.asarray(np.zeros(node_shape))
     zero = B.full_like(bcast(like, node_shape), 0.0)
-    signs = {(a, lbl): B.asarray(np.where(np.asarray(attributes[a]) == lbl, 1.0, -1.0), like=zero)
-             for a, lbl in attribute_keys}
+    signs = {k: B.asarray(s, like=zero) for k, s in host_signs(attributes, attribute_keys).items()}
     return Inputs(sig, signs, bcast(adjacency, shape), edg, zero)
 
 
@@ -128,8 +127,7 @@ def collect_hints(pairs: Sequence[tuple[int, int]], vals: Mapping[int, Any]) -> 
     """The hints of :func:`reach_hints` from host values (T, N) of each reach's rho1 node."""
     out = []
     for i, x1 in pairs:
-        h = np.asarray(vals[x1])
-        h = h.reshape(-1, h.shape[-1]) if h.ndim else h.reshape(1, 1)
+        h = np.asarray(vals[x1])  # (T, N): a formula value
         if np.all(h == h[:1]) and np.all(np.isfinite(h)):
             out.append((i, tuple(float(v) for v in h[0])))
     return tuple(out)

@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from strelc.lower.smooth import BIG, masked_smax_smin2
+from strelc.lower.smooth import BIG, masked_smax_smin2, route_counts
 
 Array = Any
 HALF = BIG / 2
@@ -83,19 +83,16 @@ def dense_reach(B: Any, r1: Array, rho2: Array, D0: Array, bound: Any, beta: flo
     if not counting:
         return DenseReach(back(value), back(anyok), None, None, None)
     exact = B.minimum(Bt, target)
-    other = mask & B.logical_not(eye)
-    zero = exact * 0.0
-    r_plus = B.stop_gradient(B.sum(B.where(other & (exact > 0), zero + 1.0, zero), 1))
-    r_minus = B.stop_gradient(B.sum(B.where(other & (exact <= 0), zero + 1.0, zero), 1))
-    best = B.argmax(B.where(mask, exact, zero - BIG), 1)
+    r_plus, r_minus = route_counts(B, exact, mask, eye, 1)
+    best = B.argmax(B.where(mask, exact, exact * 0.0 - BIG), 1)
 
-    def value_at_best(Dn0: Array, D: Array, best: Array, Dsg: Array) -> Array:
+    def value_at_best(Dn0: Array, D: Array, best: Array) -> Array:
         return B.take_along_axis(D, B.expand_dims(best, 1), 1)[:, 0]
 
     if want_lengths and n > 1 and not math.isinf(bound.hi):
-        f = B.linearized(value_at_best, lambda *a: _route_lengths(B, *a), Dn0, D, best, Dsg)
+        f = B.linearized(value_at_best, lambda *a: _route_lengths(B, *a), Dn0, D, best)
     else:
-        f = value_at_best(Dn0, D, best, Dsg)
+        f = value_at_best(Dn0, D, best)
     return DenseReach(back(value), back(anyok), back(r_plus), back(r_minus), back(f))
 
 
@@ -151,7 +148,7 @@ def _sorted_sweep(B: Any, r1: Array, D: Array, bound: Any) -> tuple[Array, Array
     return B.where(ok, B.minimum(B.broadcast_to(B.expand_dims(r1, 1), shape), g), g * 0.0 - BIG), D
 
 
-def _route_lengths(B: Any, D0: Array, D: Array, best: Array, D0sg: Array) -> Array:
+def _route_lengths(B: Any, D0: Array, D: Array, best: Array) -> Array:
     """d_S(l, best(l)): the value of ``D`` with the gradient of the edge lengths on one shortest route.
 
     The route is found without gradient (:func:`_predecessors`); walking it back from best(l) to l
@@ -160,7 +157,7 @@ def _route_lengths(B: Any, D0: Array, D: Array, best: Array, D0sg: Array) -> Arr
     """
     n, _, M = B.shape(D0)
     f = B.take_along_axis(D, B.expand_dims(best, 1), 1)[:, 0]
-    pred = _predecessors(B, D0sg)
+    pred = _predecessors(B, B.stop_gradient(D0))
     l = B.broadcast_to(B.reshape(B.arange(n, like=D0), (n, 1)), (n, M))
     cur = best
     edges, used = [], []

@@ -143,6 +143,16 @@ def sigma_dist_gt(B: Any, d_norm: Array, k_d: float) -> Array:
     return B.tanh((d_norm - 1.0) * k_d)
 
 
+def route_counts(B: Any, exact: Array, mask: Array, eye: Array, axis: int) -> tuple[Array, Array]:
+    """(R+, R-) of the 'targets' route count: admissible targets l' != l (``eye`` masks l' = l) by the
+    sign of their best value ``exact``, summed over ``axis``; counts carry no gradient."""
+    other = mask & B.logical_not(eye)
+    zero = exact * 0.0
+    r_plus = B.stop_gradient(B.sum(B.where(other & (exact > 0), zero + 1.0, zero), axis))
+    r_minus = B.stop_gradient(B.sum(B.where(other & (exact <= 0), zero + 1.0, zero), axis))
+    return r_plus, r_minus
+
+
 def sigma_routes(B: Any, r_plus: Array, r_minus: Array, k_R: float) -> Array:
     """Paper eq. (7): max(1/(1+e^{k_R R-}), 1/(1+e^{-k_R (R+ - R-)})), in (0, 1)."""
     return B.maximum(B.sigmoid(r_minus * (-k_R)), B.sigmoid((r_plus - r_minus) * k_R))

@@ -21,6 +21,7 @@ from strelc.lower.smooth import (
     broadcast_shapes,
     masked_smax,
     masked_smax_smin2,
+    route_counts,
     sigma_dist_gt,
     sigma_dist_le,
     sigma_routes,
@@ -462,14 +463,10 @@ def _counting(B: Any, val: Array, exact: Array, mask: Array, D: Array, scale: fl
     R+ / R- count the admissible targets l' != l by the sign of their best value ('targets'),
     unless ``counts`` gives them (route_count='simple').
     """
-    n = B.shape(mask)[-1]
-    other = mask & B.logical_not(_eye(B, n, mask))
-    zero = exact * 0.0
-    r_plus = B.stop_gradient(B.sum(B.where(other & (exact > 0), zero + 1.0, zero), -1))
-    r_minus = B.stop_gradient(B.sum(B.where(other & (exact <= 0), zero + 1.0, zero), -1))
+    r_plus, r_minus = route_counts(B, exact, mask, _eye(B, B.shape(mask)[-1], mask), -1)
     f = None
     if scale != 0.0:
-        best = B.argmax(B.where(mask, exact, zero - BIG), -1)
+        best = B.argmax(B.where(mask, exact, exact * 0.0 - BIG), -1)
         f = B.take_along_axis(D, best[..., None], -1)[..., 0]
     return _count_finish(B, val, r_plus, r_minus, f, B.any(mask, -1), scale, sigma_dist, params, beta, counts)
 

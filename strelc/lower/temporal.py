@@ -28,11 +28,11 @@ def _offsets(T: int, lo: int, hi: float) -> tuple[int, int]:
     return int(lo), h
 
 
-def _index(B: Any, T: int, lo: int, hi: int, past: bool, like: Array = None) -> Array:
-    """(T, W) indices t +- k, k in [lo, hi], clipped into [0, T-1] (holds the edge sample)."""
-    t = B.arange(T, like=like)[:, None]
-    k = B.arange(hi - lo + 1, like=like)[None, :] + lo
-    return B.clip(t - k if past else t + k, 0, T - 1)
+def _index(T: int, lo: int, hi: int, past: bool) -> np.ndarray:
+    """(T, W) indices t +- k, k in [lo, hi], clipped into [0, T-1] (holds the edge sample); static."""
+    t = np.arange(T)[:, None]
+    k = np.arange(lo, hi + 1)[None, :]
+    return np.clip(t - k if past else t + k, 0, T - 1)
 
 
 def temporal(B: Any, x: Array, lo: int, hi: float, *, past: bool, reduce: str, beta: float | None) -> Array:
@@ -42,10 +42,10 @@ def temporal(B: Any, x: Array, lo: int, hi: float, *, past: bool, reduce: str, b
     T = B.shape(x)[-2]
     lo, hi = _offsets(T, lo, hi)
     if lo == hi:
-        return B.take(x, _index(B, T, lo, hi, past, x)[:, 0], -2)
+        return B.take(x, _index(T, lo, hi, past)[:, 0], -2)
 
     def windows() -> Array:
-        win = B.take(x, _index(B, T, lo, hi, past, x), -2)  # (..., T, W, N)
+        win = B.take(x, _index(T, lo, hi, past), -2)  # (..., T, W, N)
         return smax(B, win, -2, beta) if reduce == "max" else smin(B, win, -2, beta)
 
     if beta is None:
@@ -76,11 +76,9 @@ def _window_lse(B: Any, x: Array, lo: int, hi: int, past: bool, reduce: str, bet
 
 def _counts(T: int, lo: int, hi: int, past: bool) -> np.ndarray:
     """C[t, s]: how many k in [lo, hi] have clip(t +- k) = s (the held end samples count repeatedly)."""
-    t = np.arange(T)[:, None]
-    k = np.arange(lo, hi + 1)[None, :]
-    s = np.clip(t - k if past else t + k, 0, T - 1)
+    s = _index(T, lo, hi, past)
     C = np.zeros((T, T))
-    np.add.at(C, (np.broadcast_to(t, s.shape), s), 1.0)
+    np.add.at(C, (np.broadcast_to(np.arange(T)[:, None], s.shape), s), 1.0)
     return C
 
 
