@@ -9,22 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from strelc.agents import Delaunay, Proximity, load_scenario, trace_of
+from strelc.agents import Delaunay, Proximity, heading_controls, load_scenario, trace_of
 from strelc.diagnostics import StrelError
 from strelc.traces import Trace
 
 ROOT = Path(__file__).resolve().parents[1]
 MANET = ROOT / "examples" / "manet" / "scenario.toml"
-
-
-def heading_controls(s, targets: np.ndarray, steps: int) -> np.ndarray:  # type: ignore[no-untyped-def]
-    """Straight-line controls that bring the controlled agents to ``targets`` in ``steps`` steps."""
-    q = s.initial[list(s.controlled)].copy()
-    u = np.zeros((s.horizon, len(q), 2))
-    for k in range(s.horizon):
-        u[k] = np.clip((targets - q) / max(steps - k, 1), -0.2, 0.2)
-        q = q + u[k]
-    return u
 
 
 @pytest.fixture(scope="module")

@@ -13,22 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from strelc.agents import load_scenario
+from strelc.agents import heading_controls, load_scenario
 from strelc.agents.plot import plot_robustness, plot_snapshots, save_figure
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 TARGETS = np.array([[-0.15, 0.15], [0.15, -0.15]])
-
-
-def heading_controls(scenario, targets: np.ndarray, steps: int) -> np.ndarray:  # type: ignore[no-untyped-def]
-    """Controls (H, n_controlled, 2) heading straight to ``targets``, arriving after ``steps`` steps."""
-    q = scenario.initial[list(scenario.controlled)].copy()
-    u = np.zeros((scenario.horizon, len(q), 2))
-    for k in range(scenario.horizon):
-        u[k] = np.clip((targets - q) / max(steps - k, 1), -0.2, 0.2)
-        q = q + u[k]
-    return u
 
 
 def main() -> None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from strelc.agents.dynamics import Bounds, Dynamics, team_positions
 from strelc.agents.graphs import AllOf, Delaunay, Proximity, Rule, Voronoi, distances, edge_attributes
-from strelc.agents.rollout import Rollout, rollout, trace_of
+from strelc.agents.rollout import Rollout, heading_controls, rollout, trace_of
 from strelc.agents.scenario import Sampler, Scenario, load_scenario, scenario_from_dict
 from strelc.agents.signals import SignalSpec, distance_to, nearest
 
@@ -27,6 +27,7 @@ __all__ = [
     "distance_to",
     "distances",
     "edge_attributes",
+    "heading_controls",
     "load_scenario",
     "nearest",
     "rollout",

@@ -49,6 +49,20 @@ def resolve_backend(backend: Any) -> Any:
     return backend
 
 
+def heading_controls(scenario: Scenario, targets: np.ndarray, steps: int, limit: float = 0.2) -> np.ndarray:
+    """Controls (H, n_controlled, 2) that steer the controlled agents in straight lines to ``targets``,
+    arriving after ``steps`` steps and then holding; each component clipped to |u| <= ``limit``.
+
+    A hand-made baseline (single-integrator steps q += u), e.g. for plots and tests; not optimised.
+    """
+    q = np.asarray(scenario.initial)[list(scenario.controlled)].copy()
+    u = np.zeros((scenario.horizon, len(q), 2))
+    for k in range(scenario.horizon):
+        u[k] = np.clip((targets - q) / max(steps - k, 1), -limit, limit)
+        q = q + u[k]
+    return u
+
+
 def rollout(scenario: Scenario, controls: Array, backend: Any = "numpy", initial: Array | None = None) -> Rollout:
     """Roll the scenario's team out under ``controls`` (*batch, H, n_controlled, 2).
 

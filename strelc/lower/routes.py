@@ -126,18 +126,12 @@ def _count_reach(adj: np.ndarray, w: np.ndarray, ok1: np.ndarray, ok2: np.ndarra
     n = adj.shape[0]
     hi = float(bound.hi)
     unbounded = math.isinf(hi)
-    src = np.arange(n)
-    mask = (np.int64(1) << src).astype(np.int64)
-    end = src.copy()
+    src, mask, end, mult, plus, minus = _start(n)
     length = np.zeros(n)
     good = np.ones(n, bool)
     sat = np.zeros(n, bool)
-    mult = np.ones(n)
-    plus = np.zeros(n)
-    minus = np.zeros(n)
     while len(mult):
-        s, j = _expand(adj, mask, end)
-        _too_many(len(s))
+        s, j = _step(adj, mask, end)
         length_j = length[s] + w[end[s], j]
         keep = np.ones(len(s), bool) if unbounded else (length_j < hi if bound.hi_open else length_j <= hi)
         s, j, length_j = s[keep], j[keep], length_j[keep]
@@ -155,17 +149,10 @@ def _count_reach(adj: np.ndarray, w: np.ndarray, ok1: np.ndarray, ok2: np.ndarra
 
 def _count_escape(adj: np.ndarray, ok: np.ndarray, adm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """R+ / R- per source on one graph: simple routes of >= 1 edge to an admissible end, by the sign of their min."""
-    n = adj.shape[0]
-    src = np.arange(n)
-    mask = (np.int64(1) << src).astype(np.int64)
-    end = src.copy()
+    src, mask, end, mult, plus, minus = _start(adj.shape[0])
     good = ok.copy()
-    mult = np.ones(n)
-    plus = np.zeros(n)
-    minus = np.zeros(n)
     while len(mult):
-        s, j = _expand(adj, mask, end)
-        _too_many(len(s))
+        s, j = _step(adj, mask, end)
         good_j = good[s] & ok[j]
         a = adm[src[s], j]
         np.add.at(plus, src[s][a & good_j], mult[s][a & good_j])
@@ -173,3 +160,16 @@ def _count_escape(adj: np.ndarray, ok: np.ndarray, adm: np.ndarray) -> tuple[np.
         cols, mult = _merge([src[s], mask[s] | (np.int64(1) << j), j, good_j], mult[s])
         src, mask, end, good = cols
     return plus, minus
+
+
+def _start(n: int) -> tuple[np.ndarray, ...]:
+    """The one-node routes of every source: (src, visited mask, end, multiplicity, R+, R-)."""
+    src = np.arange(n)
+    return src, (np.int64(1) << src).astype(np.int64), src.copy(), np.ones(n), np.zeros(n), np.zeros(n)
+
+
+def _step(adj: np.ndarray, mask: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(route, next node) pairs of every one-edge extension to an unvisited node, within the route budget."""
+    s, j = _expand(adj, mask, end)
+    _too_many(len(s))
+    return s, j
