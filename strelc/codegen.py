@@ -210,17 +210,18 @@ def _line(i: int, n: ir.Node, boolean: bool, B: str = "B", pre: str = "v") -> st
 
 def _hints_code(graph: ir.Graph, boolean: bool) -> str:
     """``_hints(attributes, T, N)``: the host-known reach operands (the embedding's ``reach_hints``)."""
-    pairs = hinted_reaches(graph)
-    head = (f"HINTED = {pairs!r}  # (reach node, its rho1 node): rho1 reads only labels and constants\n\n\n"
+    triples = hinted_reaches(graph)
+    head = (f"HINTED = {triples!r}  # (reach node, rho1 node, rho2 node): operands that read only labels\n\n\n"
             "def _hints(attributes, T, N):\n"
-            "    \"\"\"rho1 per agent of each hinted reach, computed with NumPy before the call.\"\"\"\n")
-    if not pairs:
+            "    \"\"\"rho1 (and rho2) per agent of each hinted reach, computed with NumPy before the call.\"\"\"\n")
+    if not triples:
         return head + "    return ()\n"
     keys = graph.attributes()
+    wanted = list(dict.fromkeys(x for _, x1, x2 in triples for x in (x1, x2) if x is not None))
     lines = [f"signs = host_signs(attributes, {keys!r})",
              "zero = np.zeros((T, N))"]
-    lines += [_line(i, graph[i], boolean, B="HB", pre="h") for i in host_closure(graph, [x1 for _, x1 in pairs])]
-    vals = ", ".join(f"{x1}: h{x1}" for x1 in dict.fromkeys(x1 for _, x1 in pairs))
+    lines += [_line(i, graph[i], boolean, B="HB", pre="h") for i in host_closure(graph, wanted)]
+    vals = ", ".join(f"{x}: h{x}" for x in wanted)
     lines.append(f"return collect_hints(HINTED, {{{vals}}})")
     return head + "\n".join(f"    {ln}" for ln in lines) + "\n"
 

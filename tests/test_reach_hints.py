@@ -50,7 +50,7 @@ def test_every_spec_is_hinted(spec: str) -> None:
     pairs = hinted_reaches(m.ir)
     assert len(pairs) == 1 and isinstance(m.ir[pairs[0][0]], ir.Reach)
     hints = reach_hints(m.ir, m.params, {"role": np.array(["a", "b", "c", "b"])}, T=3, N=4)
-    assert len(hints) == 1 and len(hints[0][1]) == 4
+    assert len(hints) == 1 and len(hints[0][1][0]) == 4 and hints[0][1][1] is None  # rho2 reads x
 
 
 def test_signal_operand_is_not_hinted() -> None:
@@ -134,8 +134,9 @@ def test_constant_operand_without_attributes_is_hinted_and_generated() -> None:
     m = compile_monitor(src, backend="numpy", semantics="counting", beta=8.0)
     tr = random_trace(4)
     tr = Trace(tr.signals, {}, tr.adjacency, tr.edges)
-    (reach_node, _), = hinted_reaches(m.ir)
-    assert m._hints({}, 4, 6) == ((reach_node, (1.0,) * 6),)  # rho_max at every agent
+    (reach_node, _, x2), = hinted_reaches(m.ir)
+    assert x2 is None  # x > 0 reads a signal
+    assert m._hints({}, 4, 6) == ((reach_node, ((1.0,) * 6, None)),)  # rho_max at every agent
     ns: dict[str, object] = {}
     exec(compile(m.source, "<generated>", "exec"), ns)
     values, _ = ns["robustness"](tr.signals, {}, tr.adjacency, tr.edges)  # type: ignore[operator]

@@ -70,7 +70,7 @@ class JaxBackend(NumpyBackend):
 
     def linearized(self, value: Callable[..., Array], lin: Callable[..., Array], *args: Array) -> Array:
         f = jax.custom_jvp(value)
-        f.defjvp(lambda primals, tangents: (value(*primals), jax.jvp(lin, primals, tangents)[1]))
+        f.defjvp(lambda primals, tangents: jax.jvp(lin, primals, tangents))  # lin's own primal: value is not rerun
         return f(*args)
 
     def guarded(self, fast: Callable[[], tuple[Array, Array]], slow: Callable[[], Array]) -> Array:

@@ -187,7 +187,8 @@ class NumpyBackend:
     def linearized(self, value: Callable[..., Array], lin: Callable[..., Array], *args: Array) -> Array:
         """``value(*args)``, differentiated as ``lin(*args)`` (same value, dearer, carries the gradient).
 
-        jax: a custom JVP, so ``lin`` runs only under differentiation; torch: ``lin`` when an
+        jax: a custom JVP, so ``lin`` runs only under differentiation (and gives the value there, so
+        ``value`` is not run twice); torch: ``lin`` when an
         argument requires grad; NumPy has no gradients."""
         return value(*args)
 

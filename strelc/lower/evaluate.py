@@ -69,12 +69,14 @@ def prepare(B: Any, shape: tuple[int, ...], signal_names: Sequence[str], edge_na
 _HOST_KINDS = (ir.Const, ir.Truth, ir.Attr, ir.Neg, ir.NaryMax, ir.NaryMin, ir.Temporal, ir.Until,
                ir.Arith, ir.Cmp)
 
-#: Static per-call facts: ((reach node, rho1 per agent), ...); hashable, so a jit can key on it.
-Hints = tuple[tuple[int, tuple[float, ...]], ...]
+#: Static per-call facts: ((reach node, (rho1 per agent, rho2 per agent or None)), ...); hashable,
+#: so a jit can key on it.
+Hints = tuple[tuple[int, tuple[tuple[float, ...], tuple[float, ...] | None]], ...]
 
 
-def hinted_reaches(graph: ir.Graph) -> tuple[tuple[int, int], ...]:
-    """(reach node, its rho1 node) for the live reaches whose rho1 reads only attribute labels and constants."""
+def hinted_reaches(graph: ir.Graph) -> tuple[tuple[int, int, int | None], ...]:
+    """(reach node, its rho1 node, its rho2 node or None) for the live reaches whose rho1 reads only
+    attribute labels and constants; rho2 is named when it does too (else None)."""
     host: set[int] = set()
     out = []
     for i in graph.live():
@@ -82,7 +84,7 @@ def hinted_reaches(graph: ir.Graph) -> tuple[tuple[int, int], ...]:
         if isinstance(n, _HOST_KINDS) and all(a in host for a in ir.operands(n)):
             host.add(i)
         if isinstance(n, ir.Reach) and n.x1 is not None and n.x1 in host:
-            out.append((i, n.x1))
+            out.append((i, n.x1, n.x2 if n.x2 in host else None))
     return tuple(out)
 
 
@@ -116,20 +118,29 @@ def host_values(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], 
 
 
 def reach_hints(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], T: int, N: int) -> Hints:
-    """For each hinted reach (:func:`hinted_reaches`) whose rho1 is the same at every step: rho1 per agent."""
-    pairs = hinted_reaches(graph)
-    if not pairs:
+    """For each hinted reach (:func:`hinted_reaches`) whose rho1 is the same at every step: rho1 per
+    agent, and rho2 per agent where it is host-known and the same at every step too."""
+    triples = hinted_reaches(graph)
+    if not triples:
         return ()
-    return collect_hints(pairs, host_values(graph, params, attributes, T, N, [x1 for _, x1 in pairs]))
+    wanted = list(dict.fromkeys(x for _, x1, x2 in triples for x in (x1, x2) if x is not None))
+    return collect_hints(triples, host_values(graph, params, attributes, T, N, wanted))
 
 
-def collect_hints(pairs: Sequence[tuple[int, int]], vals: Mapping[int, Any]) -> Hints:
-    """The hints of :func:`reach_hints` from host values (T, N) of each reach's rho1 node."""
+def collect_hints(triples: Sequence[tuple[int, int, int | None]], vals: Mapping[int, Any]) -> Hints:
+    """The hints of :func:`reach_hints` from host values (T, N) of each reach's operand nodes."""
+
+    def steady(x: int | None) -> tuple[float, ...] | None:
+        h = None if x is None else np.asarray(vals[x])  # (T, N): a formula value
+        if h is None or not (np.all(h == h[:1]) and np.all(np.isfinite(h))):
+            return None
+        return tuple(float(v) for v in h[0])
+
     out = []
-    for i, x1 in pairs:
-        h = np.asarray(vals[x1])  # (T, N): a formula value
-        if np.all(h == h[:1]) and np.all(np.isfinite(h)):
-            out.append((i, tuple(float(v) for v in h[0])))
+    for i, x1, x2 in triples:
+        h1 = steady(x1)
+        if h1 is not None:
+            out.append((i, (h1, steady(x2))))
     return tuple(out)
 
 
@@ -155,7 +166,7 @@ def evaluate(graph: ir.Graph, B: Any, params: Params, inputs: Inputs, hints: Hin
     return vals[graph.root]
 
 
-def hint(hints: Hints, i: int) -> tuple[float, ...] | None:
+def hint(hints: Hints, i: int) -> tuple[tuple[float, ...], tuple[float, ...] | None] | None:
     """The hint recorded for node ``i``, if any."""
     for j, h in hints:
         if j == i:
@@ -168,7 +179,7 @@ def _arr(x: Any, zero: Array) -> Array:
 
 
 def _node(n: ir.Node, v: dict[int, Any], B: Any, kp: Params, boolean: bool, inp: Inputs,
-          h: tuple[float, ...] | None) -> Any:
+          h: tuple[tuple[float, ...], tuple[float, ...] | None] | None) -> Any:
     z = inp.zero
     rho = kp.rho_max
     beta = kp.beta

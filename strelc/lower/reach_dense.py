@@ -17,10 +17,13 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from strelc.lower.reach_const import const_plan, const_reach
+from strelc.lower.route_grad import predecessors, route_lengths
 from strelc.lower.smooth import BIG, masked_smax_smin2, route_counts
 
 Array = Any
 HALF = BIG / 2
+ReachHint = tuple[tuple[float, ...], tuple[float, ...] | None]  # (rho1, rho2) per agent, host-known
 
 
 class DenseReach(NamedTuple):
@@ -51,20 +54,34 @@ def from_nodes_first(B: Any, y: Array, head: tuple[int, ...]) -> Array:
 
 
 def dense_reach(B: Any, r1: Array, rho2: Array, D0: Array, bound: Any, beta: float | None, counting: bool,
-                want_lengths: bool, hint: tuple[float, ...] | None) -> DenseReach:
+                want_lengths: bool, hint: ReachHint | None) -> DenseReach:
     """rho1 reach[bound] rho2 (lower bound 0) on the full pair arrays: r1, rho2 (..., N), D0 (..., N, N).
 
-    ``hint``: rho1 per agent known on the host (fixes the pivot order, :func:`_static_sweep`);
-    ``want_lengths``: d_S(l, l*) carries the gradient of the edge lengths on one shortest route.
+    ``hint``: (rho1, rho2) per agent where known on the host (rho2 may be None).  A known rho1
+    fixes the pivot order (:func:`_static_sweep`); both known, the reach needs only the graph
+    (:mod:`strelc.lower.reach_const`).  ``want_lengths``: d_S(l, l*) carries the gradient of the
+    edge lengths on one shortest route.
     """
     head = B.shape(D0)[:-2]
     n = B.shape(D0)[-1]
     Dn0 = to_nodes_first(B, D0, True)
+
+    def back(y: Array) -> Array:
+        return from_nodes_first(B, y, head)
+
+    h1, h2 = hint if hint is not None and len(hint[0]) == n else (None, None)
+    p = None if h1 is None or h2 is None or len(h2) != n else const_plan(h1, h2, beta, bound.zero_ok, B.tiny(Dn0))
+    if p is not None:
+        c = const_reach(B, Dn0, bound, beta, p, bound.zero_ok, want_lengths and counting)
+        anyok = back(c.anyok > 0.5)
+        if not counting:
+            return DenseReach(back(c.value), anyok, None, None, None)
+        return DenseReach(back(c.value), anyok, back(c.r_plus), back(c.r_minus), back(c.dist))
     r1n = to_nodes_first(B, r1, False)
     r2n = to_nodes_first(B, B.broadcast_to(rho2, B.shape(r1)), False)
     Dsg = B.stop_gradient(Dn0)
-    if hint is not None and len(hint) == n:
-        Bt, D = _static_sweep(B, r1n, Dsg, bound, hint)
+    if h1 is not None:
+        Bt, D = _static_sweep(B, r1n, Dsg, bound, h1)
     else:
         Bt, D = _sorted_sweep(B, r1n, Dsg, bound)
     Bt = Bt + Dn0 * 0.0  # the edge lengths stay in the graph (zero gradient, not none: torch's .grad is set)
@@ -76,10 +93,6 @@ def dense_reach(B: Any, r1: Array, rho2: Array, D0: Array, bound: Any, beta: flo
     target = B.expand_dims(r2n, 0)
     value = masked_smax_smin2(B, Bt, target, mask, beta, None, axis=1)
     anyok = B.any(mask, 1)
-
-    def back(y: Array) -> Array:
-        return from_nodes_first(B, y, head)
-
     if not counting:
         return DenseReach(back(value), back(anyok), None, None, None)
     exact = B.minimum(Bt, target)
@@ -89,8 +102,11 @@ def dense_reach(B: Any, r1: Array, rho2: Array, D0: Array, bound: Any, beta: flo
     def value_at_best(Dn0: Array, D: Array, best: Array) -> Array:
         return B.take_along_axis(D, B.expand_dims(best, 1), 1)[:, 0]
 
+    def lengths(Dn0: Array, D: Array, best: Array) -> Array:
+        return route_lengths(B, Dn0, value_at_best(Dn0, D, best), best, predecessors(B, B.stop_gradient(Dn0)))
+
     if want_lengths and n > 1 and not math.isinf(bound.hi):
-        f = B.linearized(value_at_best, lambda *a: _route_lengths(B, *a), Dn0, D, best)
+        f = B.linearized(value_at_best, lengths, Dn0, D, best)
     else:
         f = value_at_best(Dn0, D, best)
     return DenseReach(back(value), back(anyok), back(r_plus), back(r_minus), back(f))
@@ -146,47 +162,3 @@ def _sorted_sweep(B: Any, r1: Array, D: Array, bound: Any) -> tuple[Array, Array
     ok = piv < n
     g = B.take_along_axis(B.broadcast_to(B.expand_dims(r1, 0), shape), B.where(ok, piv, piv * 0), 1)
     return B.where(ok, B.minimum(B.broadcast_to(B.expand_dims(r1, 1), shape), g), g * 0.0 - BIG), D
-
-
-def _route_lengths(B: Any, D0: Array, D: Array, best: Array) -> Array:
-    """d_S(l, best(l)): the value of ``D`` with the gradient of the edge lengths on one shortest route.
-
-    The route is found without gradient (:func:`_predecessors`); walking it back from best(l) to l
-    gives the route's edges, whose lengths are gathered at once and added as their sum minus its
-    stop_gradient (0 in value).  Called only under differentiation (``B.linearized``).
-    """
-    n, _, M = B.shape(D0)
-    f = B.take_along_axis(D, B.expand_dims(best, 1), 1)[:, 0]
-    pred = _predecessors(B, B.stop_gradient(D0))
-    l = B.broadcast_to(B.reshape(B.arange(n, like=D0), (n, 1)), (n, M))
-    cur = best
-    edges, used = [], []
-    for _ in range(n - 1):
-        on = cur != l
-        prev = B.take_along_axis(pred, B.expand_dims(cur, 1), 1)[:, 0]
-        edges.append(prev * n + cur)
-        used.append(on)
-        cur = B.where(on, prev, cur)
-    w = B.take_along_axis(B.reshape(D0, (n * n, M)), B.concat(edges, 0), 0)  # (steps * N, M)
-    w = B.where(B.concat(used, 0), w, w * 0.0)
-    lin = B.sum(B.reshape(w, (n - 1, n, M)), 0)
-    return f + (lin - B.stop_gradient(lin))
-
-
-def _predecessors(B: Any, D0: Array) -> Array:
-    """pred[l, j]: the node before j on a shortest route l -> j (Floyd-Warshall with path tracking).
-
-    O(N^2 M) memory, where the one-shot argmin_k D[l, k] + D0[k, j] would hold N^3 M (800 MB for
-    100 agents x 100 steps) for the same time on small graphs.
-    """
-    shape = B.shape(D0)
-    n = shape[0]
-    pred = B.broadcast_to(B.reshape(B.arange(n, like=D0), (n, 1, 1)), shape)
-
-    def body(p: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
-        D, pred = carry
-        via = B.expand_dims(D[:, p], 1) + B.expand_dims(D[p], 0)
-        pred = B.where(via < D, B.broadcast_to(B.expand_dims(pred[p], 0), shape), pred)
-        return B.minimum(D, via), pred
-
-    return B.loop(n, body, (D0, pred))[1]

@@ -15,7 +15,7 @@ from typing import Any
 
 from strelc.diagnostics import UnsupportedError
 from strelc.lower.config import Params
-from strelc.lower.reach_dense import dense_reach
+from strelc.lower.reach_dense import ReachHint, dense_reach
 from strelc.lower.smooth import (
     BIG,
     broadcast_shapes,
@@ -297,11 +297,12 @@ def _empty_value(B: Any, params: Params, *xs: Array | None) -> Array:
 
 
 def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
-          bound: Bound, params: Params, hint: tuple[float, ...] | None = None) -> Array:
+          bound: Bound, params: Params, hint: ReachHint | None = None) -> Array:
     """rho1 reach[bound] rho2 at every (t, l); ``rho1=None`` means no constraint (somewhere).
 
-    ``hint``: rho1's value per agent when it is known before the call (it reads only attribute
-    labels and constants; :func:`strelc.lower.evaluate.reach_hints`); it fixes the pivot order.
+    ``hint``: (rho1, rho2) per agent where known before the call (they read only attribute labels
+    and constants; :func:`strelc.lower.evaluate.reach_hints`; rho2 may be None): a known rho1 fixes
+    the pivot order, both known leave only the graph to the call.
     """
     beta = None if params.semantics == "boolean" else params.beta
     counting = params.semantics == "counting"
