@@ -79,7 +79,7 @@ def fresh(m: Monitor) -> Monitor:
 @pytest.mark.parametrize("spec", SPECS)
 def test_both_operands_are_hinted(spec: str) -> None:
     m = compile_monitor(DECLS + f"spec phi = {spec};", semantics="counting")
-    (_, x1, x2), = hinted_reaches(m.ir)
+    (_, _, x2), = hinted_reaches(m.ir)
     tr = random_trace(0)
     (_, (h1, h2)), = m._hints(tr.attributes, 4, 6)
     assert len(h1) == len(h2) == 6 and x2 is not None

@@ -107,7 +107,8 @@ def const_reach(B: Any, Dn0: Array, bound: Any, beta: float | None, p: ConstPlan
     return _const_run(B, Dn0, bound, beta, p, zero_ok, False)
 
 
-def _const_run(B: Any, Dn0: Array, bound: Any, beta: float | None, p: ConstPlan, zero_ok: bool, track: bool) -> ConstReach:
+def _const_run(B: Any, Dn0: Array, bound: Any, beta: float | None, p: ConstPlan, zero_ok: bool,
+               track: bool) -> ConstReach:
     n = B.shape(Dn0)[0]
     none = len(p.terms) - 1
     code, D, pred = _code_sweep(B, B.stop_gradient(Dn0), bound, p, none, track)
@@ -145,7 +146,8 @@ def _code_select(B: Any, code: Array, table: np.ndarray, like: Array) -> Array:
     return out
 
 
-def _code_sweep(B: Any, D: Array, bound: Any, p: ConstPlan, none: int, track: bool) -> tuple[Array, Array, Array | None]:
+def _code_sweep(B: Any, D: Array, bound: Any, p: ConstPlan, none: int,
+                track: bool) -> tuple[Array, Array, Array | None]:
     """The static sorted sweep, recording per pair the group after which it became admissible
     (``none`` if never) and, when ``track``, the predecessor of l' on a shortest route l -> l'."""
     shape = B.shape(D)
