@@ -130,8 +130,9 @@ def _const_run(B: Any, Dn0: Array, bound: Any, beta: float | None, p: ConstPlan,
         total = B.sum(_code_select(B, code, p.terms, Dn0), 1)
         shift = B.expand_dims(B.asarray(p.shift, like=Dn0), -1)
         value = shift + B.log(B.where(anyok > 0.5, total, total * 0.0 + 1.0)) / beta
-    value = value + Dn0[:, 0] * 0.0  # the edge lengths stay in the graph (zero gradient; torch's .grad is set)
-    f = B.take_along_axis(D, B.expand_dims(best, 1), 1)[:, 0]
+    value = value + B.expand_dims(Dn0[0, 0], 0) * 0.0  # the edge lengths stay in the graph (torch's .grad is set)
+    cols = B.reshape(B.arange(n, like=Dn0), (1, n, 1))
+    f = B.sum(B.where(cols == B.expand_dims(best, 1), D, D * 0.0), 1)  # D[l, best(l)]: a select, not a gather
     if track:
         f = route_lengths(B, Dn0, f, best, pred)
     return ConstReach(value, anyok, r_plus, r_minus, f)
