@@ -201,10 +201,11 @@ def _line(i: int, n: ir.Node, boolean: bool, B: str = "B", pre: str = "v") -> st
     if isinstance(n, ir.Reach):
         w = "None" if n.fn is None else f"edges[{n.fn!r}]"
         x1 = "None" if n.x1 is None else V(n.x1)
-        return f"{v} = reach({B}, {x1}, {V(n.x2)}, adjacency, {w}, {_bound(n.bound)}, PARAMS, hint(hints, {i}))"
+        return (f"{v} = reach({B}, {x1}, {V(n.x2)}, adjacency, {w}, {_bound(n.bound)}, PARAMS, hint(hints, {i}), "
+                "AGENTS_FIRST)")
     if isinstance(n, ir.Escape):
         w = "None" if n.fn is None else f"edges[{n.fn!r}]"
-        return f"{v} = escape({B}, {V(n.x)}, adjacency, {w}, {_bound(n.bound)}, PARAMS)"
+        return f"{v} = escape({B}, {V(n.x)}, adjacency, {w}, {_bound(n.bound)}, PARAMS, AGENTS_FIRST)"
     raise AssertionError(f"unknown IR node {n!r}")
 
 
@@ -252,11 +253,12 @@ SIGNALS = {graph.signals()!r}
 EDGES = {graph.edge_functions()!r}
 ATTRIBUTES = {graph.attributes()!r}
 SEMANTICS = {params.semantics!r}
+AGENTS_FIRST = {backend == "jax"!r}  # the evaluation layout (strelc/lower/layout.py): jax runs agents first
 
 
 def _core(signals, signs, adjacency, edges, zero, hints=()):
     values = _formula(signals, signs, adjacency, edges, zero, hints)
-    return values, team(B, values, PARAMS)
+    return values, team(B, values, PARAMS, 0 if AGENTS_FIRST else -1)
 
 
 _run = {jit}
@@ -270,10 +272,12 @@ def robustness(signals, attributes, adjacency, edges=None):
     """
     edges = edges or {{}}
     shape = input_shape(B, signals, adjacency, edges, SIGNALS, EDGES)
-    inp = prepare(B, shape, SIGNALS, EDGES, ATTRIBUTES, signals, attributes, adjacency, edges)
-    hints = _hints(attributes, *B.shape(inp.zero)[-2:])
+    inp = prepare(B, shape, SIGNALS, EDGES, ATTRIBUTES, signals, attributes, adjacency, edges, AGENTS_FIRST)
+    hints = _hints(attributes, shape[-3], shape[-1])
     values, team = _run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero,
                         hints=hints)
+    if AGENTS_FIRST:
+        values, team = restore(B, values, team, shape[:-3])
 {verdict}'''
 
 

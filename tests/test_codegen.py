@@ -103,7 +103,7 @@ def test_embedding_source_is_the_same_text() -> None:
     m = compile_monitor(str(SPEC), semantics="robust")
     assert "def robustness(signals, attributes, adjacency, edges=None):" in m.source
     call = ("reach(B, v4, v6, adjacency, edges['dist'], Bound(0.0, 2.0, lo_open=False, hi_open=False), PARAMS, "
-            "hint(hints, 7))")
+            "hint(hints, 7), AGENTS_FIRST)")
     assert call in m.source
     compile(m.source, "<generated>", "exec")
 

@@ -126,6 +126,9 @@ class NumpyBackend:
     def swapaxes(self, x: Array, a: int, b: int) -> Array:
         return self.xp.swapaxes(x, a, b)
 
+    def transpose(self, x: Array, axes: tuple[int, ...]) -> Array:
+        return self.xp.transpose(x, axes)
+
     def take(self, x: Array, index: Array, axis: int) -> Array:
         return self.xp.take(x, index, axis=axis)
 

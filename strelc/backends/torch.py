@@ -151,6 +151,9 @@ class TorchBackend(NumpyBackend):
     def swapaxes(self, x: Array, a: int, b: int) -> Array:
         return torch.transpose(x, a, b)
 
+    def transpose(self, x: Array, axes: tuple[int, ...]) -> Array:
+        return x.permute(*axes)
+
     def take(self, x: Array, index: Array, axis: int) -> Array:
         """numpy.take semantics: ``index`` of any shape replaces axis ``axis``."""
         idx = self._t(index).to(device=x.device, dtype=torch.long)

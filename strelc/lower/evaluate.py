@@ -14,6 +14,7 @@ import numpy as np
 
 from strelc.lower import ir, kernels
 from strelc.lower.config import Params
+from strelc.lower.layout import to_agents
 
 Array = Any
 
@@ -32,6 +33,7 @@ class Inputs:
     adjacency: Array
     edges: Mapping[str, Array]
     zero: Array
+    agents_first: bool = False  # the layout of strelc.lower.layout: (N, T, K) and (N, N, T, K)
 
 
 def input_shape(B: Any, signals: Mapping[str, Array], adjacency: Array, edges: Mapping[str, Array],
@@ -46,8 +48,9 @@ def input_shape(B: Any, signals: Mapping[str, Array], adjacency: Array, edges: M
 
 def prepare(B: Any, shape: tuple[int, ...], signal_names: Sequence[str], edge_names: Sequence[str],
             attribute_keys: Sequence[tuple[str, str]], signals: Mapping[str, Array], attributes: Mapping[str, Any],
-            adjacency: Array, edges: Mapping[str, Array]) -> Inputs:
-    """Broadcast the arrays to ``shape`` (*batch, T, N, N) and turn label tests into +-1 arrays."""
+            adjacency: Array, edges: Mapping[str, Array], agents_first: bool = False) -> Inputs:
+    """Broadcast the arrays to ``shape`` (*batch, T, N, N) and turn label tests into +-1 arrays;
+    ``agents_first``: then move them to the layout of :mod:`strelc.lower.layout` (the jax evaluator's)."""
     node_shape = shape[:-1]
 
     def bcast(x: Array, to: tuple[int, ...]) -> Array:
@@ -62,7 +65,13 @@ def prepare(B: Any, shape: tuple[int, ...], signal_names: Sequence[str], edge_na
         like = B.asarray(np.zeros(node_shape))
     zero = B.full_like(bcast(like, node_shape), 0.0)
     signs = {k: B.asarray(s, like=zero) for k, s in host_signs(attributes, attribute_keys).items()}
-    return Inputs(sig, signs, bcast(adjacency, shape), edg, zero)
+    adj = bcast(adjacency, shape)
+    if not agents_first:
+        return Inputs(sig, signs, adj, edg, zero)
+    n = shape[-1]
+    return Inputs({k: to_agents(B, x, False) for k, x in sig.items()},
+                  {k: B.reshape(x, (n, 1, 1)) for k, x in signs.items()}, to_agents(B, adj, True),
+                  {k: to_agents(B, x, True) for k, x in edg.items()}, to_agents(B, zero, False), True)
 
 
 #: IR nodes whose value can be known before a call, when every operand's is (no signals, no graph).
@@ -210,10 +219,11 @@ def _node(n: ir.Node, v: dict[int, Any], B: Any, kp: Params, boolean: bool, inp:
         return kernels.until(B, v[n.x1], v[n.x2], n.lo, n.hi, past=n.past, beta=beta)
     if isinstance(n, ir.Reach):
         w = None if n.fn is None else inp.edges[n.fn]
-        return kernels.reach(B, None if n.x1 is None else v[n.x1], v[n.x2], inp.adjacency, w, n.bound, kp, h)
+        return kernels.reach(B, None if n.x1 is None else v[n.x1], v[n.x2], inp.adjacency, w, n.bound, kp, h,
+                             inp.agents_first)
     if isinstance(n, ir.Escape):
         w = None if n.fn is None else inp.edges[n.fn]
-        return kernels.escape(B, v[n.x], inp.adjacency, w, n.bound, kp)
+        return kernels.escape(B, v[n.x], inp.adjacency, w, n.bound, kp, inp.agents_first)
     raise AssertionError(f"unknown IR node {n!r}")
 
 

@@ -21,6 +21,7 @@ from strelc.diagnostics import StrelError
 from strelc.lower import ir
 from strelc.lower.config import Params
 from strelc.lower.evaluate import Hints, Inputs, evaluate, hinted_reaches, prepare, reach_hints
+from strelc.lower.layout import restore
 from strelc.lower.lower import lower_spec
 from strelc.traces import Trace, check_structure
 
@@ -74,8 +75,9 @@ class Monitor:
         from strelc.lower import kernels
         from strelc.lower.evaluate import kernel_params
 
-        values = evaluate(self.ir, self._B, self.params, Inputs(signals, signs, adjacency, edges, zero), hints)
-        return values, kernels.team(self._B, values, kernel_params(self.params))
+        af = self.backend == "jax"
+        values = evaluate(self.ir, self._B, self.params, Inputs(signals, signs, adjacency, edges, zero, af), hints)
+        return values, kernels.team(self._B, values, kernel_params(self.params), 0 if af else -1)
 
     @cached_property
     def source(self) -> str:
@@ -90,10 +92,12 @@ class Monitor:
     def robustness(self, signals: Mapping[str, Array], attributes: Mapping[str, Any], adjacency: Array,
                    edges: Mapping[str, Array] | None = None) -> MonitorResult:
         """Values (*batch, T, N) and team value (*batch, T) of the spec on these arrays."""
-        inp = self._inputs(signals, attributes, adjacency, edges or {})
-        hints = self._hints(attributes, *self._B.shape(inp.zero)[-2:])
+        shape, inp = self._inputs(signals, attributes, adjacency, edges or {})
+        hints = self._hints(attributes, shape[-3], shape[-1])
         values, team = self._run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero,
                                  hints=hints)
+        if inp.agents_first:
+            values, team = restore(self._B, values, team, shape[:-3])
         if self.params.semantics == "boolean":
             return MonitorResult(values > 0, team > 0)
         return MonitorResult(values, team)
@@ -112,11 +116,12 @@ class Monitor:
         return bool(hinted_reaches(self.ir))
 
     def _inputs(self, signals: Mapping[str, Array], attributes: Mapping[str, Any], adjacency: Array,
-                edges: Mapping[str, Array]) -> Inputs:
+                edges: Mapping[str, Array]) -> tuple[tuple[int, ...], Inputs]:
+        """The broadcast shape (*batch, T, N, N) and the prepared inputs (jax: agents-first layout)."""
         req, g = self.requirements, self.ir
         shape = check_structure(self._B, signals, attributes, adjacency, edges, req.signals, req.attributes, req.edges)
-        return prepare(self._B, shape, g.signals(), g.edge_functions(), g.attributes(), signals, attributes,
-                       adjacency, edges)
+        return shape, prepare(self._B, shape, g.signals(), g.edge_functions(), g.attributes(), signals, attributes,
+                              adjacency, edges, self.backend == "jax")
 
 
 def compile_monitor(source_or_spec: Any, backend: str = "numpy", semantics: str = "robust",

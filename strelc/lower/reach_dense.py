@@ -55,37 +55,39 @@ def from_nodes_first(B: Any, y: Array, head: tuple[int, ...]) -> Array:
 
 def dense_reach(B: Any, r1: Array, rho2: Array, D0: Array, bound: Any, beta: float | None, counting: bool,
                 want_lengths: bool, hint: ReachHint | None) -> DenseReach:
-    """rho1 reach[bound] rho2 (lower bound 0) on the full pair arrays: r1, rho2 (..., N), D0 (..., N, N).
+    """rho1 reach[bound] rho2 (lower bound 0) on the full pair arrays: r1, rho2 (..., N), D0 (..., N, N);
+    the parts come back batch-first (..., N).  See :func:`dense_reach_nf`."""
+    head = B.shape(D0)[:-2]
+    d = dense_reach_nf(B, to_nodes_first(B, r1, False), to_nodes_first(B, B.broadcast_to(rho2, B.shape(r1)), False),
+                       to_nodes_first(B, D0, True), bound, beta, counting, want_lengths, hint)
+    return DenseReach(*(None if x is None else from_nodes_first(B, x, head) for x in d))
+
+
+def dense_reach_nf(B: Any, r1n: Array, r2n: Array, Dn0: Array, bound: Any, beta: float | None, counting: bool,
+                   want_lengths: bool, hint: ReachHint | None) -> DenseReach:
+    """The dense reach nodes-first: r1n, r2n (N, M), Dn0 (N, N, M); the parts come back (N, M).
 
     ``hint``: (rho1, rho2) per agent where known on the host (rho2 may be None).  A known rho1
     fixes the pivot order (:func:`_static_sweep`); both known, the reach needs only the graph
     (:mod:`strelc.lower.reach_const`).  ``want_lengths``: d_S(l, l*) carries the gradient of the
     edge lengths on one shortest route.
     """
-    head = B.shape(D0)[:-2]
-    n = B.shape(D0)[-1]
-    Dn0 = to_nodes_first(B, D0, True)
-
-    def back(y: Array) -> Array:
-        return from_nodes_first(B, y, head)
-
+    n = B.shape(Dn0)[0]
     h1, h2 = hint if hint is not None and len(hint[0]) == n else (None, None)
     p = None if h1 is None or h2 is None or len(h2) != n else const_plan(h1, h2, beta, bound.zero_ok, B.tiny(Dn0))
     if p is not None:
         c = const_reach(B, Dn0, bound, beta, p, bound.zero_ok, want_lengths and counting)
-        anyok = back(c.anyok > 0.5)
+        anyok = c.anyok > 0.5
         if not counting:
-            return DenseReach(back(c.value), anyok, None, None, None)
-        return DenseReach(back(c.value), anyok, back(c.r_plus), back(c.r_minus), back(c.dist))
-    r1n = to_nodes_first(B, r1, False)
-    r2n = to_nodes_first(B, B.broadcast_to(rho2, B.shape(r1)), False)
+            return DenseReach(c.value, anyok, None, None, None)
+        return DenseReach(c.value, anyok, c.r_plus, c.r_minus, c.dist)
     Dsg = B.stop_gradient(Dn0)
     if h1 is not None:
         Bt, D = _static_sweep(B, r1n, Dsg, bound, h1)
     else:
         Bt, D = _sorted_sweep(B, r1n, Dsg, bound)
     Bt = Bt + Dn0 * 0.0  # the edge lengths stay in the graph (zero gradient, not none: torch's .grad is set)
-    eye = B.expand_dims(B.eye(n, like=D0), -1)
+    eye = B.expand_dims(B.eye(n, like=Dn0), -1)
     if bound.zero_ok:
         Bt = B.where(eye, Bt * 0.0 + BIG, Bt)
     D = B.where(eye, D * 0.0, D)
@@ -94,7 +96,7 @@ def dense_reach(B: Any, r1: Array, rho2: Array, D0: Array, bound: Any, beta: flo
     value = masked_smax_smin2(B, Bt, target, mask, beta, None, axis=1)
     anyok = B.any(mask, 1)
     if not counting:
-        return DenseReach(back(value), back(anyok), None, None, None)
+        return DenseReach(value, anyok, None, None, None)
     exact = B.minimum(Bt, target)
     r_plus, r_minus = route_counts(B, exact, mask, eye, 1)
     best = B.argmax(B.where(mask, exact, exact * 0.0 - BIG), 1)
@@ -109,7 +111,7 @@ def dense_reach(B: Any, r1: Array, rho2: Array, D0: Array, bound: Any, beta: flo
         f = B.linearized(value_at_best, lengths, Dn0, D, best)
     else:
         f = value_at_best(Dn0, D, best)
-    return DenseReach(back(value), back(anyok), back(r_plus), back(r_minus), back(f))
+    return DenseReach(value, anyok, r_plus, r_minus, f)
 
 
 def _static_sweep(B: Any, r1: Array, D: Array, bound: Any, hint: tuple[float, ...]) -> tuple[Array, Array]:

@@ -163,18 +163,19 @@ def sigma_ag(B: Any, ag_plus: Array, ag_minus: Array, k_ag: float) -> Array:
     return B.maximum(B.sigmoid(ag_minus * k_ag), B.sigmoid((ag_plus - ag_minus) * k_ag))
 
 
-def team(B: Any, values: Array, params: Params) -> Array:
+def team(B: Any, values: Array, params: Params, axis: int = -1) -> Array:
     """Team robustness (*batch, T): (smooth) min over agents; times sigma_ag(Ag+, Ag-) for counting.
 
     Ag+ / Ag- count agents with value > 0 / <= 0 (exact signs, no gradient through the counts).
+    ``axis``: the agent axis (0 in the agents-first layout of :mod:`strelc.lower.layout`).
     """
     beta = None if params.semantics == "boolean" else params.beta
-    worst = smin(B, values, -1, beta)
+    worst = smin(B, values, axis, beta)
     if params.semantics != "counting":
         return worst
     pos = B.stop_gradient(B.where(values > 0, B.full_like(values, 1.0), B.full_like(values, 0.0)))
-    ag_plus = B.sum(pos, -1)
-    ag_minus = B.sum(1.0 - pos, -1)
+    ag_plus = B.sum(pos, axis)
+    ag_minus = B.sum(1.0 - pos, axis)
     return sigma_ag(B, ag_plus, ag_minus, params.k_ag) * worst
 
 

@@ -15,7 +15,8 @@ from typing import Any
 
 from strelc.diagnostics import UnsupportedError
 from strelc.lower.config import Params
-from strelc.lower.reach_dense import ReachHint, dense_reach
+from strelc.lower.layout import from_batch, to_batch
+from strelc.lower.reach_dense import ReachHint, dense_reach, dense_reach_nf
 from strelc.lower.smooth import (
     BIG,
     broadcast_shapes,
@@ -297,13 +298,16 @@ def _empty_value(B: Any, params: Params, *xs: Array | None) -> Array:
 
 
 def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
-          bound: Bound, params: Params, hint: ReachHint | None = None) -> Array:
+          bound: Bound, params: Params, hint: ReachHint | None = None, agents_first: bool = False) -> Array:
     """rho1 reach[bound] rho2 at every (t, l); ``rho1=None`` means no constraint (somewhere).
 
     ``hint``: (rho1, rho2) per agent where known before the call (they read only attribute labels
     and constants; :func:`strelc.lower.evaluate.reach_hints`; rho2 may be None): a known rho1 fixes
-    the pivot order, both known leave only the graph to the call.
+    the pivot order, both known leave only the graph to the call.  ``agents_first``: the arrays
+    are in the layout of :mod:`strelc.lower.layout`, (N, T, K) and (N, N, T, K).
     """
+    if agents_first:
+        return _reach_agents_first(B, rho1, rho2, adjacency, weights, bound, params, hint)
     beta = None if params.semantics == "boolean" else params.beta
     counting = params.semantics == "counting"
     full = _full_shape(B, rho2, adjacency)
@@ -331,6 +335,37 @@ def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Ar
     return _counting(B, val, B.minimum(Bt, target), mask, D, scale, sigma_dist_le, params, beta, counts)
 
 
+def _reach_agents_first(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
+                        bound: Bound, params: Params, hint: ReachHint | None) -> Array:
+    """:func:`reach` in the agents-first layout: the dense kernel takes it as a reshape to nodes-first;
+    the cases the batch-first code serves (hop walks, somewhere, exact route counts, concrete data
+    on larger teams) move their arrays to (K, T, N[, N]) and back."""
+    n, _, T, K = B.shape(adjacency)
+    node = (n, T, K)
+    finite = not math.isinf(bound.hi)
+    batch_first = (rho1 is None or params.route_count == "simple"
+                   or (weights is None and bound.hop_range()[0] >= 1) or (weights is not None and bound.lo > 0)
+                   or (finite and n > BLOCK_MIN_N and B.dynamic_size(rho2[:1, :1, :1], -1) >= 0))
+    if batch_first:
+        out = reach(B, to_batch(B, rho1, False), to_batch(B, rho2, False), to_batch(B, adjacency, True),
+                    to_batch(B, weights, True), bound, params, hint)
+        return from_batch(B, out)
+    beta = None if params.semantics == "boolean" else params.beta
+    counting = params.semantics == "counting"
+    M = T * K
+    D0 = B.reshape(_lengths(B, adjacency, weights, rho2, (n, n, T, K)), (n, n, M))
+    r1 = B.broadcast_to(rho1, node)
+    r2 = B.broadcast_to(rho2, node)
+    empty = B.minimum(B.minimum(B.min(r1, 0), B.min(r2, 0)), B.min(r1, 0) * 0.0 - params.rho_max)  # (T, K)
+    d = dense_reach_nf(B, B.reshape(r1, (n, M)), B.reshape(r2, (n, M)), D0, bound, beta, counting,
+                       counting and _may_need_grad(weights), hint)
+    val = B.where(d.anyok, d.value, B.reshape(empty, (1, M)))
+    if counting:
+        scale = bound.hi if finite else 0.0
+        val = _count_finish(B, val, d.r_plus, d.r_minus, d.dist, d.anyok, scale, sigma_dist_le, params, beta, None)
+    return B.reshape(val, node)
+
+
 def _may_need_grad(x: Array | None) -> bool:
     """Could ``x`` carry a gradient?  False for None, NumPy arrays and torch tensors without requires_grad."""
     if x is None or isinstance(x, (int, float)) or type(x).__module__ == "numpy":
@@ -338,8 +373,15 @@ def _may_need_grad(x: Array | None) -> bool:
     return bool(getattr(x, "requires_grad", True))  # jax tracers: unknown, so yes
 
 
-def escape(B: Any, rho: Array, adjacency: Array, weights: Array | None, bound: Bound, params: Params) -> Array:
-    """escape[bound] rho at every (t, l): max over l' with d_S(l, l') in bound of the widest-path value W[l, l']."""
+def escape(B: Any, rho: Array, adjacency: Array, weights: Array | None, bound: Bound, params: Params,
+           agents_first: bool = False) -> Array:
+    """escape[bound] rho at every (t, l): max over l' with d_S(l, l') in bound of the widest-path value W[l, l'].
+
+    ``agents_first``: the arrays are in the layout of :mod:`strelc.lower.layout` (moved to
+    batch-first here and back: the escape kernels are written for it)."""
+    if agents_first:
+        return from_batch(B, escape(B, to_batch(B, rho, False), to_batch(B, adjacency, True),
+                                    to_batch(B, weights, True), bound, params))
     beta = None if params.semantics == "boolean" else params.beta
     full = _full_shape(B, rho, adjacency)
     n = full[-1]
