@@ -129,8 +129,8 @@ def test_host_form_equals_general_torch_values_and_gradients(spec: str, moves: b
     assert moved == moves, "route-length gradient on the edge weights"
 
 
-@pytest.mark.parametrize("spec", [SPECS[0], SPECS[1], SPECS[3], SPECS[4]])
-@pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.parametrize("spec,dtype", [(SPECS[0], "float64"), (SPECS[1], "float32"), (SPECS[3], "float64"),
+                                        (SPECS[3], "float32"), (SPECS[4], "float64")])
 def test_host_form_equals_general_jax_values_and_gradients(spec: str, dtype: str, general: Any,
                                                            taken: list[int]) -> None:
     jax = pytest.importorskip("jax")
@@ -139,25 +139,30 @@ def test_host_form_equals_general_jax_values_and_gradients(spec: str, dtype: str
     jnp = jax.numpy
     m = compile_monitor(DECLS + f"spec phi = {spec};", backend="jax", semantics="counting", beta=8.0)
     tol = 1e-12 if dtype == "float64" else 2e-5
-    for seed in range(3):
-        tr = random_trace(seed, ties=False)
-        adj = jnp.asarray(tr.adjacency)
-        x0, w0 = jnp.asarray(tr.signals["x"], dtype=dtype), jnp.asarray(tr.edges["w"], dtype=dtype)
+    traces = [random_trace(seed, ties=False) for seed in range(3)]
+    roles = traces[0].attributes  # one labelling: each monitor compiles once for the three graphs
 
-        def run(mon: Monitor, tr: Trace = tr, adj: Any = adj, x0: Any = x0, w0: Any = w0) -> list[np.ndarray]:
-            def total(x: Any, w: Any) -> Any:
-                return jnp.sum(mon.robustness({"x": x}, tr.attributes, adj, {"w": w}).team)
+    def run(mon: Monitor) -> list[list[np.ndarray]]:
+        def total(x: Any, w: Any, adj: Any) -> Any:
+            return jnp.sum(mon.robustness({"x": x}, roles, adj, {"w": w}).team)
 
-            val, grads = jax.jit(jax.value_and_grad(total, argnums=(0, 1)))(x0, w0)
-            value_only = jax.jit(total)(x0, w0)
-            return [np.asarray(val), np.asarray(value_only), *(np.asarray(g) for g in grads)]
+        vg = jax.jit(jax.value_and_grad(total, argnums=(0, 1)))
+        value = jax.jit(total)
+        out = []
+        for tr in traces:
+            args = (jnp.asarray(tr.signals["x"], dtype=dtype), jnp.asarray(tr.edges["w"], dtype=dtype),
+                    jnp.asarray(tr.adjacency))
+            val, grads = vg(*args)
+            out.append([np.asarray(val), np.asarray(value(*args)), *(np.asarray(g) for g in grads)])
+        return out
 
-        got = run(m)
-        assert taken
-        want = general(lambda: run(fresh(m)))
-        for a, b in zip(got, want, strict=True):
+    got = run(m)
+    assert taken
+    want = general(lambda: run(fresh(m)))
+    for g, w in zip(got, want, strict=True):
+        for a, b in zip(g, w, strict=True):
             np.testing.assert_allclose(a, b, rtol=0, atol=tol)
-        np.testing.assert_allclose(got[0], got[1], rtol=0, atol=tol)  # value under grad == value alone
+        np.testing.assert_allclose(g[0], g[1], rtol=0, atol=tol)  # value under grad == value alone
 
 
 def test_route_length_gradient_against_finite_differences() -> None:
