@@ -42,10 +42,13 @@ class JaxBackend(NumpyBackend):
         return jax.nn.logsumexp(x, axis=axis)
 
     def argsort(self, x: Array, axis: int, descending: bool = False) -> Array:
-        return jnp.argsort(-x if descending else x, axis=axis, stable=True)
+        return jnp.argsort(-x if descending else x, axis=axis, stable=True).astype(jnp.int32)
+
+    def argmax(self, x: Array, axis: int) -> Array:
+        return jnp.argmax(x, axis=axis).astype(jnp.int32)
 
     def arange(self, n: int, like: Array | None = None) -> Array:
-        return jnp.arange(n)
+        return jnp.arange(n, dtype=jnp.int32)  # int32 indices (not x64's int64): half the bytes in the sweeps
 
     def eye(self, n: int, like: Array | None = None) -> Array:
         return jnp.eye(n, dtype=bool)

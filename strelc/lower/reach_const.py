@@ -156,7 +156,7 @@ def _code_sweep(B: Any, D: Array, bound: Any, p: ConstPlan, none: int,
     ar = B.arange(n, like=D)
     porder = B.take(ar, np.asarray(p.order), 0)
     ends = B.asarray(np.asarray(p.ends, dtype=np.float64), like=D)
-    code = D * 0.0 + none
+    code = B.full_like(D, float(none))  # (not D * 0 + none, which XLA would compute from D)
     pred = B.broadcast_to(B.reshape(ar, (n, 1, 1)), shape) if track else None
 
     def body(m: Any, carry: tuple[Array, Array, Array | None]) -> tuple[Array, Array, Array | None]:
