@@ -47,6 +47,14 @@ class JaxBackend(NumpyBackend):
     def argmax(self, x: Array, axis: int) -> Array:
         return jnp.argmax(x, axis=axis).astype(jnp.int32)
 
+    def take(self, x: Array, index: Array, axis: int) -> Array:
+        # Kernel indices are in bounds by construction (NumPy, which raises otherwise, runs the same
+        # kernels in the tests): no wrap-around of negative indices, no bounds check per element.
+        return jnp.take(x, index, axis=axis, mode="clip")
+
+    def take_along_axis(self, x: Array, index: Array, axis: int) -> Array:
+        return jnp.take_along_axis(x, index, axis=axis, mode="promise_in_bounds")
+
     def arange(self, n: int, like: Array | None = None) -> Array:
         return jnp.arange(n, dtype=jnp.int32)  # int32 indices (not x64's int64): half the bytes in the sweeps
 
