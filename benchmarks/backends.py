@@ -149,9 +149,10 @@ def main() -> int:
             if bname.startswith("_"):
                 continue
             print(f"{wname:<24} {bname:<10} {ms(r['value'])} {ms(r['value+grad']):>11}")
-    target = results["case-study x64"]["jax (jit)"]["value+grad"]
-    print(f"target: jax value+grad case study x64 < 2 ms: {ms(target).strip()} ms "
-          f"({'met' if target is not None and target < 2e-3 else 'NOT met'})")
+    for bname in ("jax (jit)", "jax f32"):
+        target = results["case-study x64"][bname]["value+grad"]
+        print(f"target: {bname} value+grad, case study x64, < 2 ms: {ms(target).strip()} ms "
+              f"({'met' if target is not None and target < 2e-3 else 'NOT met'})")
     out = ROOT / "benchmarks" / "results" / "backends.json"
     out.write_text(json.dumps({"machine": platform.platform(), "processor": platform.processor(),
                                "python": platform.python_version(), "repeat": repeat, "beta": BETA,
