@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import ast
-import importlib.util
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
+from generated import load_module
 
 from strelc.cli import main
 from strelc.lower.monitor import compile_monitor
@@ -24,16 +22,6 @@ spec phi = (F[0, 2] x > 0 | H[0, 1] y < 0.5) & (x > 0 U[0, 2] y > 0)
          & (router -> router reach[dist <= 1.5] somewhere[hops <= 1] abs(x) - sqrt(abs(y)) > -1)
          & (escape[hops > 1] x > -1 | everywhere[dist < 1] max(x, y) ^ 2 >= 0.1)
          & (x > 0 surround[hops <= 1] !endDevice <-> y < 0);"""
-
-
-def load_module(path: Path) -> ModuleType:
-    name = f"_gen_{path.stem}"
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec and spec.loader
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def top_imports(text: str) -> set[str]:

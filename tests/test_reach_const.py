@@ -5,13 +5,12 @@ values and gradients, and fall back where a term would underflow."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from generated import load_source
 
 from strelc.lower import reach_dense
 from strelc.lower.evaluate import hinted_reaches
@@ -218,13 +217,7 @@ def test_too_many_groups_fall_back() -> None:
 def test_generated_module_takes_the_host_form_too(semantics: str, beta: float | None, tmp_path: Path,
                                                    taken: list[int]) -> None:
     m = compile_monitor(DECLS + f"spec phi = {SPECS[3]};", backend="numpy", semantics=semantics, beta=beta)
-    path = tmp_path / "monitor_const.py"
-    path.write_text(m.source, encoding="utf-8")
-    loaded = importlib.util.spec_from_file_location("monitor_const", path)
-    assert loaded is not None and loaded.loader is not None
-    mod = importlib.util.module_from_spec(loaded)
-    sys.modules["monitor_const"] = mod
-    loaded.loader.exec_module(mod)
+    mod = load_source(m.source, tmp_path / "monitor_const.py")
     tr = random_trace(3)
     assert mod._hints(tr.attributes, 4, 6) == m._hints(tr.attributes, 4, 6)
     assert all(h2 is not None for _, (_, h2) in m._hints(tr.attributes, 4, 6))

@@ -4,12 +4,11 @@ values and gradients, on every backend, with groups of equal values in any agent
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from generated import load_source
 
 from strelc.lower import ir
 from strelc.lower.evaluate import hinted_reaches, reach_hints
@@ -115,13 +114,7 @@ def test_hinted_equals_dynamic_jax_values_and_gradients(spec: str) -> None:
 def test_generated_module_computes_the_same_hints(spec: str, semantics: str, beta: float | None,
                                                   tmp_path: Path) -> None:
     m = compile_monitor(DECLS + f"spec phi = {spec};", backend="numpy", semantics=semantics, beta=beta)
-    path = tmp_path / "monitor_hints.py"
-    path.write_text(m.source, encoding="utf-8")
-    loaded = importlib.util.spec_from_file_location("monitor_hints", path)
-    assert loaded is not None and loaded.loader is not None
-    mod = importlib.util.module_from_spec(loaded)
-    sys.modules["monitor_hints"] = mod  # its dataclasses look their module up
-    loaded.loader.exec_module(mod)
+    mod = load_source(m.source, tmp_path / "monitor_hints.py")
     tr = random_trace(3)
     assert mod._hints(tr.attributes, 4, 6) == m._hints(tr.attributes, 4, 6) != ()
     values, _ = mod.robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges)
