@@ -41,9 +41,13 @@ def from_batch(B: Any, x: Array) -> Array:
     return B.transpose(x, (2, 1, 0))
 
 
+def from_agents(B: Any, x: Array, head: tuple[int, ...]) -> Array:
+    """(N, T, K) -> (*head, T, N), the inverse of :func:`to_agents` for node arrays."""
+    n, T, _ = B.shape(x)
+    return B.reshape(B.transpose(x, (2, 1, 0)), (*head, T, n))
+
+
 def restore(B: Any, values: Array, team: Array, head: tuple[int, ...]) -> tuple[Array, Array]:
     """Agents-first values (N, T, K) and team (T, K) back to the user's (*head, T, N) and (*head, T)."""
-    n, T, _ = B.shape(values)
-    v = B.reshape(B.transpose(values, (2, 1, 0)), (*head, T, n))
-    t = B.reshape(B.transpose(team, (1, 0)), (*head, T))
-    return v, t
+    T = B.shape(team)[0]
+    return from_agents(B, values, head), B.reshape(B.transpose(team, (1, 0)), (*head, T))

@@ -3,7 +3,9 @@
 Arrays here put the agent axes first and every batch axis (batch..., T) flattened into one last
 axis M: pair arrays are (N, N, M), node arrays (N, M).  Elementwise work and the reductions over
 targets then run along M, the long axis, not along N (7 in the case study): on XLA's CPU backend
-that is about twice as fast as the (..., N, N) layout, and NumPy gains the same way.
+that is about twice as fast as the (..., N, N) layout, and NumPy gains the same way.  The caller
+(:func:`strelc.lower.spatial._reach_dense`) gets there from the agents-first layout of
+:mod:`strelc.lower.layout` by a reshape.
 
 The sorted-pivot sweep (see :func:`strelc.lower.spatial._reach_sorted_sweep` for the argument)
 runs without gradient and gives, per pair, the node whose rho1 bounds the best admissible route;
@@ -27,7 +29,7 @@ ReachHint = tuple[tuple[float, ...], tuple[float, ...] | None]  # (rho1, rho2) p
 
 
 class DenseReach(NamedTuple):
-    """Per agent, batch-first (..., N): the smooth or exact reach value where ``anyok`` (some target
+    """Per agent, nodes-first (N, M): the smooth or exact reach value where ``anyok`` (some target
     admissible), and for counting R+, R- and d_S(l, l*) to the best target l* (else None)."""
 
     value: Array
@@ -35,32 +37,6 @@ class DenseReach(NamedTuple):
     r_plus: Array | None
     r_minus: Array | None
     dist: Array | None
-
-
-def to_nodes_first(B: Any, x: Array, pair: bool) -> Array:
-    """(..., N) -> (N, M) or (..., N, N) -> (N, N, M), M the product of the leading axes."""
-    shape = B.shape(x)
-    n = shape[-1]
-    head = shape[:-2] if pair else shape[:-1]
-    M = int(np.prod(head, dtype=np.int64))
-    if not pair:
-        return B.swapaxes(B.reshape(x, (M, n)), 0, 1)
-    return B.reshape(B.swapaxes(B.reshape(x, (M, n * n)), 0, 1), (n, n, M))  # one 2-D transpose
-
-
-def from_nodes_first(B: Any, y: Array, head: tuple[int, ...]) -> Array:
-    """(N, M) -> (*head, N)."""
-    return B.reshape(B.swapaxes(y, 0, 1), (*head, B.shape(y)[0]))
-
-
-def dense_reach(B: Any, r1: Array, rho2: Array, D0: Array, bound: Any, beta: float | None, counting: bool,
-                want_lengths: bool, hint: ReachHint | None) -> DenseReach:
-    """rho1 reach[bound] rho2 (lower bound 0) on the full pair arrays: r1, rho2 (..., N), D0 (..., N, N);
-    the parts come back batch-first (..., N).  See :func:`dense_reach_nf`."""
-    head = B.shape(D0)[:-2]
-    d = dense_reach_nf(B, to_nodes_first(B, r1, False), to_nodes_first(B, B.broadcast_to(rho2, B.shape(r1)), False),
-                       to_nodes_first(B, D0, True), bound, beta, counting, want_lengths, hint)
-    return DenseReach(*(None if x is None else from_nodes_first(B, x, head) for x in d))
 
 
 def dense_reach_nf(B: Any, r1n: Array, r2n: Array, Dn0: Array, bound: Any, beta: float | None, counting: bool,

@@ -15,8 +15,8 @@ from typing import Any
 
 from strelc.diagnostics import UnsupportedError
 from strelc.lower.config import Params
-from strelc.lower.layout import from_batch, to_batch
-from strelc.lower.reach_dense import ReachHint, dense_reach, dense_reach_nf
+from strelc.lower.layout import from_agents, from_batch, to_agents, to_batch
+from strelc.lower.reach_dense import ReachHint, dense_reach_nf
 from strelc.lower.smooth import (
     BIG,
     broadcast_shapes,
@@ -318,14 +318,11 @@ def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Ar
     scale = bound.hi if not math.isinf(bound.hi) else 0.0
     counts = _simple_reach_counts(B, params, rho1, rho2, adjacency, weights, bound)
     parts = _reach_parts(B, r1, rho1, D0, weights, bound, eye)
-    if parts is None:
-        want = counting and _may_need_grad(weights)
-        d = dense_reach(B, r1, rho2, D0, bound, beta, counting, want, hint)
-        val = B.where(d.anyok, d.value, empty)
-        if not counting:
-            return val
-        return _count_finish(B, val, d.r_plus, d.r_minus, d.dist, d.anyok, scale, sigma_dist_le, params, beta,
-                             counts)
+    if parts is None:  # the dense kernel, which runs agents first (nodes-first is then a reshape)
+        af = _reach_dense(B, to_agents(B, r1, False), to_agents(B, B.broadcast_to(rho2, full[:-1]), False),
+                          to_agents(B, D0, True), counting and _may_need_grad(weights), bound, params, hint,
+                          None if counts is None else tuple(to_agents(B, c, False) for c in counts))
+        return from_agents(B, af, full[:-3])
     Bt, D = parts
     mask = Bt > -HALF
     target = rho2[..., None, :]
@@ -350,20 +347,28 @@ def _reach_agents_first(B: Any, rho1: Array | None, rho2: Array, adjacency: Arra
         out = reach(B, to_batch(B, rho1, False), to_batch(B, rho2, False), to_batch(B, adjacency, True),
                     to_batch(B, weights, True), bound, params, hint)
         return from_batch(B, out)
+    D0 = _lengths(B, adjacency, weights, rho2, (n, n, T, K))
+    return _reach_dense(B, B.broadcast_to(rho1, node), B.broadcast_to(rho2, node), D0,
+                        params.semantics == "counting" and _may_need_grad(weights), bound, params, hint)
+
+
+def _reach_dense(B: Any, r1: Array, r2: Array, D0: Array, want_lengths: bool, bound: Bound, params: Params,
+                 hint: ReachHint | None, counts: tuple[Array, Array] | None = None) -> Array:
+    """The dense reach (:mod:`strelc.lower.reach_dense`) in the agents-first layout: r1, r2 (N, T, K),
+    D0 (N, N, T, K) edge lengths, ``counts`` (R+, R-) (N, T, K) or None; the value (N, T, K)."""
+    n, _, T, K = B.shape(D0)
+    M = T * K
     beta = None if params.semantics == "boolean" else params.beta
     counting = params.semantics == "counting"
-    M = T * K
-    D0 = B.reshape(_lengths(B, adjacency, weights, rho2, (n, n, T, K)), (n, n, M))
-    r1 = B.broadcast_to(rho1, node)
-    r2 = B.broadcast_to(rho2, node)
     empty = B.minimum(B.minimum(B.min(r1, 0), B.min(r2, 0)), B.min(r1, 0) * 0.0 - params.rho_max)  # (T, K)
-    d = dense_reach_nf(B, B.reshape(r1, (n, M)), B.reshape(r2, (n, M)), D0, bound, beta, counting,
-                       counting and _may_need_grad(weights), hint)
+    d = dense_reach_nf(B, B.reshape(r1, (n, M)), B.reshape(r2, (n, M)), B.reshape(D0, (n, n, M)), bound, beta,
+                       counting, want_lengths, hint)
     val = B.where(d.anyok, d.value, B.reshape(empty, (1, M)))
     if counting:
-        scale = bound.hi if finite else 0.0
-        val = _count_finish(B, val, d.r_plus, d.r_minus, d.dist, d.anyok, scale, sigma_dist_le, params, beta, None)
-    return B.reshape(val, node)
+        scale = bound.hi if not math.isinf(bound.hi) else 0.0
+        flat = None if counts is None else (B.reshape(counts[0], (n, M)), B.reshape(counts[1], (n, M)))
+        val = _count_finish(B, val, d.r_plus, d.r_minus, d.dist, d.anyok, scale, sigma_dist_le, params, beta, flat)
+    return B.reshape(val, (n, T, K))
 
 
 def _may_need_grad(x: Array | None) -> bool:
