@@ -533,3 +533,23 @@ def test_fused_smooth_max_of_smooth_mins_equals_the_composition(beta: float | No
     got = masked_smax_smin2(B, a, b, mask, beta, empty)
     np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
     assert got[3, 1] == -7.0
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch", "jax"])
+@pytest.mark.parametrize("n", [1, 2, 7, 16, 17])
+def test_descending_order_is_the_stable_argsort(backend: str, n: int) -> None:
+    """The pivot order of the dynamic sweep: pairwise ranks up to 16 agents, a sort above; both
+    must give NumPy's stable descending argsort, ties (by index) included."""
+    if backend != "numpy":
+        pytest.importorskip(backend)
+    from strelc.backends import get_backend
+    from strelc.lower.reach_dense import descending_order
+
+    if backend == "jax":
+        import strelc.backends.jax  # noqa: F401  (float64)
+    B = get_backend(backend)
+    rng = np.random.default_rng(n)
+    r = np.round(rng.normal(size=(n, 40)) * 2) / 2  # many ties
+    r[:, 0] = 1.0  # all equal
+    got = np.asarray(B.to_numpy(descending_order(B, B.asarray(r))))
+    np.testing.assert_array_equal(got, np.argsort(-r, axis=0, kind="stable"))

@@ -119,12 +119,36 @@ def _static_sweep(B: Any, r1: Array, D: Array, bound: Any, hint: tuple[float, ..
     return Bt, D
 
 
+#: Up to this many agents the pivot order comes from pairwise comparisons (N^2 M elementwise work);
+#: above, from a sort.  XLA's CPU sort over a short axis is slow: 0.46 ms of the 7 ms of
+#: ``(x > 0) reach[dist <= 2] (y > 0)`` on the case study x64, against about 0.03 ms here.
+RANK_MAX_N = 16
+
+
+def descending_order(B: Any, r: Array) -> Array:
+    """The stable descending argsort of ``r`` (N, M) along axis 0: order[m] is the agent of rank m
+    (larger first, ties by index), as ``B.argsort(r, 0, descending=True)``."""
+    n = B.shape(r)[0]
+    if n > RANK_MAX_N:
+        return B.argsort(r, 0, descending=True)
+    ar = B.arange(n, like=r)
+    a = B.expand_dims(r, 1)  # (l, ., M): r[l]
+    b = B.expand_dims(r, 0)  # (., j, M): r[j]
+    earlier = B.reshape(ar, (1, n, 1)) < B.reshape(ar, (n, 1, 1))  # j < l
+    ahead = (b > a) | ((b == a) & earlier)  # j ranks before l
+    zero = r * 0.0
+    rank = B.sum(B.where(ahead, B.expand_dims(zero, 0) + 1.0, B.expand_dims(zero, 0)), 1)  # (l, M)
+    m = B.reshape(ar, (n, 1, 1))
+    hit = B.expand_dims(rank, 0) == m  # (m, l, M)
+    return B.max(B.where(hit, B.reshape(ar, (1, n, 1)), B.reshape(ar, (1, n, 1)) * 0), 1)  # (max keeps the int dtype)
+
+
 def _sorted_sweep(B: Any, r1: Array, D: Array, bound: Any) -> tuple[Array, Array]:
     """Pivots in decreasing rho1 order, per batch entry: piv[l, l'] is the node whose rho1 bounds the
     best admissible route (l for an admissible direct edge, N for none); Bt = min(rho1(l), rho1(piv))."""
     shape = B.shape(D)
     n = shape[0]
-    order = B.stop_gradient(B.argsort(r1, 0, descending=True))  # (N, M)
+    order = descending_order(B, B.stop_gradient(r1))  # (N, M)
     rows = B.broadcast_to(B.reshape(B.arange(n, like=D), (n, 1, 1)), shape)
     piv = B.where(bound.admits(D), rows, rows * 0 + n)
 
