@@ -20,7 +20,7 @@ from typing import Any
 
 from strelc.lower import evaluate, ir
 from strelc.lower.config import Params
-from strelc.lower.evaluate import hinted_reaches, host_closure, kernel_params
+from strelc.lower.evaluate import hint_operands, hinted_reaches, host_closure, kernel_params
 
 _BACKEND_MODULES = {
     "numpy": ("strelc.backends.numpy",),
@@ -218,7 +218,7 @@ def _hints_code(graph: ir.Graph, boolean: bool) -> str:
     if not triples:
         return head + "    return ()\n"
     keys = graph.attributes()
-    wanted = list(dict.fromkeys(x for _, x1, x2 in triples for x in (x1, x2) if x is not None))
+    wanted = hint_operands(triples)
     lines = [f"signs = host_signs(attributes, {keys!r})",
              "zero = np.zeros((T, N))"]
     lines += [_line(i, graph[i], boolean, B="HB", pre="h") for i in host_closure(graph, wanted)]

@@ -191,8 +191,8 @@ class NumpyBackend:
         """``value(*args)``, differentiated as ``lin(*args)`` (same value, dearer, carries the gradient).
 
         jax: a custom JVP, so ``lin`` runs only under differentiation (and gives the value there, so
-        ``value`` is not run twice); torch: ``lin`` when an
-        argument requires grad; NumPy has no gradients."""
+        ``value`` is not run twice); torch: ``lin`` when an argument requires grad; NumPy has no
+        gradients."""
         return value(*args)
 
     def guarded(self, fast: Callable[[], tuple[Array, Array]], slow: Callable[[], Array]) -> Array:

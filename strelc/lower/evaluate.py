@@ -132,8 +132,12 @@ def reach_hints(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], 
     triples = hinted_reaches(graph)
     if not triples:
         return ()
-    wanted = list(dict.fromkeys(x for _, x1, x2 in triples for x in (x1, x2) if x is not None))
-    return collect_hints(triples, host_values(graph, params, attributes, T, N, wanted))
+    return collect_hints(triples, host_values(graph, params, attributes, T, N, hint_operands(triples)))
+
+
+def hint_operands(triples: Sequence[tuple[int, int, int | None]]) -> list[int]:
+    """The operand nodes of the hinted reaches whose host values the hints need, each once."""
+    return list(dict.fromkeys(x for _, x1, x2 in triples for x in (x1, x2) if x is not None))
 
 
 def collect_hints(triples: Sequence[tuple[int, int, int | None]], vals: Mapping[int, Any]) -> Hints:

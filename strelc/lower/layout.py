@@ -30,7 +30,8 @@ def to_agents(B: Any, x: Array, pair: bool) -> Array:
 
 
 def to_batch(B: Any, x: Array | None, pair: bool) -> Array | None:
-    """The inverse layout move, to (K, T, N[, N]) (``head`` is restored by :func:`restore`)."""
+    """(N, T, K) -> (K, T, N), or (N, N, T, K) -> (K, T, N, N): the batch-first order the batch-first
+    kernels read (None stays None); :func:`from_batch` moves their node results back."""
     if x is None:
         return None
     return B.transpose(x, (3, 2, 0, 1) if pair else (2, 1, 0))

@@ -75,9 +75,14 @@ class Monitor:
         from strelc.lower import kernels
         from strelc.lower.evaluate import kernel_params
 
-        af = self.backend == "jax"
+        af = self._agents_first
         values = evaluate(self.ir, self._B, self.params, Inputs(signals, signs, adjacency, edges, zero, af), hints)
         return values, kernels.team(self._B, values, kernel_params(self.params), 0 if af else -1)
+
+    @property
+    def _agents_first(self) -> bool:
+        """The evaluation layout (:mod:`strelc.lower.layout`): jax runs agents first."""
+        return self.backend == "jax"
 
     @cached_property
     def source(self) -> str:
@@ -121,7 +126,7 @@ class Monitor:
         req, g = self.requirements, self.ir
         shape = check_structure(self._B, signals, attributes, adjacency, edges, req.signals, req.attributes, req.edges)
         return shape, prepare(self._B, shape, g.signals(), g.edge_functions(), g.attributes(), signals, attributes,
-                              adjacency, edges, self.backend == "jax")
+                              adjacency, edges, self._agents_first)
 
 
 def compile_monitor(source_or_spec: Any, backend: str = "numpy", semantics: str = "robust",

@@ -25,8 +25,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from strelc.lower.route_grad import route_lengths
-from strelc.lower.smooth import BIG
+from strelc.lower.route_grad import initial_predecessors, relax, route_lengths
+from strelc.lower.smooth import BIG, route_counts
 
 Array = Any
 HALF = BIG / 2
@@ -43,15 +43,22 @@ class ConstPlan(NamedTuple):
     exact: np.ndarray  # min(Bt, rho2) (codes, N, N), -BIG where not admissible
 
 
+def pivot_groups(h1: tuple[float, ...]) -> tuple[list[int], list[bool]]:
+    """The static sweep's pivot order (decreasing rho1, ties in index order, as a stable argsort) and,
+    per position, whether it ends a group of equal rho1."""
+    n = len(h1)
+    order = sorted(range(n), key=lambda i: -h1[i])
+    return order, [m == n - 1 or h1[order[m + 1]] != h1[order[m]] for m in range(n)]
+
+
 def const_plan(h1: tuple[float, ...], h2: tuple[float, ...], beta: float | None, zero_ok: bool,
-         tiny: float) -> ConstPlan | None:
+               tiny: float) -> ConstPlan | None:
     """The tables, or None where the host form cannot give the general kernel's value (too many
     groups, or a term that would underflow: beta times the spread of a row above ln(1/tiny))."""
     n = len(h1)
     r1 = np.asarray(h1, dtype=np.float64)
     r2 = np.asarray(h2, dtype=np.float64)
-    order = sorted(range(n), key=lambda i: -h1[i])  # as the static sweep (stable: ties keep index order)
-    last = [m == n - 1 or h1[order[m + 1]] != h1[order[m]] for m in range(n)]
+    order, last = pivot_groups(h1)
     group_vals = [h1[order[m]] for m in range(n) if last[m]]
     if len(group_vals) > MAX_GROUPS or not (np.all(np.isfinite(r1)) and np.all(np.isfinite(r2))):
         return None
@@ -85,7 +92,7 @@ def const_plan(h1: tuple[float, ...], h2: tuple[float, ...], beta: float | None,
     exact = np.where(admissible, exact, -BIG)
     none = np.zeros((1, n, n))
     return ConstPlan(tuple(order), tuple(ends), shift, np.concatenate([terms, none]),
-                np.concatenate([exact, none - BIG]))
+                     np.concatenate([exact, none - BIG]))
 
 
 class ConstReach(NamedTuple):
@@ -119,10 +126,7 @@ def _const_run(B: Any, Dn0: Array, bound: Any, beta: float | None, p: ConstPlan,
     exact = _code_select(B, code, p.exact, Dn0)
     best = B.argmax(exact, 1)
     ok = exact > -HALF
-    other = ok & B.logical_not(eye)
-    zero = exact * 0.0
-    r_plus = B.sum(B.where(other & (exact > 0), zero + 1.0, zero), 1)
-    r_minus = B.sum(B.where(other & (exact <= 0), zero + 1.0, zero), 1)
+    r_plus, r_minus = route_counts(B, exact, ok, eye, 1)
     anyok = B.where(B.any(ok, 1), r_plus * 0.0 + 1.0, r_plus * 0.0)
     if beta is None:
         value = B.max(exact, 1)
@@ -151,21 +155,16 @@ def _code_sweep(B: Any, D: Array, bound: Any, p: ConstPlan, none: int,
                 track: bool) -> tuple[Array, Array, Array | None]:
     """The static sorted sweep, recording per pair the group after which it became admissible
     (``none`` if never) and, when ``track``, the predecessor of l' on a shortest route l -> l'."""
-    shape = B.shape(D)
-    n = shape[0]
+    n = B.shape(D)[0]
     ar = B.arange(n, like=D)
     porder = B.take(ar, np.asarray(p.order), 0)
     ends = B.asarray(np.asarray(p.ends, dtype=np.float64), like=D)
     code = B.full_like(D, float(none))  # (not D * 0 + none, which XLA would compute from D)
-    pred = B.broadcast_to(B.reshape(ar, (n, 1, 1)), shape) if track else None
+    pred = initial_predecessors(B, D) if track else None
 
     def body(m: Any, carry: tuple[Array, Array, Array | None]) -> tuple[Array, Array, Array | None]:
         D, code, pred = carry
-        k = porder[m]
-        via = B.expand_dims(D[:, k], 1) + B.expand_dims(D[k], 0)
-        if pred is not None:
-            pred = B.where(via < D, B.broadcast_to(B.expand_dims(pred[k], 0), shape), pred)
-        D = B.minimum(D, via)
+        D, pred = relax(B, D, pred, porder[m])
         e = ends[m]
         new = (code == none) & bound.admits(D) & (e >= 0)
         return D, B.where(new, code * 0.0 + e, code), pred

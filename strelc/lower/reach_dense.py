@@ -19,8 +19,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from strelc.lower.reach_const import const_plan, const_reach
-from strelc.lower.route_grad import predecessors, route_lengths
+from strelc.lower.reach_const import const_plan, const_reach, pivot_groups
+from strelc.lower.route_grad import predecessors, relax, route_lengths
 from strelc.lower.smooth import BIG, masked_smax_smin2, route_counts
 
 Array = Any
@@ -101,8 +101,7 @@ def _static_sweep(B: Any, r1: Array, D: Array, bound: Any, hint: tuple[float, ..
     XLA would fuse an unrolled sweep into each consumer and recompute earlier pivots there.)
     """
     n = len(hint)
-    order = sorted(range(n), key=lambda i: -hint[i])  # stable: ties keep index order, as argsort
-    ends = [m == n - 1 or hint[order[m + 1]] != hint[order[m]] for m in range(n)]
+    order, ends = pivot_groups(hint)
     ar = B.arange(n, like=D)
     porder = B.take(ar, np.asarray(order), 0)
     pend = B.take(ar, np.asarray(order)[np.asarray(ends)], 0)  # the last pivot (node) of each group
@@ -111,7 +110,7 @@ def _static_sweep(B: Any, r1: Array, D: Array, bound: Any, hint: tuple[float, ..
     def body(m: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
         D, Bt = carry
         p = porder[m]
-        D = B.minimum(D, B.expand_dims(D[:, p], 1) + B.expand_dims(D[p], 0))
+        D, _ = relax(B, D, None, p)
         new = (Bt < -HALF) & bound.admits(D) & B.any(pend == p, -1)
         return D, B.where(new, B.minimum(row_l, r1[p]), Bt)
 

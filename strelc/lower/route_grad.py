@@ -41,14 +41,25 @@ def predecessors(B: Any, D0: Array) -> Array:
     O(N^2 M) memory, where the one-shot argmin_k D[l, k] + D0[k, j] would hold N^3 M (800 MB for
     100 agents x 100 steps) for the same time on small graphs.
     """
-    shape = B.shape(D0)
-    n = shape[0]
-    pred = B.broadcast_to(B.reshape(B.arange(n, like=D0), (n, 1, 1)), shape)
+    n = B.shape(D0)[0]
 
     def body(p: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
         D, pred = carry
-        via = B.expand_dims(D[:, p], 1) + B.expand_dims(D[p], 0)
-        pred = B.where(via < D, B.broadcast_to(B.expand_dims(pred[p], 0), shape), pred)
-        return B.minimum(D, via), pred
+        return relax(B, D, pred, p)
 
-    return B.loop(n, body, (D0, pred))[1]
+    return B.loop(n, body, (D0, initial_predecessors(B, D0)))[1]
+
+
+def initial_predecessors(B: Any, D: Array) -> Array:
+    """pred[l, j] = l for pair arrays (N, N, M): every route is its direct edge before any pivot."""
+    shape = B.shape(D)
+    return B.broadcast_to(B.reshape(B.arange(shape[0], like=D), (shape[0], 1, 1)), shape)
+
+
+def relax(B: Any, D: Array, pred: Array | None, k: Any) -> tuple[Array, Array | None]:
+    """One Floyd-Warshall pivot ``k`` on (N, N, M) lengths ``D``; ``pred`` (or None: no tracking)
+    takes pred[k, j] where the route through k is strictly shorter."""
+    via = B.expand_dims(D[:, k], 1) + B.expand_dims(D[k], 0)
+    if pred is not None:
+        pred = B.where(via < D, B.broadcast_to(B.expand_dims(pred[k], 0), B.shape(D)), pred)
+    return B.minimum(D, via), pred
