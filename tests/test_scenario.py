@@ -52,7 +52,8 @@ def test_sampler_is_seeded_and_separated() -> None:
     np.testing.assert_array_equal(a[:, 2:], np.broadcast_to(s.initial[2:], (20, 5, 2)))  # only endDevices re-drawn
     d = np.linalg.norm(a[:, :, None] - a[:, None], axis=-1) + np.eye(7) * 1e9
     assert d.min() >= 0.3
-    assert np.all(np.abs(a[:, :2]) <= 1.5)
+    r = np.linalg.norm(a[:, :2], axis=-1)
+    assert np.all((r >= 1.5) & (r <= 3.0))
 
 
 def test_minimal_scenario_defaults(tmp_path: Path) -> None:

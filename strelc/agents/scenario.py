@@ -31,35 +31,55 @@ TOP_KEYS = ("name", "horizon", "spec", "semantics", "agents", "initial", "dynami
 
 @dataclass(frozen=True)
 class Sampler:
-    """Seeded uniform sampler of initial positions inside ``bounds`` with a minimum separation.
+    """Seeded uniform sampler of initial positions with a minimum separation.
 
-    Only the agents in ``agents`` (0-based) are re-drawn; the others keep the fixed initial
-    positions (when there are any), and the separation is enforced against all agents.
+    Positions are uniform inside the box ``bounds``, or, when ``radius = (r0, r1)`` is set,
+    uniform (in area) on the annulus r0 <= |q - center| <= r1 (intersected with the box when
+    both are given).  Only the agents in ``agents`` (0-based) are re-drawn; the others keep the
+    fixed initial positions (when there are any), and the separation is enforced against all.
     """
 
     seed: int
-    bounds: tuple[tuple[float, float], tuple[float, float]]
+    bounds: tuple[tuple[float, float], tuple[float, float]] | None
     min_separation: float
     agents: tuple[int, ...]
     max_tries: int = 10_000
+    radius: tuple[float, float] | None = None
+    center: tuple[float, float] = (0.0, 0.0)
+
+    def _draw(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        if self.radius is None:
+            assert self.bounds is not None
+            lo = np.array([b[0] for b in self.bounds])
+            hi = np.array([b[1] for b in self.bounds])
+            return rng.uniform(lo, hi, size=(k, 2))
+        r0, r1 = self.radius
+        r = np.sqrt(rng.uniform(r0 * r0, r1 * r1, size=k))
+        a = rng.uniform(0.0, 2.0 * np.pi, size=k)
+        return np.asarray(self.center) + np.stack([r * np.cos(a), r * np.sin(a)], axis=-1)
+
+    def _inside(self, q: np.ndarray) -> bool:
+        if self.bounds is None:
+            return True
+        return all(self.bounds[c][0] <= v <= self.bounds[c][1] for p in q for c, v in enumerate(p))
 
     def sample(self, base: np.ndarray, n: int, seed: int | None = None) -> np.ndarray:
         """``n`` initial team positions (n, N, 2), reproducible for a given seed."""
         rng = np.random.default_rng(self.seed if seed is None else seed)
-        lo = np.array([b[0] for b in self.bounds])
-        hi = np.array([b[1] for b in self.bounds])
         out = np.repeat(base[None], n, axis=0).astype(np.float64)
+        idx = list(self.agents)
         for s in range(n):
             for _ in range(self.max_tries):
                 cand = out[s].copy()
-                cand[list(self.agents)] = rng.uniform(lo, hi, size=(len(self.agents), 2))
+                cand[idx] = self._draw(rng, len(idx))
                 d = np.where(np.eye(len(cand), dtype=bool), np.inf, np.linalg.norm(cand[:, None] - cand[None], axis=-1))
-                if d.min() >= self.min_separation:
+                if d.min() >= self.min_separation and (self.radius is None or self._inside(cand[idx])):
                     out[s] = cand
                     break
             else:
+                where = f"radius {self.radius}" if self.radius is not None else f"{self.bounds}"
                 raise ScenarioError(f"could not place the agents {self.min_separation} apart inside "
-                                    f"{self.bounds} in {self.max_tries} tries (loosen [initial.random])")
+                                    f"{where} in {self.max_tries} tries (loosen [initial.random])")
         return out
 
 
@@ -299,22 +319,34 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
     controlled = tuple(i - 1 for i in controlled_raw)
 
     sampler = None
-    rnd = r.table(data, "initial.random", ("seed", "bounds", "min_separation", "agents"))
+    rnd = r.table(data, "initial.random", ("seed", "bounds", "radius", "center", "min_separation", "agents"))
     if rnd:
+        box = None
         bounds = rnd.get("bounds")
-        ok = (isinstance(bounds, list) and len(bounds) == 2 and all(
-            isinstance(b, list) and len(b) == 2 and all(isinstance(c, int | float) and not isinstance(c, bool)
-                                                        for c in b) and b[0] < b[1] for b in bounds))
-        if not ok:
-            raise r.fail("initial.random.bounds", "[[xmin, xmax], [ymin, ymax]] with min < max", bounds)
+        if bounds is not None or "radius" not in rnd:
+            ok = (isinstance(bounds, list) and len(bounds) == 2 and all(
+                isinstance(b, list) and len(b) == 2 and all(_num(c) for c in b) and b[0] < b[1] for b in bounds))
+            if not ok:
+                raise r.fail("initial.random.bounds", "[[xmin, xmax], [ymin, ymax]] with min < max", bounds)
+            assert isinstance(bounds, list)
+            box = ((float(bounds[0][0]), float(bounds[0][1])), (float(bounds[1][0]), float(bounds[1][1])))
+        radius = None
+        if "radius" in rnd:
+            rad = rnd["radius"]
+            if not (isinstance(rad, list) and len(rad) == 2 and all(_num(c) for c in rad) and 0 <= rad[0] < rad[1]):
+                raise r.fail("initial.random.radius", "[r_min, r_max] with 0 <= r_min < r_max", rad)
+            radius = (float(rad[0]), float(rad[1]))
+        center = (0.0, 0.0)
+        if "center" in rnd:
+            c = r.points([rnd["center"]], "initial.random.center")[0]
+            center = (float(c[0]), float(c[1]))
         which = r.string(rnd, "agents", "initial.random.agents", default="all", choices=("all", "controlled"))
         if which == "controlled" and fixed is None:
             raise r.fail("initial.random.agents", "'all' when initial.positions is not given", which)
-        assert isinstance(bounds, list)
-        box = ((float(bounds[0][0]), float(bounds[0][1])), (float(bounds[1][0]), float(bounds[1][1])))
         sampler = Sampler(seed=r.integer(rnd, "seed", "initial.random.seed", default=0), bounds=box,
                           min_separation=r.number(rnd, "min_separation", "initial.random.min_separation", default=0.0),
-                          agents=controlled if which == "controlled" else tuple(range(n)))
+                          agents=controlled if which == "controlled" else tuple(range(n)), radius=radius,
+                          center=center)
     if fixed is None:
         if sampler is None:
             raise r.fail("initial", "initial.positions or an [initial.random] sampler")

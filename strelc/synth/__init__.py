@@ -1,0 +1,50 @@
+"""Control synthesis: the paper's Problem 1 for any scenario and spec, and the optimisers.
+
+>>> from strelc.agents import load_scenario
+>>> from strelc.synth import Problem, solve
+>>> s = load_scenario("examples/manet/scenario.toml")
+>>> r = solve(Problem.from_scenario(s, seed=3), "pso+sqp", seed=3)
+>>> r.satisfied, r.robustness, r.seconds
+
+Methods: ``pso``, ``sqp``, ``pso+sqp`` (the paper's), ``scp`` (cvxpy), and any object with a
+``name`` and ``minimize(problem, seed=, callback=, x0=)`` (the :class:`Optimizer` protocol).
+See docs/synthesis.md.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from strelc.synth.hybrid import PSOSQP
+from strelc.synth.optimizer import Callback, Optimizer
+from strelc.synth.problem import Objective, Problem, SynthError
+from strelc.synth.pso import PSO
+from strelc.synth.result import EPS_MIN, Progress, Result
+from strelc.synth.scp import SCP
+from strelc.synth.sqp import SQP
+
+METHODS: dict[str, type] = {"pso": PSO, "sqp": SQP, "pso+sqp": PSOSQP, "scp": SCP}
+
+__all__ = ["EPS_MIN", "METHODS", "PSO", "PSOSQP", "SCP", "SQP", "Callback", "Objective", "Optimizer", "Problem",
+           "Progress", "Result", "SynthError", "get_method", "solve"]
+
+
+def get_method(method: str | Optimizer, **options: Any) -> Optimizer:
+    """An optimiser from a name in METHODS (with its options) or an Optimizer object."""
+    if not isinstance(method, str):
+        if not isinstance(method, Optimizer):
+            raise SynthError(f"{type(method).__name__} is not an optimiser (it needs a name and minimize())")
+        return method
+    if method not in METHODS:
+        raise SynthError(f"unknown method '{method}' (expected one of: {', '.join(METHODS)})")
+    return METHODS[method](**options)  # type: ignore[no-any-return]
+
+
+def solve(problem: Problem, method: str | Optimizer = "pso+sqp", seed: int | None = None,
+          callback: Callback | None = None, x0: Any = None, **options: Any) -> Result:
+    """Compile the objective (timed apart), start the clock, run ``method``; the Result."""
+    opt = get_method(method, **options)
+    particles = getattr(opt, "particles", None) or getattr(getattr(opt, "pso", None), "particles", 64)
+    problem.compile(batch=particles)
+    problem.begin()
+    return opt.minimize(problem, seed=seed, callback=callback, x0=x0)

@@ -1,0 +1,85 @@
+"""Particle swarm optimisation, vectorised: the whole swarm is one batched monitor call.
+
+Global-best PSO (Kennedy & Eberhart 1995) with inertia (Shi & Eberhart 1998):
+
+    v <- w v + c1 r1 (p_best - x) + c2 r2 (g_best - x),   |v_i| <= v_max_i,   x <- clip(x + v, box)
+
+with r1, r2 ~ U(0, 1) per component.  Defaults: 64 particles (the paper), w = 0.72,
+c1 = c2 = 1.49 (Clerc's constriction values), v_max = 0.25 x the box width, at most 60
+iterations, stopping early after ``patience`` iterations without an improvement of ``tol``.
+Seeded with NumPy's PCG64: the same seed gives the same swarm.
+
+Written here rather than taken from pyswarms / evosax / nevergrad: the loop is 30 lines, the
+expensive part (the batched objective) is ours either way, and those libraries would add a
+dependency (pyswarms is unmaintained; evosax pulls in a jax-only stack; nevergrad asks one
+point at a time unless driven through its batch ask/tell API, with its own seeding) without
+making a 64-particle swarm on a 52-dimensional box any faster.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from strelc.synth.optimizer import Callback, finite, report
+
+if TYPE_CHECKING:
+    from strelc.synth.problem import Problem
+    from strelc.synth.result import Result
+
+
+@dataclass
+class PSO:
+    """Global-best PSO; ``minimize`` returns the best particle (see the module doc for defaults)."""
+
+    particles: int = 64
+    iterations: int = 60
+    inertia: float = 0.72
+    cognitive: float = 1.49
+    social: float = 1.49
+    velocity_clamp: float = 0.25
+    patience: int = 15
+    tol: float = 1e-5
+    name: str = "pso"
+
+    def swarm(self, problem: Problem, seed: int | None = None, callback: Callback | None = None,
+              x0: np.ndarray | None = None, method: str | None = None) -> tuple[np.ndarray, float, list[float], int]:
+        """Run the swarm; (best x, best loss, best J per iteration, iterations run)."""
+        name = method or self.name
+        rng = np.random.default_rng(seed)
+        lo, hi = problem.bounds
+        vmax = self.velocity_clamp * (hi - lo)
+        x = rng.uniform(lo, hi, size=(self.particles, problem.dim))
+        if x0 is not None:
+            x[0] = np.clip(x0, lo, hi)
+        v = rng.uniform(-vmax, vmax, size=x.shape)
+        f = finite(problem.loss(x), name, 0, "objective value")
+        pbest, pf = x.copy(), f.copy()
+        g = int(np.argmin(pf))
+        history = [-float(pf[g])]
+        report(callback, name, 0, pf[g], problem)
+        stale, it = 0, 0
+        for it in range(1, self.iterations + 1):
+            r1 = rng.random(x.shape)
+            r2 = rng.random(x.shape)
+            v = self.inertia * v + self.cognitive * r1 * (pbest - x) + self.social * r2 * (pbest[g] - x)
+            v = np.clip(v, -vmax, vmax)
+            x = np.clip(x + v, lo, hi)
+            f = finite(problem.loss(x), name, it, "objective value")
+            better = f < pf
+            pbest[better], pf[better] = x[better], f[better]
+            g_new = int(np.argmin(pf))
+            stale = stale + 1 if pf[g_new] > -history[-1] - self.tol else 0
+            g = g_new
+            history.append(-float(pf[g]))
+            report(callback, name, it, pf[g], problem)
+            if stale >= self.patience:
+                break
+        return pbest[g].copy(), float(pf[g]), history, it
+
+    def minimize(self, problem: Problem, seed: int | None = None, callback: Callback | None = None,
+                 x0: np.ndarray | None = None) -> Result:
+        x, _, history, it = self.swarm(problem, seed, callback, x0)
+        return problem.result(x, self.name, history=history, iterations=it)

@@ -1,0 +1,87 @@
+"""What an optimiser hands back: the controls, their trajectory and an independent re-check.
+
+``robustness`` is the objective's own (smooth) team robustness at time 0; ``exact_robustness``
+is the same semantics with exact max/min (beta unset) and ``satisfied`` the boolean verdict,
+both recomputed on NumPy from the rolled-out trace, so they do not depend on the optimiser's
+backend or on the smoothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from strelc.agents.rollout import Rollout
+    from strelc.synth.problem import Problem
+
+EPS_MIN = 0.001  # the paper's eps_min: a run is kept (smooth success) when rho~_c >= eps_min
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Reported to a callback once per iteration: ``best`` is the best objective J so far."""
+
+    method: str
+    iteration: int
+    best: float
+    evaluations: int
+
+
+@dataclass
+class Result:
+    """One synthesis run.  ``history`` is the best objective J per iteration."""
+
+    method: str
+    seed: int | None
+    controls: np.ndarray  # (H, n_controlled, 2), admissible (bounded)
+    trace: Rollout  # NumPy rollout of the controls (positions included)
+    robustness: float  # smooth (the objective's) team robustness at t = 0
+    exact_robustness: float  # same semantics, exact max/min
+    satisfied: bool  # boolean semantics at t = 0
+    cost: float  # gamma * sum ||u||^2
+    objective: float  # robustness - cost
+    seconds: float  # optimisation time, compilation excluded
+    compile_seconds: float
+    iterations: int
+    evaluations: int
+    history: list[float] = field(default_factory=list)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def smooth_success(self) -> bool:
+        """The paper's success: rho~_c >= eps_min."""
+        return self.robustness >= EPS_MIN
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON-ready numbers (``strelc synth`` writes them to summary.json)."""
+        return {"method": self.method, "seed": self.seed, "robustness": self.robustness,
+                "exact_robustness": self.exact_robustness, "satisfied": self.satisfied,
+                "smooth_success": self.smooth_success, "cost": self.cost, "objective": self.objective,
+                "seconds": self.seconds, "compile_seconds": self.compile_seconds, "iterations": self.iterations,
+                "evaluations": self.evaluations, "history": self.history,
+                **{k: v for k, v in self.info.items() if isinstance(v, int | float | str | bool)}}
+
+
+def evaluate(problem: Problem, x: np.ndarray, method: str, history: list[float], iterations: int, seconds: float,
+             info: dict[str, Any]) -> Result:
+    """Build the Result of decision ``x`` (see the module doc)."""
+    s = problem.scenario
+    u = s.dynamics.admissible(_np(), problem.controls(x))
+    trace = s.rollout(u, backend="numpy", initial=problem.initial)
+    smooth = float(s.monitor("numpy")(trace).team[0])
+    exact = float(s.monitor("numpy", beta=None)(trace).team[0])
+    verdict = bool(s.monitor("numpy", semantics="boolean", beta=None)(trace).team[0])
+    cost = float(s.cost(u))
+    return Result(method=method, seed=problem.seed, controls=np.asarray(u), trace=trace, robustness=smooth,
+                  exact_robustness=exact, satisfied=verdict, cost=cost, objective=smooth - cost, seconds=seconds,
+                  compile_seconds=problem.objective.compile_seconds, iterations=iterations,
+                  evaluations=problem.evaluations, history=[float(h) for h in history], info=info)
+
+
+def _np() -> Any:
+    from strelc.backends import get_backend
+
+    return get_backend("numpy")
