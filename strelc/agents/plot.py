@@ -141,12 +141,14 @@ def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 150) -> None:
 
 
 def rollout_figures(scenario: Any, controls: np.ndarray | None = None, steps: Sequence[int] | None = None,
-                    robustness: bool = False, goal: tuple[tuple[float, float], float] | None = None) -> Any:
-    """The snapshot figure (or, with ``robustness``, the robustness figure) of a scenario rollout (NumPy)."""
+                    robustness: bool = False, goal: tuple[tuple[float, float], float] | None = None,
+                    initial: np.ndarray | None = None) -> Any:
+    """The snapshot figure (or, with ``robustness``, the robustness figure) of a scenario rollout (NumPy),
+    from the scenario's initial positions or ``initial`` (N, 2)."""
     from strelc.agents.graphs import Voronoi
 
     u = scenario.zero_controls() if controls is None else np.asarray(controls, dtype=np.float64)
-    r = scenario.rollout(u)
+    r = scenario.rollout(u, initial=initial)
     labels = _type_labels(scenario)
     if r.positions.ndim != 3:
         raise StrelError(f"plots need one rollout, got a batch of controls with shape {u.shape}")

@@ -20,7 +20,7 @@ class ExitCode(IntEnum):
     INTERNAL = 3
 
 
-SUBCOMMANDS: tuple[str, ...] = ("check", "fmt", "compile", "monitor", "plot")
+SUBCOMMANDS: tuple[str, ...] = ("check", "fmt", "compile", "monitor", "plot", "synth")
 
 
 def _available() -> dict[str, object]:

@@ -10,7 +10,8 @@ HELP = "plot a scenario rollout: team snapshots with graphs and trajectories, or
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", metavar="SCENARIO", help="a scenario .toml file")
     p.add_argument("--controls", metavar="FILE.npz", default=None,
-                   help="controls to roll out: key 'controls' of shape (H, n_controlled, 2) (default: zeros)")
+                   help="controls to roll out: key 'controls' of shape (H, n_controlled, 2) (default: zeros), and "
+                   "optionally 'initial' (N, 2), the initial positions (as `strelc synth` writes)")
     p.add_argument("--steps", metavar="K,K,...", default=None, help="time steps to draw (default: 4 evenly spaced)")
     p.add_argument("--robustness", action="store_true", help="plot robustness per agent over time instead")
     p.add_argument("-o", "--output", metavar="OUT", required=True, help="output file (.png, .svg or .pdf)")
@@ -24,13 +25,14 @@ def run(args: argparse.Namespace) -> int:
     from strelc.diagnostics import StrelError
 
     scenario = load_scenario(args.scenario)
-    controls = None
+    controls = initial = None
     if args.controls:
         try:
             with np.load(args.controls, allow_pickle=False) as z:
                 if "controls" not in z:
                     raise StrelError(f"{args.controls}: no array 'controls' (keys: {', '.join(z.files)})")
                 controls = np.asarray(z["controls"], dtype=np.float64)
+                initial = np.asarray(z["initial"], dtype=np.float64) if "initial" in z else None
         except (OSError, ValueError) as e:
             raise StrelError(f"{args.controls}: cannot read the controls ({e})") from e
         expected = (scenario.horizon, scenario.n_controlled, 2)
@@ -43,7 +45,9 @@ def run(args: argparse.Namespace) -> int:
             steps = [int(s) for s in args.steps.split(",") if s.strip()]
         except ValueError as e:
             raise StrelError(f"--steps expects comma-separated integers, got '{args.steps}'") from e
-    fig = rollout_figures(scenario, controls, steps, robustness=args.robustness)
+    if initial is not None and initial.shape != (scenario.n_agents, 2):
+        raise StrelError(f"{args.controls}: initial has shape {initial.shape}, expected ({scenario.n_agents}, 2)")
+    fig = rollout_figures(scenario, controls, steps, robustness=args.robustness, initial=initial)
     save_figure(fig, args.output)
     print(f"wrote {args.output}")
     return 0

@@ -1,0 +1,131 @@
+"""``strelc synth SCENARIO.toml``: solve the scenario's control-synthesis problem and write the run.
+
+Writes DIR/summary.json, DIR/trace.npz (re-check it with ``strelc monitor SPEC DIR/trace.npz``),
+DIR/controls.npz (``strelc plot SCENARIO --controls DIR/controls.npz``) and DIR/trajectory.png,
+each atomically, only after the run has finished (Ctrl-C leaves no partial file).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+HELP = "synthesise controls that satisfy the scenario's spec (PSO, SQP, PSO+SQP or SCP) and write the run"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from strelc.synth import METHODS
+
+    p.add_argument("scenario", metavar="SCENARIO", help="a scenario .toml file")
+    p.add_argument("--method", default="pso+sqp", metavar="|".join(METHODS),
+                   help="optimiser (default: pso+sqp, the paper's two-stage method)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="draw the initial state from the scenario's [initial.random] sampler with this seed "
+                        "(also seeds the optimiser); without it the fixed initial positions are used")
+    p.add_argument("--backend", choices=("jax", "torch"), default="jax", help="autodiff backend (default: jax)")
+    p.add_argument("--particles", type=int, default=None, help="PSO swarm size (default: 64)")
+    p.add_argument("--iterations", type=int, default=None, help="iterations of the (first-stage) method")
+    p.add_argument("--no-plot", action="store_true", help="skip DIR/trajectory.png")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.add_argument("--out", metavar="DIR", required=True, help="output directory (created if needed)")
+
+
+def _options(args: argparse.Namespace) -> dict[str, Any]:
+    from strelc.synth import PSO, SQP
+    from strelc.synth.problem import SynthError
+
+    for name in ("particles", "iterations"):
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            raise SynthError(f"--{name} must be a positive integer, got {v}")
+    pso: dict[str, int] = {}
+    if args.particles is not None:
+        pso["particles"] = args.particles
+    if args.iterations is not None:
+        pso["iterations"] = args.iterations
+    if args.method == "pso":
+        return pso
+    if args.method == "pso+sqp":
+        return {"pso": PSO(**pso), "sqp": SQP()} if pso else {}
+    if args.particles is not None:
+        raise SynthError(f"--particles applies to pso and pso+sqp, not to {args.method}")
+    return {"iterations": args.iterations} if args.iterations is not None else {}
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from strelc.agents.scenario import load_scenario
+    from strelc.synth import METHODS, Problem, get_method, solve
+    from strelc.synth.problem import SynthError
+    from strelc.traces import atomic_write, save_npz
+
+    if args.method not in METHODS:
+        raise SynthError(f"unknown method '{args.method}' (expected one of: {', '.join(METHODS)})")
+    scenario = load_scenario(args.scenario)
+    problem = Problem.from_scenario(scenario, seed=args.seed, backend=args.backend)
+    opt = get_method(args.method, **_options(args))
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise SynthError(f"{out}: cannot create the output directory ({e.strerror})") from e
+
+    quiet = args.quiet
+    if not quiet:
+        print(f"{scenario.name}: {opt.name}, {problem.dim} decision variables, backend {args.backend} "
+              "(compiling ...)", file=sys.stderr)
+    bar, callback = _progress(opt, quiet)
+    try:
+        result = solve(problem, opt, seed=args.seed, callback=callback)
+    finally:
+        if bar is not None:
+            bar.close()
+
+    verdict = "satisfied" if result.satisfied else "NOT satisfied"
+    print(f"{scenario.name} [{result.method}, seed {result.seed}]: {verdict}; robustness {result.robustness:.4f} "
+          f"(smooth), {result.exact_robustness:.4f} (exact); cost {result.cost:.4f}; {result.seconds:.3f} s "
+          f"(+ {result.compile_seconds:.1f} s compile)")
+    summary = result.summary() | {"scenario": str(scenario.path), "backend": args.backend,
+                                  "initial": problem.initial.tolist()}
+    atomic_write(out / "controls.npz", lambda f: np.savez(f, controls=result.controls, initial=problem.initial))
+    save_npz(out / "trace.npz", result.trace.as_trace())
+    if not args.no_plot:
+        _plot(scenario, result, problem.initial, out / "trajectory.png")
+    atomic_write(out / "summary.json", lambda f: f.write(json.dumps(summary, indent=2) + "\n"), mode="w")
+    print(f"wrote {out}/summary.json, trace.npz, controls.npz" + ("" if args.no_plot else ", trajectory.png"))
+    return 0
+
+
+def _progress(opt: Any, quiet: bool) -> tuple[Any, Any]:
+    """A tqdm bar over the method's iterations (best objective J in the postfix), or nothing."""
+    if quiet:
+        return None, None
+    from tqdm import tqdm
+
+    total = sum(getattr(m, "iterations", 0) for m in (opt, getattr(opt, "pso", None), getattr(opt, "sqp", None))
+                if m is not None) or None
+    bar = tqdm(total=total, desc=opt.name, unit="it", file=sys.stderr, leave=False, dynamic_ncols=True,
+               disable=None)  # None: off when stderr is not a terminal
+
+    def callback(p: Any) -> None:
+        bar.n = p.iteration
+        bar.set_postfix_str(f"best J {p.best:.4f}, {p.evaluations} evals", refresh=False)
+        bar.refresh()
+
+    return bar, callback
+
+
+def _plot(scenario: Any, result: Any, initial: Any, path: Path) -> None:
+    from strelc.agents.plot import rollout_figures, save_figure
+
+    H = scenario.horizon
+    steps = sorted({0, H // 3, (2 * H) // 3, H})
+    fig = rollout_figures(scenario, result.controls, steps, initial=initial)
+    fig.suptitle(f"{scenario.name}: {result.method}, robustness {result.robustness:.4f} smooth, "
+                 f"{result.exact_robustness:.4f} exact ({'satisfied' if result.satisfied else 'violated'})")
+    fig.subplots_adjust(top=0.8)
+    save_figure(fig, path)
