@@ -99,14 +99,14 @@ def test_jax_jit_and_scipy_callback(manet) -> None:  # type: ignore[no-untyped-d
 
 # ----------------------------------------------------------------------------- with the compiler
 
-def _monitor_cli(tmp_path: Path, trace: Trace, semantics: str, beta: float | None) -> np.ndarray:
+def _monitor_cli(tmp_path: Path, trace: Trace, semantics: str, beta: float | None, rho_max: float) -> np.ndarray:
     from strelc.cli import main
     from strelc.traces import save_npz
 
     f, out = tmp_path / "trace.npz", tmp_path / "values.npz"
     save_npz(f, trace)
     argv = ["monitor", str(ROOT / "examples" / "manet.strel"), str(f), "--semantics", semantics, "--spec", "phi",
-            "--out", str(out)]
+            "--out", str(out), "--rho-max", str(rho_max)]
     if beta is not None:
         argv += ["--beta", str(beta)]
     assert main(argv) == 0
@@ -121,7 +121,7 @@ def test_rollout_robustness_matches_strelc_monitor(manet, tmp_path: Path, semant
     u = heading_controls(manet, np.array([[-0.15, 0.15], [0.15, -0.15]]), 11)
     r = manet.rollout(u)
     mine = manet.monitor(semantics=semantics, beta=beta)(r).values
-    theirs = _monitor_cli(tmp_path, r.as_trace(), semantics, beta)
+    theirs = _monitor_cli(tmp_path, r.as_trace(), semantics, beta, manet.params.rho_max)
     np.testing.assert_allclose(np.asarray(mine, dtype=float), np.asarray(theirs, dtype=float), atol=1e-12)
     # the same positions through trace_of give the same trace
     again = trace_of(manet, r.positions)

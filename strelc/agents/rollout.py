@@ -49,13 +49,15 @@ def resolve_backend(backend: Any) -> Any:
     return backend
 
 
-def heading_controls(scenario: Scenario, targets: np.ndarray, steps: int, limit: float = 0.2) -> np.ndarray:
+def heading_controls(scenario: Scenario, targets: np.ndarray, steps: int, limit: float = 0.2,
+                     initial: np.ndarray | None = None) -> np.ndarray:
     """Controls (H, n_controlled, 2) that steer the controlled agents in straight lines to ``targets``,
     arriving after ``steps`` steps and then holding; each component clipped to |u| <= ``limit``.
 
-    A hand-made baseline (single-integrator steps q += u), e.g. for plots and tests; not optimised.
+    A hand-made baseline (single-integrator steps q += u), e.g. for plots, tests and the results
+    tables; not optimised.  ``initial`` (N, 2) overrides the scenario's initial positions.
     """
-    q = np.asarray(scenario.initial)[list(scenario.controlled)].copy()
+    q = np.asarray(scenario.initial if initial is None else initial)[list(scenario.controlled)].copy()
     u = np.zeros((scenario.horizon, len(q), 2))
     for k in range(scenario.horizon):
         u[k] = np.clip((targets - q) / max(steps - k, 1), -limit, limit)

@@ -6,7 +6,8 @@ Global-best PSO (Kennedy & Eberhart 1995) with inertia (Shi & Eberhart 1998):
 
 with r1, r2 ~ U(0, 1) per component.  Defaults: 64 particles (the paper), w = 0.72,
 c1 = c2 = 1.49 (Clerc's constriction values), v_max = 0.25 x the box width, at most 60
-iterations, stopping early after ``patience`` iterations without an improvement of ``tol``.
+iterations, stopping early after ``patience`` iterations without an improvement of ``tol``
+once the objective is positive (a swarm on a plateau of violation keeps exploring).
 Seeded with NumPy's PCG64: the same seed gives the same swarm.
 
 Written here rather than taken from pyswarms / evosax / nevergrad: the loop is 30 lines, the
@@ -42,7 +43,25 @@ class PSO:
     velocity_clamp: float = 0.25
     patience: int = 15
     tol: float = 1e-5
+    init: str = "headings"
     name: str = "pso"
+
+    def initial_swarm(self, problem: Problem, rng: np.random.Generator) -> np.ndarray:
+        """Particles (P, dim).  ``uniform``: every component uniform in the box (a random walk of
+        the agents, which stays near the start: displacement ~ sqrt(H) x step).  ``headings``
+        (default): half the swarm holds one control per agent over the horizon (straight lines
+        in random directions and speeds, which reach the whole reachable set), jittered by 10% of
+        the box; the other half uniform."""
+        lo, hi = problem.bounds
+        x = rng.uniform(lo, hi, size=(self.particles, problem.dim))
+        if self.init == "uniform":
+            return x
+        H, nc, _ = problem.shape
+        k = self.particles // 2
+        lo3, hi3 = problem.controls(lo)[0], problem.controls(hi)[0]  # (nc, 2)
+        held = rng.uniform(lo3, hi3, size=(k, 1, nc, 2)) + 0.1 * (hi3 - lo3) * rng.uniform(-1, 1, size=(k, H, nc, 2))
+        x[:k] = np.clip(problem.vector(held), lo, hi)
+        return x
 
     def swarm(self, problem: Problem, seed: int | None = None, callback: Callback | None = None,
               x0: np.ndarray | None = None, method: str | None = None) -> tuple[np.ndarray, float, list[float], int]:
@@ -51,7 +70,7 @@ class PSO:
         rng = np.random.default_rng(seed)
         lo, hi = problem.bounds
         vmax = self.velocity_clamp * (hi - lo)
-        x = rng.uniform(lo, hi, size=(self.particles, problem.dim))
+        x = self.initial_swarm(problem, rng)
         if x0 is not None:
             x[0] = np.clip(x0, lo, hi)
         v = rng.uniform(-vmax, vmax, size=x.shape)
@@ -75,7 +94,7 @@ class PSO:
             g = g_new
             history.append(-float(pf[g]))
             report(callback, name, it, pf[g], problem)
-            if stale >= self.patience:
+            if stale >= self.patience and history[-1] > 0:  # on a plateau of violation, keep exploring
                 break
         return pbest[g].copy(), float(pf[g]), history, it
 
