@@ -13,6 +13,7 @@ See docs/synthesis.md.
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from strelc.synth.hybrid import PSOSQP
@@ -42,9 +43,14 @@ def get_method(method: str | Optimizer, **options: Any) -> Optimizer:
 
 def solve(problem: Problem, method: str | Optimizer = "pso+sqp", seed: int | None = None,
           callback: Callback | None = None, x0: Any = None, **options: Any) -> Result:
-    """Compile the objective (timed apart), start the clock, run ``method``; the Result."""
+    """Compile the objective (and the method's own set-up, e.g. SCP's QP) apart from the timed run,
+    start the clock, run ``method``; the Result."""
     opt = get_method(method, **options)
     particles = getattr(opt, "particles", None) or getattr(getattr(opt, "pso", None), "particles", 64)
     problem.compile(batch=particles)
+    if hasattr(opt, "prepare"):
+        t0 = time.perf_counter()
+        opt.prepare(problem)
+        problem.objective.compile_seconds += time.perf_counter() - t0
     problem.begin()
     return opt.minimize(problem, seed=seed, callback=callback, x0=x0)

@@ -217,6 +217,13 @@ class Problem:
         v, g = self.objective.value_and_grad(self.controls(x), self.initial)
         return -v, -g.ravel()
 
+    @property
+    def quadratic_cost(self) -> float:
+        """gamma when the cost is exactly gamma ||x||^2 on the box (clip bounds or none), else 0 (SCP then
+        linearises the whole objective)."""
+        b = self.scenario.dynamics.bounds
+        return self.scenario.gamma if b is None or b.mode == "clip" else 0.0
+
     def result(self, x: np.ndarray, method: str, history: list[float] | None = None, iterations: int = 0,
                **info: Any) -> Result:
         """The :class:`Result` of decision ``x``: exact robustness and verdict re-checked on NumPy."""
@@ -237,3 +244,57 @@ def check_scenario(scenario: Scenario) -> None:
     if scenario.horizon < hrz:
         raise SynthError(f"{scenario._where()}: error: horizon {scenario.horizon} is shorter than the spec's "
                          f"horizon hrz(phi) = {hrz}; the robustness at time 0 would read past the plan")
+
+
+@dataclass
+class FunctionProblem:
+    """A plain box-constrained minimisation with the interface the optimisers use, for trying an
+    optimiser on a known function (tests, tuning): ``loss(X)`` rows -> values, ``grad(x)``.
+
+    ``result`` returns a :class:`strelc.synth.result.Optimum` (no trajectory to re-check).
+    """
+
+    f: Any
+    grad: Any
+    lower: np.ndarray
+    upper: np.ndarray
+    quadratic_cost: float = 0.0
+    evaluations: int = 0
+    gradients: int = 0
+
+    @property
+    def dim(self) -> int:
+        return len(self.lower)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return (1, 1, self.dim)
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.lower, dtype=np.float64), np.asarray(self.upper, dtype=np.float64)
+
+    def controls(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        return x.reshape(*x.shape[:-1], *self.shape)
+
+    def vector(self, controls: np.ndarray) -> np.ndarray:
+        u = np.asarray(controls, dtype=np.float64)
+        return u.reshape(*u.shape[:-3], self.dim)
+
+    def loss(self, X: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+        self.evaluations += len(X)
+        return np.asarray([self.f(x) for x in X], dtype=np.float64)
+
+    def loss_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        self.evaluations += 1
+        self.gradients += 1
+        return float(self.f(x)), np.asarray(self.grad(x), dtype=np.float64)
+
+    def result(self, x: np.ndarray, method: str, history: list[float] | None = None, iterations: int = 0,
+               **info: Any) -> Any:
+        from strelc.synth.result import Optimum
+
+        x = np.asarray(x, dtype=np.float64)
+        return Optimum(method, x, float(self.f(x)), list(history or []), iterations, self.evaluations, info)

@@ -56,10 +56,10 @@ class PSO:
         x = rng.uniform(lo, hi, size=(self.particles, problem.dim))
         if self.init == "uniform":
             return x
-        H, nc, _ = problem.shape
+        H, nc, c = problem.shape
         k = self.particles // 2
-        lo3, hi3 = problem.controls(lo)[0], problem.controls(hi)[0]  # (nc, 2)
-        held = rng.uniform(lo3, hi3, size=(k, 1, nc, 2)) + 0.1 * (hi3 - lo3) * rng.uniform(-1, 1, size=(k, H, nc, 2))
+        lo3, hi3 = problem.controls(lo)[0], problem.controls(hi)[0]  # (nc, c)
+        held = rng.uniform(lo3, hi3, size=(k, 1, nc, c)) + 0.1 * (hi3 - lo3) * rng.uniform(-1, 1, size=(k, H, nc, c))
         x[:k] = np.clip(problem.vector(held), lo, hi)
         return x
 

@@ -65,6 +65,19 @@ class Result:
                 **{k: v for k, v in self.info.items() if isinstance(v, int | float | str | bool)}}
 
 
+@dataclass
+class Optimum:
+    """What an optimiser returns on a :class:`strelc.synth.problem.FunctionProblem`."""
+
+    method: str
+    x: np.ndarray
+    loss: float
+    history: list[float]
+    iterations: int
+    evaluations: int
+    info: dict[str, Any] = field(default_factory=dict)
+
+
 def evaluate(problem: Problem, x: np.ndarray, method: str, history: list[float], iterations: int, seconds: float,
              info: dict[str, Any]) -> Result:
     """Build the Result of decision ``x`` (see the module doc)."""

@@ -18,7 +18,7 @@ constraints on the controls variable u (H, n_controlled * 2), e.g. a speed limit
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -29,6 +29,9 @@ from strelc.synth.problem import SynthError
 if TYPE_CHECKING:
     from strelc.synth.problem import Problem
     from strelc.synth.result import Result
+
+
+_SUBPROBLEMS: dict[tuple[Any, ...], Any] = {}  # parametrised QPs, built once per size, cost weight and constraints
 
 
 @dataclass
@@ -43,34 +46,38 @@ class SCP:
     start: str = "zeros"
     constraints: Callable[[Any], list[Any]] | None = None
     name: str = "scp"
-    _cache: dict[tuple[int, int, int, bool], Any] = field(default_factory=dict, repr=False)
 
-    def _subproblem(self, problem: Problem, quadratic: bool) -> Any:
+    def _subproblem(self, problem: Problem) -> Any:
         try:
             import cvxpy as cp
         except ImportError as e:
             raise SynthError("the scp method needs cvxpy (pip install 'strelc[cvxpy]')") from e
         H, nc, _ = problem.shape
-        key = (H, nc, problem.dim, quadratic)
-        if key not in self._cache:
+        key = (H, nc, problem.dim, problem.quadratic_cost, self.constraints)
+        if key not in _SUBPROBLEMS:
             lo, hi = problem.bounds
             d = cp.Variable(problem.dim)
             g, xk, r = cp.Parameter(problem.dim), cp.Parameter(problem.dim), cp.Parameter(nonneg=True)
-            gamma = problem.scenario.gamma
-            gain = g @ d - (gamma * cp.sum_squares(xk + d) if quadratic and gamma > 0 else 0)
+            gamma = problem.quadratic_cost
+            gain = g @ d - (gamma * cp.sum_squares(xk + d) if gamma > 0 else 0)
             cons = [xk + d >= lo, xk + d <= hi, d <= r, d >= -r]
             if self.constraints is not None:
                 cons += self.constraints(cp.reshape(xk + d, (H, nc * 2), order="C"))
-            self._cache[key] = (cp.Problem(cp.Maximize(gain), cons), d, g, xk, r)
-        return self._cache[key]
+            _SUBPROBLEMS[key] = (cp.Problem(cp.Maximize(gain), cons), d, g, xk, r)
+        return _SUBPROBLEMS[key]
+
+    def prepare(self, problem: Problem) -> None:
+        """Build and canonicalise the parametrised QP now (``solve`` counts it as compile time)."""
+        qp, _, g, xk, r = self._subproblem(problem)
+        lo, hi = problem.bounds
+        g.value, xk.value, r.value = np.zeros(problem.dim), np.clip(np.zeros(problem.dim), lo, hi), 0.0
+        qp.solve(solver=self.solver)
 
     def minimize(self, problem: Problem, seed: int | None = None, callback: Callback | None = None,
                  x0: np.ndarray | None = None) -> Result:
         lo, hi = problem.bounds
-        b = problem.scenario.dynamics.bounds
-        quadratic = b is None or b.mode == "clip"
-        gamma = problem.scenario.gamma if quadratic else 0.0
-        qp, d, g, xk, r = self._subproblem(problem, quadratic)
+        gamma = problem.quadratic_cost
+        qp, d, g, xk, r = self._subproblem(problem)
         if x0 is None:
             x0 = (np.random.default_rng(seed).uniform(lo, hi) if self.start == "random" else np.zeros(problem.dim))
         x = np.clip(np.asarray(x0, dtype=np.float64), lo, hi)
@@ -80,7 +87,7 @@ class SCP:
         it = 0
         for it in range(1, self.iterations + 1):
             finite(np.append(grad, f), self.name, it, "objective value or gradient")
-            g.value = -grad + (2.0 * gamma * x if quadratic else 0.0)  # gradient of the robustness alone
+            g.value = -grad + 2.0 * gamma * x  # the gradient of the robustness alone
             xk.value, r.value = x, radius
             qp.solve(solver=self.solver, warm_start=True)
             if d.value is None:
