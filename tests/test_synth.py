@@ -243,3 +243,11 @@ def test_cli_synth_interrupted_leaves_no_file(tmp_path: Path, monkeypatch, capsy
     assert main(["synth", str(f), "--method", "pso", "--particles", "8", "--out", str(out)]) == 1
     assert "interrupted" in capsys.readouterr().err
     assert list(out.iterdir()) == []
+
+
+def test_scp_takes_user_convex_constraints(manet) -> None:  # type: ignore[no-untyped-def]
+    cp = pytest.importorskip("cvxpy")
+    scp = SCP(constraints=lambda u: [cp.norm(u[:, 2 * i:2 * i + 2], axis=1) <= 0.15 for i in range(2)])
+    r = solve(Problem.from_scenario(manet, seed=3), scp)
+    speeds = np.linalg.norm(r.controls, axis=-1)
+    assert speeds.max() <= 0.15 + 1e-6 and speeds.max() > 0.14  # the limit binds (a box alone allows 0.28)

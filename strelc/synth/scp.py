@@ -11,8 +11,9 @@ accepted when the actual gain J(x_k + d) - J(x_k) is at least ``accept`` x the p
 the radius doubles after a good prediction (ratio > 0.75) at the region's edge and halves after
 a poor one (ratio < 0.25).  With tanh-squashed bounds the cost is not a quadratic of x, so the
 whole objective J is linearised instead.  ``constraints(u)`` adds the user's own convex
-constraints on the controls variable u (H, n_controlled * 2), e.g. a speed limit
-``[cp.norm(u[:, 0:2], axis=1) <= 0.2]``, which a box cannot express and PSO/SQP cannot take.
+constraints on the controls variable u (H, n_controlled * 2; agent l's two components in
+columns 2l, 2l+1), e.g. agent 0's speed limit ``[cp.norm(u[:, 0:2], axis=1) <= 0.2]``, which a
+box cannot express and PSO/SQP cannot take.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ class SCP:
     radius: float = 0.25  # initial trust radius, a fraction of the box width
     min_radius: float = 1e-5
     accept: float = 0.1
-    solver: str = "OSQP"
+    solver: str | None = None  # None: OSQP for the plain QP, cvxpy's choice (Clarabel) with user constraints
     start: str = "zeros"
     constraints: Callable[[Any], list[Any]] | None = None
     name: str = "scp"
@@ -66,12 +67,16 @@ class SCP:
             _SUBPROBLEMS[key] = (cp.Problem(cp.Maximize(gain), cons), d, g, xk, r)
         return _SUBPROBLEMS[key]
 
+    @property
+    def _solver(self) -> str | None:
+        return self.solver or ("OSQP" if self.constraints is None else None)
+
     def prepare(self, problem: Problem) -> None:
         """Build and canonicalise the parametrised QP now (``solve`` counts it as compile time)."""
         qp, _, g, xk, r = self._subproblem(problem)
         lo, hi = problem.bounds
         g.value, xk.value, r.value = np.zeros(problem.dim), np.clip(np.zeros(problem.dim), lo, hi), 0.0
-        qp.solve(solver=self.solver)
+        qp.solve(solver=self._solver)
 
     def minimize(self, problem: Problem, seed: int | None = None, callback: Callback | None = None,
                  x0: np.ndarray | None = None) -> Result:
@@ -89,7 +94,7 @@ class SCP:
             finite(np.append(grad, f), self.name, it, "objective value or gradient")
             g.value = -grad + 2.0 * gamma * x  # the gradient of the robustness alone
             xk.value, r.value = x, radius
-            qp.solve(solver=self.solver, warm_start=True)
+            qp.solve(solver=self._solver, warm_start=True)
             if d.value is None:
                 raise SynthError(f"{self.name}: the convex subproblem failed at iteration {it} ({qp.status})")
             step = np.asarray(d.value)
