@@ -86,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
 
     verdict = "satisfied" if result.satisfied else "NOT satisfied"
-    print(f"{scenario.name} [{result.method}, seed {result.seed}]: {verdict}; robustness {result.robustness:.4f} "
+    start = "fixed start" if result.seed is None else f"seed {result.seed}"
+    print(f"{scenario.name} [{result.method}, {start}]: {verdict}; robustness {result.robustness:.4f} "
           f"(smooth), {result.exact_robustness:.4f} (exact); cost {result.cost:.4f}; {result.seconds:.3f} s "
           f"(+ {result.compile_seconds:.1f} s compile)")
     summary = result.summary() | {"scenario": str(scenario.path), "backend": args.backend,
