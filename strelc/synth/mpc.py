@@ -1,0 +1,158 @@
+"""Receding-horizon control: re-solve the synthesis problem at every step from the state reached.
+
+At step k the positions q[0..k] are facts (what the team did, disturbances included) and the
+decision is the rest of the plan u[k..H-1]; the objective is still the spec's robustness at
+time 0 of the whole trajectory, past and planned, so the horizon shrinks as the spec's windows
+pass.  Step 0 solves the full problem (PSO+SQP by default); every later step warm-starts SQP
+from the tail of the previous plan.  One jax compilation serves every step: the past is a
+padded (H+1, N, 2) array and k a traced index.  Single-integrator dynamics only (their state is
+the position; other models also carry velocities or headings that a position history does not
+give back).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from strelc.synth.hybrid import PSOSQP
+from strelc.synth.problem import Problem, SynthError
+from strelc.synth.sqp import SQP
+
+if TYPE_CHECKING:
+    from strelc.agents.scenario import Scenario
+
+
+@dataclass
+class TailObjective:
+    """J over the plan's tail u[k..H-1] given the positions so far (jax, compiled once per scenario)."""
+
+    scenario: Scenario
+    _vg: Any = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        import jax
+        import jax.numpy as jnp
+
+        from strelc.agents.dynamics import team_positions
+        from strelc.agents.rollout import trace_of
+
+        s = self.scenario
+        if s.dynamics.model != "single_integrator":
+            raise SynthError(f"receding-horizon control needs single_integrator dynamics, not {s.dynamics.model}")
+        monitor = s.monitor("jax")
+        B = monitor._B
+        H = s.horizon
+
+        def value(u: Any, past: Any, k: Any) -> Any:
+            steps = jnp.arange(H + 1)
+            ahead = team_positions(B, s.dynamics, past[k], jnp.roll(u, -k, axis=0), s.controlled)
+            positions = jnp.where((steps <= k)[:, None, None], past, ahead[jnp.clip(steps - k, 0, H)])
+            tr = trace_of(s, positions, B)
+            team = monitor.robustness(tr.signals, s.attribute_arrays, tr.adjacency, tr.edges).team
+            return team[0] - s.cost(u * (steps[:H] >= k)[:, None, None], backend=B)
+
+        self._vg = jax.jit(jax.value_and_grad(value))
+
+    def loss_and_grad(self, tail: np.ndarray, past: np.ndarray, k: int) -> tuple[float, np.ndarray]:
+        H, nc = self.scenario.horizon, self.scenario.n_controlled
+        u = np.zeros((H, nc, 2))
+        u[k:] = tail.reshape(H - k, nc, 2)
+        v, g = self._vg(u, past, k)
+        return -float(v), -np.asarray(g)[k:].ravel()
+
+
+@dataclass
+class _Tail:
+    """The interface SQP.refine needs, for the tail problem at step k."""
+
+    objective: TailObjective
+    past: np.ndarray
+    k: int
+    lower: np.ndarray
+    upper: np.ndarray
+    evaluations: int = 0
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.lower, self.upper
+
+    def loss_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        self.evaluations += 1
+        return self.objective.loss_and_grad(x, self.past, self.k)
+
+
+@dataclass
+class MPCRun:
+    """A closed-loop run: the realised positions and controls, their exact verdict, and timings."""
+
+    positions: np.ndarray  # (H+1, N, 2), disturbances included
+    controls: np.ndarray  # (H, n_controlled, 2) applied
+    exact_robustness: float
+    satisfied: bool
+    first_seconds: float  # the step-0 solve
+    step_seconds: list[float]  # each re-plan after it
+    open_loop_controls: np.ndarray | None = None  # the step-0 plan
+    open_loop_positions: np.ndarray | None = None  # the step-0 plan applied blindly, same disturbances
+    open_loop_satisfied: bool | None = None
+
+
+@dataclass
+class RecedingHorizon:
+    """Closed-loop control by re-planning (see the module doc); ``noise`` is the standard deviation of
+    a Gaussian disturbance added to every controlled agent's position at every step."""
+
+    first: Any = field(default_factory=PSOSQP)
+    replan: SQP = field(default_factory=lambda: SQP(iterations=30))
+    _tails: dict[int, TailObjective] = field(default_factory=dict, repr=False)
+
+    def run(self, scenario: Scenario, initial: np.ndarray | None = None, seed: int | None = None,
+            noise: float = 0.0, open_loop: bool = True) -> MPCRun:
+        from strelc.synth import solve
+
+        problem = Problem.from_scenario(scenario, seed=seed, initial=initial)
+        tail = self._tails.setdefault(id(scenario), TailObjective(scenario))
+        plan = solve(problem, self.first, seed=seed)
+        first_seconds = plan.seconds
+        H, nc = scenario.horizon, scenario.n_controlled
+        lo, hi = problem.bounds
+        lo3, hi3 = problem.controls(lo), problem.controls(hi)
+        rng = np.random.default_rng(None if seed is None else seed + 1_000_003)
+        disturbance = noise * rng.standard_normal((H, nc, 2))
+        u_plan = np.asarray(plan.controls, dtype=np.float64).copy()
+        past = np.repeat(problem.initial[None], H + 1, axis=0)
+        applied = np.zeros((H, nc, 2))
+        ctrl = list(scenario.controlled)
+        step_seconds: list[float] = []
+        for k in range(H):
+            if k > 0:
+                t0 = time.perf_counter()
+                sub = _Tail(tail, past, k, lo3[k:].ravel(), hi3[k:].ravel())
+                x, _, _, _ = self.replan.refine(sub, u_plan[k:].ravel())  # type: ignore[arg-type]
+                u_plan[k:] = x.reshape(H - k, nc, 2)
+                step_seconds.append(time.perf_counter() - t0)
+            applied[k] = np.clip(u_plan[k], lo3[k], hi3[k])
+            past[k + 1] = past[k]
+            past[k + 1, ctrl] = past[k, ctrl] + scenario.dynamics.dt * applied[k] + disturbance[k]
+        exact, verdict = _verdict(scenario, past)
+        out = MPCRun(past, applied, exact, verdict, first_seconds, step_seconds)
+        if open_loop:
+            blind = np.repeat(problem.initial[None], H + 1, axis=0)
+            for k in range(H):
+                blind[k + 1] = blind[k]
+                blind[k + 1, ctrl] = blind[k, ctrl] + scenario.dynamics.dt * plan.controls[k] + disturbance[k]
+            out.open_loop_controls = np.asarray(plan.controls)
+            out.open_loop_positions = blind
+            out.open_loop_satisfied = _verdict(scenario, blind)[1]
+        return out
+
+
+def _verdict(scenario: Scenario, positions: np.ndarray) -> tuple[float, bool]:
+    from strelc.agents.rollout import trace_of
+
+    tr = trace_of(scenario, positions)
+    exact = float(scenario.monitor("numpy", beta=None)(tr).team[0])
+    return exact, bool(scenario.monitor("numpy", semantics="boolean", beta=None)(tr).team[0])

@@ -1,0 +1,51 @@
+"""Receding-horizon control: re-planning from the state reached beats the open-loop plan under a disturbance."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from strelc.agents import load_scenario
+from strelc.synth import PSO, PSOSQP, SynthError
+from strelc.synth.mpc import RecedingHorizon
+
+pytest.importorskip("jax")
+
+HARD = Path(__file__).resolve().parents[1] / "examples" / "manet" / "hard.toml"
+
+
+@pytest.fixture(scope="module")
+def hard():  # type: ignore[no-untyped-def]
+    return load_scenario(HARD)
+
+
+def test_replanning_recovers_from_a_disturbance_the_open_loop_plan_does_not(hard) -> None:  # type: ignore[no-untyped-def]
+    mpc = RecedingHorizon(first=PSOSQP(PSO(particles=32, iterations=40)))
+    run = mpc.run(hard, seed=1, noise=0.06)
+    assert run.satisfied and run.exact_robustness > 0
+    assert run.open_loop_satisfied is False
+    assert len(run.step_seconds) == hard.horizon - 1
+    # the realised positions are the applied controls plus the same disturbance the open loop got
+    ctrl = list(hard.controlled)
+    disturbance = np.diff(run.positions[:, ctrl], axis=0) - run.controls
+    blind = np.diff(run.open_loop_positions[:, ctrl], axis=0) - run.open_loop_controls
+    np.testing.assert_allclose(disturbance, blind, atol=1e-12)
+    assert 0.04 < disturbance.std() < 0.08
+    np.testing.assert_array_equal(run.controls[0], run.open_loop_controls[0])  # step 0 follows the plan
+    assert not np.allclose(run.controls[1:], run.open_loop_controls[1:])  # later steps re-plan
+    assert np.all(np.abs(run.controls) <= 0.2 + 1e-12)
+    np.testing.assert_array_equal(run.positions[:, 2:], np.broadcast_to(run.positions[0, 2:], (14, 5, 2)))
+    again = mpc.run(hard, seed=1, noise=0.06)
+    np.testing.assert_array_equal(again.positions, run.positions)
+
+
+def test_receding_horizon_needs_position_state(tmp_path: Path, hard) -> None:  # type: ignore[no-untyped-def]
+    import dataclasses
+
+    from strelc.agents.dynamics import Dynamics
+
+    uni = dataclasses.replace(hard, dynamics=Dynamics("double_integrator", hard.dynamics.bounds), _monitors={})
+    with pytest.raises(SynthError, match="needs single_integrator dynamics, not double_integrator"):
+        RecedingHorizon().run(uni, seed=0)
