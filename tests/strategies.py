@@ -18,7 +18,7 @@ from functools import lru_cache
 
 from hypothesis import strategies as st
 
-from strelc.checker.resolve import BOUND_OPS  # the strategies draw exactly what the checker accepts
+from strelc.checker.resolve import BOUND_OPS, WALK_OPS  # the strategies draw exactly what the checker accepts
 from strelc.syntax import ast
 
 DEFAULT_SIGNALS: tuple[str, ...] = ("x", "y")
@@ -67,6 +67,8 @@ def bounds(op: str, edges: Sequence[str] = DEFAULT_EDGES) -> st.SearchStrategy[a
     def make(fn: str, bop: str, a: ast.Num, b: ast.Num) -> ast.DistBound:
         if bop == "in":
             lo, hi = sorted([a, b], key=lambda n: n.value)
+            if op in WALK_OPS and fn != "hops":  # a lower bound > 0 needs hop lengths there
+                lo = ast.Num(0.0)
             return ast.DistBound(fn, "in", hi, lo)
         return ast.DistBound(fn, bop, b)  # type: ignore[arg-type]
 

@@ -66,7 +66,7 @@ def test_constants_fold_and_labels_resolve() -> None:
     assert spec_of("role != router") == ast.Not(AttrTest("role", "router"))
     assert spec_of("somewhere[dist <= r / 2] router") == ast.Spatial(
         "somewhere", DistBound("dist", "<=", Num(0.2)), AttrTest("role", "router"))
-    assert spec_of("router reach[dist in [r, 2 * r]] endDevice").bound == DistBound(  # type: ignore[union-attr]
+    assert spec_of("escape[dist in [r, 2 * r]] endDevice").bound == DistBound(  # type: ignore[union-attr]
         "dist", "in", Num(0.8), Num(0.4))
 
 

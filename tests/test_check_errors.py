@@ -45,7 +45,7 @@ CASES = [
     ('spec phi = router + 1 > 0;', 1, 12, "'router' is a label of attribute 'role', not a number"),
     ('spec phi = F[5, 3] router;', 1, 13, "interval [5, 3] of 'F' is empty: its lower bound exceeds its upper"),
     ('spec phi = G[-1, 2] router;', 1, 13, "interval bounds of 'G' must be non-negative steps, found [-1, 2]"),
-    ('spec phi = router reach[euclid <= 1] endDevice;', 1, 24, "unknown distance function in 'reach': 'euclid' is not declared; use 'hops' or declare 'edge euclid;'"),  # noqa: E501
+    ('spec phi = router reach[euclid <= 1] endDevice;', 1, 25, "unknown distance function in 'reach': 'euclid' is not declared; use 'hops' or declare 'edge euclid;'"),  # noqa: E501
     ('spec phi = escape[hops <= 1] router;', 1, 18, "'escape' takes a distance bound 'hops > d', 'hops >= d' or 'hops in [d1, d2]', not 'hops <= d'"),  # noqa: E501
     ('spec phi = router surround[hops in [0, 1]] endDevice;', 1, 27, "'surround' takes a distance bound 'hops <= d' or 'hops < d', not 'hops in [d1, d2]'"),  # noqa: E501
     ('spec phi = router reach[hops > 1] endDevice;', 1, 24, "'reach' takes a distance bound 'hops <= d', 'hops < d' or 'hops in [d1, d2]', not 'hops > d'"),  # noqa: E501
@@ -66,6 +66,45 @@ CASES = [
     ('spec phi = true;\nspec phi = false;', 2, 6, "'phi' is already declared as a spec at line 5"),
     ('attribute x2: {x};', 1, 16, "label 'x' of attribute 'x2' clashes with a signal 'x'"),
     ('const c = x + 1;', 1, 11, "the value of constant 'c' must be a constant, but 'x' is a signal"),
+    # misspelt operators and near-miss symbols: what was found, and the nearest keyword
+    ('spec phi = router reahc[dist <= 1.5] endDevice;', 1, 19, "unknown operator 'reahc'; did you mean 'reach'?"),
+    ('spec phi = g[0, 5] x > 0;', 1, 12, "unknown operator 'g'; did you mean 'G'?"),
+    ('spec phi = evently[0, 5] x > 0;', 1, 12, "unknown operator 'evently'; did you mean 'eventually'?"),
+    ('spec phi = evently x > 0;', 1, 12, "unknown operator 'evently'; did you mean 'eventually'?"),
+    ('spec phi = x > 0 untill[0, 2] router;', 1, 18, "unknown operator 'untill'; did you mean 'until'?"),
+    ('spec phi = x > 0 adn router;', 1, 18, "unknown operator 'adn'; did you mean 'and'?"),
+    ('spec phi = foo[0, 2] router;', 1, 12,
+     "unknown operator 'foo' (operators written with '[...]': F, G, O, H, U, S, reach, escape, ...)"),
+    ('spec phi = role = router;', 1, 17,
+     "unexpected '='; did you mean '==' (an attribute test, e.g. 'role == router')?"),
+    ('spec phi = x > 0 y > 0;', 1, 18,
+     "expected an operator or ';' before 'y': two operands side by side (join them with e.g. '&' or '|')"),
+    ('spec phi = x =< 1;', 1, 14, "unknown operator '=<'; did you mean '<='?"),
+    ('spec phi = x => 1;', 1, 14, "unknown operator '=>'; did you mean '>=' (or '->' for an implication)?"),
+    ('spec phi = x > 0 && router;', 1, 18, "unknown operator '&&'; did you mean '&'?"),
+    ('spec phi = x > 0 || router;', 1, 18, "unknown operator '||'; did you mean '|'?"),
+    ('sepc phi = true;', 1, 1, "expected a declaration (signal, attribute, edge, const, let or spec), found 'sepc'; "
+     "did you mean 'spec'?"),
+    ('spec phi = Sqrt(x) > 1;', 1, 12, "unknown function 'Sqrt'; did you mean 'sqrt'? (known: abs, sqrt, min, max)"),
+    # unknown names: the nearest declared name of the kind the place needs
+    ('spec phi = Router;', 1, 12, "unknown name 'Router'; did you mean 'router'?"),
+    ('spec phi = F[0, 2] Y > 0;', 1, 20, "unknown name 'Y'; did you mean 'y'?"),
+    ('spec phi = role == routr;', 1, 12,
+     "'routr' is not a label of attribute 'role'; did you mean 'router'? (its labels: coordinator, router, endDevice)"),
+    ('spec phi = Role == router;', 1, 12,
+     "'Role' in 'Role == router' is not an attribute ('Role' is not declared); did you mean 'role'?"),
+    ('spec phi = router reach[dst <= 1] endDevice;', 1, 25,
+     "unknown distance function in 'reach': 'dst' is not declared; did you mean 'dist'?"),
+    ('spec phi = (x > 0) reach[foo <= 2] (x > 1);', 1, 26,
+     "unknown distance function in 'reach': 'foo' is not declared; use 'hops' or declare 'edge foo;'"),
+    # what the monitor would refuse is refused here, at its place
+    ('spec phi = x / (r - r) > 1;', 1, 12, 'division by zero (the divisor is the constant 0)'),
+    ('spec phi = router reach[dist in [0.5, 1]] endDevice;', 1, 24,
+     "'reach' with a lower bound > 0 on real edge weights ('dist in [0.5, 1]') is not supported (admissible walk "
+     "lengths are unbounded); use hops, or a lower bound of 0 ('dist <= 1')"),
+    ('spec phi = everywhere[dist in [r, 1]] router;', 1, 22,
+     "'everywhere' with a lower bound > 0 on real edge weights ('dist in [0.4, 1]') is not supported (admissible "
+     "walk lengths are unbounded); use hops, or a lower bound of 0 ('dist <= 1')"),
 ]
 
 

@@ -11,6 +11,7 @@ import re
 from strelc.checker.terms import FoldError, fold_term
 from strelc.diagnostics import Diagnostic
 from strelc.source import Source, Span
+from strelc.suggest import did_you_mean
 from strelc.syntax import ast
 
 BUILTIN_DISTANCE = "hops"
@@ -23,6 +24,9 @@ BOUND_OPS: dict[str, tuple[str, ...]] = {
     "surround": ("<=", "<"),
     "escape": (">", ">=", "in"),
 }
+
+#: Operators evaluated as a best walk, where a lower length bound > 0 needs integer (hop) lengths.
+WALK_OPS = ("reach", "somewhere", "everywhere")
 
 _KIND_WORDS = {
     "signal": "a signal",
@@ -73,6 +77,13 @@ class Resolver:
         line = self.source.text.count("\n", 0, off) + 1
         col = off - (self.source.text.rfind("\n", 0, off) + 1) + 1
         return Span(line, col, line, col + len(name), off, off + len(name))
+
+    def _hint(self, name: str, *kinds: str) -> str:
+        """A "did you mean" over the declared names of ``kinds`` ('label': the labels), or ''."""
+        pool = [n for n, (k, _) in self.kinds.items() if k in kinds]
+        if "label" in kinds:
+            pool += list(self.label_owner)
+        return did_you_mean(name, pool)
 
     # ------------------------------------------------------------ declarations
     def _add(self, name: str, kind: str, span: Span) -> bool:
@@ -139,7 +150,8 @@ class Resolver:
         elif kind:
             self.error(span, f"'{name}' is {_KIND_WORDS[kind]}, not a number")
         else:
-            self.error(span, f"unknown name '{name}'")
+            hint = self._hint(name, "signal", "const") or self._hint(name, *_KIND_WORDS)
+            self.error(span, f"unknown name '{name}'{hint}")
 
     def term(self, t: ast.Term, constant: str | None = None) -> ast.Term:
         """Resolve names (signals stay, constants become Num) and fold constant sub-terms.
@@ -234,7 +246,8 @@ class Resolver:
         elif name == BUILTIN_DISTANCE:
             self.error(span, f"'{name}' is a distance function, not a formula")
         else:
-            self.error(span, f"unknown name '{name}'")
+            hint = self._hint(name, "label", "let") or self._hint(name, *_KIND_WORDS)
+            self.error(span, f"unknown name '{name}'{hint}")
         return ast.BoolConst(True, span=span)
 
     def _ref(self, f: ast.Ref) -> ast.Formula:
@@ -249,10 +262,13 @@ class Resolver:
         kind = self.kinds.get(attr, ("", None))[0]
         if kind != "attribute":
             what = _KIND_WORDS[kind] if kind else "not declared"
-            self.error(f.span, f"'{attr}' in '{attr} == {f.label}' is not an attribute ('{attr}' is {what})")
+            hint = self._hint(attr, "attribute")
+            self.error(f.span, f"'{attr}' in '{attr} == {f.label}' is not an attribute ('{attr}' is {what}){hint}")
         elif f.label not in self.attributes.get(attr, ()):
-            known = ", ".join(self.attributes.get(attr, ()))
-            self.error(f.span, f"'{f.label}' is not a label of attribute '{attr}' (its labels: {known})")
+            labels = self.attributes.get(attr, ())
+            hint = did_you_mean(f.label, labels)
+            self.error(f.span, f"'{f.label}' is not a label of attribute '{attr}'{hint} "
+                       f"(its labels: {', '.join(labels)})")
         return f
 
     def _interval(self, op: str, iv: ast.Interval) -> None:
@@ -266,7 +282,8 @@ class Resolver:
         kind = self.kinds.get(fn, ("", None))[0]
         if fn != BUILTIN_DISTANCE and kind != "edge":
             what = f"'{fn}' is {_KIND_WORDS[kind]}" if kind else f"'{fn}' is not declared"
-            self.error(b.span, f"unknown distance function in '{op}': {what}; use 'hops' or declare 'edge {fn};'")
+            fix = did_you_mean(fn, [*self.edges, BUILTIN_DISTANCE]) or f"; use 'hops' or declare 'edge {fn};'"
+            self.error(self._name_span(b.span, fn), f"unknown distance function in '{op}': {what}{fix}")
         allowed = BOUND_OPS[op]
         if b.op not in allowed:
             forms = [f"'{fn} in [d1, d2]'" if o == "in" else f"'{fn} {o} d'" for o in allowed]
@@ -279,6 +296,11 @@ class Resolver:
                 self.error(t.span, f"distance bounds must be non-negative, found {t.value:g}")
         if isinstance(lo, ast.Num) and isinstance(hi, ast.Num) and lo.value > hi.value >= 0:
             self.error(b.span, f"distance range [{lo.value:g}, {hi.value:g}] is empty")
+        elif op in WALK_OPS and fn != BUILTIN_DISTANCE and isinstance(lo, ast.Num) and lo.value > 0:
+            d = f"{hi.value:g}" if isinstance(hi, ast.Num) else "d"
+            self.error(b.span, f"'{op}' with a lower bound > 0 on real edge weights ('{fn} in [{lo.value:g}, {d}]') "
+                       f"is not supported (admissible walk lengths are unbounded); use hops, or a lower bound of 0 "
+                       f"('{fn} <= {d}')")
         return ast.DistBound(fn, b.op, hi, lo, span=b.span)
 
     def formula(self, f: ast.Formula) -> ast.Formula:

@@ -75,6 +75,8 @@ def fold_term(t: ast.Term) -> ast.Term:
             a, b = fold_term(a), fold_term(b)
             if isinstance(a, ast.Num) and isinstance(b, ast.Num):
                 return ast.Num(_fold_at(t.span, op, [a.value, b.value]), span=t.span)
+            if op == "/" and isinstance(b, ast.Num) and b.value == 0:  # 'x / 0': inf or NaN at every sample
+                raise FoldError("division by zero (the divisor is the constant 0)", t.span)
             return ast.BinOp(op, a, b, span=t.span)
         case ast.Call(func=func, args=args):
             new = tuple(fold_term(a) for a in args)

@@ -20,6 +20,7 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput
 
 from strelc.diagnostics import Diagnostic, StrelSyntaxError, render_all
 from strelc.source import Source, Span
+from strelc.suggest import did_you_mean, nearest
 from strelc.syntax import ast
 
 __all__ = ["FUNCTIONS", "KEYWORDS", "parse", "parse_formula", "parse_term"]
@@ -235,7 +236,8 @@ class _Build(Transformer):  # type: ignore[type-arg]
         func, args = str(ch[0]), tuple(self.term(a) for a in ch[1:])
         span = _span(meta)
         if func not in FUNCTIONS:
-            self._err(_tspan(ch[0]), f"unknown function '{func}' (known: {', '.join(FUNCTIONS)})")
+            hint = did_you_mean(func, FUNCTIONS)
+            self._err(_tspan(ch[0]), f"unknown function '{func}'{hint} (known: {', '.join(FUNCTIONS)})")
             return ast.Call("abs", args[:1], span=span)
         lo, hi = FUNCTIONS[func]
         if len(args) < lo or (hi is not None and len(args) > hi):
@@ -266,6 +268,16 @@ _WORDS = {
     "$END": "end of file",
 }
 _EXPR_START = {"NAME", "NUMBER", "LPAR"}
+#: Operators written with a bracket after them, and the word operators, for "did you mean".
+_BRACKET_OPS = ("F", "G", "O", "H", "U", "S", "eventually", "always", "once", "historically", "until", "since",
+                "reach", "escape", "somewhere", "everywhere", "surround")
+_BINARY_WORDS = ("and", "or", "implies", "iff", "until", "since", "reach", "surround")
+_PREFIX_WORDS = ("not", "eventually", "always", "once", "historically", "escape", "somewhere", "everywhere")
+#: Near-misses of symbolic operators: what was typed -> what was meant.
+_SYMBOL_FIXES = {"=<": "'<='", "=>": "'>=' (or '->' for an implication)", "<>": "'!='", "&&": "'&'", "||": "'|'",
+                 "=": "'==' (an attribute test, e.g. 'role == router')"}
+_SYMBOL_WORD = {"=": "unexpected '='"}
+_IDENT_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _TOKEN_RE = re.compile(r"#[^\n]*|\s+|<->|->|<=|>=|==|!=|[A-Za-z_][A-Za-z0-9_]*|(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?|.")
 
 
@@ -331,6 +343,9 @@ def _syntax_message(text: str, err: UnexpectedInput) -> tuple[str, Span]:
         return f"'{prev[0]}' needs a time interval, e.g. '{prev[0]}[0, 5]'", after_prev
     if prev and prev[0] in _SPATIAL_KW and "LSQB" in expected:
         return f"'{prev[0]}' needs a distance bound, e.g. '{prev[0]}[hops <= 2]'", after_prev
+    near = _near_miss(text, tok, prev, expected)
+    if near is not None:
+        return near
     if tok is not None and str(tok) in KEYWORDS and expected == {"NAME"}:
         return f"'{tok}' is a reserved word and cannot be used as a name", here
     if tok is not None and tok.type == "CMP" and "CMP" not in expected:
@@ -351,7 +366,8 @@ def _syntax_message(text: str, err: UnexpectedInput) -> tuple[str, Span]:
             return f"expected {what} after '{prev[0]}', found {found}", here
         return f"expected {what}, found {found}", here
     if decl is None and "SPEC" in expected:
-        return f"expected a declaration (signal, attribute, edge, const, let or spec), found {found}", here
+        hint = did_you_mean(str(tok), _DECL_WORDS) if tok is not None and tok.type == "NAME" else ""
+        return f"expected a declaration (signal, attribute, edge, const, let or spec), found {found}{hint}", here
     if tok is not None and tok.type == "RPAR":
         return "unexpected ')'", here
     words = sorted({_describe_terminal(e) for e in expected})
@@ -360,6 +376,52 @@ def _syntax_message(text: str, err: UnexpectedInput) -> tuple[str, Span]:
     listed = ", ".join(words[:-1]) + (" or " if len(words) > 1 else "") + words[-1]
     where = f" after '{prev[0]}'" if prev else ""
     return f"expected {listed}{where}, found {found}", here
+
+
+def _is_word(s: str) -> bool:
+    return bool(_IDENT_RE.match(s)) and s not in KEYWORDS
+
+
+def _near_miss(text: str, tok: Token | None, prev: tuple[str, int] | None,
+               expected: set[str]) -> tuple[str, Span] | None:
+    """A misspelt operator ("unknown operator 'reahc'; did you mean 'reach'?"), or None.
+
+    Three shapes are recognised: a word before ``[`` that is no operator (``g[0, 5]``,
+    ``a reahc[hops <= 1] b``), a stray word where an operator must follow an operand
+    (``a adn b``, ``x > 0 y > 0``, ``evently x > 0``), and a symbol near-miss (``=<``, ``&&``, ``=``).
+    """
+    if tok is None or tok.type == "$END":
+        return None
+    word, start = str(tok), tok.start_pos or 0
+    after = text[tok.end_pos or start:].lstrip()[:1]
+    operand_done = "AMPERSAND" in expected  # the parser has a whole operand and wants an operator
+    if tok.type == "LSQB" and prev is not None and _is_word(prev[0]):
+        return _unknown_operator(text, prev[0], prev[1], _BRACKET_OPS)
+    if tok.type == "NAME" and operand_done and after == "[":
+        return _unknown_operator(text, word, start, _BRACKET_OPS)
+    if tok.type == "NAME" and operand_done:
+        if nearest(word, _BINARY_WORDS) is not None:
+            return _unknown_operator(text, word, start, _BINARY_WORDS)
+        if prev is not None and _is_word(prev[0]) and nearest(prev[0], _PREFIX_WORDS) is not None:
+            return _unknown_operator(text, prev[0], prev[1], _PREFIX_WORDS)
+        return (f"expected an operator or ';' before '{word}': two operands side by side "
+                "(join them with e.g. '&' or '|')", _point(text, start, len(word)))
+    glued = text[start:start + 2]
+    if prev is not None and prev[1] + len(prev[0]) == start and prev[0] + word in _SYMBOL_FIXES:
+        glued, start = prev[0] + word, prev[1]
+    elif tok.type != "EQUAL" or glued not in _SYMBOL_FIXES:
+        glued = word
+    if glued in _SYMBOL_FIXES and (glued != "=" or operand_done):
+        what = _SYMBOL_WORD.get(glued, f"unknown operator '{glued}'")
+        return f"{what}; did you mean {_SYMBOL_FIXES[glued]}?", _point(text, start, len(glued))
+    return None
+
+
+def _unknown_operator(text: str, word: str, start: int, candidates: tuple[str, ...]) -> tuple[str, Span]:
+    hint = did_you_mean(word, candidates)
+    if not hint:
+        hint = f" (operators written with '[...]': {', '.join(_BRACKET_OPS[:6])}, reach, escape, ...)"
+    return f"unknown operator '{word}'{hint}", _point(text, start, len(word))
 
 
 def _build(text: str, name: str, start: str, lets: frozenset[str] | None) -> Any:
