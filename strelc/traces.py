@@ -19,6 +19,8 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+import zipfile
+import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -147,11 +149,12 @@ def validate(trace: Trace, decls: Any) -> Trace:
 def load_npz(path: str | os.PathLike[str], decls: Any | None = None) -> Trace:
     """Read a trace written by :func:`save_npz` (keys ``signal/<name>``, ``attribute/<name>``,
     ``adjacency``, ``edge/<name>``); with ``decls``, also :func:`validate` it."""
+    check_archive(path)
     try:
         data = np.load(os.fspath(path), allow_pickle=False)
     except FileNotFoundError:
         raise trace_error(path, "no such file") from None
-    except (OSError, ValueError) as e:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
         raise trace_error(path, f"not a readable .npz trace ({e})") from None
     signals: dict[str, Any] = {}
     attributes: dict[str, Any] = {}
@@ -161,8 +164,12 @@ def load_npz(path: str | os.PathLike[str], decls: Any | None = None) -> Trace:
         for key in data.files:
             try:
                 arr = data[key]
-            except ValueError as e:  # object arrays need pickle: refuse them
-                raise trace_error(path, f"{key} cannot be read without pickle ({e})") from None
+            except ValueError as e:
+                if "pickle" in str(e):  # object arrays need pickle: refuse them
+                    raise trace_error(path, f"{key} cannot be read without pickle ({e})") from None
+                raise trace_error(path, f"array '{key}' is damaged ({e})") from None
+            except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+                raise trace_error(path, f"array '{key}' is damaged ({e})") from None
             kind, _, name = key.partition("/")
             if key == "adjacency":
                 adjacency = arr
@@ -184,6 +191,34 @@ def load_npz(path: str | os.PathLike[str], decls: Any | None = None) -> Trace:
         except TraceError as e:
             raise trace_error(path, e.message) from None
     return trace
+
+
+_ZIP_MAGIC = b"PK\x03\x04"
+_NPY_MAGIC = b"\x93NUMPY"
+
+
+def check_archive(path: str | os.PathLike[str]) -> None:
+    """Refuse, in words, what is not a whole .npz (zip) archive before NumPy reads it.
+
+    Without this NumPy calls random bytes "pickled data", and a truncated archive escapes
+    as ``zipfile.BadZipFile`` or ``EOFError``.
+    """
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(_NPY_MAGIC))
+    except FileNotFoundError:
+        raise trace_error(path, "no such file") from None
+    except OSError as e:
+        raise trace_error(path, f"cannot read the file: {e.strerror or e}") from None
+    if not head:
+        raise trace_error(path, "the file is empty, not a .npz trace")
+    if head.startswith(_NPY_MAGIC):
+        raise trace_error(path, "this is a single .npy array, not a .npz trace (write one with "
+                          "strelc.traces.save_npz or numpy.savez)")
+    if not head.startswith(_ZIP_MAGIC):
+        raise trace_error(path, "not a .npz trace (a .npz file is a zip archive of .npy arrays)")
+    if not zipfile.is_zipfile(path):
+        raise trace_error(path, "truncated or damaged .npz archive (its zip directory is missing)")
 
 
 def save_npz(path: str | os.PathLike[str], trace: Trace) -> None:

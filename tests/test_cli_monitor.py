@@ -83,3 +83,35 @@ def test_bad_semantics_parameter_is_a_user_error(capsys: pytest.CaptureFixture[s
     assert main(["monitor", SPEC, TRACE, "--k-d", "-1"]) == 1
     err = capsys.readouterr().err
     assert "k_d must be positive" in err and "Traceback" not in err
+
+
+def _broken_traces(tmp: Path) -> dict[str, tuple[Path, str]]:
+    """Files that are not a valid .npz trace, and the message each must get."""
+    data = (ROOT / "examples" / "manet_trace.npz").read_bytes()
+    damaged = bytearray(data)
+    damaged[len(data) // 2] ^= 0xFF  # inside the last member's compressed bytes
+    files = {
+        "random": (np.random.default_rng(0).bytes(300),
+                   "not a .npz trace (a .npz file is a zip archive of .npy arrays)"),
+        "empty": (b"", "the file is empty, not a .npz trace"),
+        "truncated": (data[: len(data) // 2], "truncated or damaged .npz archive (its zip directory is missing)"),
+        "damaged": (bytes(damaged), "array 'edge/dist' is damaged (Bad CRC-32 for file 'edge/dist.npy')"),
+    }
+    out = {}
+    for name, (content, message) in files.items():
+        path = tmp / f"{name}.npz"
+        path.write_bytes(content)
+        out[name] = (path, message)
+    npy = tmp / "one.npy"
+    np.save(npy, np.zeros(3))
+    out["npy"] = (npy, "this is a single .npy array, not a .npz trace")
+    return out
+
+
+@pytest.mark.parametrize("kind", ["random", "empty", "truncated", "damaged", "npy"])
+def test_a_file_that_is_not_an_npz_is_a_trace_error(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                    kind: str) -> None:
+    path, message = _broken_traces(tmp_path)[kind]
+    assert main(["monitor", SPEC, str(path)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"{path}: error: {message}") and "Traceback" not in err

@@ -93,7 +93,7 @@ def test_load_rejects_unknown_key_and_missing_adjacency(tmp_path: Path) -> None:
     with pytest.raises(TraceError, match="no such file"):
         load_npz(tmp_path / "nope.npz")
     (tmp_path / "junk.npz").write_text("not a zip")
-    with pytest.raises(TraceError, match=r"not a readable \.npz"):
+    with pytest.raises(TraceError, match=r"not a \.npz trace \(a \.npz file is a zip archive"):
         load_npz(tmp_path / "junk.npz")
 
 
