@@ -36,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
     spec = program.spec(args.spec_name)
     monitor = compile_monitor(program, backend=args.backend, spec=spec.name, **semantics_kwargs(args))
     trace = load_npz(args.trace, program.decls)
+    _check_terms(program, spec, trace)
     if args.backend != "numpy":
         trace = _to_backend(trace, monitor)
     result = monitor(trace)
@@ -64,6 +65,18 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {j + 1:>5}  {roles[j]:<24} {_fmt(at_values[idx][j])}")
         print(f"  {'team':>5}  {'':<24} {_fmt(at_team[idx])}")
     return 0
+
+
+def _check_terms(program: Any, spec: Any, trace: Any) -> None:
+    """A term that is inf or NaN somewhere on the trace is an error at its position; a clearly
+    negative sqrt argument (taken as 0) is a warning."""
+    from strelc.finite import check_terms, non_finite_error, sqrt_warning
+
+    bad, sqrt_arg = check_terms(spec.formula, trace.signals)
+    if sqrt_arg is not None:
+        print(sqrt_warning(program.source, sqrt_arg), file=sys.stderr)
+    if bad is not None:
+        raise non_finite_error(program.source, bad)
 
 
 def _to_backend(trace: Any, monitor: Any) -> Any:
