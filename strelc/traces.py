@@ -112,28 +112,34 @@ def check_structure(B: Any, signals: Mapping[str, Any], attributes: Mapping[str,
     return (*batch, T, N, N)
 
 
-def validate(trace: Trace, decls: Any) -> Trace:
+def validate(trace: Trace, decls: Any, reads: Any | None = None) -> Trace:
     """Check a trace against a program's declarations (``decls`` has ``signals``,
-    ``attributes`` (name -> labels) and ``edges``): every declared array is present with
-    the right shape and dtype, nothing undeclared is present, signals are finite, and the
-    weights of *present* edges are finite and >= 0 (weights on absent edges are ignored).
-    Value checks run on NumPy arrays only (tracers and tensors are checked for shape)."""
-    for kind, given, declared in (("signal", trace.signals, decls.signals), ("edge", trace.edges, decls.edges),
-                                  ("attribute", trace.attributes, tuple(decls.attributes))):
-        extra = sorted(set(given) - set(declared))
-        if extra:
-            raise TraceError(f"{kind}/{extra[0]} is not declared by the spec "
-                             f"(declared {kind}s: {', '.join(declared) or 'none'})")
-    check_structure(None, trace.signals, trace.attributes, trace.adjacency, trace.edges, tuple(decls.signals),
-                    {k: tuple(v) for k, v in decls.attributes.items()}, tuple(decls.edges))
+    ``attributes`` (name -> labels) and ``edges``) and return it.
+
+    Required: every array the spec reads (``reads``, with ``signals``, ``attributes`` and
+    ``edges``, e.g. a monitor's ``requirements``; without it, everything ``decls`` declares),
+    with the right shape and dtype; the signals read are finite, and the weights read are
+    finite and >= 0 on *present* edges (weights on absent edges are ignored).  Extra signals,
+    attributes and edges (a logged trace carries more than one spec reads) are allowed and
+    never looked at.  Value checks run on NumPy arrays only (tracers and tensors are checked
+    for shape)."""
+    if reads is None:
+        need_s, need_e = tuple(decls.signals), tuple(decls.edges)
+        need_a = {k: tuple(v) for k, v in decls.attributes.items()}
+    else:
+        need_s, need_e = tuple(reads.signals), tuple(reads.edges)
+        need_a = {k: tuple(decls.attributes[k]) if k in decls.attributes else None for k in reads.attributes}
+    check_structure(None, trace.signals, trace.attributes, trace.adjacency, trace.edges, need_s, need_a, need_e)
     if not isinstance(trace.adjacency, np.ndarray):
         return trace
-    for name, s in trace.signals.items():
+    for name in need_s:
+        s = trace.signals[name]
         if isinstance(s, np.ndarray) and not np.all(np.isfinite(s)):
             where = tuple(int(i) for i in np.argwhere(~np.isfinite(s))[0])
             raise TraceError(f"signal/{name} has a non-finite value (NaN or inf) at index {where}")
     adj = trace.adjacency
-    for name, w in trace.edges.items():
+    for name in need_e:
+        w = trace.edges[name]
         if not isinstance(w, np.ndarray):
             continue
         bad = np.broadcast_to(adj, np.broadcast_shapes(adj.shape, w.shape)) & ~(np.isfinite(w) & (w >= 0))
@@ -146,9 +152,10 @@ def validate(trace: Trace, decls: Any) -> Trace:
 
 # ------------------------------------------------------------------ .npz files
 
-def load_npz(path: str | os.PathLike[str], decls: Any | None = None) -> Trace:
+def load_npz(path: str | os.PathLike[str], decls: Any | None = None, reads: Any | None = None) -> Trace:
     """Read a trace written by :func:`save_npz` (keys ``signal/<name>``, ``attribute/<name>``,
-    ``adjacency``, ``edge/<name>``); with ``decls``, also :func:`validate` it."""
+    ``adjacency``, ``edge/<name>``; any other key is an error); with ``decls``, also
+    :func:`validate` it (against ``reads``, what one spec reads, when given)."""
     check_archive(path)
     try:
         data = np.load(os.fspath(path), allow_pickle=False)
@@ -187,7 +194,7 @@ def load_npz(path: str | os.PathLike[str], decls: Any | None = None) -> Trace:
     trace = Trace(signals, attributes, adjacency, edges)
     if decls is not None:
         try:
-            validate(trace, decls)
+            validate(trace, decls, reads)
         except TraceError as e:
             raise trace_error(path, e.message) from None
     return trace

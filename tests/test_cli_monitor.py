@@ -115,3 +115,42 @@ def test_a_file_that_is_not_an_npz_is_a_trace_error(tmp_path: Path, capsys: pyte
     assert main(["monitor", SPEC, str(path)]) == 1
     err = capsys.readouterr().err
     assert err.startswith(f"{path}: error: {message}") and "Traceback" not in err
+
+
+TWO = "signal x, y;\nspec first = x > 0;\nspec second = F[0, 1] y < 1;\n"
+
+
+def _two_spec_files(tmp_path: Path) -> tuple[str, str, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(3)
+    x, y = rng.normal(size=(3, 2)), rng.normal(size=(3, 2))
+    (tmp_path / "two.strel").write_text(TWO)
+    np.savez(tmp_path / "t.npz", adjacency=np.zeros((3, 2, 2), bool), **{"signal/x": x, "signal/y": y,
+                                                                       "signal/extra": np.full((3, 2), np.nan)})
+    return str(tmp_path / "two.strel"), str(tmp_path / "t.npz"), x, y
+
+
+def test_every_spec_of_the_file_is_monitored(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    spec, trace, x, y = _two_spec_files(tmp_path)
+    out = tmp_path / "rho.npz"
+    assert main(["monitor", spec, trace, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "spec first (robust) at t=0" in text and "spec second (robust) at t=0" in text
+    assert text.index("spec first") < text.index("spec second")
+    with np.load(out) as saved:
+        assert sorted(saved.files) == ["first/team", "first/values", "second/team", "second/values"]
+        np.testing.assert_allclose(saved["first/values"], x)
+        np.testing.assert_allclose(saved["second/values"][0], np.max(1 - y[:2], axis=0))
+    assert main(["monitor", spec, trace, "--json"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r["spec"] for r in rows] == ["first", "second"]
+    np.testing.assert_allclose(rows[0]["values"], x[0])
+
+
+def test_spec_picks_one_and_only_what_it_reads_is_required(tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    spec, _, x, _ = _two_spec_files(tmp_path)
+    np.savez(tmp_path / "x_only.npz", adjacency=np.zeros((3, 2, 2), bool), **{"signal/x": x})
+    assert main(["monitor", spec, str(tmp_path / "x_only.npz"), "--spec", "first", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["spec"] == "first"
+    assert main(["monitor", spec, str(tmp_path / "x_only.npz")]) == 1  # 'second' reads y
+    assert "x_only.npz: error: missing signal/y" in capsys.readouterr().err

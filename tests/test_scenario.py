@@ -115,3 +115,36 @@ def test_random_only_initialisation(tmp_path: Path) -> None:
     s = load_scenario(f)
     assert s.initial.shape == (2, 2) and np.linalg.norm(s.initial[0] - s.initial[1]) >= 0.2
     np.testing.assert_array_equal(s.initial, load_scenario(f).initial)
+
+
+SPEC_READS = ("attribute kind: {a, b};\nsignal x, goal_dist;\nedge dist;\n"
+              "spec phi = a reach[dist <= 1] (goal_dist < x);\n")
+
+
+@pytest.mark.parametrize(("edit", "key", "line", "message"), [
+    (lambda t: t, "signals.points", None,
+     "spec 'phi' reads signal 'goal_dist', which the scenario does not compute; add goal_dist = [x, y] "
+     "(the distance to that point) under [signals.points]"),
+    (lambda t: t + "[signals]\nbuiltin = ['y']\npoints = { goal_dist = [0.0, 0.0] }\n", "signals.builtin",
+     "builtin = ['y']", "spec 'phi' reads signal 'x', which the scenario does not compute; add 'x' to signals.builtin"),
+    (lambda t: t.replace("[graph]", "[graph]\nedges = ['hops']") + "[signals.points]\ngoal_dist = [0.0, 0.0]\n",
+     "graph.edges", "edges = ['hops']", "spec 'phi' reads edge attribute 'dist'; add it to graph.edges (now ['hops'])"),
+])
+def test_scenario_computes_what_its_spec_reads(tmp_path: Path, edit, key: str, line: str | None,  # type: ignore[no-untyped-def]
+                                              message: str) -> None:
+    (tmp_path / "s.strel").write_text(SPEC_READS)
+    f = tmp_path / "bad.toml"
+    f.write_text(edit(MINIMAL + "[spec]\nfile = 's.strel'\n"))
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(f)
+    d = e.value.diagnostics[0]
+    assert d.message == f"key '{key}': {message}"
+    assert d.span is not None
+    assert f.read_text().splitlines()[d.line - 1] == (line or "file = 's.strel'")
+
+
+def test_scenario_with_what_its_spec_reads_loads(tmp_path: Path) -> None:
+    (tmp_path / "s.strel").write_text(SPEC_READS)
+    f = tmp_path / "ok.toml"
+    f.write_text(MINIMAL + "[spec]\nfile = 's.strel'\n[signals.points]\ngoal_dist = [0.0, 0.0]\n")
+    assert load_scenario(f).signals.points == {"goal_dist": (0.0, 0.0)}

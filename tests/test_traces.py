@@ -56,7 +56,6 @@ def _replace(tr: Trace, **kw: object) -> Trace:
 
 @pytest.mark.parametrize(("change", "message"), [
     (lambda t: _replace(t, signals={"x": t.signals["x"]}), r"missing signal/y \(expected shape \(\*batch, 3, 4\)\)"),
-    (lambda t: _replace(t, signals={**t.signals, "z": t.signals["x"]}), "signal/z is not declared"),
     (lambda t: _replace(t, signals={**t.signals, "x": t.signals["x"][:, :2]}),
      r"signal/x has shape \(3, 2\), expected \(\*batch, 3, 4\)"),
     (lambda t: _replace(t, signals={**t.signals, "x": t.signals["x"].astype(int)}), "signal/x has dtype int64"),
@@ -103,3 +102,18 @@ def test_load_reports_the_file_on_validation_errors(tmp_path: Path) -> None:
     save_npz(path, _replace(tr, signals={"x": tr.signals["x"]}))
     with pytest.raises(TraceError, match=r"t.npz: error: missing signal/y"):
         load_npz(path, DECLS)
+
+
+def test_extra_arrays_are_allowed_and_only_what_is_read_is_required() -> None:
+    from strelc.lower.monitor import Requirements
+
+    tr = good()
+    extra = _replace(tr, signals={**tr.signals, "z": np.full_like(tr.signals["x"], np.nan)},
+                     edges={**tr.edges, "w": np.full_like(tr.edges["dist"], -1.0)},
+                     attributes={**tr.attributes, "kind": np.array(list("abcd"))})
+    assert validate(extra, DECLS) is extra  # never looked at: not even their values
+    reads_x = Requirements(("x",), {}, ())
+    only_x = _replace(tr, signals={"x": tr.signals["x"]}, edges={}, attributes={})
+    assert validate(only_x, DECLS, reads_x) is only_x
+    with pytest.raises(TraceError, match="missing signal/y"):
+        validate(only_x, DECLS)

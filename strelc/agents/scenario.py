@@ -177,8 +177,12 @@ class _Reader:
 
     def fail(self, key: str, expected: str, got: Any = ...) -> ScenarioError:
         tail = "" if got is ... else f", got {got!r}"
-        message = f"key '{key}': expected {expected}{tail}"
-        d = Diagnostic(message, _locate(self.source.text, key), source=self.source)
+        return self.at(key, f"expected {expected}{tail}")
+
+    def at(self, key: str, message: str, near: tuple[str, ...] = ()) -> ScenarioError:
+        """``key 'KEY': message`` at the key's line (when it is not written, at the first of ``near`` that is)."""
+        span = next((sp for k in (key, *near) if (sp := _locate(self.source.text, k)) is not None), None)
+        d = Diagnostic(f"key '{key}': {message}", span, source=self.source)
         return ScenarioError(d.render(), [d])
 
     def table(self, data: Mapping[str, Any], key: str, allowed: tuple[str, ...], required: bool = False
@@ -421,11 +425,51 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
     if gamma < 0:
         raise r.fail("cost.gamma", "a number >= 0", gamma)
 
+    signals = SignalSpec(tuple(builtin), points, nearest_beta)
+    if spec_file is not None:
+        _check_spec_inputs(r, spec_file, spec_name, signals, tuple(edges), attributes)
+
     return Scenario(name=name, n_agents=n, attributes=attributes, controlled=controlled, initial=fixed,
                     dynamics=Dynamics(model, bounds_obj, dt), graph=rule, edges=tuple(edges),
-                    signals=SignalSpec(tuple(builtin), points, nearest_beta), horizon=horizon, params=params,
+                    signals=signals, horizon=horizon, params=params,
                     gamma=gamma, spec_file=spec_file, spec_name=spec_name, sampler=sampler, headings=headings,
                     path=path)
+
+
+def _check_spec_inputs(r: _Reader, spec_file: Path, spec_name: str | None, signals: SignalSpec,
+                       edges: tuple[str, ...], attributes: Mapping[str, tuple[str, ...]]) -> None:
+    """The scenario computes every signal, edge attribute and attribute its spec reads.
+
+    Checked at load, so that a missing ``signals.points`` entry fails here, at the TOML key,
+    and not at the first ``--robustness`` or optimisation run as ``missing signal/...``.
+    """
+    from strelc.checker import load
+    from strelc.lower.lower import lower_spec
+
+    program = load(spec_file)
+    if spec_name is not None and spec_name not in {sp.name for sp in program.specs}:
+        known = ", ".join(sp.name for sp in program.specs) or "none"
+        raise r.fail("spec.name", f"a spec of {spec_file.name} (it has: {known})", spec_name)
+    graph = lower_spec(program.spec(spec_name), program.decls)
+    which = f"spec '{program.spec(spec_name).name}'"
+    made = (*signals.builtin, *signals.points)
+    for name in graph.signals():
+        if name in made:
+            continue
+        if name in BUILTIN_SIGNALS:
+            raise r.at("signals.builtin", f"{which} reads signal '{name}', which the scenario does not compute; "
+                       f"add '{name}' to signals.builtin", near=("spec.file",))
+        raise r.at("signals.points", f"{which} reads signal '{name}', which the scenario does not compute; "
+                   f"add {name} = [x, y] (the distance to that point) under [signals.points]",
+                   near=("signals.builtin", "spec.file"))
+    for name in graph.edge_functions():
+        if name not in edges:
+            raise r.at("graph.edges", f"{which} reads edge attribute '{name}'; add it to graph.edges "
+                       f"(now {list(edges)})", near=("graph.rules",))
+    for name, _ in graph.attributes():
+        if name not in attributes:
+            raise r.at("agents.attributes", f"{which} tests attribute '{name}'; add {name} = [...] under "
+                       "[agents.attributes], one label per agent", near=("agents.controlled", "spec.file"))
 
 
 def _num(x: Any) -> bool:

@@ -15,10 +15,10 @@ _FLOAT_PARAMS: tuple[tuple[str, str, str], ...] = (
 )
 
 
-def add_semantics_arguments(p: argparse.ArgumentParser) -> None:
+def add_semantics_arguments(p: argparse.ArgumentParser,
+                            spec_help: str = "which spec of the file (default: the last one)") -> None:
     """--spec, --semantics, --beta and the parameters of docs/semantics.md."""
-    p.add_argument("--spec", dest="spec_name", metavar="NAME", default=None,
-                   help="which spec of the file (default: the last one)")
+    p.add_argument("--spec", dest="spec_name", metavar="NAME", default=None, help=spec_help)
     p.add_argument("--semantics", choices=SEMANTICS, default="robust")
     p.add_argument("--beta", type=float, default=None, help="smooth max/min temperature (default: exact)")
     for flag, _, help_ in _FLOAT_PARAMS:

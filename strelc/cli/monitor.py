@@ -1,4 +1,8 @@
-"""``strelc monitor SPEC TRACE.npz``: robustness (or verdict) per agent at one time step, and the team value."""
+"""``strelc monitor SPEC TRACE.npz``: robustness (or verdict) per agent at one time step, and the team value.
+
+Every spec of the file is monitored, one table each (``--spec NAME`` picks one); the trace
+must carry what the monitored specs read, and may carry more.
+"""
 
 from __future__ import annotations
 
@@ -9,19 +13,20 @@ from typing import Any
 
 from strelc.cli._semantics import add_semantics_arguments, semantics_kwargs
 
-HELP = "evaluate a spec on a recorded trace (.npz) and print per-agent and team values"
+HELP = "evaluate the specs of a file on a recorded trace (.npz) and print per-agent and team values"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", metavar="SPEC", help="a .strel file ('-' reads standard input)")
     p.add_argument("trace", metavar="TRACE", help="a trace .npz (keys signal/<name>, attribute/<name>, adjacency, "
-                                                  "edge/<name>)")
-    add_semantics_arguments(p)
+                                                  "edge/<name>; see docs/traces.md)")
+    add_semantics_arguments(p, spec_help="monitor only this spec (default: every spec of the file, in order)")
     p.add_argument("--at", type=int, default=0, metavar="T", help="time step to report (default 0)")
     p.add_argument("--backend", choices=("numpy", "torch", "jax"), default="numpy")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument("--json", action="store_true", help="print one JSON object per spec (one per line)")
     p.add_argument("--out", metavar="FILE.npz", default=None,
-                   help="also write the full arrays: values (*batch, T, N) and team (*batch, T)")
+                   help="also write the full arrays: values (*batch, T, N) and team (*batch, T); with several "
+                        "specs, <spec>/values and <spec>/team")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -29,34 +34,58 @@ def run(args: argparse.Namespace) -> int:
 
     from strelc.checker import load
     from strelc.diagnostics import StrelError
-    from strelc.lower.monitor import compile_monitor
     from strelc.traces import atomic_write, load_npz
 
     program = load(args.spec)
-    spec = program.spec(args.spec_name)
-    monitor = compile_monitor(program, backend=args.backend, spec=spec.name, **semantics_kwargs(args))
-    trace = load_npz(args.trace, program.decls)
-    _check_terms(program, spec, trace)
-    if args.backend != "numpy":
-        trace = _to_backend(trace, monitor)
-    result = monitor(trace)
-    values = np.asarray(monitor._B.to_numpy(result.values))
-    team = np.asarray(monitor._B.to_numpy(result.team))
-    T = values.shape[-2]
-    if not 0 <= args.at < T:
-        raise StrelError(f"--at {args.at} is outside the trace (time steps 0..{T - 1})")
-    if spec.horizon and args.at + spec.horizon > T - 1:
-        print(f"warning: spec '{spec.name}' looks {spec.horizon} steps ahead; from t={args.at} it reads past the "
-              f"last step {T - 1} (the last sample is held)", file=sys.stderr)
+    specs = [program.spec(args.spec_name)] if args.spec_name or not program.specs else list(program.specs)
+    trace = load_npz(args.trace)
+    arrays: dict[str, Any] = {}
+    for n, spec in enumerate(specs):
+        values, team = _evaluate(program, spec, trace, args)
+        T = values.shape[-2]
+        if not 0 <= args.at < T:
+            raise StrelError(f"--at {args.at} is outside the trace (time steps 0..{T - 1})")
+        if spec.horizon and args.at + spec.horizon > T - 1:
+            print(f"warning: spec '{spec.name}' looks {spec.horizon} steps ahead; from t={args.at} it reads past "
+                  f"the last step {T - 1} (the last sample is held)", file=sys.stderr)
+        prefix = "" if len(specs) == 1 else f"{spec.name}/"
+        arrays |= {f"{prefix}values": values, f"{prefix}team": team}
+        at_values, at_team = values[..., args.at, :], team[..., args.at]
+        if args.json:
+            print(json.dumps({"spec": spec.name, "semantics": args.semantics, "beta": args.beta, "t": args.at,
+                              "values": _py(at_values), "team": _py(at_team)}))
+            continue
+        if n:
+            print()
+        _table(spec.name, args, at_values, at_team, _labels(program, trace, values.shape[-1]))
     if args.out:
-        atomic_write(args.out, lambda f: np.savez(f, values=values, team=team))
-    at_values, at_team = values[..., args.at, :], team[..., args.at]
-    roles = _labels(program, trace, values.shape[-1])
-    if args.json:
-        print(json.dumps({"spec": spec.name, "semantics": args.semantics, "beta": args.beta, "t": args.at,
-                          "values": _py(at_values), "team": _py(at_team)}))
-        return 0
-    print(f"spec {spec.name} ({args.semantics}{'' if args.beta is None else f', beta={args.beta:g}'}) at t={args.at}")
+        atomic_write(args.out, lambda f: np.savez(f, **arrays))
+    return 0
+
+
+def _evaluate(program: Any, spec: Any, trace: Any, args: argparse.Namespace) -> tuple[Any, Any]:
+    """Values (*batch, T, N) and team (*batch, T) of one spec, as NumPy arrays, after checking that the
+    trace has what the spec reads and that its terms are finite there."""
+    import numpy as np
+
+    from strelc.diagnostics import TraceError
+    from strelc.lower.monitor import compile_monitor
+    from strelc.traces import trace_error, validate
+
+    monitor = compile_monitor(program, backend=args.backend, spec=spec.name, **semantics_kwargs(args))
+    try:
+        validate(trace, program.decls, monitor.requirements)
+    except TraceError as e:
+        raise trace_error(args.trace, e.message) from None
+    _check_terms(program, spec, trace)
+    result = monitor(trace if args.backend == "numpy" else _to_backend(trace, monitor))
+    return np.asarray(monitor._B.to_numpy(result.values)), np.asarray(monitor._B.to_numpy(result.team))
+
+
+def _table(name: str, args: argparse.Namespace, at_values: Any, at_team: Any, roles: list[str]) -> None:
+    import numpy as np
+
+    print(f"spec {name} ({args.semantics}{'' if args.beta is None else f', beta={args.beta:g}'}) at t={args.at}")
     for idx in np.ndindex(at_values.shape[:-1]):
         if idx:
             print(f"batch {idx}:")
@@ -64,7 +93,6 @@ def run(args: argparse.Namespace) -> int:
         for j in range(at_values.shape[-1]):
             print(f"  {j + 1:>5}  {roles[j]:<24} {_fmt(at_values[idx][j])}")
         print(f"  {'team':>5}  {'':<24} {_fmt(at_team[idx])}")
-    return 0
 
 
 def _check_terms(program: Any, spec: Any, trace: Any) -> None:
