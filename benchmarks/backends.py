@@ -154,6 +154,7 @@ def main() -> int:
         print(f"target: {bname} value+grad, case study x64, < 2 ms: {ms(target).strip()} ms "
               f"({'met' if target is not None and target < 2e-3 else 'NOT met'})")
     out = ROOT / "benchmarks" / "results" / "backends.json"
+    out.parent.mkdir(parents=True, exist_ok=True)  # absent on a fresh clone (its JSON is not committed)
     out.write_text(json.dumps({"machine": platform.platform(), "processor": platform.processor(),
                                "python": platform.python_version(), "repeat": repeat, "beta": BETA,
                                "semantics": "counting", "seconds": results}, indent=2) + "\n")

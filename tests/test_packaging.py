@@ -43,3 +43,17 @@ def test_readme_opens_with_the_commands_ci_runs() -> None:
     assert len(blocks) == 2
     for cmd in blocks:
         assert cmd.replace("pip install", "pip install -q") in ci or cmd in ci, cmd
+
+
+def test_every_benchmark_creates_the_directory_it_writes() -> None:
+    """benchmarks/results/ is absent on a fresh clone: each writer makes its parent first."""
+    import ast as pyast
+
+    bench = Path(__file__).resolve().parents[1] / "benchmarks"
+    for path in sorted(bench.glob("*.py")):
+        tree = pyast.parse(path.read_text())
+        for fn in [n for n in pyast.walk(tree) if isinstance(n, pyast.FunctionDef)]:
+            calls = [c.func.attr for c in pyast.walk(fn) if isinstance(c, pyast.Call)
+                     and isinstance(c.func, pyast.Attribute)]
+            if "write_text" in calls or "write_bytes" in calls:
+                assert "mkdir" in calls, f"{path.name}:{fn.name} writes a file without creating its directory"

@@ -99,7 +99,16 @@ def test_cli_plot(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-de
     bad = tmp_path / "bad.npz"
     np.savez(bad, controls=np.zeros((13, 3, 2)))
     assert main(["plot", str(MANET), "--controls", str(bad), "-o", str(out)]) == 1
-    assert "expected (H, 2, 2)" in capsys.readouterr().err
+    assert f"{bad}: error: controls has shape (13, 3, 2), expected (13, 2, 2)" in capsys.readouterr().err
+    for wrong in [(10, 2, 2), (14, 2, 2), (2, 13, 2, 2)]:  # the horizon is 13: neither shorter nor longer
+        np.savez(bad, controls=np.zeros(wrong))
+        assert main(["plot", str(MANET), "--controls", str(bad), "-o", str(out)]) == 1
+        err = capsys.readouterr().err
+        assert err.startswith(f"{bad}: error: controls has shape {wrong}, expected (13, 2, 2) (horizon 13, "
+                              "2 controlled agents, 2 components)"), err
+    bad.write_bytes(b"")
+    assert main(["plot", str(MANET), "--controls", str(bad), "-o", str(out)]) == 1
+    assert "the file is empty" in capsys.readouterr().err
     assert main(["plot", str(MANET), "--steps", "0,x", "-o", str(out)]) == 1
     assert main(["plot", str(MANET), "--steps", "99", "-o", str(out)]) == 1
     assert "outside the rollout" in capsys.readouterr().err

@@ -148,6 +148,9 @@ def rollout_figures(scenario: Any, controls: np.ndarray | None = None, steps: Se
     from strelc.agents.graphs import Voronoi
 
     u = scenario.zero_controls() if controls is None else np.asarray(controls, dtype=np.float64)
+    if u.shape[-3:] != (scenario.horizon, scenario.n_controlled, 2):
+        raise StrelError(f"controls have shape {u.shape}, expected {(scenario.horizon, scenario.n_controlled, 2)} "
+                         "(horizon, controlled agents, 2)")
     r = scenario.rollout(u, initial=initial)
     labels = _type_labels(scenario)
     if r.positions.ndim != 3:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 HELP = "plot a scenario rollout: team snapshots with graphs and trajectories, or robustness over time"
 
@@ -18,36 +19,44 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from strelc.agents.plot import rollout_figures, save_figure
     from strelc.agents.scenario import load_scenario
     from strelc.diagnostics import StrelError
 
     scenario = load_scenario(args.scenario)
-    controls = initial = None
-    if args.controls:
-        try:
-            with np.load(args.controls, allow_pickle=False) as z:
-                if "controls" not in z:
-                    raise StrelError(f"{args.controls}: no array 'controls' (keys: {', '.join(z.files)})")
-                controls = np.asarray(z["controls"], dtype=np.float64)
-                initial = np.asarray(z["initial"], dtype=np.float64) if "initial" in z else None
-        except (OSError, ValueError) as e:
-            raise StrelError(f"{args.controls}: cannot read the controls ({e})") from e
-        expected = (scenario.horizon, scenario.n_controlled, 2)
-        if controls.shape[-2:] != expected[-2:] or controls.ndim != 3:
-            raise StrelError(f"{args.controls}: controls has shape {controls.shape}, expected "
-                             f"(H, {scenario.n_controlled}, 2), e.g. {expected}")
+    controls, initial = (None, None) if args.controls is None else _controls(args.controls, scenario)
     steps = None
     if args.steps:
         try:
             steps = [int(s) for s in args.steps.split(",") if s.strip()]
         except ValueError as e:
             raise StrelError(f"--steps expects comma-separated integers, got '{args.steps}'") from e
-    if initial is not None and initial.shape != (scenario.n_agents, 2):
-        raise StrelError(f"{args.controls}: initial has shape {initial.shape}, expected ({scenario.n_agents}, 2)")
     fig = rollout_figures(scenario, controls, steps, robustness=args.robustness, initial=initial)
     save_figure(fig, args.output)
     print(f"wrote {args.output}")
     return 0
+
+
+def _controls(path: str, scenario: Any) -> tuple[Any, Any]:
+    """The arrays ``controls``, exactly (horizon, n_controlled, 2), and ``initial`` (N, 2) or None, of ``path``."""
+    import numpy as np
+
+    from strelc.diagnostics import StrelError
+    from strelc.traces import check_archive
+
+    check_archive(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if "controls" not in z:
+                raise StrelError(f"{path}: error: no array 'controls' (keys: {', '.join(z.files)})")
+            controls = np.asarray(z["controls"], dtype=np.float64)
+            initial = np.asarray(z["initial"], dtype=np.float64) if "initial" in z else None
+    except (OSError, ValueError, EOFError) as e:
+        raise StrelError(f"{path}: error: cannot read the controls ({e})") from e
+    expected = (scenario.horizon, scenario.n_controlled, 2)
+    if controls.shape != expected:
+        raise StrelError(f"{path}: error: controls has shape {controls.shape}, expected {expected} "
+                         f"(horizon {scenario.horizon}, {scenario.n_controlled} controlled agents, 2 components)")
+    if initial is not None and initial.shape != (scenario.n_agents, 2):
+        raise StrelError(f"{path}: error: initial has shape {initial.shape}, expected ({scenario.n_agents}, 2)")
+    return controls, initial
