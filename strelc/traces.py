@@ -10,8 +10,9 @@ Shapes (``*batch`` are optional leading batch dimensions, shared by all arrays):
 File format (``.npz``, :func:`save_npz` / :func:`load_npz`): one array per key —
 ``signal/<name>`` (*batch, T, N) float64, ``attribute/<name>`` (N,) unicode labels,
 ``adjacency`` (*batch, T, N, N) bool, ``edge/<name>`` (*batch, T, N, N) float64.  No other
-key, no pickled objects.  Weights on absent edges are ignored (any value); on present edges
-they must be finite and >= 0.  Signals must be finite.
+kind of key, no pickled objects.  Only what a spec reads is required (more is allowed);
+weights on absent edges are ignored (any value); on present edges they must be finite and
+>= 0.  Signals read must be finite.  docs/traces.md documents the format with an example.
 """
 
 from __future__ import annotations
@@ -33,10 +34,37 @@ from strelc.source import Source
 
 @dataclass(frozen=True)
 class Trace:
+    """What a monitor reads: per-agent signals, static agent labels and a graph per time step.
+
+    ``signals[name]`` (*batch, T, N) float; ``attributes[name]`` (N,) label strings;
+    ``adjacency`` (*batch, T, N, N) bool (``adjacency[..., t, i, j]``: an edge i -> j at step
+    t); ``edges[name]`` (*batch, T, N, N) float, read only where ``adjacency`` is true.  Arrays
+    are NumPy, torch or jax, one library per trace; leading ``*batch`` dimensions broadcast.
+    A trace may hold more than a spec reads.  The .npz form is in docs/traces.md.
+    """
+
     signals: Mapping[str, Any]
     attributes: Mapping[str, Any]
     adjacency: Any
     edges: Mapping[str, Any]
+
+    def __repr__(self) -> str:
+        """Shapes and dtypes, never the arrays: ``Trace(signals={x: float64 (14, 7)}, ...)``."""
+        from dataclasses import fields
+
+        parts = [f"{f.name}={describe_arrays(getattr(self, f.name))}" for f in fields(self)]
+        return f"{type(self).__name__}({', '.join(parts)})"
+
+
+def describe_arrays(x: Any) -> str:
+    """``float64 (14, 7)`` for an array, ``{name: ...}`` for a mapping of them, ``repr`` otherwise."""
+    if isinstance(x, Mapping):
+        return "{" + ", ".join(f"{k}: {describe_arrays(v)}" for k, v in x.items()) + "}"
+    shape = getattr(x, "shape", None)
+    if shape is None:
+        return repr(x)
+    kind = getattr(getattr(x, "dtype", None), "kind", "")
+    return f"{'str' if kind in ('U', 'S') else _dtype_name(x)} {tuple(int(s) for s in shape)}"
 
 
 # ------------------------------------------------------------------ validation

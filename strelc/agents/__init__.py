@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from strelc.agents.dynamics import Bounds, Dynamics, team_positions
 from strelc.agents.graphs import AllOf, Delaunay, Proximity, Rule, Voronoi, distances, edge_attributes
-from strelc.agents.rollout import Rollout, heading_controls, rollout, trace_of
+from strelc.agents.rollout import Rollout, heading_controls, rollout, trace_from_positions, trace_of
 from strelc.agents.scenario import Sampler, Scenario, load_scenario, scenario_from_dict
 from strelc.agents.signals import SignalSpec, distance_to, nearest
 
@@ -33,5 +33,6 @@ __all__ = [
     "rollout",
     "scenario_from_dict",
     "team_positions",
+    "trace_from_positions",
     "trace_of",
 ]

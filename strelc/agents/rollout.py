@@ -8,13 +8,15 @@ graph topology is piecewise constant in the positions and carries no gradient.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from strelc.agents.dynamics import team_positions
-from strelc.agents.graphs import distances, edge_attributes
+from strelc.agents.graphs import Rule, distances, edge_attributes
+from strelc.agents.signals import BUILTIN_SIGNALS, SignalSpec
 from strelc.diagnostics import StrelError
 from strelc.traces import Trace
 
@@ -24,7 +26,7 @@ if TYPE_CHECKING:
 Array = Any
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)  # Trace's repr: shapes, not arrays
 class Rollout(Trace):
     """A :class:`Trace` (signals, attributes, adjacency, edges) plus the positions that made it.
 
@@ -93,12 +95,38 @@ def rollout(scenario: Scenario, controls: Array, backend: Any = "numpy", initial
 
 def trace_of(scenario: Scenario, positions: Array, backend: Any = "numpy", controls: Array | None = None) -> Rollout:
     """The trace of given team positions (*batch, T, N, 2) under the scenario's graph and signals."""
+    return trace_from_positions(positions, scenario.graph, scenario.attribute_arrays, scenario.signals,
+                                scenario.edges, backend, controls=controls)
+
+
+def trace_from_positions(positions: Array, graph: Rule, attributes: Mapping[str, Sequence[str]] | None = None,
+                         signals: SignalSpec | Sequence[str] = BUILTIN_SIGNALS, edges: Sequence[str] = ("dist",),
+                         backend: Any = "numpy", points: Mapping[str, tuple[float, float]] | None = None,
+                         controls: Array | None = None) -> Rollout:
+    """A monitorable trace of recorded positions (*batch, T, N, 2) and a graph rule, without a scenario.
+
+    >>> tr = trace_from_positions(pos, Proximity(0.5), {"role": roles}, signals=("x", "y", "nearest"))
+
+    ``graph``: a rule of :mod:`strelc.agents.graphs` (``Proximity(r)``, ``Voronoi()``,
+    ``Delaunay()``, combined with ``&``); ``signals``: built-in names (``x``, ``y``,
+    ``nearest``) or a :class:`SignalSpec`, and ``points`` adds distance-to-point signals by
+    name; ``edges``: edge attributes (``dist``, ``hops``); ``attributes``: one label per agent.
+    Differentiable in the positions on torch and jax, as a rollout is.
+    """
     B = resolve_backend(backend)
     if isinstance(positions, list | tuple | np.ndarray):
         positions = B.asarray(np.asarray(positions, dtype=np.float64))
+    shape = tuple(B.shape(positions))
+    if len(shape) < 3 or shape[-1] != 2:
+        raise StrelError(f"positions must have shape (*batch, T, N, 2), got {shape}")
+    n = shape[-2]
+    labels = {k: np.asarray(v, dtype=str) for k, v in (attributes or {}).items()}
+    for k, v in labels.items():
+        if v.shape != (n,):
+            raise StrelError(f"attribute '{k}' has {v.size} labels for {n} agents (one label per agent)")
+    spec = signals if isinstance(signals, SignalSpec) else SignalSpec(tuple(signals), dict(points or {}))
+    if isinstance(signals, SignalSpec) and points:
+        spec = SignalSpec(spec.builtin, {**spec.points, **points}, spec.nearest_beta)
     dist = distances(B, positions)
-    adjacency = scenario.graph.adjacency(B, positions)
-    signals = scenario.signals.compute(B, positions, dist)
-    edges = edge_attributes(B, positions, scenario.edges, dist=dist)
-    return Rollout(signals=signals, attributes=scenario.attribute_arrays, adjacency=adjacency, edges=edges,
-                   positions=positions, controls=controls)
+    return Rollout(signals=spec.compute(B, positions, dist), attributes=labels, adjacency=graph.adjacency(B, positions),
+                   edges=edge_attributes(B, positions, tuple(edges), dist=dist), positions=positions, controls=controls)

@@ -29,11 +29,21 @@ Array = Any
 
 
 class MonitorResult(NamedTuple):
-    """``values``: (*batch, T, N) per-agent robustness (bool verdicts for boolean semantics);
-    ``team``: (*batch, T) team robustness (min over agents, times sigma_ag for counting)."""
+    """What a monitor returns, in the trace's array library.
+
+    ``values``: (*batch, T, N), the spec's value at every step t and agent (robustness, or
+    bool verdicts under the boolean semantics); ``values[..., 0, :]`` is the verdict of the
+    trace.  ``team``: (*batch, T), the team's value (min over agents, times sigma_ag for
+    counting).  A tuple, so ``values, team = monitor(trace)`` works.
+    """
 
     values: Array
     team: Array
+
+    def __repr__(self) -> str:
+        from strelc.traces import describe_arrays
+
+        return f"MonitorResult(values={describe_arrays(self.values)}, team={describe_arrays(self.team)})"
 
 
 @dataclass(frozen=True)
