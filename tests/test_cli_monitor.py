@@ -154,3 +154,38 @@ def test_spec_picks_one_and_only_what_it_reads_is_required(tmp_path: Path,
     assert json.loads(capsys.readouterr().out)["spec"] == "first"
     assert main(["monitor", spec, str(tmp_path / "x_only.npz")]) == 1  # 'second' reads y
     assert "x_only.npz: error: missing signal/y" in capsys.readouterr().err
+
+
+def test_lets_report_each_conjunct(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import strelc
+    from strelc.lets import monitor_lets
+
+    program = strelc.load(SPEC)
+    assert [let.name for let in program.lets_of()] == ["collision_free", "connected", "at_goal"]
+    results = monitor_lets(program, load_npz(TRACE))
+    assert list(results) == ["phi", "collision_free", "connected", "at_goal"]
+    parts = np.stack([results[n].values for n in ("collision_free", "connected", "at_goal")])
+    np.testing.assert_allclose(results["phi"].values, parts.min(axis=0))  # phi is their conjunction
+    out = tmp_path / "rho.npz"
+    assert main(["monitor", SPEC, TRACE, "--lets", "--at", "3", "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split() == ["agent", "labels", "phi", "collision_free", "connected", "at_goal"]
+    row = lines[2].split()
+    assert row[:2] == ["1", "endDevice"]
+    np.testing.assert_allclose([float(v) for v in row[2:]], [results[n].values[3, 0] for n in results], rtol=1e-5)
+    with np.load(out) as saved:
+        np.testing.assert_allclose(saved["let/connected/values"], results["connected"].values)
+        np.testing.assert_allclose(saved["let/at_goal/team"], results["at_goal"].team)
+    assert main(["monitor", SPEC, TRACE, "--lets", "--json"]) == 0
+    row_json = json.loads(capsys.readouterr().out)
+    assert list(row_json["lets"]) == ["collision_free", "connected", "at_goal"]
+    assert row_json["lets"]["connected"]["team"] == pytest.approx(float(results["connected"].team[0]))
+
+
+def test_lets_of_follows_lets_through_lets() -> None:
+    import strelc
+
+    p = strelc.check("signal x; let a = x > 0; let b = F[0, 2] a; let c = x < 1; spec s = b; spec t = c & a;")
+    assert [let.name for let in p.lets_of("s")] == ["a", "b"]
+    assert [let.name for let in p.lets_of("t")] == ["a", "c"]
+    assert p.lets[1].horizon == 2

@@ -37,10 +37,26 @@ class CheckedSpec:
 
 @dataclass(frozen=True)
 class CheckedProgram:
+    """A checked file: its declarations, its specs and (as specs of their own) its ``let`` formulas."""
+
     source: Source
     program: ast.Program
     decls: Declarations
     specs: tuple[CheckedSpec, ...]
+    lets: tuple[CheckedSpec, ...] = ()
+
+    def lets_of(self, name: str | None = None) -> tuple[CheckedSpec, ...]:
+        """The lets spec ``name`` uses, directly or through other lets, in declaration order."""
+        spec = self.spec(name)
+        bodies = {d.name: d.body for d in self.program.decls if isinstance(d, ast.LetDecl | ast.SpecDecl)}
+        used: set[str] = set()
+        todo = [bodies[spec.name]] if spec.name in bodies else []
+        while todo:
+            for ref in _names(todo.pop()):
+                if ref in bodies and ref not in used and any(let.name == ref for let in self.lets):
+                    used.add(ref)
+                    todo.append(bodies[ref])
+        return tuple(let for let in self.lets if let.name in used)
 
     def spec(self, name: str | None = None) -> CheckedSpec:
         """The spec called ``name``; with None, the only (or the last) spec of the file."""
@@ -53,3 +69,20 @@ class CheckedProgram:
                 return s
         known = ", ".join(s.name for s in self.specs)
         raise StrelError(f"{self.source.name}: error: no spec named '{name}' (the file has: {known})")
+
+
+def _names(f: object) -> set[str]:
+    """Every bare name a parsed formula mentions (``let`` references and labels)."""
+    out: set[str] = set()
+    stack = [f]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, ast.Ref):
+            out.add(node.name)
+        elif isinstance(node, ast.AttrTest) and node.attribute is None:
+            out.add(node.label)
+        for name in getattr(node, "__dataclass_fields__", {}):
+            child = getattr(node, name)
+            if hasattr(child, "__dataclass_fields__"):
+                stack.append(child)
+    return out

@@ -219,6 +219,10 @@ class Resolver:
             self._let_done[name] = body if len(self.diags) == n_before else None
         return self._let_done[name]
 
+    def let_body(self, name: str) -> ast.Formula | None:
+        """The normalised body of ``let name`` (None if it had an error)."""
+        return self._let_done.get(name)
+
     def spec_body(self, decl: ast.SpecDecl) -> ast.Formula | None:
         n_before = len(self.diags)
         body = self.formula(decl.body)

@@ -23,6 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_semantics_arguments(p, spec_help="monitor only this spec (default: every spec of the file, in order)")
     p.add_argument("--at", type=int, default=0, metavar="T", help="time step to report (default 0)")
     p.add_argument("--backend", choices=("numpy", "torch", "jax"), default="numpy")
+    p.add_argument("--lets", action="store_true",
+                   help="also report the value of every let the spec uses (one column each)")
     p.add_argument("--json", action="store_true", help="print one JSON object per spec (one per line)")
     p.add_argument("--out", metavar="FILE.npz", default=None,
                    help="also write the full arrays: values (*batch, T, N) and team (*batch, T); with several "
@@ -42,6 +44,8 @@ def run(args: argparse.Namespace) -> int:
     arrays: dict[str, Any] = {}
     for n, spec in enumerate(specs):
         values, team = _evaluate(program, spec, trace, args)
+        lets = {let.name: _evaluate(program, let, trace, args) for let in program.lets_of(spec.name)} if args.lets \
+            else {}
         T = values.shape[-2]
         if not 0 <= args.at < T:
             raise StrelError(f"--at {args.at} is outside the trace (time steps 0..{T - 1})")
@@ -50,29 +54,36 @@ def run(args: argparse.Namespace) -> int:
                   f"the last step {T - 1} (the last sample is held)", file=sys.stderr)
         prefix = "" if len(specs) == 1 else f"{spec.name}/"
         arrays |= {f"{prefix}values": values, f"{prefix}team": team}
-        at_values, at_team = values[..., args.at, :], team[..., args.at]
+        for name, (v, tm) in lets.items():
+            arrays |= {f"{prefix}let/{name}/values": v, f"{prefix}let/{name}/team": tm}
+        at = {name: (v[..., args.at, :], tm[..., args.at]) for name, (v, tm) in [(spec.name, (values, team)),
+                                                                               *lets.items()]}
         if args.json:
-            print(json.dumps({"spec": spec.name, "semantics": args.semantics, "beta": args.beta, "t": args.at,
-                              "values": _py(at_values), "team": _py(at_team)}))
+            row = {"spec": spec.name, "semantics": args.semantics, "beta": args.beta, "t": args.at,
+                   "values": _py(at[spec.name][0]), "team": _py(at[spec.name][1])}
+            if args.lets:
+                row["lets"] = {name: {"values": _py(at[name][0]), "team": _py(at[name][1])} for name in lets}
+            print(json.dumps(row))
             continue
         if n:
             print()
-        _table(spec.name, args, at_values, at_team, _labels(program, trace, values.shape[-1]))
+        _table(spec.name, args, at, _labels(program, trace, values.shape[-1]))
     if args.out:
         atomic_write(args.out, lambda f: np.savez(f, **arrays))
     return 0
 
 
 def _evaluate(program: Any, spec: Any, trace: Any, args: argparse.Namespace) -> tuple[Any, Any]:
-    """Values (*batch, T, N) and team (*batch, T) of one spec, as NumPy arrays, after checking that the
-    trace has what the spec reads and that its terms are finite there."""
+    """Values (*batch, T, N) and team (*batch, T) of one spec (or let), as NumPy arrays, after checking
+    that the trace has what it reads and that its terms are finite there."""
     import numpy as np
 
     from strelc.diagnostics import TraceError
     from strelc.lower.monitor import compile_monitor
     from strelc.traces import trace_error, validate
 
-    monitor = compile_monitor(program, backend=args.backend, spec=spec.name, **semantics_kwargs(args))
+    target = program if spec in program.specs else spec  # a let is compiled from its checked body
+    monitor = compile_monitor(target, backend=args.backend, spec=spec.name, **semantics_kwargs(args))
     try:
         validate(trace, program.decls, monitor.requirements)
     except TraceError as e:
@@ -82,17 +93,28 @@ def _evaluate(program: Any, spec: Any, trace: Any, args: argparse.Namespace) -> 
     return np.asarray(monitor._B.to_numpy(result.values)), np.asarray(monitor._B.to_numpy(result.team))
 
 
-def _table(name: str, args: argparse.Namespace, at_values: Any, at_team: Any, roles: list[str]) -> None:
+def _table(name: str, args: argparse.Namespace, at: dict[str, tuple[Any, Any]], roles: list[str]) -> None:
+    """One row per agent and a team row; one value column for the spec and one per let (``--lets``)."""
     import numpy as np
 
     print(f"spec {name} ({args.semantics}{'' if args.beta is None else f', beta={args.beta:g}'}) at t={args.at}")
-    for idx in np.ndindex(at_values.shape[:-1]):
+    values = at[name][0]
+    cols = list(at)
+    widths = [max(len(c), 11) for c in cols]
+    head = "value" if len(cols) == 1 else "  ".join(f"{c:>{w}}" for c, w in zip(cols, widths, strict=True))
+
+    def row(cells: list[str]) -> str:
+        if len(cells) == 1:
+            return cells[0]
+        return "  ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True))
+
+    for idx in np.ndindex(values.shape[:-1]):
         if idx:
             print(f"batch {idx}:")
-        print(f"  {'agent':>5}  {'labels':<24} value")
-        for j in range(at_values.shape[-1]):
-            print(f"  {j + 1:>5}  {roles[j]:<24} {_fmt(at_values[idx][j])}")
-        print(f"  {'team':>5}  {'':<24} {_fmt(at_team[idx])}")
+        print(f"  {'agent':>5}  {'labels':<24} {head}")
+        for j in range(values.shape[-1]):
+            print(f"  {j + 1:>5}  {roles[j]:<24} {row([_fmt(at[c][0][idx][j]) for c in cols])}")
+        print(f"  {'team':>5}  {'':<24} {row([_fmt(at[c][1][idx]) for c in cols])}")
 
 
 def _check_terms(program: Any, spec: Any, trace: Any) -> None:
