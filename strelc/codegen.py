@@ -154,6 +154,11 @@ def _support_classes() -> str:
 
 # ---------------------------------------------------------------- generated code
 
+def _end(hi: float) -> str:
+    """An interval's upper end as source: ``math.inf`` for ``[a, inf]``."""
+    return "math.inf" if math.isinf(hi) else str(int(hi))
+
+
 def _bound(b: Any) -> str:
     def num(v: float) -> str:
         return "math.inf" if v == math.inf else repr(float(v))
@@ -195,9 +200,9 @@ def _line(i: int, n: ir.Node, boolean: bool, B: str = "B", pre: str = "v") -> st
         fn = "smax_all" if isinstance(n, ir.NaryMax) else "smin_all"
         return f"{v} = {fn}({B}, [{', '.join(V(a) for a in n.args)}], BETA)"
     if isinstance(n, ir.Temporal):
-        return f"{v} = temporal({B}, {V(n.x)}, {n.lo}, {n.hi}, past={n.past}, reduce={n.reduce!r}, beta=BETA)"
+        return f"{v} = temporal({B}, {V(n.x)}, {n.lo}, {_end(n.hi)}, past={n.past}, reduce={n.reduce!r}, beta=BETA)"
     if isinstance(n, ir.Until):
-        return f"{v} = until({B}, {V(n.x1)}, {V(n.x2)}, {n.lo}, {n.hi}, past={n.past}, beta=BETA)"
+        return f"{v} = until({B}, {V(n.x1)}, {V(n.x2)}, {n.lo}, {_end(n.hi)}, past={n.past}, beta=BETA)"
     if isinstance(n, ir.Reach):
         w = "None" if n.fn is None else f"edges[{n.fn!r}]"
         x1 = "None" if n.x1 is None else V(n.x1)

@@ -35,7 +35,7 @@ CASES = [
     ('spec phi = escape[hops == 2] router;', 1, 24, "a distance bound uses <=, <, >, >= or 'in', not '=='"),
     ('spec phi = reach[hops <= 1] router;', 1, 12, "'reach' needs a formula on its left, e.g. 'a reach[hops <= 2] b'"),
     ('const c = 1', 1, 12, "expected ';' after the constant"),
-    ('spec phi = F[0, ] router;', 1, 17, "expected a whole number of steps, found ']'"),
+    ('spec phi = F[0, ] router;', 1, 17, "expected a whole number of steps (or a constant, or inf), found ']'"),
     ('spec phi = min(x) > 0;', 1, 12, 'min() takes at least 2 arguments, got 1'),
     ('spec phi = x > 0 U router;', 1, 19, "'U' needs a time interval, e.g. 'U[0, 5]'"),
     ('signal x;', 1, 8, "'x' is already declared as a signal at line 2"),

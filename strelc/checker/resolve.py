@@ -6,6 +6,7 @@ node and carries on, so that one run reports all the mistakes of a file.
 
 from __future__ import annotations
 
+import math
 import re
 
 from strelc.checker.terms import FoldError, fold_term
@@ -15,6 +16,8 @@ from strelc.suggest import did_you_mean
 from strelc.syntax import ast
 
 BUILTIN_DISTANCE = "hops"
+#: The unbounded end of an interval or a distance range (``F[2, inf]``, ``hops in [5, inf]``).
+INF = "inf"
 
 #: Which comparison each spatial operator's distance bound may use.
 BOUND_OPS: dict[str, tuple[str, ...]] = {
@@ -90,6 +93,9 @@ class Resolver:
         if name == BUILTIN_DISTANCE:
             self.error(span, f"'{BUILTIN_DISTANCE}' is the built-in hop-count distance and cannot be redeclared")
             return False
+        if name == INF:
+            self.error(span, f"'{INF}' is the built-in unbounded end of intervals and ranges and cannot be declared")
+            return False
         if name in self.kinds:
             old_kind, old_span = self.kinds[name]
             where = f" at line {old_span.line}" if old_span.line else ""
@@ -149,6 +155,9 @@ class Resolver:
             self.error(span, f"'{name}' is a distance function; use it in a bound such as 'reach[{name} <= 1]'")
         elif kind:
             self.error(span, f"'{name}' is {_KIND_WORDS[kind]}, not a number")
+        elif name == INF:
+            self.error(span, f"'{INF}' is only an interval or distance-range end (e.g. 'F[2, inf]', "
+                       "'hops in [1, inf]'), not a number in a term")
         else:
             hint = self._hint(name, "signal", "const") or self._hint(name, *_KIND_WORDS)
             self.error(span, f"unknown name '{name}'{hint}")
@@ -275,11 +284,44 @@ class Resolver:
                        f"(its labels: {', '.join(labels)})")
         return f
 
-    def _interval(self, op: str, iv: ast.Interval) -> None:
-        if iv.lo < 0 or iv.hi < 0:
-            self.error(iv.span, f"interval bounds of '{op}' must be non-negative steps, found [{iv.lo}, {iv.hi}]")
-        elif iv.lo > iv.hi:
-            self.error(iv.span, f"interval [{iv.lo}, {iv.hi}] of '{op}' is empty: its lower bound exceeds its upper")
+    def _step(self, op: str, v: ast.Step, span: Span, upper: bool) -> int | float | None:
+        """The value of an interval end: a whole number, a constant's (whole) value, or inf as the upper end."""
+        if not isinstance(v, str):
+            return v
+        if v == INF:
+            if upper:
+                return math.inf
+            self.error(span, f"the lower end of an interval of '{op}' cannot be inf")
+            return None
+        kind = self.kinds.get(v, ("", None))[0]
+        if kind != "const":
+            what = f"'{v}' is {_KIND_WORDS[kind]}" if kind else f"unknown name '{v}'{self._hint(v, 'const')}"
+            self.error(span, f"interval ends of '{op}' are whole numbers of steps, constants or inf; {what}")
+            return None
+        value = self.constants.get(v)
+        if value is None:
+            return None  # the constant's own error is reported where it is declared
+        if value != int(value):
+            self.error(span, f"interval end '{v}' of '{op}' is {value:g}, not a whole number of steps")
+            return None
+        return int(value)
+
+    def _interval(self, op: str, iv: ast.Interval) -> ast.Interval:
+        """The interval with names resolved to steps (``inf``: math.inf), or an error and [0, 0]."""
+        def at(v: ast.Step) -> Span:
+            return self._name_span(iv.span, v) if isinstance(v, str) else iv.span
+
+        lo, hi = self._step(op, iv.lo, at(iv.lo), False), self._step(op, iv.hi, at(iv.hi), True)
+        if lo is None or hi is None:
+            return ast.Interval(0, 0, span=iv.span)
+        shown = f"[{iv.lo}, {iv.hi}]"  # as written: names stay names
+        if lo < 0 or hi < 0:
+            self.error(iv.span, f"interval bounds of '{op}' must be non-negative steps, found {shown}")
+        elif lo > hi:
+            self.error(iv.span, f"interval {shown} of '{op}' is empty: its lower bound exceeds its upper")
+        else:
+            return ast.Interval(lo, hi, span=iv.span)
+        return ast.Interval(0, 0, span=iv.span)
 
     def _bound(self, op: str, b: ast.DistBound) -> ast.DistBound:
         fn = b.function
@@ -293,8 +335,10 @@ class Resolver:
             forms = [f"'{fn} in [d1, d2]'" if o == "in" else f"'{fn} {o} d'" for o in allowed]
             got = f"'{fn} in [d1, d2]'" if b.op == "in" else f"'{fn} {b.op} d'"
             self.error(b.span, f"'{op}' takes a distance bound {', '.join(forms[:-1])} or {forms[-1]}, not {got}")
-        hi = self.term(b.hi, constant="a distance bound")
-        lo = self.term(b.lo, constant="a distance bound") if b.lo is not None else None
+        hi = self._bound_end(b.hi, op, upper=True)
+        lo = self._bound_end(b.lo, op, upper=False) if b.lo is not None else None
+        if b.op in (">", ">=") and isinstance(hi, ast.Num) and math.isinf(hi.value):
+            self.error(hi.span, f"'{fn} {b.op} inf' admits no route; the bound of '{op}' must be finite")
         for t in (lo, hi):
             if isinstance(t, ast.Num) and t.value < 0:
                 self.error(t.span, f"distance bounds must be non-negative, found {t.value:g}")
@@ -306,6 +350,15 @@ class Resolver:
                        f"is not supported (admissible walk lengths are unbounded); use hops, or a lower bound of 0 "
                        f"('{fn} <= {d}')")
         return ast.DistBound(fn, b.op, hi, lo, span=b.span)
+
+    def _bound_end(self, t: ast.Term, op: str, upper: bool) -> ast.Term:
+        """A folded distance bound; ``inf`` is allowed as the upper end (``hops in [5, inf]``, ``dist <= inf``)."""
+        if isinstance(t, ast.Name) and t.name == INF:
+            if upper:
+                return ast.Num(math.inf, span=t.span)
+            self.error(t.span, f"the lower end of a distance range of '{op}' cannot be inf")
+            return ast.Num(0.0, span=t.span)
+        return self.term(t, constant="a distance bound")
 
     def formula(self, f: ast.Formula) -> ast.Formula:
         """The normalised form of ``f``; problems are recorded, never raised."""
@@ -325,11 +378,9 @@ class Resolver:
             case ast.And() | ast.Or() | ast.Implies() | ast.Iff():
                 return type(f)(self.formula(f.left), self.formula(f.right), span=f.span)
             case ast.Temporal(op=op, interval=iv, operand=g):
-                self._interval(op, iv)
-                return ast.Temporal(op, iv, self.formula(g), span=f.span)
+                return ast.Temporal(op, self._interval(op, iv), self.formula(g), span=f.span)
             case ast.TemporalBinary(op=op, interval=iv, left=a, right=b):
-                self._interval(op, iv)
-                return ast.TemporalBinary(op, iv, self.formula(a), self.formula(b), span=f.span)
+                return ast.TemporalBinary(op, self._interval(op, iv), self.formula(a), self.formula(b), span=f.span)
             case ast.Reach(bound=bd, left=a, right=b):
                 return ast.Reach(self._bound("reach", bd), self.formula(a), self.formula(b), span=f.span)
             case ast.Surround(bound=bd, left=a, right=b):

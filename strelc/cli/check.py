@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import TYPE_CHECKING
 
@@ -17,9 +18,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def describe(spec: CheckedSpec) -> str:
-    """``phi: horizon 13`` (plus ``, past horizon 4`` when the spec reads the past)."""
-    text = f"{spec.name}: horizon {spec.horizon}"
-    return f"{text}, past horizon {spec.past_horizon}" if spec.past_horizon else text
+    """``phi: horizon 13`` (plus ``, past horizon 4`` when the spec reads the past); an
+    interval to ``inf`` makes a horizon ``unbounded`` (it reads to the end of the trace)."""
+    text = f"{spec.name}: horizon {_steps(spec.horizon)}"
+    return f"{text}, past horizon {_steps(spec.past_horizon)}" if spec.past_horizon else text
+
+
+def _steps(n: float) -> str:
+    return "unbounded" if math.isinf(n) else str(int(n))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from typing import Any
 
@@ -49,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         T = values.shape[-2]
         if not 0 <= args.at < T:
             raise StrelError(f"--at {args.at} is outside the trace (time steps 0..{T - 1})")
-        if spec.horizon and args.at + spec.horizon > T - 1:
+        if spec.horizon and not math.isinf(spec.horizon) and args.at + spec.horizon > T - 1:
             print(f"warning: spec '{spec.name}' looks {spec.horizon} steps ahead; from t={args.at} it reads past "
                   f"the last step {T - 1} (the last sample is held)", file=sys.stderr)
         prefix = "" if len(specs) == 1 else f"{spec.name}/"

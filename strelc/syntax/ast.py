@@ -148,12 +148,21 @@ class Iff:
     span: Span = field(default=NOSPAN, compare=False, repr=False)
 
 
+#: An interval end as written: a whole number of steps, a constant's name, or ``inf`` (math.inf
+#: once checked; the parser keeps the name ``"inf"``).
+Step: TypeAlias = int | float | str
+
+
 @dataclass(frozen=True, slots=True)
 class Interval:
-    """A discrete time interval ``[lo, hi]`` with ``0 <= lo <= hi`` (steps)."""
+    """A discrete time interval ``[lo, hi]`` with ``0 <= lo <= hi`` (steps).
 
-    lo: int
-    hi: int
+    Checked intervals hold ints, and ``hi`` may be ``math.inf`` (to the end of the trace);
+    before checking an end may be a name (a constant, or ``inf``).
+    """
+
+    lo: Step
+    hi: Step
     span: Span = field(default=NOSPAN, compare=False, repr=False)
 
 

@@ -156,6 +156,9 @@ class _Build(Transformer):  # type: ignore[type-arg]
             return 0
         return -int(text) if len(ch) == 2 else int(text)
 
+    def step_name(self, meta: Any, ch: list[Token]) -> str:
+        return str(ch[0])
+
     def interval(self, meta: Any, ch: list[int]) -> ast.Interval:
         return ast.Interval(ch[0], ch[1], span=_span(meta))
 
@@ -354,8 +357,8 @@ def _syntax_message(text: str, err: UnexpectedInput) -> tuple[str, Span]:
         return f"'{tok}' needs a formula on its left, e.g. 'a {tok}{_EXAMPLE[str(tok)]} b'", here
     if tok is not None and tok.type == "RPAR" and "RPAR" not in expected:
         return "unexpected ')' without a matching '('", here
-    if expected and expected <= {"MINUS", "NUMBER"}:
-        return f"expected a whole number of steps, found {found}", here
+    if expected and "NUMBER" in expected and expected <= {"MINUS", "NUMBER", "NAME"}:
+        return f"expected a whole number of steps (or a constant, or inf), found {found}", here
     if "SEMICOLON" in expected and decl is not None:
         return f"expected ';' after the {decl}", after_prev
     if (expected <= {"RPAR", "COMMA"} and "RPAR" in expected) or ("RPAR" in expected and not _EXPR_START & expected):

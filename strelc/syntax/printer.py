@@ -75,8 +75,12 @@ def format_term(t: ast.Term) -> str:
     return _term(t)[0]
 
 
+def _step(v: ast.Step) -> str:
+    return "inf" if isinstance(v, float) and math.isinf(v) else str(v)
+
+
 def _interval(iv: ast.Interval) -> str:
-    return f"[{iv.lo}, {iv.hi}]"
+    return f"[{_step(iv.lo)}, {_step(iv.hi)}]"
 
 
 def _bound(b: ast.DistBound) -> str:
