@@ -24,7 +24,7 @@ CASES = [
     ('spec phi = (router & x) + 1 > 2;', 1, 13, 'expected a number, a signal or a constant here, found a formula'),
     ('spec phi = F[0.5, 2] router;', 1, 14, "interval bounds are whole numbers of steps, found '0.5'"),
     ('spec phi = foo(x) > 1;', 1, 12, "unknown function 'foo' (known: abs, sqrt, min, max)"),
-    ('spec phi = x == 1;', 1, 14, "'==' tests an attribute against a label (e.g. 'role == router'); compare numbers with <, <=, > or >="),  # noqa: E501
+    ('spec phi = x == (y > 0);', 1, 18, 'expected a number, a signal or a constant here, found a formula'),
     ('spec phi = router @ endDevice;', 1, 19, "unexpected character '@'"),
     ('spec phi = ', 1, 12, "expected a formula or term after '=', found end of file"),
     ('router & endDevice;', 1, 1, "expected a declaration (signal, attribute, edge, const, let or spec), found 'router'"),  # noqa: E501
@@ -61,7 +61,8 @@ CASES = [
     ('spec phi = dist > 1;', 1, 12, "'dist' is a distance function; use it in a bound such as 'reach[dist <= 1]'"),
     ('edge hops;', 1, 6, "'hops' is the built-in hop-count distance and cannot be redeclared"),
     ('attribute power: {low, low};', 1, 24, "label 'low' is listed twice in attribute 'power'"),
-    ('spec phi = x == router;', 1, 12, "'x' in 'x == router' is not an attribute ('x' is a signal)"),
+    ('spec phi = x == router;', 1, 12, "'router' is a label of attribute 'role', not a number"),
+    ('spec phi = boss == router;', 1, 12, "'boss' in 'boss == router' is not an attribute ('boss' is not declared)"),
     ('spec phi = everywhere[dist in [2, 1]] router;', 1, 22, 'distance range [2, 1] is empty'),
     ('spec phi = true;\nspec phi = false;', 2, 6, "'phi' is already declared as a spec at line 5"),
     ('attribute x2: {x};', 1, 16, "label 'x' of attribute 'x2' clashes with a signal 'x'"),

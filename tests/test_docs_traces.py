@@ -41,3 +41,12 @@ def test_the_trace_page_runs_as_written(tmp_path: Path, monkeypatch: pytest.Monk
             np.testing.assert_array_equal(helped[k], arrays[k], err_msg=k)
     exec(python, ns)
     assert repr(ns["res"]) == "MonitorResult(values=float64 (20, 5), team=float64 (20,))"
+
+
+def test_the_lets_table_of_the_page_is_the_case_study_output(capsys: pytest.CaptureFixture[str]) -> None:
+    root = DOC.parents[1]
+    shown = _blocks("")[1].splitlines()
+    assert shown[0] == "$ strelc monitor examples/manet.strel examples/manet_trace.npz --lets"
+    assert main(["monitor", str(root / "examples" / "manet.strel"), str(root / "examples" / "manet_trace.npz"),
+                 "--lets"]) == 0
+    assert capsys.readouterr().out.splitlines()[:4] == shown[1:5]

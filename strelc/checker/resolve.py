@@ -273,6 +273,9 @@ class Resolver:
         attr = f.attribute
         assert attr is not None
         kind = self.kinds.get(attr, ("", None))[0]
+        if kind in ("signal", "const"):  # 'x == y' between terms, not a label test
+            left, right = ast.Name(attr, span=f.span), ast.Name(f.label, span=f.span)
+            return self._equal(ast.Compare("==", left, right, span=f.span))
         if kind != "attribute":
             what = _KIND_WORDS[kind] if kind else "not declared"
             hint = self._hint(attr, "attribute")
@@ -305,6 +308,13 @@ class Resolver:
             self.error(span, f"interval end '{v}' of '{op}' is {value:g}, not a whole number of steps")
             return None
         return int(value)
+
+    def _equal(self, f: ast.Compare) -> ast.Formula:
+        """``a == b`` as ``a >= b & a <= b`` (robustness min(a - b, b - a) = -|a - b|, as MoonLight's);
+        ``a != b`` as its negation (|a - b|).  Both sides are real terms."""
+        a, b = self.term(f.left), self.term(f.right)
+        eq = ast.And(ast.Compare(">=", a, b, span=f.span), ast.Compare("<=", a, b, span=f.span), span=f.span)
+        return eq if f.op == "==" else ast.Not(eq, span=f.span)
 
     def _interval(self, op: str, iv: ast.Interval) -> ast.Interval:
         """The interval with names resolved to steps (``inf``: math.inf), or an error and [0, 0]."""
@@ -371,6 +381,8 @@ class Resolver:
                 return self._test(f)
             case ast.Ref():
                 return self._ref(f)
+            case ast.Compare(op="==" | "!="):
+                return self._equal(f)
             case ast.Compare(op=op, left=a, right=b):
                 return ast.Compare(op, self.term(a), self.term(b), span=f.span)
             case ast.Not(operand=g):

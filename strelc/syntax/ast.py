@@ -10,7 +10,8 @@ parse -> print -> parse round trip compares equal.  Nodes are grouped in three f
 A *checked* formula (what :func:`strelc.check` hands to the lowering) is normalised:
 it contains no :class:`Ref` (``let`` bodies are inlined), no :class:`Name` that refers
 to a ``const`` (constants are folded into :class:`Num`), every :class:`AttrTest` has its
-``attribute`` filled in, and every :class:`DistBound` bound is a :class:`Num`.
+``attribute`` filled in, every :class:`DistBound` bound is a :class:`Num`, and every
+:class:`Compare` is one of ``< <= > >=`` (``a == b`` becomes ``a >= b & a <= b``).
 """
 
 from __future__ import annotations
@@ -76,7 +77,9 @@ Term: TypeAlias = Num | Name | Neg | BinOp | Call
 
 # ------------------------------------------------------------------------ formulas
 
-CompareOp = Literal["<", "<=", ">", ">="]
+#: ``==`` / ``!=`` between terms are parsed as written and normalised by the checker into
+#: ``a >= b & a <= b`` (robustness -|a - b| with exact min) and its negation (|a - b|).
+CompareOp = Literal["<", "<=", ">", ">=", "==", "!="]
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,7 +101,7 @@ class AttrTest:
 
 @dataclass(frozen=True, slots=True)
 class Compare:
-    """``left op right`` between real terms; robustness ``g - r`` or ``r - g``."""
+    """``left op right`` between real terms; robustness ``g - r`` or ``r - g`` (``==``: -|g - r|)."""
 
     op: CompareOp
     left: Term

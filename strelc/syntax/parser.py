@@ -214,11 +214,8 @@ class _Build(Transformer):  # type: ignore[type-arg]
     def compare(self, meta: Any, ch: list[Any]) -> ast.Formula:
         left, op, right = ch
         span = _span(meta)
-        if op in ("==", "!="):
-            if not (isinstance(left, ast.Name) and isinstance(right, ast.Name)):
-                self._err(_tspan(op), f"'{op}' tests an attribute against a label (e.g. 'role {op} router'); "
-                          "compare numbers with <, <=, > or >=")
-                return ast.BoolConst(True, span=span)
+        if op in ("==", "!=") and isinstance(left, ast.Name) and isinstance(right, ast.Name):
+            # 'role == router' or 'x == y': the checker knows which (AttrTest falls back to terms)
             test = ast.AttrTest(left.name, right.name, span=span)
             return test if op == "==" else ast.Not(test, span=span)
         return ast.Compare(str(op), self.term(left), self.term(right), span=span)  # type: ignore[arg-type]
