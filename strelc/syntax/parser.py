@@ -395,7 +395,7 @@ def _near_miss(text: str, tok: Token | None, prev: tuple[str, int] | None,
     word, start = str(tok), tok.start_pos or 0
     after = text[tok.end_pos or start:].lstrip()[:1]
     operand_done = "AMPERSAND" in expected  # the parser has a whole operand and wants an operator
-    if tok.type == "LSQB" and prev is not None and _is_word(prev[0]):
+    if tok.type == "LSQB" and operand_done and prev is not None and _is_word(prev[0]):
         return _unknown_operator(text, prev[0], prev[1], _BRACKET_OPS)
     if tok.type == "NAME" and operand_done and after == "[":
         return _unknown_operator(text, word, start, _BRACKET_OPS)
