@@ -151,6 +151,7 @@ def validate(trace: Trace, decls: Any, reads: Any | None = None) -> Trace:
     attributes and edges (a logged trace carries more than one spec reads) are allowed and
     never looked at.  Value checks run on NumPy arrays only (tracers and tensors are checked
     for shape)."""
+    need_a: dict[str, tuple[str, ...] | None]
     if reads is None:
         need_s, need_e = tuple(decls.signals), tuple(decls.edges)
         need_a = {k: tuple(v) for k, v in decls.attributes.items()}

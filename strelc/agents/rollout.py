@@ -99,7 +99,7 @@ def trace_of(scenario: Scenario, positions: Array, backend: Any = "numpy", contr
                                 scenario.edges, backend, controls=controls)
 
 
-def trace_from_positions(positions: Array, graph: Rule, attributes: Mapping[str, Sequence[str]] | None = None,
+def trace_from_positions(positions: Array, graph: Rule, attributes: Mapping[str, Any] | None = None,
                          signals: SignalSpec | Sequence[str] = BUILTIN_SIGNALS, edges: Sequence[str] = ("dist",),
                          backend: Any = "numpy", points: Mapping[str, tuple[float, float]] | None = None,
                          controls: Array | None = None) -> Rollout:

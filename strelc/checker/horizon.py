@@ -16,8 +16,11 @@ from strelc.syntax import ast
 
 _FUTURE = {"F", "G", "U"}
 
+#: (future, past) steps: whole numbers, or math.inf for an interval that runs to ``inf``.
+Steps = tuple[float, float]
 
-def horizons(f: ast.Formula) -> tuple[int, int]:
+
+def horizons(f: ast.Formula) -> Steps:
     """``(future, past)`` steps of a checked formula (no :class:`ast.Ref` left)."""
     match f:
         case ast.BoolConst() | ast.AttrTest() | ast.Compare():
@@ -41,12 +44,20 @@ def horizons(f: ast.Formula) -> tuple[int, int]:
     raise TypeError(f"not a formula: {f!r}")
 
 
-def _max(a: tuple[int, int], b: tuple[int, int]) -> tuple[int, int]:
+def _max(a: Steps, b: Steps) -> Steps:
     return max(a[0], b[0]), max(a[1], b[1])
 
 
-def _shift(op: str, iv: ast.Interval, hp: tuple[int, int]) -> tuple[int, int]:
+def _end(v: ast.Step) -> float:
+    """A checked interval end (names are resolved by then; ``inf`` is math.inf)."""
+    if isinstance(v, str):
+        raise ValueError(f"horizon of an unchecked interval (end '{v}' not resolved)")
+    return v
+
+
+def _shift(op: str, iv: ast.Interval, hp: Steps) -> Steps:
     fut, past = hp
+    lo, hi = _end(iv.lo), _end(iv.hi)
     if op in _FUTURE:
-        return iv.hi + fut, max(0, past - iv.lo)
-    return max(0, fut - iv.lo), iv.hi + past
+        return hi + fut, max(0, past - lo)
+    return max(0, fut - lo), hi + past

@@ -30,8 +30,8 @@ class CheckedSpec:
 
     name: str
     formula: ast.Formula
-    horizon: int
-    past_horizon: int
+    horizon: float  # a whole number of steps, or math.inf (an interval to inf)
+    past_horizon: float
     span: Span
 
 
