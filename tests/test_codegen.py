@@ -103,3 +103,13 @@ def test_compile_to_stdout_and_errors(capsys: pytest.CaptureFixture[str]) -> Non
     assert "no spec named 'nope'" in capsys.readouterr().err
     assert main(["compile", str(SPEC), "--beta", "-1"]) == 1
     assert "beta must be a positive number" in capsys.readouterr().err
+
+
+def test_compile_names_the_spec_it_picks_among_several(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "two.strel"
+    f.write_text("signal x;\nspec a = x > 0;\nspec b = F[0, 1] x > 0;\n")
+    assert main(["compile", str(f)]) == 0
+    captured = capsys.readouterr()
+    assert f"note: {f} has specs a, b; compiling 'b' (choose with --spec)" in captured.err
+    assert main(["compile", str(f), "--spec", "a"]) == 0
+    assert "note:" not in capsys.readouterr().err

@@ -26,6 +26,10 @@ def run(args: argparse.Namespace) -> int:
 
     program = load(args.spec)
     spec = program.spec(args.spec_name)
+    if args.spec_name is None and len(program.specs) > 1:  # one module holds one spec: say which
+        names = ", ".join(s.name for s in program.specs)
+        print(f"note: {program.source.name} has specs {names}; compiling '{spec.name}' (choose with --spec)",
+              file=sys.stderr)
     params = Params(**semantics_kwargs(args))
     # lowering and codegen only: the backend library need not be installed to write its module
     text = generate_module(lower_spec(spec, program.decls), params, args.backend, spec.name, spec_text(spec.formula))
