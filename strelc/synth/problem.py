@@ -146,6 +146,7 @@ class Problem:
     evaluations: int = 0
     gradients: int = 0
     _t0: float | None = field(default=None, repr=False)
+    _c0: float = field(default=0.0, repr=False)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, seed: int | None = None, initial: np.ndarray | None = None,
@@ -190,11 +191,18 @@ class Problem:
     def begin(self) -> None:
         """Start the clock (compile first with :meth:`compile`)."""
         self._t0 = time.perf_counter()
+        self._c0 = time.process_time()
         self.evaluations = self.gradients = 0
 
     @property
     def elapsed(self) -> float:
         return 0.0 if self._t0 is None else time.perf_counter() - self._t0
+
+    @property
+    def cpu_elapsed(self) -> float:
+        """CPU seconds of this process since ``begin()`` (all its threads): on a shared machine, what
+        the run would take alone on one core, where ``elapsed`` counts the waiting too."""
+        return 0.0 if self._t0 is None else time.process_time() - self._c0
 
     def compile(self, batch: int = 64) -> float:
         """Compile the batched (``batch`` rows) and gradient forms; seconds spent."""
@@ -229,9 +237,9 @@ class Problem:
         """The :class:`Result` of decision ``x``: exact robustness and verdict re-checked on NumPy."""
         from strelc.synth.result import evaluate
 
-        seconds = self.elapsed
+        seconds, cpu = self.elapsed, self.cpu_elapsed
         return evaluate(self, np.asarray(x, dtype=np.float64), method=method, history=list(history or []),
-                        iterations=iterations, seconds=seconds, info=info)
+                        iterations=iterations, seconds=seconds, info=info | {"cpu_seconds": cpu})
 
 
 def check_scenario(scenario: Scenario) -> None:

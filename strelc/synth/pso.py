@@ -5,8 +5,9 @@ Global-best PSO (Kennedy & Eberhart 1995) with inertia (Shi & Eberhart 1998):
     v <- w v + c1 r1 (p_best - x) + c2 r2 (g_best - x),   |v_i| <= v_max_i,   x <- clip(x + v, box)
 
 with r1, r2 ~ U(0, 1) per component.  Defaults: 64 particles (the paper), w = 0.72,
-c1 = c2 = 1.49 (Clerc's constriction values), v_max = 0.25 x the box width, at most 60
-iterations, stopping early after ``patience`` iterations without an improvement of ``tol``
+c1 = c2 = 1.49 (Clerc's constriction values), v_max = 0.25 x the box width, at most 30
+iterations, stopping early after ``patience`` = 5 iterations without an improvement of
+``tol`` = 0.001
 once the objective is positive (a swarm on a plateau of violation keeps exploring).
 Seeded with NumPy's PCG64: the same seed gives the same swarm.
 
@@ -36,13 +37,13 @@ class PSO:
     """Global-best PSO; ``minimize`` returns the best particle (see the module doc for defaults)."""
 
     particles: int = 64
-    iterations: int = 60
+    iterations: int = 30
     inertia: float = 0.72
     cognitive: float = 1.49
     social: float = 1.49
     velocity_clamp: float = 0.25
-    patience: int = 15
-    tol: float = 1e-5
+    patience: int = 5
+    tol: float = 1e-3
     init: str = "headings"
     name: str = "pso"
 
