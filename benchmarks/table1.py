@@ -11,7 +11,9 @@ Experiments:
 * ``table``: the hand-made baseline (straight lines to the goal disc, arriving at step 12),
   SQP, PSO, PSO+SQP and SCP: success the paper's way (smooth counting robustness >= 0.001)
   and strictly (the boolean semantics holds: exact robustness > 0), mean smooth robustness,
-  seconds per run (compilation apart), and PSO's 64-particle evaluation time.
+  seconds per run (compilation apart; wall clock, and CPU time of the process, which is what
+  a run costs alone on one core when the machine is shared), and PSO's 64-particle
+  evaluation time.
 * ``naive``: PSO on the original robustness with the naive team minimum against PSO on the
   counting robustness (the paper: 0 vs 69 satisfied out of 100).
 * ``sweep``: PSO+SQP success and time against beta, k_R and rho_max on the first 20 seeds.
@@ -71,14 +73,14 @@ def baseline(scenario: Any, q0: np.ndarray) -> dict[str, Any]:
     """Straight lines to the goal disc (to 0.2 from the origin, along the start direction), arriving at step 12."""
     c = q0[list(scenario.controlled)]
     targets = 0.2 * c / np.linalg.norm(c, axis=1, keepdims=True)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     u = heading_controls(scenario, targets, 12, initial=q0)
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     r = scenario.rollout(u, initial=q0)
     smooth = float(scenario.monitor("numpy")(r).team[0])
     return {"satisfied": bool(scenario.monitor("numpy", semantics="boolean", beta=None)(r).team[0]),
             "robustness": smooth, "exact_robustness": float(scenario.monitor("numpy", beta=None)(r).team[0]),
-            "seconds": seconds}
+            "seconds": seconds, "cpu_seconds": cpu}
 
 
 def run_method(scenario: Any, method: str, seed: int) -> dict[str, Any]:
@@ -164,15 +166,16 @@ def report(results: dict[str, Any]) -> str:
         ok = [not f for f in t["infeasible"]]
         lines += [f"\n### Table I, {name} layout ({len(ok)} seeded starts, {len(ok) - sum(ok)} certainly infeasible)",
                   "", "| method | success (smooth >= 0.001) % | strict success % | strict, feasible starts % "
-                  "| mean robustness | s per run | paper: success % / robustness / s |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| mean robustness | s per run | CPU s per run | paper: success % / robustness / s |",
+                  "|---|---|---|---|---|---|---|---|"]
         for m, rows in t["rows"].items():
             feas = [r for r, f in zip(rows, ok, strict=True) if f]
             paper = PAPER.get(m)
             ps = f"{paper[0]} / {paper[1]} / {paper[2]}" if paper else "-"
             lines.append(f"| {m} | {_fmt(rate(rows, 'smooth'))} | {_fmt(rate(rows))} | {_fmt(rate(feas))} | "
                          f"{statistics.mean(r['robustness'] for r in rows):.4f} | "
-                         f"{statistics.mean(r['seconds'] for r in rows):.3f} | {ps} |")
+                         f"{statistics.mean(r['seconds'] for r in rows):.3f} | "
+                         f"{statistics.mean(r['cpu_seconds'] for r in rows):.3f} | {ps} |")
         lines.append(f"\nPSO: one 64-particle objective evaluation {t['pso_batch_ms']:.2f} ms (median); "
                      f"compile {t['compile_seconds']:.1f} s once per layout.")
     for name, res in results.get("naive", {}).items():
