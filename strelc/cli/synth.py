@@ -41,7 +41,7 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
         v = getattr(args, name)
         if v is not None and v < 1:
             raise SynthError(f"--{name} must be a positive integer, got {v}")
-    pso: dict[str, int] = {}
+    pso: dict[str, Any] = {}
     if args.particles is not None:
         pso["particles"] = args.particles
     if args.iterations is not None:

@@ -47,7 +47,7 @@ def solve(problem: Problem, method: str | Optimizer = "pso+sqp", seed: int | Non
     start the clock, run ``method``; the Result."""
     opt = get_method(method, **options)
     particles = getattr(opt, "particles", None) or getattr(getattr(opt, "pso", None), "particles", 64)
-    problem.compile(batch=particles)
+    problem.compile(batch=int(particles))
     if hasattr(opt, "prepare"):
         t0 = time.perf_counter()
         opt.prepare(problem)
