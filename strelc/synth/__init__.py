@@ -46,8 +46,8 @@ def solve(problem: Problem, method: str | Optimizer = "pso+sqp", seed: int | Non
     """Compile the objective (and the method's own set-up, e.g. SCP's QP) apart from the timed run,
     start the clock, run ``method``; the Result."""
     opt = get_method(method, **options)
-    particles: int = getattr(opt, "particles", None) or getattr(getattr(opt, "pso", None), "particles", 64)
-    problem.compile(batch=particles)
+    pso = opt if isinstance(opt, PSO) else getattr(opt, "pso", None)
+    problem.compile(batch=pso.particles if isinstance(pso, PSO) else 64)
     if hasattr(opt, "prepare"):
         t0 = time.perf_counter()
         opt.prepare(problem)
