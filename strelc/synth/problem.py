@@ -131,8 +131,30 @@ def search_box(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+class Decisions:
+    """The flat decision vector <-> controls (H, n_controlled, 2) map, from ``shape`` and ``dim``."""
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        raise NotImplementedError
+
+    @property
+    def dim(self) -> int:
+        raise NotImplementedError
+
+    def controls(self, x: np.ndarray) -> np.ndarray:
+        """Decision vector(s) (..., dim) -> controls (..., H, n_controlled, 2)."""
+        x = np.asarray(x, dtype=np.float64)
+        return x.reshape(*x.shape[:-1], *self.shape)
+
+    def vector(self, controls: np.ndarray) -> np.ndarray:
+        """Controls (..., H, n_controlled, 2) -> decision vector(s) (..., dim)."""
+        u = np.asarray(controls, dtype=np.float64)
+        return u.reshape(*u.shape[:-3], self.dim)
+
+
 @dataclass
-class Problem:
+class Problem(Decisions):
     """Problem 1 of the paper for one scenario and one initial state (see the module doc).
 
     Build it with :meth:`from_scenario`.  ``evaluations`` counts loss evaluations (a batch of P
@@ -177,15 +199,6 @@ class Problem:
         lo, hi = search_box(self.scenario)
         return np.broadcast_to(lo, self.shape).ravel().copy(), np.broadcast_to(hi, self.shape).ravel().copy()
 
-    def controls(self, x: np.ndarray) -> np.ndarray:
-        """Decision vector(s) (..., dim) -> controls (..., H, n_controlled, 2)."""
-        x = np.asarray(x, dtype=np.float64)
-        return x.reshape(*x.shape[:-1], *self.shape)
-
-    def vector(self, controls: np.ndarray) -> np.ndarray:
-        """Controls (..., H, n_controlled, 2) -> decision vector(s) (..., dim)."""
-        u = np.asarray(controls, dtype=np.float64)
-        return u.reshape(*u.shape[:-3], self.dim)
 
     # ---------------------------------------------------------------- evaluation
     def begin(self) -> None:
@@ -255,7 +268,7 @@ def check_scenario(scenario: Scenario) -> None:
 
 
 @dataclass
-class FunctionProblem:
+class FunctionProblem(Decisions):
     """A plain box-constrained minimisation with the interface the optimisers use, for trying an
     optimiser on a known function (tests, tuning): ``loss(X)`` rows -> values, ``grad(x)``.
 
@@ -281,14 +294,6 @@ class FunctionProblem:
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(self.lower, dtype=np.float64), np.asarray(self.upper, dtype=np.float64)
-
-    def controls(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=np.float64)
-        return x.reshape(*x.shape[:-1], *self.shape)
-
-    def vector(self, controls: np.ndarray) -> np.ndarray:
-        u = np.asarray(controls, dtype=np.float64)
-        return u.reshape(*u.shape[:-3], self.dim)
 
     def loss(self, X: np.ndarray) -> np.ndarray:
         X = np.atleast_2d(np.asarray(X, dtype=np.float64))
