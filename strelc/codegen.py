@@ -115,6 +115,9 @@ def _strip(name: str, seen: dict[str, str]) -> tuple[list[str], str]:
         elif isinstance(node, pyast.Assign) and any(isinstance(t, pyast.Name) and t.id == "__all__"
                                                     for t in node.targets):
             drop.update(span)
+        elif isinstance(node, pyast.FunctionDef) and node.name.endswith("_definition"):
+            drop.update(range(node.lineno - 1 - len(node.decorator_list), node.end_lineno or node.lineno))
+            # the readable definitions (strelc/lower/definitions.py) are for the tests, not the module
         else:
             for name in _defined(node):
                 text = pyast.get_source_segment(src, node) or ""

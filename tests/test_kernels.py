@@ -17,7 +17,7 @@ from strelc.lower.config import Params
 from strelc.lower.kernels import Bound
 
 B = NumpyBackend()
-ROBUST = Params()
+ROBUST = Params(empty="finite")  # these kernel tests pin the finite E; the definition's -inf: tests/test_empty_sets.py
 INF = math.inf
 
 
@@ -339,7 +339,7 @@ def test_reach_matches_brute_force(n, p, weighted, seed, semantics, somewhere):
     A, W = random_graph(rng, n, p, weighted)
     r1 = np.round(rng.normal(size=n), 1)  # rounding creates ties on purpose
     r2 = np.round(rng.normal(size=n), 1)
-    params = Params(semantics=semantics)
+    params = Params(semantics=semantics, empty="finite")
     for b in BOUNDS_W if weighted else BOUNDS_HOPS:
         if not weighted and math.isinf(b.hi) and b.lo > 0 and n > 4:
             continue  # brute force needs long walks there
@@ -359,7 +359,7 @@ def test_escape_matches_brute_force(n, p, weighted, seed, semantics):
     rng = np.random.default_rng(seed)
     A, W = random_graph(rng, n, p, weighted)
     r = np.round(rng.normal(size=n), 1)
-    params = Params(semantics=semantics)
+    params = Params(semantics=semantics, empty="finite")
     for b in ESC_BOUNDS:
         want = escape_brute(r, A, W, b, params)
         got = K.escape(B, r[None], A[None], None if W is None else W[None], b, params)[0]
@@ -404,7 +404,7 @@ CASES = [
     ("H", lambda B, r1, r2, A, W, p: K.temporal(B, r1, 1, 3, past=True, reduce="min", beta=p.beta)),
     ("team", lambda B, r1, r2, A, W, p: K.team(B, r1, p)),
 ]
-PARAMS = [Params(), Params(beta=5.0), Params(semantics="counting"), Params(semantics="counting", beta=5.0)]
+PARAMS = [ROBUST, Params(beta=5.0), Params(semantics="counting"), Params(semantics="counting", beta=5.0)]
 
 
 @pytest.mark.parametrize("backend", ["torch", "jax"])

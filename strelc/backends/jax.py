@@ -24,6 +24,13 @@ Array = Any
 class JaxBackend(NumpyBackend):
     name = "jax"
     xp = jnp  # the primitives NumpyBackend writes as self.xp.f(...) need no override
+    host_arrays = False
+
+    def concrete(self, x: Array) -> bool:
+        return False  # traced under jit: shapes stay static
+
+    def may_need_grad(self, x: Array) -> bool:
+        return True  # a tracer may be differentiated
 
     def asarray(self, x: Any, like: Array | None = None) -> Array:
         dtype = jnp.float64

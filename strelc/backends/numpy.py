@@ -15,8 +15,24 @@ Array = Any
 
 
 class NumpyBackend:
+    """Capabilities the kernels choose their forms by (strelc/lower/forms.py), never the name:
+
+    * ``host_arrays``: the arrays are NumPy ndarrays (the SciPy / exact-size-block forms apply);
+    * :meth:`concrete`: the data of an array can be read during the call (data-sized blocks);
+    * :meth:`may_need_grad`: could an array carry a gradient?
+    """
+
     name = "numpy"
     xp: Any = np  # subclasses whose library mirrors NumPy (jax.numpy) swap this and inherit the methods
+    host_arrays = True
+
+    def concrete(self, x: Array) -> bool:
+        """Can ``x``'s values be read during the call (to size blocks by the data)?"""
+        return True
+
+    def may_need_grad(self, x: Array) -> bool:
+        """Could ``x`` carry a gradient?  (NumPy: never.)"""
+        return False
 
     # -- construction -------------------------------------------------------------
     def asarray(self, x: Any, like: Array | None = None) -> Array:

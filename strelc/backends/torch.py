@@ -24,6 +24,13 @@ def _device(like: Any) -> Any:
 
 class TorchBackend(NumpyBackend):
     name = "torch"
+    host_arrays = False
+
+    def concrete(self, x: Array) -> bool:
+        return not (isinstance(x, torch.Tensor) and x.device.type == "meta")  # meta tensors: shapes only
+
+    def may_need_grad(self, x: Array) -> bool:
+        return isinstance(x, torch.Tensor) and x.requires_grad
 
     def _t(self, x: Any, like: Array | None = None) -> Array:
         """A tensor for ``x`` (scalars take ``like``'s dtype and device)."""

@@ -9,6 +9,7 @@ from strelc.diagnostics import StrelError
 
 SemanticsName = Literal["boolean", "robust", "counting"]
 RouteCount = Literal["targets", "simple"]
+EmptySet = Literal["definition", "finite"]
 SEMANTICS: tuple[str, ...] = ("boolean", "robust", "counting")
 
 
@@ -25,6 +26,11 @@ class Params:
     * ``route_count``: what R+ / R- count — ``targets`` (one best route per reachable
       agent, polynomial, the default) or ``simple`` (every simple route, exponential,
       for small teams only).
+    * ``empty``: the value of a spatial max over no admissible route — ``definition`` (-inf, and
+      +inf for the min of ``everywhere``, as in docs/semantics.md) or ``finite`` (the finite,
+      negative E of docs/semantics.md, "Empty sets", which keeps a gradient for optimisation).
+      ``None`` picks per semantics (:func:`default_empty`): ``definition`` for the exact boolean
+      and robust semantics, ``finite`` for smooth (beta set) and counting.
     """
 
     semantics: SemanticsName = "robust"
@@ -34,6 +40,7 @@ class Params:
     k_R: float = 1.0
     k_ag: float = 1.0
     route_count: RouteCount = "targets"
+    empty: EmptySet | None = None
 
     def __post_init__(self) -> None:
         if self.semantics not in SEMANTICS:
@@ -47,6 +54,9 @@ class Params:
                 raise StrelError(f"{k} must be positive, got {getattr(self, k)!r}")
         if self.route_count not in ("targets", "simple"):
             raise StrelError(f"route_count must be 'targets' or 'simple', got {self.route_count!r}")
+        if self.empty not in (None, "definition", "finite"):
+            raise StrelError(f"empty must be 'definition' or 'finite', got {self.empty!r}")
 
     def with_(self, **changes: object) -> Params:
         return replace(self, **changes)  # type: ignore[arg-type]
+

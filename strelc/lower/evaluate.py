@@ -14,6 +14,7 @@ import numpy as np
 
 from strelc.lower import ir, kernels
 from strelc.lower.config import Params
+from strelc.lower.definitions import default_empty
 from strelc.lower.layout import to_agents
 
 Array = Any
@@ -165,9 +166,10 @@ def _host_backend() -> Any:
 
 def kernel_params(params: Params) -> Params:
     """Params the kernels see: boolean semantics runs the exact robust kernels on +-1 atoms."""
+    empty = default_empty(params)
     if params.semantics == "boolean":
-        return params.with_(semantics="robust", beta=None, rho_max=1.0)
-    return params
+        return params.with_(semantics="robust", beta=None, rho_max=1.0, empty=empty)
+    return params.with_(empty=empty)
 
 
 def evaluate(graph: ir.Graph, B: Any, params: Params, inputs: Inputs, hints: Hints = ()) -> Array:

@@ -16,7 +16,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Literal, TypeAlias
 
-from strelc.lower.kernels import Bound
+from strelc.lower.bound import Bound
 
 # ------------------------------------------------------------------------- terms
 

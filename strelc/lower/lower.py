@@ -19,7 +19,7 @@ import math
 from strelc.checker.model import CheckedSpec, Declarations
 from strelc.diagnostics import UnsupportedError
 from strelc.lower import ir
-from strelc.lower.kernels import Bound
+from strelc.lower.bound import Bound
 from strelc.syntax import ast
 
 

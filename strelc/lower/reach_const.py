@@ -26,10 +26,9 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from strelc.lower.route_grad import initial_predecessors, relax, route_lengths
-from strelc.lower.smooth import BIG, route_counts
+from strelc.lower.smooth import BIG, HALF, route_counts
 
 Array = Any
-HALF = BIG / 2
 MAX_GROUPS = 8  # more distinct rho1 values: the general kernel (each code costs a select per table)
 
 

@@ -14,18 +14,25 @@ values and gradients then come from plain arrays of rho1 and rho2, never through
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from strelc.lower.reach_const import const_plan, const_reach, pivot_groups
+from strelc.lower.reach_const import ConstPlan, const_plan, const_reach, pivot_groups
 from strelc.lower.route_grad import predecessors, relax, route_lengths
-from strelc.lower.smooth import BIG, masked_smax_smin2, route_counts
+from strelc.lower.smooth import BIG, HALF, masked_smax_smin2, route_counts
 
 Array = Any
-HALF = BIG / 2
 ReachHint = tuple[tuple[float, ...], tuple[float, ...] | None]  # (rho1, rho2) per agent, host-known
+
+
+@functools.lru_cache(maxsize=256)
+def const_plan_of(hint: ReachHint, beta: float | None, zero_ok: bool, tiny: float) -> ConstPlan | None:
+    """The host tables of the ``const`` variant for both operands known (cached: the hint is static)."""
+    h1, h2 = hint
+    return None if h2 is None else const_plan(h1, h2, beta, zero_ok, tiny)
 
 
 class DenseReach(NamedTuple):
@@ -40,26 +47,28 @@ class DenseReach(NamedTuple):
 
 
 def dense_reach_nf(B: Any, r1n: Array, r2n: Array, Dn0: Array, bound: Any, beta: float | None, counting: bool,
-                   want_lengths: bool, hint: ReachHint | None) -> DenseReach:
+                   want_lengths: bool, hint: ReachHint | None, variant: str = "sorted") -> DenseReach:
     """The dense reach nodes-first: r1n, r2n (N, M), Dn0 (N, N, M); the parts come back (N, M).
 
-    ``hint``: (rho1, rho2) per agent where known on the host (rho2 may be None).  A known rho1
-    fixes the pivot order (:func:`_static_sweep`); both known, the reach needs only the graph
-    (:mod:`strelc.lower.reach_const`).  ``want_lengths``: d_S(l, l*) carries the gradient of the
-    edge lengths on one shortest route.
+    ``variant`` (a form of ``spatial.REACH_FORMS``): ``sorted`` (the pivot order sorted per entry),
+    ``static`` (rho1 known on the host, ``hint[0]``: the order is a constant, :func:`_static_sweep`),
+    ``const`` (both operands known: the reach needs only the graph, :mod:`strelc.lower.reach_const`).
+    ``want_lengths``: d_S(l, l*) carries the gradient of the edge lengths on one shortest route.
     """
     n = B.shape(Dn0)[0]
-    h1, h2 = hint if hint is not None and len(hint[0]) == n else (None, None)
-    p = None if h1 is None or h2 is None or len(h2) != n else const_plan(h1, h2, beta, bound.zero_ok, B.tiny(Dn0))
-    if p is not None:
+    if variant == "const":
+        assert hint is not None and hint[1] is not None
+        p = const_plan_of(hint, beta, bound.zero_ok, B.tiny(Dn0))
+        assert p is not None
         c = const_reach(B, Dn0, bound, beta, p, bound.zero_ok, want_lengths and counting)
         anyok = c.anyok > 0.5
         if not counting:
             return DenseReach(c.value, anyok, None, None, None)
         return DenseReach(c.value, anyok, c.r_plus, c.r_minus, c.dist)
     Dsg = B.stop_gradient(Dn0)
-    if h1 is not None:
-        Bt, D = _static_sweep(B, r1n, Dsg, bound, h1)
+    if variant == "static":
+        assert hint is not None
+        Bt, D = _static_sweep(B, r1n, Dsg, bound, hint[0])
     else:
         Bt, D = _sorted_sweep(B, r1n, Dsg, bound)
     Bt = Bt + Dn0 * 0.0  # the edge lengths stay in the graph (zero gradient, not none: torch's .grad is set)

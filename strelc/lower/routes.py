@@ -70,8 +70,9 @@ def escape_route_counts(B: Any, rho: Array, adjacency: Array, admissible: Array)
 
 
 def _host(B: Any, x: Array) -> Array:
-    """``x`` without gradient, ready for a host copy; jax cannot give one under ``jit``, so it is refused."""
-    if getattr(B, "name", "numpy") == "jax":
+    """``x`` without gradient, ready for a host copy; a backend whose data is not concrete during the
+    call (jax under ``jit``) cannot give one, so it is refused."""
+    if not B.concrete(x):
         raise UnsupportedError(
             "error: route_count='simple' counts routes on the host (NumPy) and cannot run under jax.jit; "
             "use the numpy or torch backend, or route_count='targets' (polynomial)")

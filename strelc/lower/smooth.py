@@ -14,6 +14,8 @@ Array = Any
 
 #: Finite stand-in for "infinitely far / no route" inside kernels (fits float32: 2*BIG*beta < 3e38).
 BIG = 1e30
+#: Anything above is "no route" / masked (lengths and bottlenecks are compared against it).
+HALF = BIG / 2
 
 
 def smax(B: Any, x: Array, axis: int, beta: float | None) -> Array:
@@ -82,8 +84,9 @@ def smin2(B: Any, a: Array, b: Array, beta: float | None) -> Array:
     return -logaddexp(B, -a, -b, beta)
 
 
-def masked_smax(B: Any, x: Array, mask: Array, axis: int, beta: float | None, empty: Array) -> Array:
-    """(smooth) max of ``x`` over the entries of ``axis`` where ``mask`` holds; ``empty`` where none does.
+def masked_smax(B: Any, x: Array, mask: Array, axis: int, beta: float | None, empty: Array | None) -> Array:
+    """(smooth) max of ``x`` over the entries of ``axis`` where ``mask`` holds; ``empty`` where none does
+    (None: the caller fills those entries, which are finite here).
 
     The smooth form is a log-sum-exp written out with the mask applied to the exponentials, so
     masked entries (filled with the finite -BIG) contribute exactly 0 to value and gradient, and
@@ -94,13 +97,13 @@ def masked_smax(B: Any, x: Array, mask: Array, axis: int, beta: float | None, em
     top = B.max(filled, axis)
     anyok = B.any(mask, axis)
     if beta is None:
-        return B.where(anyok, top, empty)
+        return top if empty is None else B.where(anyok, top, empty)
     m = B.expand_dims(B.stop_gradient(top), axis)
     terms = B.where(mask, B.exp((filled - m) * beta), filled * 0.0)
     total = B.sum(terms, axis)
     total = B.where(anyok, total, total * 0.0 + 1.0)
     val = B.stop_gradient(top) + B.log(total) / beta
-    return B.where(anyok, val, empty)
+    return val if empty is None else B.where(anyok, val, empty)
 
 
 def masked_smax_smin2(B: Any, a: Array, b: Array, mask: Array, beta: float | None, empty: Array | None,
@@ -122,8 +125,7 @@ def masked_smax_smin2(B: Any, a: Array, b: Array, mask: Array, beta: float | Non
     anyok = B.any(mask, axis)
     if beta is None:
         return top if empty is None else B.where(anyok, top, empty)
-    half = BIG / 2
-    finite = B.abs(a) < half
+    finite = B.abs(a) < HALF
     gap = B.where(finite, B.abs(a - B.where(finite, b, a)), a * 0.0 + BIG)
     m = B.expand_dims(B.stop_gradient(top), axis)
     terms = B.where(mask, B.exp((filled - m) * beta) / (B.exp(gap * (-beta)) + 1.0), filled * 0.0)

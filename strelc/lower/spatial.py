@@ -1,6 +1,14 @@
-"""Spatial kernels: reach and escape by dynamic programming over the graph (no route enumeration).
+"""Spatial operators: reach and escape, each an explicit table of forms over one definition.
 
-Notation (per batch entry and time step t; docs/semantics.md has the equations):
+The meaning is :func:`strelc.lower.definitions.reach_definition` and
+:func:`strelc.lower.definitions.escape_definition` (docs/semantics.md, "Reach", "Escape").  The
+fast forms are listed below in ``REACH_FORMS`` and ``ESCAPE_FORMS``, first match wins
+(:mod:`strelc.lower.forms`).  Every form returns the same :class:`Parts` (the value where some
+target is admissible, the admissible flag, and for counting R+, R-, d_S(l, l*)); the operator
+then applies the one empty-set value (:func:`strelc.lower.definitions.empty_value`) and the one
+counting finish, and turns +-BIG from infinite operands back into +-inf.
+
+Notation (per batch entry and time step t):
 * ``D`` (..., N, N): route lengths, ``BIG`` where there is no route;
 * ``Bt`` (..., N, N): for each pair (l, l') the best bottleneck of an admissible route
   l -> l' (min of rho1 over the route, endpoint excluded), ``-BIG`` where none is admissible;
@@ -11,14 +19,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
-from strelc.diagnostics import UnsupportedError
+from strelc.lower.bound import Bound
 from strelc.lower.config import Params
+from strelc.lower.definitions import check_reach, empty_value, enter, leave
+from strelc.lower.forms import Form, always, select
 from strelc.lower.layout import from_agents, from_batch, to_agents, to_batch
-from strelc.lower.reach_dense import ReachHint, dense_reach_nf
+from strelc.lower.reach_dense import ReachHint, const_plan_of, dense_reach_nf
 from strelc.lower.smooth import (
     BIG,
+    HALF,
     broadcast_shapes,
     masked_smax,
     masked_smax_smin2,
@@ -30,7 +41,6 @@ from strelc.lower.smooth import (
 )
 from strelc.lower.spatial_sparse import (
     np_capped_closure,
-    np_fast_ok,
     np_reach_capped,
     np_shortest,
     np_sweep_blocks,
@@ -39,42 +49,377 @@ from strelc.lower.spatial_sparse import (
 )
 
 Array = Any
-HALF = BIG / 2  # anything above is "no route"
-BLOCK_MIN_N = 8  # below this many agents the dense sweep is as fast as the sparse-block one
+
+#: Above this many agents, concrete data takes the sparse-block sweeps (NumPy's exact-size blocks,
+#: eager torch's padded ones); up to it the dense sweep is as fast (benchmarks/monitor_kernels.py,
+#: NumPy, geometric graphs: the two cross near 8 agents).
+BLOCK_MIN_N = 8
 
 
-@dataclass(frozen=True)
-class Bound:
-    """A distance range: lo <= f <= hi (open ends when ``lo_open``/``hi_open``); hi may be inf."""
+class Parts(NamedTuple):
+    """What every spatial form returns, per agent in its layout: the (smooth) value where ``anyok``
+    (some target admissible), ``anyok``, and for counting R+, R- and d_S(l, l*) (None: no
+    sigma_dist term)."""
 
-    lo: float
-    hi: float
-    lo_open: bool = False
-    hi_open: bool = False
-
-    def admits(self, d: Array) -> Array:
-        """Mask of the lengths in the range (``d`` >= HALF means "no route" and is never admitted)."""
-        ok = (d > self.lo) if self.lo_open else (d >= self.lo)
-        if not math.isinf(self.hi):
-            ok = ok & ((d < self.hi) if self.hi_open else (d <= self.hi))
-        return ok & (d < HALF)
-
-    @property
-    def zero_ok(self) -> bool:
-        """Is the empty route (length 0, i = 0) admissible?  (``f < 0`` admits nothing.)"""
-        return self.lo == 0 and not self.lo_open and (self.hi > 0 or not self.hi_open)
-
-    def hop_range(self) -> tuple[int, float]:
-        """The integer hop counts k admitted: [kmin, kmax] (kmax may be inf)."""
-        kmin = math.floor(self.lo) + 1 if self.lo_open else math.ceil(self.lo)
-        if math.isinf(self.hi):
-            return max(kmin, 0), math.inf
-        kmax = math.ceil(self.hi) - 1 if self.hi_open else math.floor(self.hi)
-        return max(kmin, 0), kmax
+    value: Array
+    anyok: Array
+    r_plus: Array | None = None
+    r_minus: Array | None = None
+    dist: Array | None = None
 
 
 # ----------------------------------------------------------------------------------------------
-# graph helpers
+# the reach
+
+
+@dataclass(frozen=True)
+class ReachProblem:
+    """What the reach forms choose by: sizes, the bound, the parameters, the host-known operands,
+    and what the backend declares about these arrays."""
+
+    n: int
+    somewhere: bool  # rho1 is None: no constraint on the route
+    hops: bool  # no weights: every edge weighs 1
+    bound: Bound
+    params: Params
+    hint: ReachHint | None
+    concrete: bool  # B.concrete(...): the data can be read during the call
+    tiny: float  # smallest normal number of the dtype (the host-table form's underflow test)
+
+
+@dataclass(frozen=True)
+class ReachArgs:
+    """The operands of a reach form, in the form's layout: r1 (rho1, or +BIG for somewhere),
+    ``rho1`` (None for somewhere), r2, the edge lengths D0, and whether d_S(l, l*) must carry the
+    gradient of the edge lengths (counting with weights that may need one)."""
+
+    r1: Array
+    rho1: Array | None
+    r2: Array
+    D0: Array
+    want_lengths: bool
+
+
+def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
+          bound: Bound, params: Params, hint: ReachHint | None = None, agents_first: bool = False,
+          force_form: str | None = None) -> Array:
+    """rho1 reach[bound] rho2 at every (t, l); ``rho1=None`` means no constraint (somewhere).
+
+    ``hint``: (rho1, rho2) per agent where known before the call (they read only attribute labels
+    and constants; :func:`strelc.lower.evaluate.reach_hints`; rho2 may be None).  ``agents_first``:
+    the arrays are in the layout of :mod:`strelc.lower.layout`, (N, T, K) and (N, N, T, K).
+    ``force_form``: the name of a form of ``REACH_FORMS`` to use (tests).
+    """
+    check_reach(bound, weights is None)
+    rho1, rho2 = enter(B, params, rho1), enter(B, params, rho2)
+    n = B.shape(adjacency)[0 if agents_first else -1]
+    problem = ReachProblem(n, rho1 is None, weights is None, bound, params, hint, B.concrete(rho2), B.tiny(rho2))
+    form = select(REACH_FORMS, problem, B, force_form)
+    counts = None
+    if params.semantics == "counting" and params.route_count == "simple":
+        counts = _simple_reach_counts(B, agents_first, rho1, rho2, adjacency, weights, bound)
+    if agents_first:
+        full = (n, n, *broadcast_shapes(B.shape(rho2)[1:], B.shape(adjacency)[2:]))
+        node = (n, *full[2:])
+    else:
+        full = _full_shape(B, rho2, adjacency)
+        node = full[:-1]
+    D0 = _lengths(B, adjacency, weights, rho2, full)
+    r1 = B.broadcast_to(rho2 * 0.0 + BIG if rho1 is None else rho1, node)
+    r2 = B.broadcast_to(rho2, node)
+    want = params.semantics == "counting" and weights is not None and B.may_need_grad(weights)
+    here = "agents" if agents_first else "batch"
+    args = ReachArgs(*(_move(B, x, here, form.layout, pair) for x, pair in
+                       ((r1, False), (None if rho1 is None else r1, False), (r2, False), (D0, True))), want)
+    parts = form.run(B, args, problem)
+    axis = 0 if form.layout == "agents" else -1
+    empty = empty_value(B, params, axis, args.rho1, args.r2)
+    val = _finish(B, parts, empty, params, bound.reach_scale(), sigma_dist_le,
+                  _layout(B, counts, "batch", form.layout))
+    return leave(B, params, _to_caller(B, val, form.layout, here, full[:-3]))
+
+
+def _move(B: Any, x: Array | None, have: str, want: str, pair: bool) -> Array | None:
+    """An operand from layout ``have`` to ``want`` ("batch" or "agents")."""
+    if x is None or have == want:
+        return x
+    return to_agents(B, x, pair) if want == "agents" else to_batch(B, x, pair)
+
+
+def _layout(B: Any, counts: tuple[Array, Array] | None, have: str, want: str) -> tuple[Array, Array] | None:
+    if counts is None or have == want:
+        return counts
+    return (_move(B, counts[0], have, want, False), _move(B, counts[1], have, want, False))
+
+
+def _to_caller(B: Any, val: Array, have: str, want: str, head: tuple[int, ...] | None) -> Array:
+    """A node result from the form's layout back to the caller's."""
+    if have == want:
+        return val
+    if want == "batch":
+        return from_agents(B, val, tuple(head or ()))
+    return from_batch(B, val)
+
+
+def _finish(B: Any, parts: Parts, empty: Array, params: Params, scale: float, sigma_dist: Any,
+            counts: tuple[Array, Array] | None) -> Array:
+    """The value of a spatial operator from a form's parts: the empty-set value where nothing is
+    admissible; counting: min(sigma_routes(R+, R-) * value, sigma_dist(d_S(l, l*) / scale)),
+    R+ / R- from ``counts`` where given (route_count='simple')."""
+    val = B.where(parts.anyok, parts.value, empty)
+    if params.semantics != "counting":
+        return val
+    r_plus, r_minus = counts if counts is not None else (parts.r_plus, parts.r_minus)
+    out = sigma_routes(B, r_plus, r_minus, params.k_R) * val
+    f = parts.dist
+    if scale == 0.0 or f is None:
+        return out
+    d_norm = B.where(parts.anyok, B.minimum(f, f * 0.0 + HALF) / scale, f * 0.0 + 2.0)
+    return smin2(B, out, sigma_dist(B, d_norm, params.k_d), params.beta)
+
+
+def _pair_parts(B: Any, Bt: Array, r2: Array, D: Array | None, params: Params, scale: float) -> Parts:
+    """Batch-first parts from the pair bottlenecks Bt (-BIG: not admissible, +BIG: the empty route):
+    the (smooth) max over admissible l' of min(Bt, rho2(l')); counting: the targets' counts and
+    d_S(l, l*) (``D``: d_S, diagonal 0)."""
+    beta = params.beta
+    mask = Bt > -HALF
+    target = r2[..., None, :]
+    value = masked_smax_smin2(B, Bt, target, mask, beta, None)
+    anyok = B.any(mask, -1)
+    if params.semantics != "counting":
+        return Parts(value, anyok)
+    return _count_parts(B, value, anyok, B.minimum(Bt, target), mask, D, scale)
+
+
+def _count_parts(B: Any, value: Array, anyok: Array, exact: Array, mask: Array, D: Array | None,
+                 scale: float) -> Parts:
+    """Counting parts, batch-first: R+ / R- over the admissible targets l' != l by the sign of
+    ``exact``; d_S(l, l*) at the first best target l* (when the sigma_dist term is used)."""
+    r_plus, r_minus = route_counts(B, exact, mask, B.eye(B.shape(mask)[-1], like=mask), -1)
+    f = None
+    if scale != 0.0 and D is not None:
+        best = B.argmax(B.where(mask, exact, exact * 0.0 - BIG), -1)
+        f = B.take_along_axis(D, best[..., None], -1)[..., 0]
+    return Parts(value, anyok, r_plus, r_minus, f)
+
+
+def _counting(params: Params) -> bool:
+    return params.semantics == "counting"
+
+
+def _with_diagonal(B: Any, Bt: Array, D: Array, bound: Bound) -> tuple[Array, Array]:
+    """+BIG on Bt's diagonal when the empty route is admissible; d_S's diagonal 0."""
+    eye = _eye(B, B.shape(D)[-1], D)
+    if bound.zero_ok:
+        Bt = B.where(eye, Bt * 0.0 + BIG, Bt)
+    return Bt, B.where(eye, D * 0.0, D)
+
+
+def _reach_walks(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
+    """Hops with a lower end >= 1: exact DP over walks of k edges (max-min matrix powers)."""
+    kmin, kmax = p.bound.hop_range()
+    eye = _eye(B, p.n, a.D0)
+    Bt = _reach_hops_walks(B, a.r1, a.D0, eye, kmin, kmax)
+    D = shortest_paths(B, a.D0) if _counting(p.params) else None
+    return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale())
+
+
+def _reach_np_capped(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
+    """NumPy, finite upper end: the capped sweep (or closure) on exact-size blocks per step (SciPy-free)."""
+    Bt, D = np_reach_capped(a.rho1, a.D0, p.bound)
+    return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale())
+
+
+def _reach_closure(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
+    """somewhere (no rho1): admissible iff the shortest route is; Bt = +BIG there."""
+    D = closure(B, a.D0)
+    Bt = B.where(p.bound.admits(D), D * 0.0 + BIG, D * 0.0 - BIG)
+    Bt, D = _with_diagonal(B, Bt, D, p.bound)
+    return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale())
+
+
+def _reach_blocks(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
+    """The sorted-pivot sweep on padded sparse blocks (concrete data, e.g. eager torch)."""
+    Bt, D = _reach_sorted_sweep(B, a.r1, a.D0, p.bound, "generic")
+    Bt, D = _with_diagonal(B, Bt, D, p.bound)
+    return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale())
+
+
+def _dense(variant: str) -> Any:
+    def run(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
+        """The dense reach nodes-first (:mod:`strelc.lower.reach_dense`); agents-first (N, T, K) is a reshape."""
+        n, _, T, K = B.shape(a.D0)
+        M = T * K
+        d = dense_reach_nf(B, B.reshape(a.r1, (n, M)), B.reshape(a.r2, (n, M)), B.reshape(a.D0, (n, n, M)),
+                           p.bound, p.params.beta, _counting(p.params), a.want_lengths, p.hint, variant)
+
+        def back(x: Array | None) -> Array | None:
+            return None if x is None else B.reshape(x, (n, T, K))
+
+        return Parts(back(d.value), back(d.anyok), back(d.r_plus), back(d.r_minus), back(d.dist))
+
+    run.__name__ = f"_reach_dense_{variant}"
+    return run
+
+
+def _hinted(p: ReachProblem) -> bool:
+    return p.hint is not None and len(p.hint[0]) == p.n
+
+
+def _const_ok(p: ReachProblem, B: Any) -> bool:
+    return (_hinted(p) and not p.somewhere and p.hint[1] is not None and len(p.hint[1]) == p.n  # type: ignore[index]
+            and const_plan_of(p.hint, p.params.beta, p.bound.zero_ok, p.tiny) is not None)
+
+
+#: The reach forms, first match wins.  Shapes and capabilities only: the host-known operands
+#: (``hint``) are static arguments of the call, not data.
+REACH_FORMS: tuple[Form, ...] = (
+    Form("walks", lambda p, B: p.bound.needs_walks(p.hops), _reach_walks),
+    Form("np_capped", lambda p, B: B.host_arrays and p.bound.finite and p.n > BLOCK_MIN_N, _reach_np_capped),
+    Form("closure", lambda p, B: p.somewhere, _reach_closure),
+    Form("blocks", lambda p, B: p.concrete and p.bound.finite and p.n > BLOCK_MIN_N, _reach_blocks),
+    Form("dense_const", lambda p, B: _const_ok(p, B), _dense("const"), "agents"),
+    Form("dense_static", lambda p, B: _hinted(p) and not p.somewhere, _dense("static"), "agents"),
+    Form("dense", always, _dense("sorted"), "agents"),
+)
+
+
+# ----------------------------------------------------------------------------------------------
+# the escape
+
+
+@dataclass(frozen=True)
+class EscapeProblem:
+    """What the escape forms choose by."""
+
+    n: int
+    bound: Bound
+    params: Params
+    concrete: bool  # B.concrete(...)
+    undirected: bool | None  # the adjacency is symmetric (asked only of host arrays; None elsewhere)
+
+
+@dataclass(frozen=True)
+class EscapeArgs:
+    """The operands of an escape form, batch-first: r (rho, full node shape), the adjacency, D0."""
+
+    r: Array
+    adjacency: Array
+    D0: Array
+
+
+def escape(B: Any, rho: Array, adjacency: Array, weights: Array | None, bound: Bound, params: Params,
+           agents_first: bool = False, force_form: str | None = None) -> Array:
+    """escape[bound] rho at every (t, l): max over l' with d_S(l, l') in bound of the widest-path value W[l, l'].
+
+    ``agents_first``: the arrays are in the layout of :mod:`strelc.lower.layout` (every escape form is
+    batch-first: they are moved there and back).  ``force_form``: a form of ``ESCAPE_FORMS`` (tests).
+    """
+    if agents_first:
+        return from_batch(B, escape(B, to_batch(B, rho, False), to_batch(B, adjacency, True),
+                                    to_batch(B, weights, True), bound, params, force_form=force_form))
+    rho = enter(B, params, rho)
+    full = _full_shape(B, rho, adjacency)
+    n = full[-1]
+    undirected = np_symmetric(adjacency) if B.host_arrays and n > BLOCK_MIN_N else None
+    problem = EscapeProblem(n, bound, params, B.concrete(rho), undirected)
+    form = select(ESCAPE_FORMS, problem, B, force_form)
+    args = EscapeArgs(B.broadcast_to(rho, full[:-1]), adjacency, _lengths(B, adjacency, weights, rho, full))
+    parts = form.run(B, args, problem)
+    counts = None
+    if _counting(params) and params.route_count == "simple":
+        counts = parts.r_plus, parts.r_minus
+    return leave(B, params, _finish(B, parts, empty_value(B, params, -1, rho), params, bound.lo, sigma_dist_gt,
+                                    counts))
+
+
+def _escape_spanning(B: Any, a: EscapeArgs, p: EscapeProblem) -> Parts:
+    """NumPy, undirected graphs: W by a maximum spanning forest, d_S by the capped sweep, exact up to
+    the bound's largest finite end (with hi = inf, connectivity comes from W); counting with
+    hi = inf needs the exact d_S at the best (far) target: SciPy's Floyd-Warshall, the generic
+    closure's bits (:mod:`strelc.lower.spatial_sparse`)."""
+    bound = p.bound
+    W = np_widest(a.r, a.adjacency)
+    if _counting(p.params) and bound.lo > 0 and not bound.finite:
+        D = np_shortest(a.D0)
+        mask = bound.admits(D)
+    else:
+        D = np_capped_closure(a.D0, bound.cap, zero_diag=True)  # cap 0 still sees routes of zero-length edges
+        # Dc > cap means d_S > lo when hi = inf: only the lower end needs testing
+        mask = bound.admits(D) if bound.finite else bound.admits_lower(D) & (W > -HALF)
+    return _escape_parts(B, W, mask, D, a, p)
+
+
+def _escape_sorted(blocks: str) -> Any:
+    def run(B: Any, a: EscapeArgs, p: EscapeProblem) -> Parts:
+        """Exact (robust, beta unset): pivots in decreasing rho on boolean connectivity, d_S only up
+        to the distance cap (:func:`_escape_value_sorted`, :func:`_capped_distances`)."""
+        bound = p.bound
+        Dc = _capped_distances(B, a.D0, bound, blocks)
+        # Dc is exact where <= cap; beyond, only "farther than cap" is known, which with an
+        # infinite hi is all the bound needs (reachability itself comes from the connectivity C).
+        near = Dc <= bound.cap
+        ok = bound.admits(Dc) if bound.finite else B.logical_not(near & B.logical_not(bound.admits(Dc)))
+        acc = _escape_value_sorted(B, a.r, a.adjacency, ok, B.shape(a.D0))
+        return Parts(acc, acc > -HALF)
+
+    run.__name__ = f"_escape_sorted_{blocks}"
+    return run
+
+
+def _escape_closures(B: Any, a: EscapeArgs, p: EscapeProblem) -> Parts:
+    """The general form: d_S by the min-plus closure, W by the max-min closure (Floyd-Warshall)."""
+    r = a.r
+    eye = _eye(B, p.n, r)
+    D = shortest_paths(B, a.D0)
+    W0 = B.where(a.D0 < HALF, B.minimum(r[..., :, None], r[..., None, :]), a.D0 * 0.0 - BIG)
+    W0 = B.where(eye, r[..., :, None] + a.D0 * 0.0, W0)
+    return _escape_parts(B, widest_paths(B, W0), p.bound.admits(D), D, a, p)
+
+
+def _escape_parts(B: Any, W: Array, mask: Array, D: Array, a: EscapeArgs, p: EscapeProblem) -> Parts:
+    value = masked_smax(B, W, mask, -1, p.params.beta, None)
+    anyok = B.any(mask, -1)
+    if not _counting(p.params):
+        return Parts(value, anyok)
+    parts = _count_parts(B, value, anyok, W, mask, D, p.bound.lo)
+    if p.params.route_count == "simple":
+        from strelc.lower.routes import escape_route_counts
+
+        return parts._replace(**dict(zip(("r_plus", "r_minus"), escape_route_counts(B, a.r, a.adjacency, mask),
+                                         strict=True)))
+    return parts
+
+
+def _exact(p: EscapeProblem) -> bool:
+    return p.params.beta is None and not _counting(p.params)
+
+
+#: The escape forms, first match wins.
+ESCAPE_FORMS: tuple[Form, ...] = (
+    Form("np_spanning", lambda p, B: B.host_arrays and p.n > BLOCK_MIN_N and bool(p.undirected), _escape_spanning),
+    Form("sorted_np_blocks", lambda p, B: _exact(p) and B.host_arrays and p.n > BLOCK_MIN_N, _escape_sorted("np")),
+    Form("sorted_blocks", lambda p, B: _exact(p) and p.concrete and p.n > BLOCK_MIN_N, _escape_sorted("generic")),
+    Form("sorted", lambda p, B: _exact(p), _escape_sorted("dense")),
+    Form("closures", always, _escape_closures),
+)
+
+
+def _simple_reach_counts(B: Any, agents_first: bool, rho1: Array | None, rho2: Array, adjacency: Array,
+                         weights: Array | None, bound: Bound) -> tuple[Array, Array]:
+    """(R+, R-) over every admissible simple route (route_count='simple', strelc/lower/routes.py),
+    batch-first."""
+    from strelc.lower.routes import reach_route_counts
+
+    if agents_first:
+        rho1, rho2 = to_batch(B, rho1, False), to_batch(B, rho2, False)
+        adjacency, weights = to_batch(B, adjacency, True), to_batch(B, weights, True)
+    return reach_route_counts(B, rho1, rho2, adjacency, weights, bound)
+
+
+# ----------------------------------------------------------------------------------------------
+# sweeps and closures the forms share
 
 
 def _lengths(B: Any, adjacency: Array, weights: Array | None, like: Array, full: tuple[int, ...]) -> Array:
@@ -142,43 +487,7 @@ def _gather_pivot(B: Any, M: Array, p: Array) -> tuple[Array, Array]:
     return col, row
 
 
-# ----------------------------------------------------------------------------------------------
-# reach
-
-
-def _reach_parts(B: Any, r1: Array, rho1: Array | None, D0: Array, weights: Array | None,
-                 bound: Bound, eye: Array) -> tuple[Array, Array] | None:
-    """(Bt, D_S) for the batch-first forms (hop walks, somewhere, NumPy's capped sweep and the
-    sparse-block sweep on concrete data), or None where the dense kernel
-    (:mod:`strelc.lower.reach_dense`) takes the reach.
-
-    Bt[l, l']: best bottleneck of an admissible route l -> l' (see the module doc); D_S: d_S.
-    """
-    n = B.shape(D0)[-1]
-    if weights is None:
-        kmin, kmax = bound.hop_range()
-        if kmin >= 1:
-            return _reach_hops_walks(B, r1, D0, eye, kmin, kmax), shortest_paths(B, D0)
-    elif bound.lo > 0:
-        raise UnsupportedError(
-            f"error: reach with a lower distance bound > 0 ({bound.lo}) on real edge weights is not supported: "
-            "routes are walks, so admissible walk lengths are unbounded in number; use hops, or a lower bound of 0")
-    finite = not math.isinf(bound.hi)
-    if finite and n > BLOCK_MIN_N and np_fast_ok(B, D0, r1):
-        return np_reach_capped(None if rho1 is None else r1, D0, bound)  # NumPy: same values, fewer passes
-    if rho1 is None:
-        D = closure(B, D0)
-        Bt = B.where(bound.admits(D), D * 0.0 + BIG, D * 0.0 - BIG)
-    elif finite and n > BLOCK_MIN_N and B.dynamic_size(r1[..., :1], -1) >= 0:  # concrete data (not jax)
-        Bt, D = _reach_sorted_sweep(B, r1, D0, bound)
-    else:
-        return None
-    if bound.zero_ok:
-        Bt = B.where(eye, Bt * 0.0 + BIG, Bt)
-    return Bt, B.where(eye, D * 0.0, D)
-
-
-def _reach_sorted_sweep(B: Any, r1: Array, D0: Array, bound: Bound) -> tuple[Array, Array]:
+def _reach_sorted_sweep(B: Any, r1: Array, D0: Array, bound: Bound, blocks: str) -> tuple[Array, Array]:
     """Floyd-Warshall with pivots in decreasing rho1 order (lower bound 0, finite upper bound c).
 
     After the first m pivots, D[l, l'] is the shortest route whose interior lies in the top-m
@@ -187,38 +496,34 @@ def _reach_sorted_sweep(B: Any, r1: Array, D0: Array, bound: Bound) -> tuple[Arr
     Only lengths <= c matter, so each pivot p only updates the block {l : D[l,p] <= c} x
     {l' : D[p,l'] <= c}; on concrete data (NumPy, eager torch) that block is gathered at its
     actual size, which makes sparse geometric graphs cheap.  (The dense form of the same sweep
-    is :mod:`strelc.lower.reach_dense`.)
+    is :mod:`strelc.lower.reach_dense`.)  ``blocks``: "np" or "generic" (:func:`_sweep`).
     """
     order = B.argsort(r1, -1, descending=True)
     vals = B.take_along_axis(r1, order, -1)
     row_l = r1[..., :, None]
     Bt = B.where(bound.admits(D0), row_l + D0 * 0.0, D0 * 0.0 - BIG)
-    return _sweep(B, D0, order, vals, r1, Bt, bound, float(bound.hi))
-
+    return _sweep(B, D0, order, vals, r1, Bt, bound, float(bound.hi), blocks)
 
 
 def _sweep(B: Any, D0: Array, order: Array, vals: Array, r1: Array, Bt: Array | None, bound: Bound,
-           cap: float | None) -> tuple[Array, Array]:
-    """The sorted-pivot sweep of :func:`_reach_sorted_sweep` (``Bt=None``: shortest lengths only)."""
-    shape = B.shape(D0)
-    n = shape[-1]
-    concrete = B.dynamic_size(order[..., :1], -1) >= 0  # jax answers -1: keep shapes static, sweep densely
-    if cap is not None and concrete and n > BLOCK_MIN_N:
-        if np_fast_ok(B, D0, order, r1, Bt):  # exact-size blocks per step (same bits)
-            return np_sweep_blocks(D0, order, vals, r1, Bt, bound.admits, cap)
+           cap: float, blocks: str) -> tuple[Array | None, Array]:
+    """The capped sorted-pivot sweep of :func:`_reach_sorted_sweep` (``Bt=None``: shortest lengths only).
+
+    ``blocks``: "np" (NumPy's exact-size blocks per step, :func:`np_sweep_blocks`, the same bits),
+    "generic" (blocks padded to the largest step, any concrete backend), "dense" (every pair at
+    every pivot, static shapes; lengths only).
+    """
+    if blocks == "np":
+        return np_sweep_blocks(D0, order, vals, r1, Bt, bound.admits, cap)
+    if blocks == "generic":
         return _sweep_blocks(B, D0, order, vals, r1, Bt, bound, cap)
+    assert Bt is None, "the dense sweep computes lengths only (the dense reach is reach_dense.py)"
 
-    def body(m: Any, carry: tuple[Array, Array | None]) -> tuple[Array, Array | None]:
-        D, Bt = carry
+    def body(m: Any, D: Array) -> Array:
         col, row = _gather_pivot(B, D, order[..., m])
-        D = B.minimum(D, col + row)
-        if Bt is not None:
-            bott = B.minimum(r1[..., :, None], vals[..., m][..., None, None])
-            Bt = B.maximum(Bt, B.where(bound.admits(D), bott + D * 0.0, D * 0.0 - BIG))
-        return D, Bt
+        return B.minimum(D, col + row)
 
-    D, Bt = B.loop(n, body, (D0, Bt))
-    return Bt, D
+    return None, B.loop(B.shape(D0)[-1], body, D0)
 
 
 def _sweep_blocks(B: Any, D0: Array, order: Array, vals: Array, r1: Array, Bt: Array | None, bound: Bound,
@@ -283,172 +588,13 @@ def _reach_hops_walks(B: Any, r1: Array, D0: Array, eye: Array, kmin: int, kmax:
     return Bt
 
 
-def _empty_value(B: Any, params: Params, *xs: Array | None) -> Array:
-    """Value of a max over no admissible route (*batch, T, 1): min(-rho_max, every value at that step).
-
-    Finite and negative (a violation), never above any value a route could give.  The gradient
-    flows through the min (a subgradient: to the lowest operand value, or none when -rho_max is
-    lower), so autodiff agrees with finite differences of this value.
-    """
-    lows = [B.min(x, -1)[..., None] for x in xs if x is not None]
-    e = lows[0]
-    for x in lows[1:]:
-        e = B.minimum(e, x)
-    return B.minimum(e, e * 0.0 - params.rho_max)
-
-
-def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
-          bound: Bound, params: Params, hint: ReachHint | None = None, agents_first: bool = False) -> Array:
-    """rho1 reach[bound] rho2 at every (t, l); ``rho1=None`` means no constraint (somewhere).
-
-    ``hint``: (rho1, rho2) per agent where known before the call (they read only attribute labels
-    and constants; :func:`strelc.lower.evaluate.reach_hints`; rho2 may be None): a known rho1 fixes
-    the pivot order, both known leave only the graph to the call.  ``agents_first``: the arrays
-    are in the layout of :mod:`strelc.lower.layout`, (N, T, K) and (N, N, T, K).
-    """
-    if agents_first:
-        return _reach_agents_first(B, rho1, rho2, adjacency, weights, bound, params, hint)
-    beta = None if params.semantics == "boolean" else params.beta
-    counting = params.semantics == "counting"
-    full = _full_shape(B, rho2, adjacency)
-    D0 = _lengths(B, adjacency, weights, rho2, full)
-    r1 = B.broadcast_to(rho2 * 0.0 + BIG if rho1 is None else rho1, full[:-1])
-    eye = _eye(B, full[-1], D0)
-    empty = _empty_value(B, params, rho1, rho2)
-    scale = bound.hi if not math.isinf(bound.hi) else 0.0
-    counts = _simple_reach_counts(B, params, rho1, rho2, adjacency, weights, bound)
-    parts = _reach_parts(B, r1, rho1, D0, weights, bound, eye)
-    if parts is None:  # the dense kernel, which runs agents first (nodes-first is then a reshape)
-        af = _reach_dense(B, to_agents(B, r1, False), to_agents(B, B.broadcast_to(rho2, full[:-1]), False),
-                          to_agents(B, D0, True), counting and _may_need_grad(weights), bound, params, hint,
-                          None if counts is None else tuple(to_agents(B, c, False) for c in counts))
-        return from_agents(B, af, full[:-3])
-    Bt, D = parts
-    mask = Bt > -HALF
-    target = rho2[..., None, :]
-    val = masked_smax_smin2(B, Bt, target, mask, beta, empty)
-    if not counting:
-        return val
-    return _counting(B, val, B.minimum(Bt, target), mask, D, scale, sigma_dist_le, params, beta, counts)
-
-
-def _reach_agents_first(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
-                        bound: Bound, params: Params, hint: ReachHint | None) -> Array:
-    """:func:`reach` in the agents-first layout: the dense kernel takes it as a reshape to nodes-first;
-    the cases the batch-first code serves (hop walks, somewhere, exact route counts, concrete data
-    on larger teams) move their arrays to (K, T, N[, N]) and back."""
-    n, _, T, K = B.shape(adjacency)
-    node = (n, T, K)
-    finite = not math.isinf(bound.hi)
-    batch_first = (rho1 is None or params.route_count == "simple"
-                   or (weights is None and bound.hop_range()[0] >= 1) or (weights is not None and bound.lo > 0)
-                   or (finite and n > BLOCK_MIN_N and B.dynamic_size(rho2[:1, :1, :1], -1) >= 0))
-    if batch_first:
-        out = reach(B, to_batch(B, rho1, False), to_batch(B, rho2, False), to_batch(B, adjacency, True),
-                    to_batch(B, weights, True), bound, params, hint)
-        return from_batch(B, out)
-    D0 = _lengths(B, adjacency, weights, rho2, (n, n, T, K))
-    return _reach_dense(B, B.broadcast_to(rho1, node), B.broadcast_to(rho2, node), D0,
-                        params.semantics == "counting" and _may_need_grad(weights), bound, params, hint)
-
-
-def _reach_dense(B: Any, r1: Array, r2: Array, D0: Array, want_lengths: bool, bound: Bound, params: Params,
-                 hint: ReachHint | None, counts: tuple[Array, Array] | None = None) -> Array:
-    """The dense reach (:mod:`strelc.lower.reach_dense`) in the agents-first layout: r1, r2 (N, T, K),
-    D0 (N, N, T, K) edge lengths, ``counts`` (R+, R-) (N, T, K) or None; the value (N, T, K)."""
-    n, _, T, K = B.shape(D0)
-    M = T * K
-    beta = None if params.semantics == "boolean" else params.beta
-    counting = params.semantics == "counting"
-    empty = B.minimum(B.minimum(B.min(r1, 0), B.min(r2, 0)), B.min(r1, 0) * 0.0 - params.rho_max)  # (T, K)
-    d = dense_reach_nf(B, B.reshape(r1, (n, M)), B.reshape(r2, (n, M)), B.reshape(D0, (n, n, M)), bound, beta,
-                       counting, want_lengths, hint)
-    val = B.where(d.anyok, d.value, B.reshape(empty, (1, M)))
-    if counting:
-        scale = bound.hi if not math.isinf(bound.hi) else 0.0
-        flat = None if counts is None else (B.reshape(counts[0], (n, M)), B.reshape(counts[1], (n, M)))
-        val = _count_finish(B, val, d.r_plus, d.r_minus, d.dist, d.anyok, scale, sigma_dist_le, params, beta, flat)
-    return B.reshape(val, (n, T, K))
-
-
-def _may_need_grad(x: Array | None) -> bool:
-    """Could ``x`` carry a gradient?  False for None, NumPy arrays and torch tensors without requires_grad."""
-    if x is None or isinstance(x, (int, float)) or type(x).__module__ == "numpy":
-        return False
-    return bool(getattr(x, "requires_grad", True))  # jax tracers: unknown, so yes
-
-
-def escape(B: Any, rho: Array, adjacency: Array, weights: Array | None, bound: Bound, params: Params,
-           agents_first: bool = False) -> Array:
-    """escape[bound] rho at every (t, l): max over l' with d_S(l, l') in bound of the widest-path value W[l, l'].
-
-    ``agents_first``: the arrays are in the layout of :mod:`strelc.lower.layout` (moved to
-    batch-first here and back: the escape kernels are written for it)."""
-    if agents_first:
-        return from_batch(B, escape(B, to_batch(B, rho, False), to_batch(B, adjacency, True),
-                                    to_batch(B, weights, True), bound, params))
-    beta = None if params.semantics == "boolean" else params.beta
-    full = _full_shape(B, rho, adjacency)
-    n = full[-1]
-    eye = _eye(B, n, rho)
-    D0 = _lengths(B, adjacency, weights, rho, full)
-    r = B.broadcast_to(rho, full[:-1])
-    empty = _empty_value(B, params, rho)
-    if n > BLOCK_MIN_N and np_fast_ok(B, r, D0) and np_symmetric(adjacency):
-        W, mask, D = _escape_np_parts(B, r, adjacency, D0, bound, eye, params.semantics == "counting")
-        val = masked_smax(B, W, mask, -1, beta, empty)
-        if params.semantics != "counting":
-            return val
-        return _counting(B, val, W, mask, D, bound.lo, sigma_dist_gt, params, beta,
-                         _simple_escape_counts(B, params, r, adjacency, mask))
-    if beta is None and params.semantics != "counting":
-        Dc, cap = _capped_distances(B, D0, bound, eye)
-        # Dc is exact where <= cap; beyond, only "farther than cap" is known, which with an
-        # infinite hi is all the bound needs (reachability itself comes from the connectivity C).
-        near = Dc <= cap
-        ok = bound.admits(Dc) if not math.isinf(bound.hi) else B.logical_not(near & B.logical_not(bound.admits(Dc)))
-        acc = _escape_value_sorted(B, r, adjacency, ok, full)
-        return B.where(acc > -HALF, acc, empty)
-    D = shortest_paths(B, D0)
-    mask = bound.admits(D)
-    W0 = B.where(D0 < HALF, B.minimum(r[..., :, None], r[..., None, :]), D0 * 0.0 - BIG)
-    W0 = B.where(eye, r[..., :, None] + D0 * 0.0, W0)
-    W = widest_paths(B, W0)
-    val = masked_smax(B, W, mask, -1, beta, empty)
-    if params.semantics != "counting":
-        return val
-    return _counting(B, val, W, mask, D, bound.lo, sigma_dist_gt, params, beta,
-                     _simple_escape_counts(B, params, r, adjacency, mask))
-
-
-def _escape_np_parts(B: Any, r: Array, adjacency: Array, D0: Array, bound: Bound, eye: Array,
-                     counting: bool) -> tuple[Array, Array, Array]:
-    """NumPy, undirected graphs: (W, admissible mask, d_S) without the dense closures (spatial_sparse.py).
-
-    W by a maximum spanning forest; d_S by the capped sweep, exact up to the bound's largest finite
-    end (with hi = inf, connectivity comes from W); counting with hi = inf needs the exact d_S at
-    the best (far) target: SciPy's Floyd-Warshall, the generic closure's bits.
-    """
-    W = np_widest(r, adjacency)
-    if counting and bound.lo > 0 and math.isinf(bound.hi):
-        D = np_shortest(D0)
-        return W, bound.admits(D), D
-    cap = max(float(bound.hi if not math.isinf(bound.hi) else bound.lo), 0.0)
-    Dc = np_capped_closure(D0, cap, zero_diag=True)  # cap 0 still sees routes of zero-length edges
-    if math.isinf(bound.hi):  # Dc > cap means d_S > lo: only the lower end needs testing
-        mask = ((Dc > bound.lo) if bound.lo_open else (Dc >= bound.lo)) & (W > -HALF)
-    else:
-        mask = bound.admits(Dc)
-    return W, mask, Dc
-
-
-def _capped_distances(B: Any, D0: Array, bound: Bound, eye: Array) -> tuple[Array, float]:
-    """d_S exact wherever it is <= cap, the largest finite end of the bound (all the bound can tell apart)."""
-    D0 = B.where(eye, D0 * 0.0, D0)
-    cap = max(float(bound.hi if not math.isinf(bound.hi) else bound.lo), 0.0)  # cap 0: zero-length routes
-    order = B.argsort(D0[..., 0, :] * 0.0, -1)  # any pivot order will do
-    _, D = _sweep(B, D0, order, order, order, None, bound, float(cap))
-    return D, float(cap)
+def _capped_distances(B: Any, D0: Array, bound: Bound, blocks: str) -> Array:
+    """d_S exact wherever it is <= the bound's cap, its largest finite end (all the bound can tell
+    apart); any pivot order will do, so pivots go in index order."""
+    D0 = B.where(_eye(B, B.shape(D0)[-1], D0), D0 * 0.0, D0)
+    order = B.broadcast_to(B.arange(B.shape(D0)[-1], like=D0), B.shape(D0)[:-1])
+    _, D = _sweep(B, D0, order, order, order, None, bound, bound.cap, blocks)
+    return D
 
 
 def _escape_value_sorted(B: Any, r: Array, adjacency: Array, mask: Array, full: tuple[int, ...]) -> Array:
@@ -482,51 +628,3 @@ def _escape_value_sorted(B: Any, r: Array, adjacency: Array, mask: Array, full: 
 
     _, acc = B.loop(n, body, (C, best(C, r * 0.0 + BIG)))
     return acc
-
-
-def _simple_reach_counts(B: Any, params: Params, rho1: Array | None, rho2: Array, adjacency: Array,
-                         weights: Array | None, bound: Bound) -> tuple[Array, Array] | None:
-    """(R+, R-) over every admissible simple route (route_count='simple', strelc/lower/routes.py); else None."""
-    if params.route_count != "simple":
-        return None
-    from strelc.lower.routes import reach_route_counts
-
-    return reach_route_counts(B, rho1, rho2, adjacency, weights, bound)
-
-
-def _simple_escape_counts(B: Any, params: Params, rho: Array, adjacency: Array,
-                          mask: Array) -> tuple[Array, Array] | None:
-    """(R+, R-) over every simple route to an admissible agent (route_count='simple'); else None."""
-    if params.route_count != "simple":
-        return None
-    from strelc.lower.routes import escape_route_counts
-
-    return escape_route_counts(B, rho, adjacency, mask)
-
-
-def _counting(B: Any, val: Array, exact: Array, mask: Array, D: Array, scale: float, sigma_dist: Any,
-              params: Params, beta: float | None, counts: tuple[Array, Array] | None = None) -> Array:
-    """min(sigma_routes(R+, R-) * val, sigma_dist(d_S(l, l*) / d)) with l* the best admissible target.
-
-    R+ / R- count the admissible targets l' != l by the sign of their best value ('targets'),
-    unless ``counts`` gives them (route_count='simple').
-    """
-    r_plus, r_minus = route_counts(B, exact, mask, _eye(B, B.shape(mask)[-1], mask), -1)
-    f = None
-    if scale != 0.0:
-        best = B.argmax(B.where(mask, exact, exact * 0.0 - BIG), -1)
-        f = B.take_along_axis(D, best[..., None], -1)[..., 0]
-    return _count_finish(B, val, r_plus, r_minus, f, B.any(mask, -1), scale, sigma_dist, params, beta, counts)
-
-
-def _count_finish(B: Any, val: Array, r_plus: Array, r_minus: Array, f: Array | None, anyok: Array, scale: float,
-                  sigma_dist: Any, params: Params, beta: float | None,
-                  counts: tuple[Array, Array] | None) -> Array:
-    """The counting value from per-agent parts: R+, R- (or ``counts``), d_S(l, l*) = ``f``, the plain value."""
-    if counts is not None:
-        r_plus, r_minus = counts
-    out = sigma_routes(B, r_plus, r_minus, params.k_R) * val
-    if scale == 0.0 or f is None:
-        return out
-    d_norm = B.where(anyok, B.minimum(f, f * 0.0 + HALF) / scale, f * 0.0 + 2.0)
-    return smin2(B, out, sigma_dist(B, d_norm, params.k_d), beta)

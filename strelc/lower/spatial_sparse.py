@@ -1,7 +1,7 @@
 """NumPy/SciPy fast paths of the spatial kernels for large sparse graphs (same values as spatial.py).
 
-Only the NumPy backend takes these paths (torch and jax keep the generic code of spatial.py);
-tests/test_spatial_fast.py compares them with the generic path.
+They are forms of the tables in spatial.py that apply where ``B.host_arrays`` (NumPy's own
+backend); tests/test_forms.py compares them with the definition.
 
 * :func:`np_sweep_blocks` is the capped sorted-pivot sweep of ``spatial._sweep_blocks`` with
   each pivot's block gathered at its exact size per time step (``nonzero`` plus a segmented
@@ -27,12 +27,6 @@ import numpy as np
 from strelc.lower.smooth import BIG
 
 Array = Any
-
-
-def np_fast_ok(B: Any, *xs: Any) -> bool:
-    """The NumPy backend proper with concrete ndarrays (not torch/jax, which subclass it)."""
-    return getattr(B, "name", None) == "numpy" and all(x is None or isinstance(x, np.ndarray | np.generic | float)
-                                                       for x in xs)
 
 
 def _cross(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -10,10 +10,12 @@ the last index that can still change the value (T - 1 offsets).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from strelc.lower.forms import Form, always, select
 from strelc.lower.smooth import logaddexp, smax, smin
 
 Array = Any
@@ -35,22 +37,55 @@ def _index(T: int, lo: int, hi: int, past: bool) -> np.ndarray:
     return np.clip(t - k if past else t + k, 0, T - 1)
 
 
-def temporal(B: Any, x: Array, lo: int, hi: float, *, past: bool, reduce: str, beta: float | None) -> Array:
-    """Windowed ``reduce`` ('max' for F/O, 'min' for G/H) over t+[lo,hi] (future) or t-[lo,hi] (past)."""
+@dataclass(frozen=True)
+class WindowProblem:
+    """What the window forms choose by: the trace length, the window, smooth or exact."""
+
+    T: int
+    lo: int
+    hi: int
+    beta: float | None
+
+
+def temporal(B: Any, x: Array, lo: int, hi: float, *, past: bool, reduce: str, beta: float | None,
+             force_form: str | None = None) -> Array:
+    """Windowed ``reduce`` ('max' for F/O, 'min' for G/H) over t+[lo,hi] (future) or t-[lo,hi] (past).
+
+    The meaning is :func:`strelc.lower.definitions.temporal_definition`; the forms are ``TEMPORAL_FORMS``.
+    """
     if reduce not in ("max", "min"):
         raise ValueError(f"unknown reduce {reduce!r}")
     T = B.shape(x)[-2]
     lo, hi = _offsets(T, lo, hi)
-    if lo == hi:
-        return B.take(x, _index(T, lo, hi, past)[:, 0], -2)
+    form = select(TEMPORAL_FORMS, WindowProblem(T, lo, hi, beta), B, force_form)
+    return form.run(B, x, lo, hi, past, reduce, beta)
 
-    def windows() -> Array:
-        win = B.take(x, _index(T, lo, hi, past), -2)  # (..., T, W, N)
-        return smax(B, win, -2, beta) if reduce == "max" else smin(B, win, -2, beta)
 
-    if beta is None:
-        return windows()
-    return B.guarded(lambda: _window_lse(B, x, lo, hi, past, reduce, beta), windows)
+def _one_sample(B: Any, x: Array, lo: int, hi: int, past: bool, reduce: str, beta: float | None) -> Array:
+    """A window of one offset: a shifted copy."""
+    return B.take(x, _index(B.shape(x)[-2], lo, hi, past)[:, 0], -2)
+
+
+def _windows(B: Any, x: Array, lo: int, hi: int, past: bool, reduce: str, beta: float | None) -> Array:
+    """Every window gathered, (..., T, W, N), and reduced (smooth: W exponentials per window)."""
+    win = B.take(x, _index(B.shape(x)[-2], lo, hi, past), -2)
+    return smax(B, win, -2, beta) if reduce == "max" else smin(B, win, -2, beta)
+
+
+def _count_matrix(B: Any, x: Array, lo: int, hi: int, past: bool, reduce: str, beta: float | None) -> Array:
+    """Smooth windows as one (T, T) count-matrix product (:func:`_window_lse`), guarded: where a
+    window's largest term is not a normal number the dense windows run instead (``B.guarded``)."""
+    assert beta is not None
+    return B.guarded(lambda: _window_lse(B, x, lo, hi, past, reduce, beta),
+                     lambda: _windows(B, x, lo, hi, past, reduce, beta))
+
+
+#: The window forms, first match wins.
+TEMPORAL_FORMS: tuple[Form, ...] = (
+    Form("one_sample", lambda p, B: p.lo == p.hi, _one_sample),
+    Form("count_matrix", lambda p, B: p.beta is not None, _count_matrix),
+    Form("windows", always, _windows),
+)
 
 
 def _window_lse(B: Any, x: Array, lo: int, hi: int, past: bool, reduce: str, beta: float) -> tuple[Array, Array]:
