@@ -187,15 +187,18 @@ def _close(a: np.ndarray, b: np.ndarray, f: ast.Formula, atol: float = 1e-9) -> 
 @SETTINGS
 @given(FORMULAS, TRACES())
 def test_robust_matches_reference(f: ast.Formula, trace: ref.Trace) -> None:
+    # the exact robust default is the literal definition (-inf over no endpoint, +inf for a min)
     values, team = fast(f, trace)
-    expected = ref.evaluate(f, trace, Params(), empty="strelc")
-    _close(values, expected, f)
-    _close(team, ref.team(expected), f)
-    # the literal definition (-inf over no endpoint) has the same signs everywhere: sign() is monotone,
-    # so it commutes with every min / max / negation, and the finite stand-in is negative like -inf.
-    # (Values may differ even where the literal one is finite: min(+inf, 2) = 2 but min(1, 2) = 1.)
     literal = ref.evaluate(f, trace, Params())
-    np.testing.assert_array_equal(np.sign(values), np.sign(literal), err_msg=printer.format_formula(f))
+    _close(values, literal, f)
+    _close(team, ref.team(literal), f)
+    # empty="finite" is the finite convention of docs/semantics.md; same signs as the definition:
+    # sign() is monotone, so it commutes with every min / max / negation, and E is negative like -inf.
+    finite, team_f = fast(f, trace, empty="finite")
+    expected = ref.evaluate(f, trace, Params(), empty="strelc")
+    _close(finite, expected, f)
+    _close(team_f, ref.team(expected), f)
+    np.testing.assert_array_equal(np.sign(finite), np.sign(literal), err_msg=printer.format_formula(f))
 
 
 @SETTINGS
@@ -268,7 +271,7 @@ def test_text_pipeline_matches_reference(f: ast.Formula, trace: ref.Trace) -> No
     text = (f"signal x, y;\nattribute role: {{a, b, c}};\nedge w;\n"
             f"spec phi = {printer.format_formula(f)};\n")
     values = np.asarray(strelc.compile(text)(trace).values)
-    _close(values, ref.evaluate(f, trace, Params(), empty="strelc"), f)
+    _close(values, ref.evaluate(f, trace, Params()), f)
 
 
 @settings(max_examples=30, deadline=None)
@@ -282,7 +285,7 @@ def test_kernel_bounds_beyond_the_checker(data: st.DataObject, trace: ref.Trace)
     data.draw(hops)
     for f in (ast.Reach(b, a1, a2), ast.Spatial("somewhere", b, a2), ast.Escape(b, a1)):
         values, _ = fast(f, trace)
-        _close(values, ref.evaluate(f, trace, Params(), empty="strelc"), f)
+        _close(values, ref.evaluate(f, trace, Params()), f)
 
 
 def test_weighted_reach_with_positive_lower_bound_is_refused() -> None:

@@ -130,11 +130,14 @@ def test_empty_routes_gradients(text: str, semantics: str) -> None:
     c = case(3, isolate=True)
     g = gradients(text, semantics, 8.0, c, jit=True)
     check_finite_differences(text, semantics, 8.0, c, g, k=20)
-    probe = compile_monitor(text, semantics="robust")
+    probe = compile_monitor(text, semantics="robust", empty="finite")
     sig, attrs, adj, edges = c
     assert not adj[:, -1].any()
     r = probe.robustness(sig, attrs, adj, edges)
     assert np.isfinite(r.values).all()
+    # the exact default takes the definition's value there instead (tests/test_empty_sets.py)
+    d = compile_monitor(text, semantics="robust").robustness(sig, attrs, adj, edges).values
+    assert (d[..., -1] != np.asarray(r.values)[..., -1]).any()
 
 
 def test_surround_torch_equals_jax() -> None:

@@ -154,7 +154,7 @@ def test_escape_not_endDevice_canonical() -> None:
     literal = reference("escape[hops > 2] !endDevice", empty="inf")
     np.testing.assert_array_equal(literal, [-1, -np.inf, -np.inf, -1, -1, -np.inf, -np.inf, -np.inf])
     values, _ = run("escape[hops > 2] !endDevice")
-    np.testing.assert_array_equal(values, [-1] * 8)  # the finite convention: min(-1, operands) = -1
+    np.testing.assert_array_equal(values, literal)  # the exact robust default is the definition
     # So the canonical semantics says: violated at 5 AND at 6.  The paper says "satisfied at agent 5
     # because all of the agents in the route 5, 6, 3 are endDevices" and "violated at 6": that reading
     # is `escape[hops > 2] endDevice` (no negation) with the endpoint left out of the min, as the paper's

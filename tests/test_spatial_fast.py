@@ -2,7 +2,7 @@
 
 Random geometric graphs of 20-30 agents with coincident agents (zero-length edges), values
 drawn from a few levels (ties everywhere) and lengths on a grid (route lengths that hit a
-bound exactly); the generic path is obtained by switching the fast one off.
+bound exactly); the generic path is what a backend gets that does not declare ``host_arrays``.
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-import strelc.lower.spatial as S
 from strelc.backends import get_backend
 from strelc.lower import kernels as K
+from strelc.lower import spatial as S
 from strelc.lower.config import Params
 from strelc.lower.smooth import BIG
 from strelc.lower.spatial_sparse import np_shortest, np_widest
@@ -41,10 +41,14 @@ def geometric(seed: int, n: int, steps: int = 3, directed: bool = False):
     return sig[0], sig[1], adj, w
 
 
-def generic(monkeypatch: pytest.MonkeyPatch, fn, *args):
-    with monkeypatch.context() as m:
-        m.setattr(S, "np_fast_ok", lambda *a: False)
-        return fn(*args)
+class GenericNumpy(type(B)):  # type: ignore[misc]
+    """NumPy arrays, without declaring them host arrays: the forms any concrete backend takes."""
+
+    host_arrays = False
+
+
+def generic(monkeypatch: pytest.MonkeyPatch, fn, _B, *args):
+    return fn(GenericNumpy(), *args)
 
 
 def same(a: np.ndarray, b: np.ndarray) -> None:
