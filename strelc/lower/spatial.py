@@ -272,16 +272,25 @@ def _const_ok(p: ReachProblem, B: Any) -> bool:
             and const_plan_of(p.hint, p.params.beta, p.bound.zero_ok, p.tiny) is not None)
 
 
+def _routes(p: ReachProblem) -> bool:
+    """Shortest routes decide admissibility (every form but the walks)."""
+    return not p.bound.needs_walks(p.hops)
+
+
+def _sparse(p: ReachProblem) -> bool:
+    return _routes(p) and p.bound.finite and p.n > BLOCK_MIN_N
+
+
 #: The reach forms, first match wins.  Shapes and capabilities only: the host-known operands
 #: (``hint``) are static arguments of the call, not data.
 REACH_FORMS: tuple[Form, ...] = (
     Form("walks", lambda p, B: p.bound.needs_walks(p.hops), _reach_walks),
-    Form("np_capped", lambda p, B: B.host_arrays and p.bound.finite and p.n > BLOCK_MIN_N, _reach_np_capped),
-    Form("closure", lambda p, B: p.somewhere, _reach_closure),
-    Form("blocks", lambda p, B: p.concrete and p.bound.finite and p.n > BLOCK_MIN_N, _reach_blocks),
-    Form("dense_const", lambda p, B: _const_ok(p, B), _dense("const"), "agents"),
-    Form("dense_static", lambda p, B: _hinted(p) and not p.somewhere, _dense("static"), "agents"),
-    Form("dense", always, _dense("sorted"), "agents"),
+    Form("np_capped", lambda p, B: B.host_arrays and _sparse(p), _reach_np_capped),
+    Form("closure", lambda p, B: _routes(p) and p.somewhere, _reach_closure),
+    Form("blocks", lambda p, B: p.concrete and _sparse(p) and not p.somewhere, _reach_blocks),
+    Form("dense_const", lambda p, B: _routes(p) and _const_ok(p, B), _dense("const"), "agents"),
+    Form("dense_static", lambda p, B: _routes(p) and _hinted(p) and not p.somewhere, _dense("static"), "agents"),
+    Form("dense", lambda p, B: _routes(p), _dense("sorted"), "agents"),
 )
 
 

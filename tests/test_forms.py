@@ -1,0 +1,266 @@
+"""Every registered form of every operator against the operator's definition (strelc/lower/definitions.py).
+
+One parametrised test per form table: a form is tested by being registered.  Each form runs
+(``force_form=``) on every backend it applies to, at 5, 9 and 20 agents (and 100 for the NumPy
+host-array forms), on every problem of a small grid (bounds, semantics, with and without rho1 and
+host-known operands) that it applies to; values must equal the definition's, and on torch and jax
+the gradients too.  A second test patches the definition's empty-set value and sees every form
+follow it.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from strelc.backends import get_backend
+from strelc.lower import definitions
+from strelc.lower.bound import Bound
+from strelc.lower.config import Params
+from strelc.lower.spatial import ESCAPE_FORMS, REACH_FORMS, EscapeProblem, ReachProblem, escape, reach
+from strelc.lower.temporal import TEMPORAL_FORMS, WindowProblem, temporal
+
+INF = math.inf
+BACKENDS = [b for b in ("numpy", "torch", "jax") if b == "numpy" or importlib.util.find_spec(b) is not None]
+# (bound, hops): distance bounds on real weights, hop bounds on none
+REACH_BOUNDS = [(Bound(0, 0.45), False), (Bound(0, 0.45, lo_open=True, hi_open=True), False), (Bound(0, INF), False),
+                (Bound(0, 2), True), (Bound(1, 2), True), (Bound(2, INF, lo_open=True), True)]
+ESCAPE_BOUNDS = [(Bound(0.3, INF, lo_open=True), False), (Bound(0.2, 0.6), False), (Bound(1, INF, lo_open=True), True)]
+PARAMS = [Params(), Params(beta=6.0), Params(semantics="counting"), Params(semantics="counting", beta=6.0)]
+GRAD_PARAMS = {Params(beta=6.0), Params(semantics="counting", beta=6.0)}  # smooth: gradients without ties
+
+
+def sizes(form_name: str) -> list[int]:
+    return [5, 9, 20, 100] if form_name.startswith("np_") or "np_" in form_name else [5, 9, 20]
+
+
+def graph(n: int, seed: int, labels: bool) -> tuple[np.ndarray, ...]:
+    """Batch 2 x 3 steps of a geometric graph on n agents (agent 0 isolated: an empty set), signals
+    (per-agent levels constant in time where ``labels``: host-known operands)."""
+    rng = np.random.default_rng(seed)
+    pos = rng.random((2, 3, n, 2))
+    dist = np.linalg.norm(pos[..., :, None, :] - pos[..., None, :, :], axis=-1)
+    adj = (dist < 1.6 / math.sqrt(n)) & ~np.eye(n, dtype=bool)
+    adj[..., 0, :] = adj[..., :, 0] = False
+    if labels:
+        r1 = np.broadcast_to(rng.choice([-1.0, 1.0], n), (2, 3, n)).copy()
+        r2 = np.broadcast_to(rng.choice([-1.0, 1.0], n), (2, 3, n)).copy()
+    else:
+        r1, r2 = rng.normal(size=(2, 2, 3, n))
+    return r1, r2, adj, dist
+
+
+def to(B: Any, name: str, x: np.ndarray, grad: bool = False) -> Any:
+    if name == "torch":
+        import torch
+
+        return torch.tensor(x, dtype=torch.float64 if x.dtype != bool else torch.bool, requires_grad=grad)
+    if name == "jax":
+        import jax.numpy as jnp
+
+        return jnp.asarray(x)
+    return x
+
+
+def check(name: str, run: Any, define: Any, arrays: list[np.ndarray], grad: bool) -> None:
+    """run(B, *arrays) (the form) equals define(B, *arrays) (the definition): values, and gradients
+    with respect to the float arrays on torch and jax where ``grad``."""
+    B = get_backend(name)
+    want = np.asarray(define(get_backend("numpy"), *arrays))
+    if name == "jax":
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+        got = np.asarray(jax.jit(lambda *xs: run(B, *xs))(*[to(B, name, a) for a in arrays]))
+    else:
+        got = definitions_free(B.to_numpy(run(B, *[to(B, name, a) for a in arrays])))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+    assert not np.isnan(got).any()
+    if not grad or name == "numpy":
+        return
+    floats = [i for i, a in enumerate(arrays) if a.dtype != bool]
+    g_form, g_def = grads(name, B, run, arrays, floats), grads(name, B, define, arrays, floats)
+    for a, b in zip(g_form, g_def, strict=True):
+        assert np.isfinite(a).all()
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-8)
+
+
+def definitions_free(x: np.ndarray) -> np.ndarray:
+    return np.asarray(x)
+
+
+def grads(name: str, B: Any, f: Any, arrays: list[np.ndarray], floats: list[int]) -> list[np.ndarray]:
+    if name == "torch":
+        import torch
+
+        xs = [to(B, name, a, i in floats) for i, a in enumerate(arrays)]
+        v = f(B, *xs)
+        torch.where(torch.isfinite(v), v, torch.zeros_like(v)).sum().backward()
+        return [np.zeros(arrays[i].shape) if xs[i].grad is None else xs[i].grad.numpy() for i in floats]
+    import jax
+    import jax.numpy as jnp
+
+    def loss(*fs: Any) -> Any:
+        xs = [to(B, name, a) for a in arrays]
+        for i, x in zip(floats, fs, strict=True):
+            xs[i] = x
+        v = f(B, *xs)
+        return jnp.sum(jnp.where(jnp.isfinite(v), v, 0.0))
+
+    return [np.asarray(g) for g in jax.grad(loss, argnums=tuple(range(len(floats))))(*[jnp.asarray(arrays[i])
+                                                                                        for i in floats])]
+
+
+def reach_cases(n: int) -> list[tuple[Bound, bool, Params, bool, bool]]:
+    """(bound, hops, params, somewhere, hinted)."""
+    return [(b, hops, p, s, h) for b, hops in REACH_BOUNDS for p in PARAMS for s in (False, True) for h in (False, True)
+            if not (s and h)]
+
+
+def reach_problem(n: int, b: Bound, hops: bool, p: Params, s: bool, hint: Any, concrete: bool) -> ReachProblem:
+    return ReachProblem(n, s, hops, b, p, hint, concrete, float(np.finfo(np.float64).tiny))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("form", REACH_FORMS, ids=lambda f: f.name)
+def test_reach_forms_equal_the_definition(form: Any, backend: str) -> None:
+    B = get_backend(backend)
+    ran = 0
+    for n in sizes(form.name):
+        here = 0
+        for k, (b, hops, p, s, hinted) in enumerate(reach_cases(n)):
+            r1, r2, adj, dist = graph(n, k, hinted)
+            hint = (tuple(r1[0, 0]), tuple(r2[0, 0])) if hinted else None
+            concrete = B.concrete(to(B, backend, r2)) if backend != "jax" else False
+            if not form.applies(reach_problem(n, b, hops, p, s, hint, concrete), B):
+                continue
+            if backend == "jax" and here >= 2 or n == 100 and here >= 4:
+                continue  # compile time (jax) and the definition's time (100 agents): a sample suffices
+            w = None if hops else dist
+
+            def run(B: Any, r1: Any, r2: Any, adj: Any, *w: Any) -> Any:
+                return reach(B, None if s else r1, r2, adj, w[0] if w else None, b, p, hint, force_form=form.name)
+
+            def define(B: Any, r1: Any, r2: Any, adj: Any, *w: Any) -> Any:
+                return definitions.reach_definition(B, None if s else r1, r2, adj, w[0] if w else None, b, p)
+
+            arrays = [r1, r2, adj] + ([] if w is None else [w])
+            check(backend, run, define, arrays, p in GRAD_PARAMS and not hinted and (backend != "jax" or n == 5))
+            ran += 1
+            here += 1
+    if not ran:
+        pytest.skip(f"form {form.name} applies to no problem on {backend}")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("form", ESCAPE_FORMS, ids=lambda f: f.name)
+def test_escape_forms_equal_the_definition(form: Any, backend: str) -> None:
+    B = get_backend(backend)
+    ran = 0
+    for n in sizes(form.name):
+        here = 0
+        for k, ((b, hops), p) in enumerate((bh, p) for bh in ESCAPE_BOUNDS for p in PARAMS):
+            rho, _, adj, dist = graph(n, 100 + k, False)
+            concrete = backend != "jax"
+            undirected = True if B.host_arrays and n > 8 else None
+            if not form.applies(EscapeProblem(n, b, p, concrete, undirected), B):
+                continue
+            if backend == "jax" and here >= 2 or n == 100 and here >= 3:
+                continue
+            w = None if hops else dist
+
+            def run(B: Any, rho: Any, adj: Any, *w: Any) -> Any:
+                return escape(B, rho, adj, w[0] if w else None, b, p, force_form=form.name)
+
+            def define(B: Any, rho: Any, adj: Any, *w: Any) -> Any:
+                return definitions.escape_definition(B, rho, adj, w[0] if w else None, b, p)
+
+            check(backend, run, define, [rho, adj] + ([] if w is None else [w]),
+                  p in GRAD_PARAMS and (backend != "jax" or n == 5))
+            ran += 1
+            here += 1
+    if not ran:
+        pytest.skip(f"form {form.name} applies to no problem on {backend}")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("form", TEMPORAL_FORMS, ids=lambda f: f.name)
+def test_temporal_forms_equal_the_definition(form: Any, backend: str) -> None:
+    B = get_backend(backend)
+    x = np.random.default_rng(3).normal(size=(2, 9, 5))
+    ran = 0
+    for lo, hi in ((0, 3), (2, 2), (1, INF), (0, 20)):
+        for past in (False, True):
+            for reduce in ("max", "min"):
+                for beta in (None, 4.0):
+                    lo_, hi_ = definitions.offsets_definition(9, lo, hi)
+                    if not form.applies(WindowProblem(9, lo_, hi_, beta), B):
+                        continue
+
+                    def run(B: Any, x: Any) -> Any:
+                        return temporal(B, x, lo, hi, past=past, reduce=reduce, beta=beta, force_form=form.name)
+
+                    def define(B: Any, x: Any) -> Any:
+                        return definitions.temporal_definition(B, x, lo, hi, past=past, reduce=reduce, beta=beta)
+
+                    check(backend, run, define, [x], beta is not None and ran < (1 if backend == "jax" else 4))
+                    ran += 1
+    assert ran
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_until_and_team_equal_their_definitions(backend: str) -> None:
+    from strelc.lower.smooth import team
+    from strelc.lower.temporal import until
+
+    x1, x2 = np.random.default_rng(4).normal(size=(2, 2, 8, 4))
+    for lo, hi, past, beta in ((0, 3, False, None), (1, INF, False, 5.0), (0, 2, True, 5.0), (2, 4, True, None)):
+        check(backend, lambda B, a, b: until(B, a, b, lo, hi, past=past, beta=beta),
+              lambda B, a, b: definitions.until_definition(B, a, b, lo, hi, past=past, beta=beta), [x1, x2],
+              beta is not None and (backend != "jax" or lo == 0))
+    for p in PARAMS:
+        check(backend, lambda B, v: team(B, v, p), lambda B, v: definitions.team_definition(B, v, p), [x1],
+              p in GRAD_PARAMS)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_every_form_follows_the_definitions_empty_set_value(backend: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Patch the definition's empty-set value: every reach and escape form, and the definition, change
+    with it (agent 0 is isolated, so its sets are empty), under the default exact semantics."""
+    B = get_backend(backend)
+    monkeypatch.setattr(definitions, "EMPTY_SET", -7.25)
+    seen = []
+    for n in (5,) if backend == "jax" else (5, 20):
+        r1, r2, adj, dist = graph(n, 1, True)
+        hint = (tuple(r1[0, 0]), tuple(r2[0, 0]))
+        concrete = backend != "jax"
+        for form in REACH_FORMS:
+            for b, hops in REACH_BOUNDS:
+                if b.zero_ok or not form.applies(reach_problem(n, b, hops, Params(), False, hint, concrete), B):
+                    continue
+                v = B.to_numpy(reach(B, to(B, backend, r1), to(B, backend, r2), to(B, backend, adj),
+                                     None if hops else to(B, backend, dist), b, Params(), hint, force_form=form.name))
+                np.testing.assert_array_equal(np.asarray(v)[..., 0], -7.25)
+                seen.append(form.name)
+                break
+        for form in ESCAPE_FORMS:
+            b = Bound(0.3, INF, lo_open=True)
+            undirected = True if B.host_arrays and n > 8 else None
+            if form.applies(EscapeProblem(n, b, Params(), concrete, undirected), B):
+                v = B.to_numpy(escape(B, to(B, backend, r1), to(B, backend, adj), to(B, backend, dist), b, Params(),
+                                      force_form=form.name))
+                np.testing.assert_array_equal(np.asarray(v)[..., 0], -7.25)
+                seen.append(form.name)
+    d = definitions.reach_definition(get_backend("numpy"), r1, r2, adj, dist, Bound(0, 0.45, lo_open=True), Params())
+    assert (d[..., 0] == -7.25).all()
+    expected = {f.name for f in REACH_FORMS + ESCAPE_FORMS} - {"closure"}  # closure: somewhere (rho1 None)
+    if backend != "numpy":
+        expected -= {"np_capped", "np_spanning", "sorted_np_blocks"}
+    if backend == "jax":
+        expected -= {"blocks", "sorted_blocks"}
+
+    assert set(seen) == expected
