@@ -189,3 +189,20 @@ def test_lets_of_follows_lets_through_lets() -> None:
     assert [let.name for let in p.lets_of("s")] == ["a", "b"]
     assert [let.name for let in p.lets_of("t")] == ["a", "c"]
     assert p.lets[1].horizon == 2
+
+
+def test_json_writes_the_definitions_infinities_as_strings(capsys: pytest.CaptureFixture[str], tmp_path) -> None:
+    """An empty escape is -inf (its everywhere dual +inf) under the exact default: strict JSON, as strings."""
+    spec = tmp_path / "e.strel"
+    spec.write_text("signal x;\nspec phi = escape[hops > 50] (x > 0) | !escape[hops > 50] (x > 0);\n"
+                    "spec lo = escape[hops > 50] (x > 0);\n")
+    trace = tmp_path / "t.npz"
+    np.savez(trace, **{"signal/x": np.array([[1.0, -2.0]]), "adjacency": np.array([[[False, True], [True, False]]])})
+    assert main(["monitor", str(spec), str(trace), "--json", "--spec", "lo"]) == 0
+    out = capsys.readouterr().out
+    assert json.loads(out)["values"] == ["-Infinity", "-Infinity"]
+    assert "Infinity" in out and "inf," not in out
+    assert main(["monitor", str(spec), str(trace), "--json", "--spec", "phi"]) == 0
+    assert json.loads(capsys.readouterr().out)["values"] == ["Infinity", "Infinity"]
+    assert main(["monitor", str(spec), str(trace), "--json", "--spec", "lo", "--empty", "finite"]) == 0
+    assert json.loads(capsys.readouterr().out)["values"] == [-2.0, -2.0]

@@ -26,7 +26,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backend", choices=("numpy", "torch", "jax"), default="numpy")
     p.add_argument("--lets", action="store_true",
                    help="also report the value of every let the spec uses (one column each)")
-    p.add_argument("--json", action="store_true", help="print one JSON object per spec (one per line)")
+    p.add_argument("--empty", choices=("definition", "finite"), default=None,
+                   help="value of a spatial max over no admissible route: the definition's -inf (default under "
+                        "exact boolean/robust) or the finite E (default under smooth and counting)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object per spec (one per line; infinities as the strings \"Infinity\", "
+                        "\"-Infinity\")")
     p.add_argument("--out", metavar="FILE.npz", default=None,
                    help="also write the full arrays: values (*batch, T, N) and team (*batch, T); with several "
                         "specs, <spec>/values and <spec>/team")
@@ -84,7 +89,10 @@ def _evaluate(program: Any, spec: Any, trace: Any, args: argparse.Namespace) -> 
     from strelc.traces import trace_error, validate
 
     target = program if spec in program.specs else spec  # a let is compiled from its checked body
-    monitor = compile_monitor(target, backend=args.backend, spec=spec.name, **semantics_kwargs(args))
+    kw = semantics_kwargs(args)
+    if args.empty is not None:
+        kw["empty"] = args.empty
+    monitor = compile_monitor(target, backend=args.backend, spec=spec.name, **kw)
     try:
         validate(trace, program.decls, monitor.requirements)
     except TraceError as e:
@@ -157,4 +165,9 @@ def _py(x: Any) -> Any:
     arr = np.asarray(x)
     if arr.dtype == bool:
         return arr.tolist()
-    return [_py(a) for a in arr] if arr.ndim else (float(arr) if np.isfinite(arr) else str(float(arr)))
+    if arr.ndim:
+        return [_py(a) for a in arr]
+    v = float(arr)
+    if np.isfinite(v):
+        return v
+    return "NaN" if np.isnan(v) else ("Infinity" if v > 0 else "-Infinity")  # strict JSON has no infinities
