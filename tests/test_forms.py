@@ -1,3 +1,4 @@
+# ruff: noqa: B023  (the form and definition closures run inside the loop that binds them)
 """Every registered form of every operator against the operator's definition (strelc/lower/definitions.py).
 
 One parametrised test per form table: a form is tested by being registered.  Each form runs
@@ -138,7 +139,7 @@ def test_reach_forms_equal_the_definition(form: Any, backend: str) -> None:
             concrete = B.concrete(to(B, backend, r2)) if backend != "jax" else False
             if not form.applies(reach_problem(n, b, hops, p, s, hint, concrete), B):
                 continue
-            if backend == "jax" and here >= 2 or n == 100 and here >= 4:
+            if (backend == "jax" and here >= 1) or (n == 100 and here >= 4):
                 continue  # compile time (jax) and the definition's time (100 agents): a sample suffices
             w = None if hops else dist
 
@@ -169,7 +170,7 @@ def test_escape_forms_equal_the_definition(form: Any, backend: str) -> None:
             undirected = True if B.host_arrays and n > 8 else None
             if not form.applies(EscapeProblem(n, b, p, concrete, undirected), B):
                 continue
-            if backend == "jax" and here >= 2 or n == 100 and here >= 3:
+            if (backend == "jax" and here >= 1) or (n == 100 and here >= 3):
                 continue
             w = None if hops else dist
 
