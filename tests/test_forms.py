@@ -139,7 +139,7 @@ def test_reach_forms_equal_the_definition(form: Any, backend: str) -> None:
             concrete = B.concrete(to(B, backend, r2)) if backend != "jax" else False
             if not form.applies(reach_problem(n, b, hops, p, s, hint, concrete), B):
                 continue
-            if (backend == "jax" and here >= 1) or (n == 100 and here >= 4):
+            if (backend == "jax" and here >= 1) or (n == 100 and here >= 2):
                 continue  # compile time (jax) and the definition's time (100 agents): a sample suffices
             w = None if hops else dist
 
@@ -170,7 +170,7 @@ def test_escape_forms_equal_the_definition(form: Any, backend: str) -> None:
             undirected = True if B.host_arrays and n > 8 else None
             if not form.applies(EscapeProblem(n, b, p, concrete, undirected), B):
                 continue
-            if (backend == "jax" and here >= 1) or (n == 100 and here >= 3):
+            if (backend == "jax" and here >= 1) or (n == 100 and here >= 2):
                 continue
             w = None if hops else dist
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from generated import load_source
 
-from strelc.lower import reach_dense
+from strelc.lower import reach_dense, spatial
 from strelc.lower.evaluate import hinted_reaches
 from strelc.lower.monitor import Monitor, compile_monitor
 from strelc.lower.reach_const import const_plan
@@ -51,7 +51,7 @@ def general(monkeypatch: pytest.MonkeyPatch) -> Any:
 
     def run(fn: Any) -> Any:
         with monkeypatch.context() as mp:
-            mp.setattr(reach_dense, "const_plan", lambda *a, **k: None)
+            mp.setattr(spatial, "const_plan_of", lambda *a, **k: None)  # dense_const never applies
             return fn()
 
     return run
@@ -93,7 +93,9 @@ def test_host_form_equals_general_numpy(spec: str, semantics: str, beta: float |
         tr = random_trace(seed)
         got = m(tr)
         assert taken, "the host form was not taken"
+        before = len(taken)
         want = general(lambda tr=tr: fresh(m)(tr))
+        assert len(taken) == before, "the general kernel took the host form"
         np.testing.assert_allclose(np.asarray(got.values), np.asarray(want.values), rtol=0, atol=1e-12,
                                    err_msg=f"seed {seed}")
         np.testing.assert_allclose(np.asarray(got.team), np.asarray(want.team), rtol=0, atol=1e-12)
@@ -205,6 +207,7 @@ def test_underflow_falls_back_to_the_general_kernel(general: Any, taken: list[in
     got = m(tr)
     assert not taken
     want = general(lambda: fresh(m)(tr))
+    assert not taken
     np.testing.assert_array_equal(np.asarray(got.values), np.asarray(want.values))
 
 

@@ -14,8 +14,11 @@ BACKENDS: dict[str, tuple[str, str]] = {
 }
 
 
-def get_backend(name: str) -> Any:
-    """The backend instance called ``name``; a clear error if unknown or not installed."""
+def get_backend(name: Any) -> Any:
+    """The backend instance called ``name`` (a backend object is returned as it is); a clear error if
+    unknown or not installed."""
+    if not isinstance(name, str):
+        return name
     if name not in BACKENDS:
         raise StrelError(f"unknown backend '{name}' (expected one of: {', '.join(BACKENDS)})")
     module, cls = BACKENDS[name]

@@ -3,9 +3,9 @@
 Arrays here put the agent axes first and every batch axis (batch..., T) flattened into one last
 axis M: pair arrays are (N, N, M), node arrays (N, M).  Elementwise work and the reductions over
 targets then run along M, the long axis, not along N (7 in the case study): on XLA's CPU backend
-that is about twice as fast as the (..., N, N) layout, and NumPy gains the same way.  The caller
-(:func:`strelc.lower.spatial._reach_dense`) gets there from the agents-first layout of
-:mod:`strelc.lower.layout` by a reshape.
+that is about twice as fast as the (..., N, N) layout, and NumPy gains the same way.  The
+``dense*`` forms of :data:`strelc.lower.spatial.REACH_FORMS` get there from the agents-first
+layout of :mod:`strelc.lower.layout` by a reshape.
 
 The sorted-pivot sweep (see :func:`strelc.lower.spatial._reach_sorted_sweep` for the argument)
 runs without gradient and gives, per pair, the node whose rho1 bounds the best admissible route;

@@ -232,7 +232,7 @@ def np_capped_closure(D0: np.ndarray, cap: float, zero_diag: bool = False) -> np
 
 
 def np_reach_capped(r1: np.ndarray | None, D0: np.ndarray, bound: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(Bt, D) of ``spatial._reach_parts`` for a lower bound 0 and a finite upper bound, in few passes.
+    """(Bt, D) of the batch-first reach forms for a lower bound 0 and a finite upper bound, in few passes.
 
     The generic code's steps (sorted sweep, or the closure for ``r1=None``; +BIG on the diagonal
     when the empty route is admissible; d_S with diagonal 0), with the diagonal written in place.
