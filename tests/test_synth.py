@@ -251,3 +251,14 @@ def test_scp_takes_user_convex_constraints(manet) -> None:  # type: ignore[no-un
     r = solve(Problem.from_scenario(manet, seed=3), scp)
     speeds = np.linalg.norm(r.controls, axis=-1)
     assert speeds.max() <= 0.15 + 1e-6 and speeds.max() > 0.14  # the limit binds (a box alone allows 0.28)
+
+
+def test_summary_is_strict_json_with_infinities() -> None:
+    from strelc.synth import Result
+
+    r = Result("sqp", 1, np.zeros((1, 1, 2)), None, 0.5, float("-inf"), False, 0.0, 0.5, 1.0, 2.0, 3, 4,  # type: ignore[arg-type]
+               [float("-inf"), 0.2], {"cpu_seconds": 0.9})
+    text = json.dumps(r.summary(), allow_nan=False)  # raises on a bare inf/NaN
+    back = json.loads(text)
+    assert back["exact_robustness"] == "-Infinity" and float(back["exact_robustness"]) == float("-inf")
+    assert back["history"] == ["-Infinity", 0.2] and back["cpu_seconds"] == 0.9 and back["smooth_success"] is True

@@ -160,14 +160,6 @@ def _fmt(v: Any) -> str:
 
 
 def _py(x: Any) -> Any:
-    import numpy as np
+    from strelc.jsonio import json_ready
 
-    arr = np.asarray(x)
-    if arr.dtype == bool:
-        return arr.tolist()
-    if arr.ndim:
-        return [_py(a) for a in arr]
-    v = float(arr)
-    if np.isfinite(v):
-        return v
-    return "NaN" if np.isnan(v) else ("Infinity" if v > 0 else "-Infinity")  # strict JSON has no infinities
+    return json_ready(x)

@@ -56,13 +56,17 @@ class Result:
         return self.robustness >= EPS_MIN
 
     def summary(self) -> dict[str, Any]:
-        """The JSON-ready numbers (``strelc synth`` writes them to summary.json)."""
-        return {"method": self.method, "seed": self.seed, "robustness": self.robustness,
+        """The JSON-ready numbers (``strelc synth`` writes them to summary.json; an infinite exact
+        robustness, an empty set under the definition's semantics, as the string "-Infinity")."""
+        from strelc.jsonio import json_ready
+
+        out = {"method": self.method, "seed": self.seed, "robustness": self.robustness,
                 "exact_robustness": self.exact_robustness, "satisfied": self.satisfied,
                 "smooth_success": self.smooth_success, "cost": self.cost, "objective": self.objective,
                 "seconds": self.seconds, "compile_seconds": self.compile_seconds, "iterations": self.iterations,
                 "evaluations": self.evaluations, "history": self.history,
                 **{k: v for k, v in self.info.items() if isinstance(v, int | float | str | bool)}}
+        return {k: json_ready(v) if isinstance(v, float | list) else v for k, v in out.items()}
 
 
 @dataclass
