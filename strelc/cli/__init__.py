@@ -20,7 +20,7 @@ class ExitCode(IntEnum):
     INTERNAL = 3
 
 
-SUBCOMMANDS: tuple[str, ...] = ("check", "fmt", "compile", "monitor", "plot", "synth")
+SUBCOMMANDS: tuple[str, ...] = ("check", "fmt", "compile", "monitor", "plot", "synth", "dataset", "train", "evaluate")
 
 
 def _available() -> dict[str, object]:

@@ -1,0 +1,59 @@
+"""``strelc train DIR --out MODEL.pt``: fit the paper's LSTM controller to a dataset's kept runs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+HELP = "train an LSTM controller (state history -> next control) on a dataset made by strelc dataset"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("dataset", metavar="DIR", help="a dataset directory (strelc dataset --out DIR)")
+    p.add_argument("--out", metavar="MODEL.pt", required=True,
+                   help="the trained model (MODEL.loss.png beside it; MODEL.pt.ckpt while training)")
+    p.add_argument("--epochs", type=int, default=700, metavar="E", help="epochs (default 700, the paper's)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="split and training seed (default 0)")
+    p.add_argument("--hidden", type=int, default=64, help="LSTM width (default 64)")
+    p.add_argument("--layers", type=int, default=4, help="LSTM layers (default 4)")
+    p.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate, cosine-annealed (default 3e-3)")
+    p.add_argument("--batch-size", type=int, default=64, help="sequences per step (default 64)")
+    p.add_argument("--val-fraction", type=float, default=0.245, help="held-out share of the runs (default 0.245)")
+    p.add_argument("--keep", choices=("smooth", "strict"), default="smooth",
+                   help="learn from runs with smooth robustness >= 0.001 (default, the paper) or exact > 0")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1: fastest for this small net)")
+    p.add_argument("--restart", action="store_true", help="ignore a checkpoint of an earlier run")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def run(args: argparse.Namespace) -> int:
+    from strelc.diagnostics import StrelError
+
+    if args.epochs < 1 or args.hidden < 1 or args.layers < 1 or args.batch_size < 1 or not args.lr > 0:
+        raise StrelError("strelc train: --epochs, --hidden, --layers, --batch-size must be >= 1 and --lr > 0")
+    if not 0 <= args.val_fraction < 1:
+        raise StrelError(f"strelc train: --val-fraction must be in [0, 1), got {args.val_fraction}")
+    if not args.out.endswith(".pt"):
+        raise StrelError(f"strelc train: --out must name a .pt file, got '{args.out}'")
+    from strelc.learn.controller import TrainSettings, train_controller
+    from strelc.learn.store import load_dataset
+
+    load_dataset(args.dataset)  # one-line error before torch is imported
+    from tqdm import tqdm
+
+    settings = TrainSettings(epochs=args.epochs, seed=args.seed, hidden=args.hidden, layers=args.layers, lr=args.lr,
+                             batch_size=args.batch_size, val_fraction=args.val_fraction, keep=args.keep,
+                             threads=args.threads)
+    bar = tqdm(total=args.epochs, disable=args.quiet, unit="epoch", desc="train", dynamic_ncols=True)
+
+    def progress(trainer: object, epoch: int, logs: dict[str, float]) -> None:
+        bar.n = epoch
+        bar.set_postfix(train=f"{logs['train']:.4g}", val=f"{logs.get('val', float('nan')):.4g}", refresh=False)
+        bar.refresh()
+
+    try:
+        out = train_controller(args.dataset, args.out, settings, callbacks=(progress,), restart=args.restart)
+    finally:
+        bar.close()
+    print(f"wrote {args.out}: " + json.dumps(out))
+    return 0

@@ -1,0 +1,132 @@
+"""Closed loop: the controller picks u[k] from the states so far, the dynamics move the team, repeat.
+
+``closed_loop(scenario, ctl, initial)`` runs B teams at once (B = 1 for one team): at each
+step k the network reads z[k] (the team's positions at k, normalised, and k / H) with its
+LSTM state holding z[0..k-1], outputs u[k], the bounds clip it and the dynamics apply it.
+The connection graph at step k is a function of the positions at k only, so it is computed
+for all steps after the loop, vectorised (the same graphs a step-by-step recomputation
+gives); the monitors then score the whole trajectory.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from strelc.diagnostics import StrelError
+from strelc.learn.store import fingerprint
+
+if TYPE_CHECKING:
+    from strelc.agents.scenario import Scenario
+    from strelc.learn.controller import Controller
+
+
+def check_fits(scenario: Scenario, ctl: Controller, model_name: str = "the model") -> None:
+    """A one-line error when ``ctl`` was trained for a scenario of another shape."""
+    want, got = ctl.scenario, fingerprint(scenario)
+    keys = ("n_agents", "controlled", "horizon", "dynamics")
+    diffs = [f"{k} {want.get(k)} there, {got[k]} here" for k in keys if want.get(k) != got[k]]
+    if diffs:
+        raise StrelError(f"{model_name} was trained for scenario '{want.get('name')}', not for "
+                         f"{scenario._where()} ({'; '.join(diffs)})")
+
+
+def closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (B, H+1, N, 2) and admissible controls (B, H, nc, 2) from ``initial`` (B, N, 2).
+
+    BLAS runs on one thread: the products are small, and threads only add contention."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):
+        return _closed_loop(scenario, ctl, initial)
+
+
+def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    q = np.array(initial, dtype=np.float64)
+    if q.ndim == 2:
+        q = q[None]
+    B, H, ctrl = len(q), scenario.horizon, list(scenario.controlled)
+    dyn = scenario.dynamics
+    simple = dyn.model == "single_integrator"
+    lo, hi = (None, None) if dyn.bounds is None else (np.asarray(dyn.bounds.lo), np.asarray(dyn.bounds.hi))
+    state = ctl.net.initial_state(B)
+    positions = np.empty((B, H + 1, *q.shape[1:]))
+    controls = np.empty((B, H, len(ctrl), 2))
+    positions[:, 0] = q
+    for k in range(H):
+        y, state = ctl.net.step(ctl.normalizer.inputs(q, k), state)
+        u = ctl.normalizer.controls(y, len(ctrl))
+        if dyn.bounds is not None:
+            u = np.clip(u, lo, hi) if dyn.bounds.mode == "clip" else _admissible(dyn, u)
+        controls[:, k] = u
+        if simple:
+            q = q.copy()
+            q[:, ctrl] += dyn.dt * u
+        else:
+            q = _integrate(scenario, initial, controls[:, : k + 1])
+        positions[:, k + 1] = q
+    return positions, controls
+
+
+def _admissible(dyn: Any, u: np.ndarray) -> np.ndarray:
+    from strelc.backends import get_backend
+
+    return np.asarray(dyn.admissible(get_backend("numpy"), u))
+
+
+def _integrate(scenario: Scenario, initial: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Positions after the controls u (B, k, nc, 2): the prefix re-integrated (any dynamics model)."""
+    from strelc.agents.dynamics import team_positions
+    from strelc.backends import get_backend
+
+    B = get_backend("numpy")
+    return np.asarray(team_positions(B, scenario.dynamics, np.asarray(initial, dtype=np.float64), u,
+                                     scenario.controlled, scenario.headings))[:, -1]
+
+
+def initial_states(scenario: Scenario, seeds: Any) -> np.ndarray:
+    """One initial state per seed, as the dataset draws them (``sample_initial(1, seed=i)[0]``)."""
+    return np.stack([scenario.sample_initial(1, seed=int(i))[0] for i in seeds])
+
+
+def score(scenario: Scenario, positions: np.ndarray) -> dict[str, np.ndarray]:
+    """Smooth and exact team robustness at t = 0 and the boolean verdict, per team (B,)."""
+    from strelc.agents.rollout import trace_of
+
+    tr = trace_of(scenario, positions)
+    smooth = np.asarray(scenario.monitor("numpy")(tr).team[..., 0], dtype=np.float64)
+    exact = np.asarray(scenario.monitor("numpy", beta=None)(tr).team[..., 0], dtype=np.float64)
+    verdict = np.asarray(scenario.monitor("numpy", semantics="boolean", beta=None)(tr).team[..., 0], dtype=bool)
+    return {"robustness": smooth, "exact_robustness": exact, "satisfied": verdict}
+
+
+def rates(robustness: np.ndarray, exact: np.ndarray, satisfied: np.ndarray) -> dict[str, float]:
+    """success_rate (strict: exact > 0, equal to the boolean verdict), success_rate_smooth (>= eps_min)."""
+    from strelc.synth import EPS_MIN
+
+    return {"success_rate": float(np.mean(exact > 0)), "success_rate_boolean": float(np.mean(satisfied)),
+            "success_rate_smooth": float(np.mean(robustness >= EPS_MIN)),
+            "mean_robustness": float(np.mean(robustness)), "mean_exact_robustness": float(np.mean(exact))}
+
+
+def time_single(scenario: Scenario, ctl: Controller, initial: np.ndarray, repeat: int = 3) -> float:
+    """Seconds per closed-loop trajectory of one team (best of ``repeat`` passes over ``initial``)."""
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for q0 in initial:
+            closed_loop(scenario, ctl, q0[None])
+        best = min(best, (time.perf_counter() - t0) / len(initial))
+    return float(best)
+
+
+def time_batched(scenario: Scenario, ctl: Controller, initial: np.ndarray, repeat: int = 3) -> float:
+    """Seconds for one closed-loop pass of all teams in ``initial`` at once (best of ``repeat``)."""
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        closed_loop(scenario, ctl, initial)
+        best = min(best, time.perf_counter() - t0)
+    return float(best)

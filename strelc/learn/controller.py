@@ -1,0 +1,132 @@
+"""Train a controller on a dataset directory and store it as one ``MODEL.pt`` (docs/learning.md).
+
+``MODEL.pt`` is a ``torch.save`` dict readable with ``torch.load(..., weights_only=True)``:
+``format``, ``model`` (the factory config), ``state_dict``, ``normalizer``, ``scenario`` (the
+fingerprint ``strelc evaluate`` checks), ``dataset`` (manifest settings, train and validation
+seeds), ``train`` (the training settings) and ``history``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from strelc.learn.features import Normalizer
+from strelc.learn.model import LSTMController, NumpyLSTM, build_model, lstm_factory
+from strelc.learn.store import DatasetError, load_dataset
+from strelc.learn.trainer import SequenceData, TrainConfig, Trainer, TrainError, adam, cosine, plot_history
+from strelc.traces import atomic_write
+
+FORMAT = "strelc-controller"
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """The defaults reproduce the paper: LSTM 4 x 64, 700 epochs, a quarter of the kept runs held out."""
+
+    epochs: int = 700
+    seed: int = 0
+    hidden: int = 64
+    layers: int = 4
+    lr: float = 3e-3
+    batch_size: int = 64
+    val_fraction: float = 0.245  # the paper: 850 training / 275 test of 1125 kept runs
+    keep: str = "smooth"  # which runs to learn from: "smooth" (rho~ >= eps_min, the paper) or "strict" (exact > 0)
+    threads: int | None = 1
+
+
+def sequences(dataset_dir: str | os.PathLike[str], keep: str = "smooth") -> tuple[Any, dict[str, np.ndarray]]:
+    """The dataset and the stacked arrays of the runs it keeps."""
+    data = load_dataset(dataset_dir)
+    arrays = data.arrays(kept_only=keep == "smooth")
+    if keep == "strict":
+        rows = arrays["exact_robustness"] > 0
+        arrays = {k: v[rows] for k, v in arrays.items()}
+    elif keep != "smooth":
+        raise TrainError(f"unknown keep rule '{keep}' (expected smooth or strict)")
+    if len(arrays["seed"]) < 2:
+        raise DatasetError(f"{dataset_dir}: only {len(arrays['seed'])} usable runs; generate more with strelc dataset")
+    return data, arrays
+
+
+def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str],
+                     settings: TrainSettings = TrainSettings(), callbacks: tuple[Any, ...] = (),
+                     restart: bool = False) -> dict[str, Any]:
+    """Train on the kept runs of ``dataset_dir``; write ``out`` (and ``out``.ckpt while training)."""
+    data, arrays = sequences(dataset_dir, settings.keep)
+    scenario = data.manifest["scenario"]
+    u_scale = np.asarray(data.manifest["u_scale"], dtype=np.float64)
+    horizon = int(scenario["horizon"])
+    all_rows = SequenceData(np.zeros((len(arrays["seed"]), 0)), np.zeros((len(arrays["seed"]), 0)), arrays["seed"])
+    train_ids, val_ids = (d.ids for d in all_rows.split(settings.val_fraction, settings.seed))
+    pick = {int(s): i for i, s in enumerate(arrays["seed"])}
+    tr = np.array([pick[int(s)] for s in train_ids])
+    va = np.array([pick[int(s)] for s in val_ids], dtype=np.int64)
+    norm = Normalizer.fit(arrays["positions"][tr], u_scale, horizon)
+
+    def rows(idx: np.ndarray) -> SequenceData:
+        return SequenceData(norm.sequence(arrays["positions"][idx]), norm.targets(arrays["controls"][idx]),
+                            arrays["seed"][idx])
+
+    train, val = rows(tr), rows(va)
+    n_out = int(train.targets.shape[-1])
+    cfg = TrainConfig(epochs=settings.epochs, batch_size=settings.batch_size, seed=settings.seed,
+                      threads=settings.threads)
+    trainer = Trainer(lambda: lstm_factory(norm.n_inputs, n_out, settings.hidden, settings.layers),
+                      optimizer=adam(settings.lr), schedule=cosine, callbacks=callbacks, config=cfg)
+    same = {k: v for k, v in asdict(settings).items() if k != "threads"}  # threads do not change the result
+    meta = {"settings": same, "dataset": data.manifest["settings"],
+            "train_seeds": [int(s) for s in train.ids]}
+    out = Path(out)
+    ckpt = out.with_name(out.name + ".ckpt")
+    if restart:
+        ckpt.unlink(missing_ok=True)
+    history = trainer.fit(train, val, checkpoint=ckpt, meta=meta)
+    model = trainer.model
+    assert isinstance(model, LSTMController)
+    file = {"format": FORMAT, "version": 1, "model": model.config, "state_dict": model.state_dict(),
+            "normalizer": norm.to_dict(), "scenario": scenario,
+            "dataset": {"dir": str(dataset_dir), "settings": data.manifest["settings"],
+                        "train_seeds": [int(s) for s in train.ids], "val_seeds": [int(s) for s in val.ids],
+                        "seeds": [int(min(data.manifest["seeds"])), int(max(data.manifest["seeds"]))]},
+            "train": asdict(settings), "history": history}
+    atomic_write(out, lambda f: torch.save(file, f))
+    plot_history(history, out.with_suffix(".loss.png"))
+    ckpt.unlink(missing_ok=True)
+    return {"train_runs": len(train), "val_runs": len(val), "epochs": settings.epochs,
+            "final_train_loss": history["train"][-1], "final_val_loss": history["val"][-1],
+            "seconds": history["seconds"]}
+
+
+@dataclass(frozen=True)
+class Controller:
+    """A trained controller ready for closed loop: the NumPy network, its scaling, what it was trained for."""
+
+    net: NumpyLSTM
+    normalizer: Normalizer
+    scenario: dict[str, Any]
+    info: dict[str, Any]
+    torch_model: torch.nn.Module
+
+
+def load_controller(path: str | os.PathLike[str]) -> Controller:
+    """Read ``MODEL.pt`` (one-line errors for a missing or foreign file)."""
+    try:
+        d = torch.load(path, weights_only=True)
+    except FileNotFoundError as e:
+        raise TrainError(f"{path}: no such model file (make one with strelc train)") from e
+    except Exception as e:
+        raise TrainError(f"{path}: cannot read the model ({type(e).__name__})") from e
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise TrainError(f"{path}: not a strelc controller (made by strelc train)")
+    model = build_model(d["model"])
+    model.load_state_dict(d["state_dict"])
+    model.eval()
+    assert isinstance(model, LSTMController)
+    info = {k: d[k] for k in ("dataset", "train", "history") if k in d}
+    return Controller(NumpyLSTM(model), Normalizer.from_dict(d["normalizer"]), d["scenario"], info, model)

@@ -1,0 +1,112 @@
+"""Dataset generation (the paper's Sec. IV): solve from many seeded initial states, store every run.
+
+``generate(spec, out, seeds, executor)`` opens (or resumes) the dataset directory, runs the
+seeds that have no shard yet on the executor, and writes each record as it arrives.  A
+progress bar shows done / kept / failed.  Interrupting it loses at most the jobs in flight.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from strelc.learn.executors import Executor, SerialExecutor
+from strelc.learn.jobs import JobSpec, run_job
+from strelc.learn.store import Dataset, open_dataset
+
+
+@dataclass(frozen=True)
+class Report:
+    """What one ``generate`` call did: jobs run now, and the dataset's totals afterwards."""
+
+    ran: int
+    skipped: int
+    total: int
+    ok: int
+    kept: int
+    failed: int
+
+
+def generate(spec: JobSpec, out: str | os.PathLike[str], seeds: Iterable[int], executor: Executor | None = None,
+             progress: bool = True, retry_failed: bool = False) -> Report:
+    """Run the jobs of ``seeds`` that are not stored in ``out`` yet (see the module doc)."""
+    seeds = sorted(set(int(s) for s in seeds))
+    data = open_dataset(out, spec, seeds)
+    data.clean()
+    done = data.done()
+    if retry_failed:
+        done -= data.failed() & set(seeds)
+    todo = [s for s in seeds if s not in done]
+    counts = _counts(data, [s for s in seeds if s in done])
+    bar = _bar(len(seeds), len(seeds) - len(todo), progress)
+    _postfix(bar, counts)
+    ran = 0
+    try:
+        with executor or SerialExecutor() as ex:
+            for rec in ex.imap(run_job, spec, todo):
+                data.write(rec)
+                ran += 1
+                _count(counts, rec)
+                bar.update(1)
+                _postfix(bar, counts)
+    finally:
+        bar.close()
+    final = _counts(data, seeds)
+    return Report(ran=ran, skipped=len(seeds) - len(todo), total=len(seeds), ok=final["ok"], kept=final["kept"],
+                  failed=final["failed"])
+
+
+def _counts(data: Dataset, seeds: list[int]) -> dict[str, int]:
+    counts = {"ok": 0, "kept": 0, "failed": 0}
+    for rec in data.records(s for s in seeds if data.shard_path(s).exists()):
+        _count(counts, rec)
+    return counts
+
+
+def _count(counts: dict[str, int], rec: dict[str, Any]) -> None:
+    if rec["status"] == "ok":
+        counts["ok"] += 1
+        counts["kept"] += int(bool(rec["kept"]))
+    else:
+        counts["failed"] += 1
+
+
+def _bar(total: int, initial: int, enabled: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, disable=not enabled, unit="job", dynamic_ncols=True,
+                desc="dataset", smoothing=0.05)
+
+
+def _postfix(bar: Any, counts: dict[str, int]) -> None:
+    bar.set_postfix(kept=counts["kept"], failed=counts["failed"], refresh=False)
+
+
+def summarize(data: Dataset) -> dict[str, Any]:
+    """Counts, success rates and robustness statistics of a dataset (``strelc dataset --summary``)."""
+    recs = data.records()
+    ok = [r for r in recs if r["status"] == "ok"]
+    out: dict[str, Any] = {"dir": str(data.root), "scenario": data.manifest.get("scenario", {}).get("name"),
+                           "method": data.manifest["settings"]["method"],
+                           "planned": len(data.manifest.get("seeds", [])), "done": len(recs), "ok": len(ok),
+                           "failed": len(recs) - len(ok), "kept": sum(r["kept"] for r in ok),
+                           "satisfied": sum(r["satisfied"] for r in ok)}
+    n = max(len(recs), 1)
+    out["success_rate_smooth"] = out["kept"] / n
+    out["success_rate"] = out["satisfied"] / n
+    for key in ("robustness", "exact_robustness", "seconds"):
+        v = np.array([r[key] for r in ok], dtype=np.float64)
+        out[key] = {"mean": float(v.mean()), "median": float(np.median(v)), "min": float(v.min()),
+                    "max": float(v.max())} if len(v) else None
+    kept = np.array([r["robustness"] for r in ok if r["kept"]])
+    out["mean_robustness_kept"] = float(kept.mean()) if len(kept) else None
+    errors: dict[str, int] = {}
+    for r in recs:
+        if r["status"] != "ok":
+            errors[r["error"]] = errors.get(r["error"], 0) + 1
+    out["errors"] = errors
+    return out

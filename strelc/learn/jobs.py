@@ -1,0 +1,130 @@
+"""One dataset job: solve the synthesis problem from the initial state of seed i, as plain arrays.
+
+A :class:`JobSpec` carries the scenario *text* and the spec *text* (not paths), so a worker on
+another machine (a Dask cluster) needs the package, not the files.  Each worker process loads
+the scenario once and keeps it (the compiled jax objective is cached on the Scenario object,
+so only the first job of a process pays the compile).  ``run_job(spec, seed)`` never raises
+for a failed solve: the record says ``status = "failed"`` with the error.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+import time
+import tomllib
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from strelc.agents.scenario import Scenario
+
+Record = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """Everything a worker needs to run job ``seed``: the scenario and spec texts, the method."""
+
+    scenario_name: str  # the scenario file's name (for messages)
+    scenario_text: str
+    spec_text: str
+    method: str = "pso+sqp"
+    backend: str = "jax"
+    options: tuple[tuple[str, Any], ...] = ()  # keyword options of the method (e.g. PSO iterations)
+    threads: int | None = 1  # pin BLAS/XLA to this many threads per worker process (None: leave alone)
+    optimizer: Any = field(default=None, compare=False)  # an Optimizer object instead of `method` (API only)
+
+    @classmethod
+    def from_file(cls, path: str | Path, **kw: Any) -> JobSpec:
+        from strelc.agents.scenario import load_scenario
+
+        s = load_scenario(path)  # validates (one-line errors) before any job starts
+        spec_text = "" if s.spec_file is None else Path(s.spec_file).read_text(encoding="utf-8")
+        return cls(Path(path).name, Path(path).read_text(encoding="utf-8"), spec_text, **kw)
+
+    @property
+    def scenario_sha256(self) -> str:
+        return hashlib.sha256(self.scenario_text.encode()).hexdigest()
+
+    @property
+    def spec_sha256(self) -> str:
+        return hashlib.sha256(self.spec_text.encode()).hexdigest()
+
+
+_SCENARIOS: dict[tuple[str, str], Scenario] = {}
+_PINNED = False
+
+
+def pin_threads(threads: int | None, torch: bool = False) -> None:
+    """Keep one job per core: XLA, BLAS (and torch) to ``threads`` threads, before jax is first imported."""
+    global _PINNED
+    if threads is None or _PINNED:
+        return
+    _PINNED = True
+    import sys
+
+    if "jax" not in sys.modules:
+        flags = os.environ.get("XLA_FLAGS", "")
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads={threads}"
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, str(threads))
+    if torch or "torch" in sys.modules:
+        import torch as _torch
+
+        _torch.set_num_threads(threads)
+
+
+def scenario_of(spec: JobSpec) -> Scenario:
+    """The spec's scenario, loaded once per process (the spec text written to a private file)."""
+    key = (spec.scenario_sha256, spec.spec_sha256)
+    if key not in _SCENARIOS:
+        from strelc.agents.scenario import scenario_from_dict
+
+        data = tomllib.loads(spec.scenario_text)
+        folder = Path(tempfile.mkdtemp(prefix="strelc-job-"))
+        if "spec" in data and "file" in data["spec"]:
+            spec_path = folder / Path(str(data["spec"]["file"])).name
+            spec_path.write_text(spec.spec_text, encoding="utf-8")
+            data["spec"]["file"] = str(spec_path)
+        _SCENARIOS[key] = scenario_from_dict(data, spec.scenario_name, base=folder, text=spec.scenario_text)
+    return _SCENARIOS[key]
+
+
+def failed(seed: int, error: str, seconds: float = 0.0) -> Record:
+    return {"seed": seed, "status": "failed", "error": error, "seconds": seconds}
+
+
+def run_job(spec: JobSpec, seed: int) -> Record:
+    """Solve from ``sample_initial(1, seed=seed)[0]`` with ``spec.method`` seeded by ``seed``."""
+    pin_threads(spec.threads, torch=spec.backend == "torch")
+    t0 = time.perf_counter()
+    try:
+        from strelc.synth import EPS_MIN, Problem, solve
+
+        s = scenario_of(spec)
+        problem = Problem.from_scenario(s, seed=seed, backend=spec.backend)
+        method = spec.optimizer if spec.optimizer is not None else spec.method
+        r = solve(problem, method, seed=seed, **dict(spec.options))
+        values = {"robustness": r.robustness, "exact_robustness": r.exact_robustness, "cost": r.cost}
+        bad = [k for k, v in values.items() if not np.isfinite(v)]
+        if bad or not np.all(np.isfinite(r.controls)):
+            what = ", ".join(bad) if bad else "controls"
+            return failed(seed, f"non-finite {what}", time.perf_counter() - t0)
+        return {"seed": seed, "status": "ok", "error": "", "method": r.method,
+                "initial": np.asarray(problem.initial, dtype=np.float64),
+                "positions": np.asarray(r.trace.positions, dtype=np.float64),
+                "controls": np.asarray(r.controls, dtype=np.float64),
+                "robustness": float(r.robustness), "exact_robustness": float(r.exact_robustness),
+                "satisfied": bool(r.satisfied), "kept": bool(r.robustness >= EPS_MIN), "cost": float(r.cost),
+                "seconds": float(r.seconds), "compile_seconds": float(r.compile_seconds)}
+    except Exception as e:  # a failed job is data, not a crash of the run
+        last = traceback.extract_tb(e.__traceback__)[-1] if e.__traceback__ else None
+        where = f" ({Path(last.filename).name}:{last.lineno})" if last else ""
+        message = " ".join(str(e).split()) or type(e).__name__
+        return failed(seed, f"{type(e).__name__}: {message}{where}", time.perf_counter() - t0)

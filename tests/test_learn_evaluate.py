@@ -1,0 +1,106 @@
+"""Closed loop of a trained controller: reproducible, batched equals one team at a time; CLI errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from strelc.agents import load_scenario
+from strelc.cli import main
+from strelc.learn import JobSpec, open_dataset
+from strelc.learn.closed_loop import closed_loop, initial_states
+from strelc.learn.controller import TrainSettings, load_controller, train_controller
+from strelc.learn.evaluate import evaluate
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "examples" / "manet" / "scenario.toml"
+
+
+def straight_lines(scenario, q0: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Controls that take the endDevices in straight lines to either side of the goal by step 12."""
+    targets = np.array([[-0.15, 0.15], [0.15, -0.15]])
+    q = q0[list(scenario.controlled)].copy()
+    u = np.zeros((scenario.horizon, len(q), 2))
+    for k in range(scenario.horizon):
+        u[k] = np.clip((targets - q) / max(12 - k, 1), -0.2, 0.2)
+        q = q + u[k]
+    return u
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small controller trained (briefly) on a hand-made dataset of straight-line runs."""
+    root = tmp_path_factory.mktemp("learn")
+    s = load_scenario(SCENARIO)
+    data = open_dataset(root / "ds", JobSpec.from_file(SCENARIO), range(16))
+    for seed in range(16):
+        q0 = s.sample_initial(1, seed=seed)[0]
+        u = straight_lines(s, q0)
+        r = s.rollout(u, initial=q0)
+        data.write({"seed": seed, "status": "ok", "initial": q0, "positions": r.positions, "controls": u,
+                    "robustness": 0.01, "exact_robustness": 0.01, "satisfied": True, "kept": True, "cost": 0.0,
+                    "seconds": 0.0, "compile_seconds": 0.0})
+    train_controller(root / "ds", root / "m.pt", TrainSettings(epochs=40, hidden=16, layers=2, lr=1e-2))
+    assert (root / "m.loss.png").exists() and not (root / "m.pt.ckpt").exists()
+    return root / "m.pt"
+
+
+def test_closed_loop_is_reproducible_and_batched_equals_single(model: Path, tmp_path: Path) -> None:
+    a = evaluate(model, SCENARIO, tmp_path / "a", n=6, batch_teams=20, plot=2, progress=False)
+    b = evaluate(model, SCENARIO, tmp_path / "b", n=6, batch_teams=0, plot=0, progress=False)
+    for k in ("success_rate", "success_rate_smooth", "mean_robustness", "mean_exact_robustness"):
+        assert a[k] == b[k], k
+    with np.load(tmp_path / "a" / "rollouts.npz") as za, np.load(tmp_path / "b" / "rollouts.npz") as zb:
+        np.testing.assert_array_equal(za["positions"], zb["positions"])
+        assert za["positions"].shape == (6, 14, 7, 2)
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    keys = {"success_rate", "success_rate_smooth", "mean_robustness", "ms_per_step", "ms_per_trajectory"}
+    assert keys <= set(summary)
+    assert summary["held_out"] and summary["batched"]["teams"] == 20
+    assert (tmp_path / "a" / "trajectories.png").stat().st_size > 1000
+    s, ctl = load_scenario(SCENARIO), load_controller(model)
+    q0 = initial_states(s, range(5))
+    together, _ = closed_loop(s, ctl, q0)
+    alone = np.concatenate([closed_loop(s, ctl, q[None])[0] for q in q0])
+    np.testing.assert_allclose(together, alone, atol=1e-12)
+    fixed = together[:, :, [i for i in range(7) if i not in s.controlled]]
+    np.testing.assert_array_equal(fixed, np.repeat(fixed[:, :1], 14, axis=1))  # only the endDevices move
+    assert np.all(np.abs(np.diff(together, axis=1)) <= 0.2 + 1e-12)  # the control bounds hold
+
+
+def one_line_error(argv: list[str], capsys: pytest.CaptureFixture[str], match: str) -> None:
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "Traceback" not in err and match in err, err
+
+
+def test_cli_errors_are_one_line(model: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    one_line_error(["train", str(tmp_path / "nothing"), "--out", str(tmp_path / "m.pt")], capsys, "no dataset here")
+    one_line_error(["dataset", "--summary", str(tmp_path / "nothing")], capsys, "no dataset here")
+    one_line_error(["evaluate", str(tmp_path / "missing.pt"), str(SCENARIO), "--out", str(tmp_path / "e")], capsys,
+                   "no such model file")
+    other = tmp_path / "other.toml"
+    text = SCENARIO.read_text().replace("horizon = 13 ", "horizon = 14 ").replace('"../manet.strel"',
+                                                                                   f'"{ROOT / "examples/manet.strel"}"')
+    other.write_text(text)
+    one_line_error(["evaluate", str(model), str(other), "--out", str(tmp_path / "e")], capsys,
+                   "was trained for scenario 'manet'")
+    ds = model.parent / "ds"
+    one_line_error(["dataset", str(SCENARIO), "-n", "2", "--out", str(ds), "--method", "pso", "--quiet"], capsys,
+                   "other settings (method 'pso+sqp' there, 'pso' now)")
+    one_line_error(["dataset", str(SCENARIO), "-n", "2", "--out", str(tmp_path / "x"), "--method", "pso",
+                    "--option", "bogus=1"], capsys, "bad --option")
+
+
+def test_the_subcommands_are_registered() -> None:
+    r = subprocess.run([sys.executable, "-c", "from strelc.cli import entry; entry()", "--help"], capture_output=True,
+                       text=True)
+    for name in ("dataset", "train", "evaluate"):
+        assert name in r.stdout
