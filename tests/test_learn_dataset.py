@@ -83,6 +83,7 @@ class Flaky:
     """A plug-in optimiser that raises on seed 1, returns non-finite controls on seed 2, else PSO."""
 
     name = "flaky"
+    particles = 6  # solve() warms the objective up on a batch of this size
 
     def minimize(self, problem, seed=None, callback=None, x0=None):  # type: ignore[no-untyped-def]
         from strelc.synth import PSO

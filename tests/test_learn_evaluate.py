@@ -47,8 +47,10 @@ def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
         data.write({"seed": seed, "status": "ok", "initial": q0, "positions": r.positions, "controls": u,
                     "robustness": 0.01, "exact_robustness": 0.01, "satisfied": True, "kept": True, "cost": 0.0,
                     "seconds": 0.0, "compile_seconds": 0.0})
-    train_controller(root / "ds", root / "m.pt", TrainSettings(epochs=40, hidden=16, layers=2, lr=1e-2))
+    out = train_controller(root / "ds", root / "m.pt", TrainSettings(epochs=40, hidden=16, layers=2, lr=1e-2,
+                                                                     finetune_steps=2))
     assert (root / "m.loss.png").exists() and not (root / "m.pt.ckpt").exists()
+    assert np.isfinite(out["finetune_objective"]) and 1 <= out["best_epoch"] <= 40
     return root / "m.pt"
 
 

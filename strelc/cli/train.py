@@ -21,6 +21,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--val-fraction", type=float, default=0.245, help="held-out share of the runs (default 0.245)")
     p.add_argument("--keep", choices=("smooth", "strict"), default="smooth",
                    help="learn from runs with smooth robustness >= 0.001 (default, the paper) or exact > 0")
+    p.add_argument("--finetune", type=int, default=0, metavar="STEPS",
+                   help="then fine-tune through the closed-loop robustness for STEPS batches of 64 (default 0: off)")
+    p.add_argument("--finetune-lr", type=float, default=1e-3, help="Adam learning rate of the fine-tuning (1e-3)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1: fastest for this small net)")
     p.add_argument("--restart", action="store_true", help="ignore a checkpoint of an earlier run")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -29,6 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from strelc.diagnostics import StrelError
 
+    if args.finetune < 0 or not args.finetune_lr > 0:
+        raise StrelError("strelc train: --finetune must be >= 0 and --finetune-lr > 0")
     if args.epochs < 1 or args.hidden < 1 or args.layers < 1 or args.batch_size < 1 or not args.lr > 0:
         raise StrelError("strelc train: --epochs, --hidden, --layers, --batch-size must be >= 1 and --lr > 0")
     if not 0 <= args.val_fraction < 1:
@@ -43,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
 
     settings = TrainSettings(epochs=args.epochs, seed=args.seed, hidden=args.hidden, layers=args.layers, lr=args.lr,
                              batch_size=args.batch_size, val_fraction=args.val_fraction, keep=args.keep,
-                             threads=args.threads)
+                             threads=args.threads, finetune_steps=args.finetune, finetune_lr=args.finetune_lr)
     bar = tqdm(total=args.epochs, disable=args.quiet, unit="epoch", desc="train", dynamic_ncols=True)
 
     def progress(trainer: object, epoch: int, logs: dict[str, float]) -> None:
@@ -51,9 +56,18 @@ def run(args: argparse.Namespace) -> int:
         bar.set_postfix(train=f"{logs['train']:.4g}", val=f"{logs.get('val', float('nan')):.4g}", refresh=False)
         bar.refresh()
 
+    tune = tqdm(total=args.finetune, disable=args.quiet or not args.finetune, unit="step", desc="finetune",
+                dynamic_ncols=True)
+
+    def tuning(step: int, logs: dict[str, float]) -> None:
+        tune.update(1)
+        tune.set_postfix(objective=f"{logs['objective']:.4g}", success=f"{logs['smooth_success']:.2f}", refresh=False)
+
     try:
-        out = train_controller(args.dataset, args.out, settings, callbacks=(progress,), restart=args.restart)
+        out = train_controller(args.dataset, args.out, settings, callbacks=(progress,), restart=args.restart,
+                               finetune_callback=tuning)
     finally:
         bar.close()
+        tune.close()
     print(f"wrote {args.out}: " + json.dumps(out))
     return 0

@@ -9,6 +9,8 @@ seeds), ``train`` (the training settings) and ``history``.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -37,6 +39,8 @@ class TrainSettings:
     batch_size: int = 64
     val_fraction: float = 0.245  # the paper: 850 training / 275 test of 1125 kept runs
     keep: str = "smooth"  # which runs to learn from: "smooth" (rho~ >= eps_min, the paper) or "strict" (exact > 0)
+    finetune_steps: int = 0  # > 0: then fine-tune through the closed-loop robustness (strelc.learn.finetune)
+    finetune_lr: float = 1e-3
     threads: int | None = 1
 
 
@@ -56,7 +60,7 @@ def sequences(dataset_dir: str | os.PathLike[str], keep: str = "smooth") -> tupl
 
 def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str],
                      settings: TrainSettings = TrainSettings(), callbacks: tuple[Any, ...] = (),
-                     restart: bool = False) -> dict[str, Any]:
+                     restart: bool = False, finetune_callback: Any = None) -> dict[str, Any]:
     """Train on the kept runs of ``dataset_dir``; write ``out`` (and ``out``.ckpt while training)."""
     data, arrays = sequences(dataset_dir, settings.keep)
     scenario = data.manifest["scenario"]
@@ -89,6 +93,15 @@ def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike
     history = trainer.fit(train, val, checkpoint=ckpt, meta=meta)
     model = trainer.model
     assert isinstance(model, LSTMController)
+    tuned = None
+    if settings.finetune_steps:
+        from strelc.learn.finetune import finetune
+
+        seeds = np.asarray(sorted(data.manifest["seeds"]))
+        with _threads(settings.threads):
+            tuned = finetune(data.scenario(), model, norm, seeds, steps=settings.finetune_steps,
+                             lr=settings.finetune_lr, seed=settings.seed, callback=finetune_callback)
+        history["finetune"] = tuned
     file = {"format": FORMAT, "version": 1, "model": model.config, "state_dict": model.state_dict(),
             "normalizer": norm.to_dict(), "scenario": scenario,
             "dataset": {"dir": str(dataset_dir), "settings": data.manifest["settings"],
@@ -100,7 +113,19 @@ def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike
     ckpt.unlink(missing_ok=True)
     return {"train_runs": len(train), "val_runs": len(val), "epochs": settings.epochs,
             "final_train_loss": history["train"][-1], "final_val_loss": history["val"][-1],
-            "seconds": history["seconds"]}
+            "best_epoch": history.get("best_epoch"), "seconds": history["seconds"],
+            **({"finetune_objective": tuned["objective"][-1]} if tuned else {})}
+
+
+@contextmanager
+def _threads(n: int | None) -> Iterator[None]:
+    before = torch.get_num_threads()
+    if n:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 @dataclass(frozen=True)

@@ -51,9 +51,10 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
         summary["compare"], opt = _compare(scenario_path, out / "pso+sqp", seeds, executor, progress)
         opt_positions = opt.pop("positions")
         arrays |= {f"pso_sqp_{k}": v for k, v in opt.items()} | {"pso_sqp_positions": opt_positions}
-        ok = ~np.isnan(opt["robustness"])
-        summary["compare"]["rnn_on_same_ok_runs"] = rates(sc["robustness"][ok], sc["exact_robustness"][ok],
-                                                          sc["satisfied"][ok]) if ok.any() else None
+        won = np.nan_to_num(opt["exact_robustness"], nan=-1.0) > 0  # the states PSO+SQP solves
+        summary["compare"]["states_solved"] = int(won.sum())
+        summary["compare"]["rnn_on_solved_states"] = rates(sc["robustness"][won], sc["exact_robustness"][won],
+                                                           sc["satisfied"][won]) if won.any() else None
     atomic_write(out / "rollouts.npz", lambda f: np.savez(f, **arrays))
     if plot:
         from strelc.learn.plot import plot_trajectories

@@ -53,7 +53,7 @@ def plot_trajectories(scenario: Scenario, learned: np.ndarray, optimised: np.nda
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")
         ax.set_title(titles[t], fontsize=8)
-        if t == 0:
-            ax.legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
+    handles, names = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="upper center", ncol=len(names), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
     save_figure(fig, path)

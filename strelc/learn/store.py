@@ -88,6 +88,15 @@ class Dataset:
                 continue
         return out
 
+    def scenario(self) -> Any:
+        """The scenario the dataset was made for (rebuilt from the texts kept in the manifest)."""
+        from strelc.learn.jobs import scenario_of
+
+        src = self.manifest.get("sources")
+        if not src:
+            raise DatasetError(f"{self.root}: the manifest keeps no scenario text")
+        return scenario_of(JobSpec(src["scenario_name"], src["scenario_text"], src["spec_text"]))
+
     def failed(self) -> set[int]:
         return {r["seed"] for r in self.records() if r["status"] == "failed"}
 
@@ -182,6 +191,8 @@ def open_dataset(root: str | os.PathLike[str], spec: JobSpec, seeds: Iterable[in
             raise DatasetError(f"{root}: the directory is not empty and holds no dataset (pick another --out)")
         manifest = {"format": FORMAT, "version": FORMAT_VERSION, "settings": settings,
                     **_scenario_facts(spec), "seeds": seeds,
+                    "sources": {"scenario_name": spec.scenario_name, "scenario_text": spec.scenario_text,
+                                "spec_text": spec.spec_text},
                     "seed_rule": "job i solves from scenario.sample_initial(1, seed=i)[0] with the optimiser seeded i"}
     data = Dataset(root, manifest)
     data.shard_dir.mkdir(parents=True, exist_ok=True)

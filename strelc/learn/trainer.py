@@ -10,7 +10,9 @@ Any ``nn.Module`` whose forward maps (B, T, F) to (B, T, O) (or a tuple whose fi
 that) plugs in.  Training is seeded: the weights come from ``torch.manual_seed(seed)`` and
 epoch e shuffles with ``default_rng([seed, e])``, so a run resumed from a checkpoint (model,
 optimiser, schedule and history saved every ``checkpoint_every`` epochs, atomically) ends
-with the same weights as one that was never interrupted.
+with the same weights as one that was never interrupted.  With validation data the trainer
+ends with the weights of the epoch of lowest validation loss (``keep_best``; early stopping
+without stopping: the curves still show every epoch).
 """
 
 from __future__ import annotations
@@ -84,6 +86,7 @@ class TrainConfig:
     checkpoint_every: int = 25
     grad_clip: float | None = 1.0
     threads: int | None = 1  # torch threads while fitting (small recurrent nets run best on one; restored after)
+    keep_best: bool = True  # end with the weights of the epoch with the lowest validation loss (when there is one)
 
 
 @dataclass
@@ -118,7 +121,8 @@ class Trainer:
         model = self.model = self.model_factory()
         opt = self.optimizer(model.parameters())
         sched = self.schedule(opt, cfg.epochs) if self.schedule else None
-        self.history = {"train": [], "val": [], "seconds": 0.0}
+        self.history = {"train": [], "val": [], "seconds": 0.0, "best_epoch": None}
+        self.best: dict[str, torch.Tensor] | None = None
         start = 0
         ckpt = Path(checkpoint) if checkpoint else None
         if ckpt is not None and ckpt.exists():
@@ -151,17 +155,26 @@ class Trainer:
             self.history["train"].append(logs["train"])
             self.history["val"].append(logs.get("val", float("nan")))
             self.history["seconds"] += time.perf_counter() - t0
+            if "val" in logs and cfg.keep_best and (self.best is None or logs["val"] < self._best_val()):
+                self.best = {k: v.detach().clone() for k, v in model.state_dict().items()}
+                self.history["best_epoch"] = epoch + 1
             for cb in self.callbacks:
                 cb(self, epoch + 1, logs)
             if ckpt is not None and ((epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == cfg.epochs):
                 self._save(ckpt, epoch + 1, opt, sched, meta)
+        if self.best is not None:
+            model.load_state_dict(self.best)
         model.eval()
         return self.history
+
+    def _best_val(self) -> float:
+        return float(self.history["val"][self.history["best_epoch"] - 1])
 
     def _state(self, epoch: int, opt: torch.optim.Optimizer, sched: Any, meta: dict[str, Any] | None) -> dict[str, Any]:
         assert self.model is not None
         return {"epoch": epoch, "model": self.model.state_dict(), "optimizer": opt.state_dict(),
                 "schedule": sched.state_dict() if sched is not None else None, "history": self.history,
+                "best": self.best,
                 "config": asdict(self.config), "meta": meta or {}}
 
     def _save(self, path: Path, epoch: int, opt: torch.optim.Optimizer, sched: Any,
@@ -184,6 +197,7 @@ class Trainer:
         if sched is not None and state["schedule"] is not None:
             sched.load_state_dict(state["schedule"])
         self.history = state["history"]
+        self.best = state.get("best")
         return int(state["epoch"])
 
 
@@ -220,6 +234,9 @@ def plot_history(history: dict[str, Any], path: str | os.PathLike[str]) -> None:
     val = np.asarray(history["val"], dtype=np.float64)
     if np.isfinite(val).any():
         ax.semilogy(epochs, val, label="validation", gid="val")
+    if history.get("best_epoch"):
+        ax.axvline(history["best_epoch"], color="grey", ls=":", gid="best",
+                   label=f"kept weights (epoch {history['best_epoch']})")
     ax.set_xlabel("epoch")
     ax.set_ylabel("loss (mean squared control error, scaled)")
     ax.grid(True, which="both", alpha=0.3)
