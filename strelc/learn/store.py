@@ -184,6 +184,7 @@ def open_dataset(root: str | os.PathLike[str], spec: JobSpec, seeds: Iterable[in
             raise DatasetError(f"{root}: the dataset was made with other settings ({mismatch}); "
                                "use another --out, or the same settings to resume")
         manifest["seeds"] = sorted(set(manifest.get("seeds", [])) | set(seeds))
+        manifest.setdefault("sources", _sources(spec))  # (manifests of the first version lacked them)
     else:
         if root.exists() and not root.is_dir():
             raise DatasetError(f"{root}: exists and is not a directory")
@@ -191,14 +192,17 @@ def open_dataset(root: str | os.PathLike[str], spec: JobSpec, seeds: Iterable[in
             raise DatasetError(f"{root}: the directory is not empty and holds no dataset (pick another --out)")
         manifest = {"format": FORMAT, "version": FORMAT_VERSION, "settings": settings,
                     **_scenario_facts(spec), "seeds": seeds,
-                    "sources": {"scenario_name": spec.scenario_name, "scenario_text": spec.scenario_text,
-                                "spec_text": spec.spec_text},
+                    "sources": _sources(spec),
                     "seed_rule": "job i solves from scenario.sample_initial(1, seed=i)[0] with the optimiser seeded i"}
     data = Dataset(root, manifest)
     data.shard_dir.mkdir(parents=True, exist_ok=True)
     text = json.dumps(manifest, indent=1, sort_keys=True)
     atomic_write(root / "manifest.json", lambda f: f.write(text + "\n"), mode="w")
     return data
+
+
+def _sources(spec: JobSpec) -> dict[str, str]:
+    return {"scenario_name": spec.scenario_name, "scenario_text": spec.scenario_text, "spec_text": spec.spec_text}
 
 
 def _differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> str:
