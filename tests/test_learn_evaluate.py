@@ -72,6 +72,13 @@ def test_closed_loop_is_reproducible_and_batched_equals_single(model: Path, tmp_
     together, _ = closed_loop(s, ctl, q0)
     alone = np.concatenate([closed_loop(s, ctl, q[None])[0] for q in q0])
     np.testing.assert_allclose(together, alone, atol=1e-12)
+    import torch
+
+    from strelc.learn.finetune import torch_closed_loop
+
+    with torch.no_grad():  # the folded NumPy loop against the plain torch one (network on every agent's z[k])
+        reference, _ = torch_closed_loop(s, ctl.torch_model, ctl.normalizer, torch.as_tensor(q0))
+    np.testing.assert_allclose(together, reference.numpy(), atol=1e-5)
     fixed = together[:, :, [i for i in range(7) if i not in s.controlled]]
     np.testing.assert_array_equal(fixed, np.repeat(fixed[:, :1], 14, axis=1))  # only the endDevices move
     assert np.all(np.abs(np.diff(together, axis=1)) <= 0.2 + 1e-12)  # the control bounds hold

@@ -35,7 +35,8 @@ def run(args: argparse.Namespace) -> int:
     s = evaluate(args.model, args.scenario, args.out, n=args.n, first_seed=args.seed, compare=args.compare,
                  batch_teams=args.batch_teams, executor=LocalExecutor(args.workers) if args.compare else None,
                  plot=args.plot, progress=not args.quiet)
-    keys = ("success_rate", "success_rate_smooth", "mean_robustness", "ms_per_step", "ms_per_trajectory")
+    keys = ("success_rate", "success_rate_smooth", "mean_robustness", "ms_per_step", "ms_per_trajectory",
+            "cpu_ms_per_step")
     print(f"RNN ({s['n']} teams): " + json.dumps({k: round(s[k], 5) for k in keys}))
     if s.get("batched"):
         b = s["batched"]

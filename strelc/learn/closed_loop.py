@@ -48,26 +48,48 @@ def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray) -> tu
     if q.ndim == 2:
         q = q[None]
     B, H, ctrl = len(q), scenario.horizon, list(scenario.controlled)
-    dyn = scenario.dynamics
+    nc, dyn = len(ctrl), scenario.dynamics
     simple = dyn.model == "single_integrator"
     lo, hi = (None, None) if dyn.bounds is None else (np.asarray(dyn.bounds.lo), np.asarray(dyn.bounds.hi))
+    first, biases, head = _folded(ctl, q, ctrl, H)
     state = ctl.net.initial_state(B)
-    positions = np.empty((B, H + 1, *q.shape[1:]))
-    controls = np.empty((B, H, len(ctrl), 2))
-    positions[:, 0] = q
+    qc = q[:, ctrl]
+    moving = np.empty((B, H + 1, nc, 2))
+    controls = np.empty((B, H, nc, 2))
+    moving[:, 0] = qc
     for k in range(H):
-        y, state = ctl.net.step(ctl.normalizer.inputs(q, k), state)
-        u = ctl.normalizer.controls(y, len(ctrl))
+        y, state = ctl.net.step(qc.reshape(B, 2 * nc), state, first=(first, biases[k]), head=head)
+        u = y.reshape(B, nc, 2)
         if dyn.bounds is not None:
-            u = np.clip(u, lo, hi) if dyn.bounds.mode == "clip" else _admissible(dyn, u)
+            u = np.minimum(np.maximum(u, lo), hi) if dyn.bounds.mode == "clip" else _admissible(dyn, u)
         controls[:, k] = u
-        if simple:
-            q = q.copy()
-            q[:, ctrl] += dyn.dt * u
-        else:
-            q = _integrate(scenario, initial, controls[:, : k + 1])
-        positions[:, k + 1] = q
+        qc = qc + dyn.dt * u if simple else _integrate(scenario, q, controls[:, : k + 1])[:, ctrl]
+        moving[:, k + 1] = qc
+    positions = np.repeat(q[:, None], H + 1, axis=1)
+    positions[:, :, ctrl] = moving
     return positions, controls
+
+
+def _folded(ctl: Controller, q0: np.ndarray, ctrl: list[int], H: int) -> tuple[np.ndarray, list[np.ndarray], Any]:
+    """The network with its input and output scaling folded into the weights (the same function).
+
+    The first layer reads z = ((q - mean) / std, k / H); the agents that do not move and the
+    clock enter it only through its bias, so per team and step it becomes a bias, and the layer
+    reads the controlled agents' raw positions only.  The head absorbs the control scale.
+    Returns (first-layer weights, one bias (B, 4h) per step, (head weights, head bias)).
+    """
+    net, norm = ctl.net, ctl.normalizer
+    w0, b0 = net.layers[0]
+    n2 = norm.mean.size
+    inv = 1.0 / norm.std.reshape(-1)
+    wq = w0[:n2] * inv[:, None]
+    const = b0 - (norm.mean.reshape(-1) * inv) @ w0[:n2]
+    cols = np.array([2 * i + c for i in ctrl for c in (0, 1)])
+    fixed = np.setdiff1d(np.arange(n2), cols)
+    team = const + q0.reshape(len(q0), n2)[:, fixed] @ wq[fixed]
+    biases = [team + (k / norm.horizon) * w0[n2] for k in range(H)]
+    scale = np.tile(norm.u_scale, len(ctrl))
+    return np.concatenate([wq[cols], w0[n2 + 1:]]), biases, (net.head_w * scale, net.head_b * scale)
 
 
 def _admissible(dyn: Any, u: np.ndarray) -> np.ndarray:
@@ -111,22 +133,26 @@ def rates(robustness: np.ndarray, exact: np.ndarray, satisfied: np.ndarray) -> d
             "mean_robustness": float(np.mean(robustness)), "mean_exact_robustness": float(np.mean(exact))}
 
 
-def time_single(scenario: Scenario, ctl: Controller, initial: np.ndarray, repeat: int = 3) -> float:
-    """Seconds per closed-loop trajectory of one team (best of ``repeat`` passes over ``initial``)."""
-    best = np.inf
+def time_single(scenario: Scenario, ctl: Controller, initial: np.ndarray, repeat: int = 3) -> tuple[float, float]:
+    """Seconds per closed-loop trajectory of one team, wall clock and CPU time of this process
+    (each the best of ``repeat`` passes over ``initial``; CPU time is what a shared machine's load
+    does not inflate)."""
+    wall, cpu = np.inf, np.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for q0 in initial:
             closed_loop(scenario, ctl, q0[None])
-        best = min(best, (time.perf_counter() - t0) / len(initial))
-    return float(best)
+        wall = min(wall, (time.perf_counter() - t0) / len(initial))
+        cpu = min(cpu, (time.process_time() - c0) / len(initial))
+    return float(wall), float(cpu)
 
 
-def time_batched(scenario: Scenario, ctl: Controller, initial: np.ndarray, repeat: int = 3) -> float:
-    """Seconds for one closed-loop pass of all teams in ``initial`` at once (best of ``repeat``)."""
-    best = np.inf
+def time_batched(scenario: Scenario, ctl: Controller, initial: np.ndarray, repeat: int = 3) -> tuple[float, float]:
+    """Seconds (wall, CPU) for one closed-loop pass of all teams in ``initial`` at once (best of ``repeat``)."""
+    wall, cpu = np.inf, np.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         closed_loop(scenario, ctl, initial)
-        best = min(best, time.perf_counter() - t0)
-    return float(best)
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    return float(wall), float(cpu)

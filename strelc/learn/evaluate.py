@@ -32,18 +32,19 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
     positions, controls = closed_loop(scenario, ctl, q0)
     sc = score(scenario, positions)
     H = scenario.horizon
-    per_traj = time_single(scenario, ctl, q0[: min(n, 100)])
+    per_traj, per_traj_cpu = time_single(scenario, ctl, q0[: min(n, 100)])
     big = initial_states(scenario, np.arange(first_seed, first_seed + batch_teams)) if batch_teams else None
-    batch_s = time_batched(scenario, ctl, big) if big is not None else None
+    batch_s, batch_cpu = time_batched(scenario, ctl, big) if big is not None else (None, None)
     trained = ctl.info.get("dataset", {}).get("seeds", [0, -1])
     summary: dict[str, Any] = {
         "model": str(model), "scenario": str(scenario_path), "n": n, "seeds": [int(seeds[0]), int(seeds[-1])],
         "held_out": bool(seeds[0] > trained[1] or seeds[-1] < trained[0]),
         **rates(sc["robustness"], sc["exact_robustness"], sc["satisfied"]),
         "ms_per_step": 1e3 * per_traj / H, "ms_per_trajectory": 1e3 * per_traj,
-        "batched": None if batch_s is None else {"teams": batch_teams, "ms_per_step": 1e3 * batch_s / H,
-                                                  "ms_per_team_step": 1e3 * batch_s / H / batch_teams,
-                                                  "ms_per_trajectory_all": 1e3 * batch_s}}
+        "cpu_ms_per_step": 1e3 * per_traj_cpu / H, "cpu_ms_per_trajectory": 1e3 * per_traj_cpu,
+        "batched": None if batch_s is None or batch_cpu is None else {
+            "teams": batch_teams, "ms_per_step": 1e3 * batch_s / H, "ms_per_team_step": 1e3 * batch_s / H / batch_teams,
+            "ms_per_trajectory_all": 1e3 * batch_s, "cpu_ms_per_team_step": 1e3 * batch_cpu / H / batch_teams}}
     arrays: dict[str, np.ndarray] = {"seed": seeds, "initial": q0, "positions": positions, "controls": controls,
                                      **sc}
     opt_positions = None

@@ -135,7 +135,12 @@ class DaskExecutor:
         futures = self._client.map(fn, [spec] * len(seeds), seeds, pure=False)
         try:
             for f in as_completed(futures):
-                yield f.result()
+                try:
+                    result = f.result()
+                except Exception as e:  # run_job records its own failures: this is the cluster's (a killed worker)
+                    raise ExecutorError(f"the Dask cluster lost a job ({type(e).__name__}: {e}); the finished jobs are "
+                                        "stored, run the same command again to continue") from e
+                yield result
         finally:
             self._client.cancel(futures)
 

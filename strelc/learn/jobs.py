@@ -9,8 +9,10 @@ for a failed solve: the record says ``status = "failed"`` with the error.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import os
+import shutil
 import tempfile
 import time
 import tomllib
@@ -88,6 +90,7 @@ def scenario_of(spec: JobSpec) -> Scenario:
 
         data = tomllib.loads(spec.scenario_text)
         folder = Path(tempfile.mkdtemp(prefix="strelc-job-"))
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
         if "spec" in data and "file" in data["spec"]:
             spec_path = folder / Path(str(data["spec"]["file"])).name
             spec_path.write_text(spec.spec_text, encoding="utf-8")

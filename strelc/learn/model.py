@@ -44,6 +44,9 @@ def build_model(config: dict[str, Any]) -> nn.Module:
     return MODELS[config["kind"]](**kw)
 
 
+Layer = tuple[np.ndarray, np.ndarray]
+
+
 class NumpyLSTM:
     """A trained :class:`LSTMController` in float64 NumPy: ``step(z (B, F), state) -> (y (B, O), state)``.
 
@@ -69,13 +72,18 @@ class NumpyLSTM:
         z = np.zeros((batch, self.hidden))
         return [(z, z) for _ in self.layers]
 
-    def step(self, x: np.ndarray, state: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, list[Any]]:
+    def step(self, x: np.ndarray, state: list[tuple[np.ndarray, np.ndarray]], first: Layer | None = None,
+             head: Layer | None = None) -> tuple[np.ndarray, list[Any]]:
+        """One step; ``first`` and ``head`` replace the first layer's and the head's (weights, bias),
+        e.g. with the input scaling folded in (:func:`strelc.learn.closed_loop.closed_loop`)."""
         H = self.hidden
         new = []
-        for (w, b), (h, c) in zip(self.layers, state, strict=True):
+        layers = self.layers if first is None else [first, *self.layers[1:]]
+        for (w, b), (h, c) in zip(layers, state, strict=True):
             t = np.tanh(np.concatenate([x, h], axis=1) @ w + b)
             s = 0.5 * t[:, : 3 * H] + 0.5
             c = s[:, H: 2 * H] * c + s[:, :H] * t[:, 3 * H:]
             x = s[:, 2 * H: 3 * H] * np.tanh(c)
             new.append((x, c))
-        return x @ self.head_w + self.head_b, new
+        hw, hb = (self.head_w, self.head_b) if head is None else head
+        return x @ hw + hb, new
