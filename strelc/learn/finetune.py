@@ -28,7 +28,8 @@ if TYPE_CHECKING:
 
 def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalizer,
                       q0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Positions (B, T, N, 2) and admissible controls (B, H, nc, 2) of the closed loop, differentiable."""
+    """Positions (B, T, N, 2) and admissible controls (B, H, nc, 2) of the closed loop, differentiable
+    (single-integrator steps q += dt u; the network reads every agent's normalised z[k], unfolded)."""
     from strelc.backends import get_backend
 
     B = get_backend("torch")
@@ -57,8 +58,11 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
     """Fine-tune ``model`` in place on initial states of ``seeds``; the history of the objective."""
     from strelc.agents.rollout import trace_of
     from strelc.learn.closed_loop import initial_states
+    from strelc.learn.trainer import TrainError
     from strelc.synth import EPS_MIN
 
+    if scenario.dynamics.model != "single_integrator":
+        raise TrainError(f"fine-tuning steps the single integrator only, not {scenario.dynamics.model} dynamics")
     monitor = scenario.monitor("torch")
     states = torch.as_tensor(initial_states(scenario, seeds), dtype=torch.float64)
     rng = np.random.default_rng(seed)
