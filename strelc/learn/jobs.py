@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import json
 import os
 import shutil
 import tempfile
@@ -52,7 +53,9 @@ class JobSpec:
 
     @property
     def scenario_sha256(self) -> str:
-        return hashlib.sha256(self.scenario_text.encode()).hexdigest()
+        """Of the parsed scenario (keys and values): editing a comment or the layout does not count."""
+        data = json.dumps(tomllib.loads(self.scenario_text), sort_keys=True)
+        return hashlib.sha256(data.encode()).hexdigest()
 
     @property
     def spec_sha256(self) -> str:
