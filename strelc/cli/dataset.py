@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 HELP = "generate a training dataset: synthesis from n seeded initial states (local processes or Dask), resumable"
 
@@ -82,11 +83,11 @@ def parse_options(items: list[str]) -> tuple[tuple[str, object], ...]:
     return tuple(sorted(out.items()))
 
 
-def format_summary(s: dict[str, object]) -> str:
+def format_summary(s: dict[str, Any]) -> str:
     lines = [f"{s['dir']}: scenario {s['scenario']}, method {s['method']}",
              f"  jobs: {s['done']} done of {s['planned']} planned; {s['ok']} ok, {s['failed']} failed",
-             f"  kept (smooth robustness >= 0.001): {s['kept']} ({100 * float(s['success_rate_smooth']):.1f}%)",  # type: ignore[arg-type]
-             f"  satisfied (exact robustness > 0): {s['satisfied']} ({100 * float(s['success_rate']):.1f}%)"]  # type: ignore[arg-type]
+             f"  kept (smooth robustness >= 0.001): {s['kept']} ({100 * float(s['success_rate_smooth']):.1f}%)",
+             f"  satisfied (exact robustness > 0): {s['satisfied']} ({100 * float(s['success_rate']):.1f}%)"]
     for key, label in (("robustness", "smooth robustness"), ("exact_robustness", "exact robustness"),
                        ("seconds", "seconds per run")):
         st = s[key]
@@ -94,7 +95,7 @@ def format_summary(s: dict[str, object]) -> str:
             lines.append(f"  {label}: mean {st['mean']:.4g}, median {st['median']:.4g}, "
                          f"min {st['min']:.4g}, max {st['max']:.4g}")
     errors = s.get("errors") or {}
-    for msg, count in sorted(errors.items(), key=lambda kv: -kv[1])[:5]:  # type: ignore[union-attr]
+    for msg, count in sorted(errors.items(), key=lambda kv: -kv[1])[:5]:
         lines.append(f"  failed x{count}: {msg}")
     lines.append("  " + json.dumps({k: s[k] for k in ("success_rate", "success_rate_smooth", "mean_robustness_kept")}))
     return "\n".join(lines)

@@ -60,8 +60,10 @@ def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray) -> tu
     for k in range(H):
         y, state = ctl.net.step(qc.reshape(B, 2 * nc), state, first=(first, biases[k]), head=head)
         u = y.reshape(B, nc, 2)
-        if dyn.bounds is not None:
-            u = np.minimum(np.maximum(u, lo), hi) if dyn.bounds.mode == "clip" else _admissible(dyn, u)
+        if lo is not None and hi is not None and dyn.bounds is not None and dyn.bounds.mode == "clip":
+            u = np.minimum(np.maximum(u, lo), hi)
+        elif dyn.bounds is not None:
+            u = _admissible(dyn, u)
         controls[:, k] = u
         qc = qc + dyn.dt * u if simple else _integrate(scenario, q, controls[:, : k + 1])[:, ctrl]
         moving[:, k + 1] = qc

@@ -22,7 +22,7 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
     from strelc.agents.scenario import load_scenario
     from strelc.learn.controller import load_controller
 
-    scenario = load_scenario(scenario_path)
+    scenario = load_scenario(Path(scenario_path))
     ctl = load_controller(model)
     check_fits(scenario, ctl, str(model))
     out = Path(out)
@@ -45,7 +45,7 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
         "batched": None if batch_s is None or batch_cpu is None else {
             "teams": batch_teams, "ms_per_step": 1e3 * batch_s / H, "ms_per_team_step": 1e3 * batch_s / H / batch_teams,
             "ms_per_trajectory_all": 1e3 * batch_s, "cpu_ms_per_team_step": 1e3 * batch_cpu / H / batch_teams}}
-    arrays: dict[str, np.ndarray] = {"seed": seeds, "initial": q0, "positions": positions, "controls": controls,
+    arrays: dict[str, Any] = {"seed": seeds, "initial": q0, "positions": positions, "controls": controls,
                                      **sc}
     opt_positions = None
     if compare:

@@ -12,7 +12,6 @@ import os
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from types import TracebackType
 from typing import Any, Protocol
 
 from strelc.diagnostics import StrelError
@@ -28,7 +27,7 @@ class ExecutorError(StrelError):
 class Executor(Protocol):
     name: str
 
-    def __enter__(self) -> Executor: ...
+    def __enter__(self) -> Any: ...
 
     def __exit__(self, *exc: object) -> None: ...
 
@@ -68,9 +67,9 @@ class LocalExecutor:
         self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
         return self
 
-    def __exit__(self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None) -> None:
+    def __exit__(self, *exc: object) -> None:
         if self._pool is not None:
-            self._pool.shutdown(wait=et is None, cancel_futures=True)
+            self._pool.shutdown(wait=not exc or exc[0] is None, cancel_futures=True)
             self._pool = None
 
     def imap(self, fn: Job, spec: Any, seeds: Sequence[int]) -> Iterator[Any]:

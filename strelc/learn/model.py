@@ -20,7 +20,7 @@ class LSTMController(nn.Module):
 
     def __init__(self, n_inputs: int, n_outputs: int, hidden: int = 64, layers: int = 4) -> None:
         super().__init__()
-        self.config = {"kind": "lstm", "n_inputs": n_inputs, "n_outputs": n_outputs, "hidden": hidden,
+        self.config: dict[str, Any] = {"kind": "lstm", "n_inputs": n_inputs, "n_outputs": n_outputs, "hidden": hidden,
                        "layers": layers}
         self.lstm = nn.LSTM(n_inputs, hidden, num_layers=layers, batch_first=True)
         self.head = nn.Linear(hidden, n_outputs)

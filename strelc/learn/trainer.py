@@ -148,7 +148,7 @@ class Trainer:
             if sched is not None:
                 sched.step()
             logs = {"epoch": epoch + 1, "train": total / len(train)}
-            if Xv is not None:
+            if Xv is not None and Yv is not None:
                 model.eval()
                 with torch.no_grad():
                     logs["val"] = float(self.loss(_out(model(Xv)), Yv))
