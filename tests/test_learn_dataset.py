@@ -109,8 +109,13 @@ def test_a_failed_job_is_recorded_and_the_others_run(tmp_path: Path) -> None:
 
 def test_resuming_with_other_settings_is_refused(reference: Path) -> None:
     other = JobSpec.from_file(SCENARIO, method="pso", backend="torch", options=(("iterations", 3),))
-    with pytest.raises(DatasetError, match=r"other settings \(options"):
+    with pytest.raises(DatasetError, match=r"other settings \(method_config.iterations 2 there, 3 now; "):
         generate(other, reference, range(6), SerialExecutor(), progress=False)
+    from strelc.synth import PSO
+
+    same_name = JobSpec.from_file(SCENARIO, backend="torch", optimizer=PSO(particles=6, iterations=3))
+    with pytest.raises(DatasetError, match="method_config"):  # the same method name with other parameters
+        generate(same_name, reference, range(6), SerialExecutor(), progress=False)
     rep = generate(tiny_spec(threads=None), reference, range(6), SerialExecutor(), progress=False)
     assert (rep.ran, rep.skipped) == (0, 6)
 

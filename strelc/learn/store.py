@@ -44,7 +44,20 @@ def settings_of(spec: JobSpec) -> dict[str, Any]:
     return {"scenario_sha256": spec.scenario_sha256, "spec_sha256": spec.spec_sha256,
             "semantics": data["semantics"], "method": spec.method if spec.optimizer is None else
             getattr(spec.optimizer, "name", type(spec.optimizer).__name__), "backend": spec.backend,
-            "options": {k: v for k, v in spec.options}, "strelc_version": __version__, "eps_min": EPS_MIN}
+            "options": {k: v for k, v in spec.options}, "method_config": method_config(spec),
+            "strelc_version": __version__, "eps_min": EPS_MIN}
+
+
+def method_config(spec: JobSpec) -> Any:
+    """The optimiser's effective parameters (defaults included, so a change of defaults is a change)."""
+    import dataclasses
+
+    from strelc.synth import get_method
+
+    opt = spec.optimizer if spec.optimizer is not None else get_method(spec.method, **dict(spec.options))
+    if dataclasses.is_dataclass(opt) and not isinstance(opt, type):
+        return json.loads(json.dumps(dataclasses.asdict(opt), default=str))
+    return type(opt).__name__
 
 
 def _scenario_facts(spec: JobSpec) -> dict[str, Any]:
@@ -209,12 +222,26 @@ def _differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> str:
     names = {"scenario_sha256": "scenario file", "spec_sha256": "spec file"}
     diffs = []
     for k in sorted(set(old) | set(new)):
-        if old.get(k) != new.get(k):
-            if k in names:
-                diffs.append(f"the {names[k]} changed")
-            else:
-                diffs.append(f"{k} {_short(old.get(k))} there, {_short(new.get(k))} now")
+        if old.get(k) == new.get(k) or (k == "method_config" and old.get("method") != new.get("method")):
+            continue
+        if k in names:
+            diffs.append(f"the {names[k]} changed")
+            continue
+        a, b = _flat(old.get(k), k), _flat(new.get(k), k)
+        for key in sorted(set(a) | set(b)):
+            if a.get(key) != b.get(key):
+                diffs.append(f"{key} {_short(a.get(key))} there, {_short(b.get(key))} now")
     return "; ".join(diffs)
+
+
+def _flat(v: Any, prefix: str) -> dict[str, Any]:
+    """Nested dicts as dotted keys, so a message names the one parameter that differs."""
+    if not isinstance(v, Mapping) or not v:
+        return {prefix: v}
+    out: dict[str, Any] = {}
+    for k, x in v.items():
+        out |= _flat(x, f"{prefix}.{k}")
+    return out
 
 
 def _short(v: Any) -> str:
