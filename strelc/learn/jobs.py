@@ -118,7 +118,8 @@ def run_job(spec: JobSpec, seed: int) -> Record:
         method = spec.optimizer if spec.optimizer is not None else spec.method
         r = solve(problem, method, seed=seed, **dict(spec.options))
         values = {"robustness": r.robustness, "exact_robustness": r.exact_robustness, "cost": r.cost}
-        bad = [k for k, v in values.items() if not np.isfinite(v)]
+        # the exact robustness may be infinite (an empty set under the definition's semantics); NaN is a failure
+        bad = [k for k, v in values.items() if (np.isnan(v) if k == "exact_robustness" else not np.isfinite(v))]
         if bad or not np.all(np.isfinite(r.controls)):
             what = ", ".join(bad) if bad else "controls"
             return failed(seed, f"non-finite {what}", time.perf_counter() - t0)
