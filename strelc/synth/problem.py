@@ -99,7 +99,10 @@ class Objective:
         return float(v.detach()), g.numpy()
 
     def warm_up(self, batch: int, q0: np.ndarray) -> float:
-        """Compile the batched and gradient forms now; returns the seconds it took."""
+        """Compile the batched and gradient forms now; returns the seconds it took (torch: nothing to
+        compile, so nothing runs)."""
+        if self.backend != "jax":
+            return 0.0
         before = self.compile_seconds
         u = self.scenario.zero_controls()
         self.values(np.zeros((batch, *u.shape)), q0)
