@@ -44,6 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 from strelc.agents import heading_controls, load_scenario  # noqa: E402
 from strelc.synth import EPS_MIN, Problem, solve  # noqa: E402
+from strelc.synth.result import team_values  # noqa: E402
 
 LAYOUTS = {"shipped": ROOT / "examples/manet/scenario.toml", "hard": ROOT / "examples/manet/hard.toml"}
 METHODS = ("sqp", "pso", "pso+sqp", "scp")
@@ -76,11 +77,9 @@ def baseline(scenario: Any, q0: np.ndarray) -> dict[str, Any]:
     t0, c0 = time.perf_counter(), time.process_time()
     u = heading_controls(scenario, targets, 12, initial=q0)
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
-    r = scenario.rollout(u, initial=q0)
-    smooth = float(scenario.monitor("numpy")(r).team[0])
-    return {"satisfied": bool(scenario.monitor("numpy", semantics="boolean", beta=None)(r).team[0]),
-            "robustness": smooth, "exact_robustness": float(scenario.monitor("numpy", beta=None)(r).team[0]),
-            "seconds": seconds, "cpu_seconds": cpu}
+    smooth, exact, verdict = team_values(scenario, scenario.rollout(u, initial=q0))
+    return {"satisfied": verdict, "robustness": smooth, "exact_robustness": exact, "seconds": seconds,
+            "cpu_seconds": cpu}
 
 
 def run_method(scenario: Any, method: str, seed: int) -> dict[str, Any]:

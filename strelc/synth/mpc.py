@@ -20,6 +20,7 @@ import numpy as np
 
 from strelc.synth.hybrid import PSOSQP
 from strelc.synth.problem import Problem, SynthError
+from strelc.synth.result import team_values
 from strelc.synth.sqp import SQP
 
 if TYPE_CHECKING:
@@ -125,7 +126,6 @@ class RecedingHorizon:
         u_plan = np.asarray(plan.controls, dtype=np.float64).copy()
         past = np.repeat(problem.initial[None], H + 1, axis=0)
         applied = np.zeros((H, nc, 2))
-        ctrl = list(scenario.controlled)
         step_seconds: list[float] = []
         for k in range(H):
             if k > 0:
@@ -135,15 +135,13 @@ class RecedingHorizon:
                 u_plan[k:] = x.reshape(H - k, nc, 2)
                 step_seconds.append(time.perf_counter() - t0)
             applied[k] = np.clip(u_plan[k], lo3[k], hi3[k])
-            past[k + 1] = past[k]
-            past[k + 1, ctrl] = past[k, ctrl] + scenario.dynamics.dt * applied[k] + disturbance[k]
+            _advance(scenario, past, k, applied[k], disturbance[k])
         exact, verdict = _verdict(scenario, past)
         out = MPCRun(past, applied, exact, verdict, first_seconds, step_seconds)
         if open_loop:
             blind = np.repeat(problem.initial[None], H + 1, axis=0)
             for k in range(H):
-                blind[k + 1] = blind[k]
-                blind[k + 1, ctrl] = blind[k, ctrl] + scenario.dynamics.dt * plan.controls[k] + disturbance[k]
+                _advance(scenario, blind, k, plan.controls[k], disturbance[k])
             out.open_loop_controls = np.asarray(plan.controls)
             out.open_loop_positions = blind
             out.open_loop_satisfied = _verdict(scenario, blind)[1]
@@ -153,6 +151,12 @@ class RecedingHorizon:
 def _verdict(scenario: Scenario, positions: np.ndarray) -> tuple[float, bool]:
     from strelc.agents.rollout import trace_of
 
-    tr = trace_of(scenario, positions)
-    exact = float(scenario.monitor("numpy", beta=None)(tr).team[0])
-    return exact, bool(scenario.monitor("numpy", semantics="boolean", beta=None)(tr).team[0])
+    _, exact, verdict = team_values(scenario, trace_of(scenario, positions))
+    return exact, verdict
+
+
+def _advance(scenario: Scenario, positions: np.ndarray, k: int, u: np.ndarray, disturbance: np.ndarray) -> None:
+    """positions[k+1] from positions[k]: the controlled agents take u (single integrator) plus the disturbance."""
+    ctrl = list(scenario.controlled)
+    positions[k + 1] = positions[k]
+    positions[k + 1, ctrl] = positions[k, ctrl] + scenario.dynamics.dt * u + disturbance

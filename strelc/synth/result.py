@@ -82,15 +82,20 @@ class Optimum:
     info: dict[str, Any] = field(default_factory=dict)
 
 
+def team_values(scenario: Any, trace: Any) -> tuple[float, float, bool]:
+    """(smooth, exact, boolean) team values at t = 0 of a trace under the scenario's semantics, on NumPy."""
+    smooth = float(scenario.monitor("numpy")(trace).team[0])
+    exact = float(scenario.monitor("numpy", beta=None)(trace).team[0])
+    return smooth, exact, bool(scenario.monitor("numpy", semantics="boolean", beta=None)(trace).team[0])
+
+
 def evaluate(problem: Problem, x: np.ndarray, method: str, history: list[float], iterations: int, seconds: float,
              info: dict[str, Any]) -> Result:
     """Build the Result of decision ``x`` (see the module doc)."""
     s = problem.scenario
     u = s.dynamics.admissible(_np(), problem.controls(x))
     trace = s.rollout(u, backend="numpy", initial=problem.initial)
-    smooth = float(s.monitor("numpy")(trace).team[0])
-    exact = float(s.monitor("numpy", beta=None)(trace).team[0])
-    verdict = bool(s.monitor("numpy", semantics="boolean", beta=None)(trace).team[0])
+    smooth, exact, verdict = team_values(s, trace)
     cost = float(s.cost(u))
     return Result(method=method, seed=problem.seed, controls=np.asarray(u), trace=trace, robustness=smooth,
                   exact_robustness=exact, satisfied=verdict, cost=cost, objective=smooth - cost, seconds=seconds,
