@@ -20,13 +20,20 @@ def test_every_subpackage_is_listed_in_pyproject() -> None:
         for p in (ROOT / "strelc").rglob("__init__.py")
         if p.parent != ROOT / "strelc"
     }
-    found.add("strelc.grammar")
+    found |= {"strelc.grammar", "strelc.backends"}  # top-level grammar/ and backends/, linked into strelc/
     assert found == _declared_packages()
 
 
 def test_grammar_is_shipped_as_package_data() -> None:
     text = resources.files("strelc.grammar").joinpath("strel.lark").read_text()
     assert "reach" in text
+
+
+def test_backends_ship_from_the_top_level_folder() -> None:
+    data = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert data["tool"]["setuptools"]["package-dir"]["strelc.backends"] == "backends"
+    assert (ROOT / "backends" / "numpy.py").is_file()
+    assert (ROOT / "strelc" / "backends").resolve() == (ROOT / "backends").resolve()
 
 
 def test_torch_is_pinned_to_the_cpu_build_on_disk() -> None:
