@@ -113,3 +113,29 @@ def test_the_subcommands_are_registered() -> None:
                        text=True)
     for name in ("dataset", "train", "evaluate"):
         assert name in r.stdout
+
+
+def test_rnn_closed_loop_meets_each_starts_disturbance(model: Path, tmp_path: Path) -> None:
+    from strelc.synth.mpc import disturbance
+
+    s, ctl = load_scenario(SCENARIO), load_controller(model)
+    seeds = np.arange(1_000_000, 1_000_004)
+    summary = evaluate(model, SCENARIO, tmp_path / "n", n=4, batch_teams=0, plot=0, progress=False, noise=0.05)
+    assert summary["noise"] == 0.05 and summary["controller"] == "rnn"
+    with np.load(tmp_path / "n" / "rollouts.npz") as z:
+        positions, controls = z["positions"], z["controls"]
+    ctrl = list(s.controlled)
+    pushes = np.stack([disturbance(int(i), 0.05, s.horizon, len(ctrl)) for i in seeds])
+    step = np.diff(positions[:, :, ctrl], axis=1) - controls  # single integrator, dt = 1
+    np.testing.assert_allclose(step, pushes, atol=1e-12)
+    calm, _ = closed_loop(s, ctl, initial_states(s, seeds))
+    assert not np.allclose(calm, positions)  # the noise changed the run...
+    np.testing.assert_array_equal(calm[:, 0], positions[:, 0])  # ...from the same starts
+
+
+def test_evaluate_paths_must_match_the_controller(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    one_line_error(["evaluate", str(SCENARIO), "--out", str(tmp_path / "e")], capsys, "expected MODEL.pt SCENARIO.toml")
+    one_line_error(["evaluate", "m.pt", str(SCENARIO), "--controller", "mpc", "--out", str(tmp_path / "e")], capsys,
+                   "expected SCENARIO.toml --controller mpc")
+    one_line_error(["evaluate", str(SCENARIO), "--controller", "mpc", "--noise", "-1", "--out", str(tmp_path / "e")],
+                   capsys, "--noise >= 0")

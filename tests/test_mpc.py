@@ -49,3 +49,34 @@ def test_receding_horizon_needs_position_state(tmp_path: Path, hard) -> None:  #
     uni = dataclasses.replace(hard, dynamics=Dynamics("double_integrator", hard.dynamics.bounds), _monitors={})
     with pytest.raises(SynthError, match="needs single_integrator dynamics, not double_integrator"):
         RecedingHorizon().run(uni, seed=0)
+
+
+def test_evaluate_mpc_is_a_resumable_closed_loop_run_under_each_starts_disturbance(tmp_path: Path) -> None:
+    from strelc.learn import SerialExecutor, load_dataset
+    from strelc.learn.closed_loop import initial_states, score
+    from strelc.learn.evaluate import evaluate_mpc
+    from strelc.synth.mpc import disturbance
+
+    s = evaluate_mpc(HARD, tmp_path / "e", n=2, noise=0.06, compare=True, executor=SerialExecutor(), plot=2,
+                     progress=False)
+    assert s["controller"] == "mpc" and s["failed"] == 0 and s["ms_per_replan"] > 0
+    assert (tmp_path / "e" / "trajectories.png").stat().st_size > 1000
+    scenario = load_scenario(HARD)
+    recs = load_dataset(tmp_path / "e" / "mpc").records()
+    assert [r["seed"] for r in recs] == [1_000_000, 1_000_001]
+    ctrl = list(scenario.controlled)
+    for r in recs:
+        np.testing.assert_array_equal(r["positions"][0], initial_states(scenario, [r["seed"]])[0])
+        push = disturbance(r["seed"], 0.06, scenario.horizon, len(ctrl))
+        np.testing.assert_allclose(np.diff(r["positions"][:, ctrl], axis=0) - r["controls"], push, atol=1e-12)
+        plan = np.diff(r["open_loop_positions"][:, ctrl], axis=0) - push  # the blind plan met the same push
+        assert np.all(np.abs(plan) <= 0.2 + 1e-12)
+    sc = score(scenario, np.stack([r["positions"] for r in recs]))
+    assert s["success_rate"] == np.mean(sc["exact_robustness"] > 0) == np.mean(sc["satisfied"])
+    blind = score(scenario, np.stack([r["open_loop_positions"] for r in recs]))
+    assert s["compare"]["success_rate"] == np.mean(blind["satisfied"])
+    stamp = (tmp_path / "e" / "mpc" / "jobs" / "seed-1000000.npz").stat().st_mtime_ns
+    again = evaluate_mpc(HARD, tmp_path / "e", n=2, noise=0.06, compare=True, executor=SerialExecutor(), plot=0,
+                         progress=False)  # resumed: nothing re-run, the same summary
+    assert (tmp_path / "e" / "mpc" / "jobs" / "seed-1000000.npz").stat().st_mtime_ns == stamp
+    assert again == s

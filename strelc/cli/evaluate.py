@@ -1,22 +1,32 @@
-"""``strelc evaluate MODEL.pt SCENARIO.toml -n 275 --out DIR``: the learned controller in closed loop."""
+"""``strelc evaluate MODEL.pt SCENARIO.toml -n 275 --out DIR``: the learned controller in closed loop;
+``strelc evaluate SCENARIO.toml --controller mpc``: the receding-horizon controller instead."""
 
 from __future__ import annotations
 
 import argparse
 import json
 
-HELP = "run a trained controller in closed loop from new initial states: success, robustness, timing (and PSO+SQP)"
+HELP = ("run a controller (a trained RNN, or receding-horizon re-planning) in closed loop from new initial states: "
+        "success, robustness, timing (and PSO+SQP)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("model", metavar="MODEL.pt", help="a model made by strelc train")
-    p.add_argument("scenario", metavar="SCENARIO", help="the scenario .toml file it was trained for")
+    p.add_argument("paths", nargs="+", metavar="[MODEL.pt] SCENARIO",
+                   help="a model made by strelc train and the scenario .toml file it was trained for "
+                        "(with --controller mpc: the scenario alone)")
+    p.add_argument("--controller", choices=("rnn", "mpc"), default="rnn",
+                   help="rnn: the model (default); mpc: re-solve the synthesis problem at every step "
+                        "(single integrator)")
+    p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
+                   help="add N(0, SIGMA^2) to each controlled position at every step, the same draw for every "
+                        "controller from a start (default 0)")
     p.add_argument("-n", type=int, default=275, metavar="N", help="initial states (default 275, the paper's)")
     p.add_argument("--seed", type=int, default=1_000_000, metavar="S",
                    help="initial states of seeds S..S+N-1 (default 1000000, far from the dataset's 0..)")
-    p.add_argument("--compare", action="store_true", help="also solve PSO+SQP from the same initial states")
+    p.add_argument("--compare", action="store_true",
+                   help="also solve PSO+SQP from the same initial states (with --noise: its plan run blind)")
     p.add_argument("--workers", type=int, default=None, metavar="K",
-                   help="processes for --compare (default: all cores)")
+                   help="processes for --compare and for mpc runs (default: all cores)")
     p.add_argument("--batch-teams", type=int, default=1000, metavar="B",
                    help="time the batched mode on B teams at once (default 1000; 0: skip)")
     p.add_argument("--plot", type=int, default=3, metavar="K", help="teams in trajectories.png (default 3; 0: none)")
@@ -27,14 +37,30 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from strelc.diagnostics import StrelError
 
-    if args.n < 1 or args.seed < 0 or args.batch_teams < 0 or args.plot < 0:
-        raise StrelError("strelc evaluate: -n must be >= 1; --seed, --batch-teams and --plot >= 0")
-    from strelc.learn.evaluate import evaluate
+    if args.n < 1 or args.seed < 0 or args.batch_teams < 0 or args.plot < 0 or not args.noise >= 0:
+        raise StrelError("strelc evaluate: -n must be >= 1; --seed, --batch-teams, --plot and --noise >= 0")
+    want = 1 if args.controller == "mpc" else 2
+    if len(args.paths) != want:
+        usage = "SCENARIO.toml --controller mpc" if want == 1 else "MODEL.pt SCENARIO.toml"
+        raise StrelError(f"strelc evaluate: expected {usage}, got {len(args.paths)} path(s): {' '.join(args.paths)}")
+    from strelc.learn.evaluate import evaluate, evaluate_mpc
     from strelc.learn.executors import LocalExecutor
 
-    s = evaluate(args.model, args.scenario, args.out, n=args.n, first_seed=args.seed, compare=args.compare,
+    if args.controller == "mpc":
+        s = evaluate_mpc(args.paths[0], args.out, n=args.n, first_seed=args.seed, noise=args.noise,
+                         compare=args.compare, executor=LocalExecutor(args.workers), plot=args.plot,
+                         progress=not args.quiet)
+        keys = ("success_rate", "success_rate_smooth", "mean_robustness", "ms_per_replan", "ms_per_trajectory")
+        print(f"receding horizon ({s['n']} teams, noise {args.noise}): " +
+              json.dumps({k: round(s[k], 5) for k in keys}))
+        if "compare" in s:
+            c = s["compare"]
+            print("PSO+SQP plan, open loop: " + json.dumps({k: round(c[k], 5) for k in keys[:3]}))
+        print(f"wrote {args.out}/summary.json")
+        return 0
+    s = evaluate(args.paths[0], args.paths[1], args.out, n=args.n, first_seed=args.seed, compare=args.compare,
                  batch_teams=args.batch_teams, executor=LocalExecutor(args.workers) if args.compare else None,
-                 plot=args.plot, progress=not args.quiet)
+                 plot=args.plot, progress=not args.quiet, noise=args.noise)
     keys = ("success_rate", "success_rate_smooth", "mean_robustness", "ms_per_step", "ms_per_trajectory",
             "cpu_ms_per_step")
     print(f"RNN ({s['n']} teams): " + json.dumps({k: round(s[k], 5) for k in keys}))

@@ -33,23 +33,42 @@ def check_fits(scenario: Scenario, ctl: Controller, model_name: str = "the model
                          f"{scenario._where()} ({'; '.join(diffs)})")
 
 
-def closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
+                disturbance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Positions (B, H+1, N, 2) and admissible controls (B, H, nc, 2) from ``initial`` (B, N, 2).
 
+    ``disturbance`` (B, H, nc, 2), single integrator only, is added to the controlled agents'
+    positions after each step (``strelc.synth.mpc.disturbance`` draws the one a start meets).
     BLAS runs on one thread: the products are small, and threads only add contention."""
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(1):
-        return _closed_loop(scenario, ctl, initial)
+    with _one_thread():
+        return _closed_loop(scenario, ctl, initial, disturbance)
 
 
-def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+_LIMITER: Any = None
+
+
+def _one_thread() -> Any:
+    """BLAS limited to one thread; the library scan that threadpoolctl does is made once per process
+    (it costs about a millisecond, as much as a whole trajectory)."""
+    global _LIMITER
+    if _LIMITER is None:
+        from threadpoolctl import ThreadpoolController
+
+        _LIMITER = ThreadpoolController()
+    return _LIMITER.limit(limits=1)
+
+
+def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
+                 disturbance: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     q = np.array(initial, dtype=np.float64)
     if q.ndim == 2:
         q = q[None]
     B, H, ctrl = len(q), scenario.horizon, list(scenario.controlled)
     nc, dyn = len(ctrl), scenario.dynamics
     simple = dyn.model == "single_integrator"
+    if disturbance is not None and (not simple or np.shape(disturbance) != (B, H, nc, 2)):
+        raise StrelError(f"a disturbance needs single_integrator dynamics and shape {(B, H, nc, 2)}, "
+                         f"not {dyn.model} and {np.shape(disturbance)}")
     lo, hi = (None, None) if dyn.bounds is None else (np.asarray(dyn.bounds.lo), np.asarray(dyn.bounds.hi))
     first, biases, head = _folded(ctl, q, ctrl, H)
     state = ctl.net.initial_state(B)
@@ -66,6 +85,8 @@ def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray) -> tu
             u = _admissible(dyn, u)
         controls[:, k] = u
         qc = qc + dyn.dt * u if simple else _integrate(scenario, q, controls[:, : k + 1])[:, ctrl]
+        if disturbance is not None:
+            qc = qc + disturbance[:, k]
         moving[:, k + 1] = qc
     positions = np.repeat(q[:, None], H + 1, axis=1)
     positions[:, :, ctrl] = moving

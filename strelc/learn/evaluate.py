@@ -17,8 +17,11 @@ EVAL_FIRST_SEED = 1_000_000  # far from the dataset's seeds 0..n-1: held-out ini
 
 def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str], out: str | os.PathLike[str],
              n: int = 275, first_seed: int = EVAL_FIRST_SEED, compare: bool = False, batch_teams: int = 1000,
-             executor: Any = None, plot: int = 3, progress: bool = True) -> dict[str, Any]:
-    """Write ``out``/summary.json, rollouts.npz and trajectories.png; return the summary."""
+             executor: Any = None, plot: int = 3, progress: bool = True, noise: float = 0.0) -> dict[str, Any]:
+    """Write ``out``/summary.json, rollouts.npz and trajectories.png; return the summary.
+
+    ``noise`` > 0: every start meets its disturbance (``strelc.synth.mpc.disturbance``), the RNN in
+    closed loop and, with ``compare``, the PSO+SQP plan run blind (open loop)."""
     from strelc.agents.scenario import load_scenario
     from strelc.learn.controller import load_controller
 
@@ -29,7 +32,8 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
     out.mkdir(parents=True, exist_ok=True)
     seeds = np.arange(first_seed, first_seed + n)
     q0 = initial_states(scenario, seeds)
-    positions, controls = closed_loop(scenario, ctl, q0)
+    pushes = _disturbances(scenario, seeds, noise)
+    positions, controls = closed_loop(scenario, ctl, q0, pushes)
     sc = score(scenario, positions)
     H = scenario.horizon
     per_traj, per_traj_cpu = time_single(scenario, ctl, q0[: min(n, 100)])
@@ -37,7 +41,8 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
     batch_s, batch_cpu = time_batched(scenario, ctl, big) if big is not None else (None, None)
     trained = ctl.info.get("dataset", {}).get("seeds", [0, -1])
     summary: dict[str, Any] = {
-        "model": str(model), "scenario": str(scenario_path), "n": n, "seeds": [int(seeds[0]), int(seeds[-1])],
+        "controller": "rnn", "model": str(model), "scenario": str(scenario_path), "n": n, "noise": noise,
+        "seeds": [int(seeds[0]), int(seeds[-1])],
         "held_out": bool(seeds[0] > trained[1] or seeds[-1] < trained[0]),
         **rates(sc["robustness"], sc["exact_robustness"], sc["satisfied"]),
         "ms_per_step": 1e3 * per_traj / H, "ms_per_trajectory": 1e3 * per_traj,
@@ -49,7 +54,7 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
                                      **sc}
     opt_positions = None
     if compare:
-        summary["compare"], opt = _compare(scenario_path, out / "pso+sqp", seeds, executor, progress)
+        summary["compare"], opt = _compare(scenario_path, out / "pso+sqp", seeds, executor, progress, pushes)
         opt_positions = opt.pop("positions")
         arrays |= {f"pso_sqp_{k}": v for k, v in opt.items()} | {"pso_sqp_positions": opt_positions}
         won = np.nan_to_num(opt["exact_robustness"], nan=-1.0) > 0  # the states PSO+SQP solves
@@ -75,9 +80,18 @@ def _title(seed: int, rnn: float, opt: float | None) -> str:
     return t if opt is None or np.isnan(opt) else f"{t}, PSO+SQP {opt:+.3f}"
 
 
+def _disturbances(scenario: Any, seeds: np.ndarray, noise: float) -> np.ndarray | None:
+    if noise == 0:
+        return None
+    from strelc.synth.mpc import disturbance
+
+    return np.stack([disturbance(int(s), noise, scenario.horizon, scenario.n_controlled) for s in seeds])
+
+
 def _compare(scenario_path: Any, folder: Path, seeds: np.ndarray, executor: Any,
-             progress: bool) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """PSO+SQP from the same initial states (a resumable dataset in ``folder``)."""
+             progress: bool, pushes: np.ndarray | None = None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """PSO+SQP from the same initial states (a resumable dataset in ``folder``); with ``pushes``,
+    each plan is then run blind under its start's disturbance and scored on what happened."""
     from strelc.learn.generate import generate
     from strelc.learn.jobs import JobSpec
     from strelc.learn.store import load_dataset
@@ -92,10 +106,76 @@ def _compare(scenario_path: Any, folder: Path, seeds: np.ndarray, executor: Any,
               "exact_robustness": np.array([r["exact_robustness"] for r in recs]),
               "satisfied": np.array([r["satisfied"] for r in recs]),
               "positions": np.stack([r.get("positions", nan) for r in recs])}
+    if pushes is not None and ok:
+        from strelc.agents.scenario import load_scenario
+        from strelc.synth.mpc import apply_open_loop
+
+        scenario = load_scenario(Path(scenario_path))
+        rows = [i for i, r in enumerate(recs) if r["status"] == "ok"]
+        blind = np.stack([apply_open_loop(scenario, recs[i]["initial"], recs[i]["controls"], pushes[i]) for i in rows])
+        sc = score(scenario, blind)
+        for key in ("robustness", "exact_robustness", "satisfied"):
+            arrays[key] = arrays[key].astype(np.float64 if key != "satisfied" else bool)
+            arrays[key][rows] = sc[key]
+        arrays["positions"][rows] = blind
     good = ~np.isnan(arrays["robustness"])
-    summary = {"method": "pso+sqp", "failed": int((~good).sum()),
+    summary = {"method": "pso+sqp", "loop": "open" if pushes is not None else "plan", "failed": int((~good).sum()),
                **(rates(arrays["robustness"][good], arrays["exact_robustness"][good], arrays["satisfied"][good])
                   if good.any() else {}),
                "ms_per_trajectory": 1e3 * float(np.mean([r["seconds"] for r in ok])) if ok else None,
                "compile_seconds": float(np.mean([r["compile_seconds"] for r in ok])) if ok else None}
     return summary, arrays
+
+
+def evaluate_mpc(scenario_path: str | os.PathLike[str], out: str | os.PathLike[str], n: int = 30,
+                 first_seed: int = EVAL_FIRST_SEED, noise: float = 0.0, compare: bool = False, executor: Any = None,
+                 plot: int = 3, progress: bool = True) -> dict[str, Any]:
+    """The receding-horizon controller (``strelc.synth.mpc``) in closed loop from the same held-out
+    starts and under the same disturbances as :func:`evaluate`; runs are a resumable dataset in
+    ``out``/mpc.  ``compare`` adds its step-0 PSO+SQP plan run blind (open loop)."""
+    from strelc.agents.scenario import load_scenario
+    from strelc.learn.generate import generate
+    from strelc.learn.jobs import MPC, JobSpec
+    from strelc.learn.store import load_dataset
+
+    scenario = load_scenario(Path(scenario_path))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = np.arange(first_seed, first_seed + n)
+    spec = JobSpec.from_file(scenario_path, method=MPC, options=(("noise", float(noise)),))
+    generate(spec, out / "mpc", seeds.tolist(), executor, progress=progress)
+    recs = load_dataset(out / "mpc").records(seeds.tolist())
+    ok = [r for r in recs if r["status"] == "ok"]
+    if not ok:
+        from strelc.diagnostics import StrelError
+
+        raise StrelError(f"{out}/mpc: every receding-horizon run failed ({recs[0]['error']})")
+    col = {k: np.array([r[k] for r in ok]) for k in ("robustness", "exact_robustness", "satisfied", "seconds",
+                                                   "replan_seconds", "first_seconds", "open_loop_robustness",
+                                                   "open_loop_exact_robustness", "open_loop_satisfied")}
+    H = scenario.horizon
+    summary: dict[str, Any] = {
+        "controller": "mpc", "scenario": str(scenario_path), "n": n, "noise": noise, "failed": len(recs) - len(ok),
+        "seeds": [int(seeds[0]), int(seeds[-1])],
+        **rates(col["robustness"], col["exact_robustness"], col["satisfied"]),
+        "ms_per_step": 1e3 * float(np.mean(col["seconds"])) / H,
+        "ms_per_replan": 1e3 * float(np.mean(col["replan_seconds"])),
+        "ms_first_solve": 1e3 * float(np.mean(col["first_seconds"])),
+        "ms_per_trajectory": 1e3 * float(np.mean(col["seconds"]))}
+    if compare:
+        summary["compare"] = {"method": "pso+sqp", "loop": "open",
+                              **rates(col["open_loop_robustness"], col["open_loop_exact_robustness"],
+                                      col["open_loop_satisfied"]),
+                              "ms_per_trajectory": summary["ms_first_solve"]}
+    if plot:
+        from strelc.learn.plot import plot_trajectories
+
+        pick = ok[: min(plot, len(ok))]
+        blind = np.stack([r["open_loop_positions"] for r in pick]) if compare else None
+        titles = [f"seed {r['seed']}: MPC rho {r['exact_robustness']:+.3f}" +
+                  (f", open loop {r['open_loop_exact_robustness']:+.3f}" if compare else "") for r in pick]
+        plot_trajectories(scenario, np.stack([r["positions"] for r in pick]), blind, titles,
+                          out / "trajectories.png", names=("receding horizon", "PSO+SQP, open loop"))
+    text = json.dumps(summary, indent=1)
+    atomic_write(out / "summary.json", lambda f: f.write(text + "\n"), mode="w")
+    return summary

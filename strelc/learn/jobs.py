@@ -106,14 +106,20 @@ def failed(seed: int, error: str, seconds: float = 0.0) -> Record:
     return {"seed": seed, "status": "failed", "error": error, "seconds": seconds}
 
 
+MPC = "mpc"  # the receding-horizon controller as a job: ``options`` may hold ("noise", sigma)
+
+
 def run_job(spec: JobSpec, seed: int) -> Record:
-    """Solve from ``sample_initial(1, seed=seed)[0]`` with ``spec.method`` seeded by ``seed``."""
+    """Solve from ``sample_initial(1, seed=seed)[0]`` with ``spec.method`` seeded by ``seed``
+    (``mpc``: run the receding-horizon controller in closed loop from there, see :func:`_mpc_job`)."""
     pin_threads(spec.threads, torch=spec.backend == "torch")
     t0 = time.perf_counter()
     try:
         from strelc.synth import EPS_MIN, Problem, solve
 
         s = scenario_of(spec)
+        if spec.method == MPC and spec.optimizer is None:
+            return _mpc_job(s, seed, **dict(spec.options))
         problem = Problem.from_scenario(s, seed=seed, backend=spec.backend)
         method = spec.optimizer if spec.optimizer is not None else spec.method
         r = solve(problem, method, seed=seed, **dict(spec.options))
@@ -131,7 +137,45 @@ def run_job(spec: JobSpec, seed: int) -> Record:
                 "satisfied": bool(r.satisfied), "kept": bool(r.robustness >= EPS_MIN), "cost": float(r.cost),
                 "seconds": float(r.seconds), "compile_seconds": float(r.compile_seconds)}
     except Exception as e:  # a failed job is data, not a crash of the run
-        last = traceback.extract_tb(e.__traceback__)[-1] if e.__traceback__ else None
-        where = f" ({Path(last.filename).name}:{last.lineno})" if last else ""
-        message = " ".join(str(e).split()) or type(e).__name__
-        return failed(seed, f"{type(e).__name__}: {message}{where}", time.perf_counter() - t0)
+        return _failure(seed, e, time.perf_counter() - t0)
+
+
+def _mpc_job(s: Scenario, seed: int, noise: float = 0.0) -> Record:
+    """One closed-loop receding-horizon run from seed ``seed``'s initial state, under the disturbance
+    ``strelc.synth.mpc.disturbance(seed, noise, ...)``; the step-0 plan run blind under the same
+    disturbance is kept beside it (``open_loop_*``)."""
+    from strelc.agents.rollout import trace_of
+    from strelc.synth import EPS_MIN
+    from strelc.synth.mpc import RecedingHorizon
+    from strelc.synth.result import team_values
+
+    t0 = time.perf_counter()
+    run = _CONTROLLERS.setdefault(id(s), RecedingHorizon()).run(s, seed=seed, noise=noise)
+    seconds = time.perf_counter() - t0
+    smooth, exact, verdict = team_values(s, trace_of(s, run.positions))
+    assert run.open_loop_positions is not None
+    blind_smooth, blind_exact, blind_verdict = team_values(s, trace_of(s, run.open_loop_positions))
+    if not np.isfinite(smooth) or np.isnan(exact):
+        return failed(seed, "non-finite robustness", seconds)
+    return {"seed": seed, "status": "ok", "error": "", "method": MPC,
+            "initial": np.asarray(run.positions[0], dtype=np.float64),
+            "positions": np.asarray(run.positions, dtype=np.float64),
+            "controls": np.asarray(run.controls, dtype=np.float64),
+            "robustness": float(smooth), "exact_robustness": float(exact), "satisfied": bool(verdict),
+            "kept": bool(smooth >= EPS_MIN), "cost": float(s.cost(run.controls)), "seconds": seconds,
+            "compile_seconds": 0.0, "first_seconds": float(run.first_seconds),
+            "replan_seconds": float(np.mean(run.step_seconds)) if run.step_seconds else 0.0,
+            "open_loop_robustness": float(blind_smooth), "open_loop_exact_robustness": float(blind_exact),
+            "open_loop_satisfied": bool(blind_verdict),
+            "open_loop_positions": np.asarray(run.open_loop_positions, dtype=np.float64)}
+
+
+_CONTROLLERS: dict[int, Any] = {}  # one RecedingHorizon (and its compiled tail objective) per scenario
+
+
+def _failure(seed: int, e: BaseException, seconds: float) -> Record:
+    """A failed job's record: the exception and the line that raised it."""
+    last = traceback.extract_tb(e.__traceback__)[-1] if e.__traceback__ else None
+    where = f" ({Path(last.filename).name}:{last.lineno})" if last else ""
+    message = " ".join(str(e).split()) or type(e).__name__
+    return failed(seed, f"{type(e).__name__}: {message}{where}", seconds)

@@ -16,9 +16,10 @@ if TYPE_CHECKING:
 
 def plot_trajectories(scenario: Scenario, learned: np.ndarray, optimised: np.ndarray | None, titles: Sequence[str],
                       path: str | os.PathLike[str], goal: tuple[tuple[float, float], float] | None = ((0.0, 0.0), 0.4),
-                      columns: int = 3) -> None:
+                      columns: int = 3, names: tuple[str, str] = ("learned (RNN)", "PSO+SQP")) -> None:
     """One panel per team: the controlled agents' paths, learned (solid red) and optimised (dashed red),
-    their start (red cross), the other agents (disks coloured by type) and the goal disc (dotted)."""
+    their start (red cross), the other agents (disks coloured by type) and the goal disc (dotted);
+    ``names`` label the two kinds of path in the legend."""
     from matplotlib.patches import Circle
 
     learned = np.asarray(learned)
@@ -44,10 +45,10 @@ def plot_trajectories(scenario: Scenario, learned: np.ndarray, optimised: np.nda
             ax.text(*learned[t, 0, i], str(i + 1), color="white", ha="center", va="center", fontsize=7, zorder=5)
         for j, i in enumerate(ctrl):
             ax.plot(learned[t, :, i, 0], learned[t, :, i, 1], "-", color="red", lw=1.4, marker=".", ms=3,
-                    label="learned (RNN)" if j == 0 else None, gid=f"learned-{i}")
+                    label=names[0] if j == 0 else None, gid=f"learned-{i}")
             if optimised is not None:
                 ax.plot(optimised[t, :, i, 0], optimised[t, :, i, 1], "--", color="darkred", lw=1.2,
-                        label="PSO+SQP" if j == 0 else None, gid=f"optimised-{i}")
+                        label=names[1] if j == 0 else None, gid=f"optimised-{i}")
             ax.plot(*learned[t, 0, i], "x", color="red", ms=8, mew=2, gid=f"start-{i}")
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])

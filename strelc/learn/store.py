@@ -52,8 +52,13 @@ def method_config(spec: JobSpec) -> Any:
     """The optimiser's effective parameters (defaults included, so a change of defaults is a change)."""
     import dataclasses
 
+    from strelc.learn.jobs import MPC
     from strelc.synth import get_method
 
+    if spec.method == MPC and spec.optimizer is None:
+        from strelc.synth.mpc import RecedingHorizon
+
+        return RecedingHorizon().config()
     opt = spec.optimizer if spec.optimizer is not None else get_method(spec.method, **dict(spec.options))
     if dataclasses.is_dataclass(opt) and not isinstance(opt, type):
         return json.loads(json.dumps(dataclasses.asdict(opt), default=str))
@@ -130,6 +135,13 @@ class Dataset:
         for k in ARRAYS:
             if k in record:
                 arrays[k] = np.asarray(record[k], dtype=np.float64)
+        for k, v in record.items():  # a method's own values (e.g. mpc's replan_seconds, open_loop_*)
+            if k in arrays:
+                continue
+            if isinstance(v, bool | int | float):
+                arrays[k] = np.bool_(v) if isinstance(v, bool) else np.float64(v)
+            elif isinstance(v, np.ndarray):
+                arrays[k] = np.asarray(v, dtype=np.float64)
         atomic_write(self.shard_path(int(record["seed"])), lambda f: np.savez(f, **arrays))
 
     def records(self, seeds: Iterable[int] | None = None) -> list[Record]:
@@ -163,6 +175,9 @@ def read_shard(path: Path) -> Record:
         rec[k] = float(rec[k])
     for k in FLAGS:
         rec[k] = bool(rec[k])
+    for k, v in rec.items():
+        if isinstance(v, np.ndarray) and v.ndim == 0 and k not in ("seed",):
+            rec[k] = v.item()
     return rec
 
 

@@ -121,8 +121,7 @@ class RecedingHorizon:
         H, nc = scenario.horizon, scenario.n_controlled
         lo, hi = problem.bounds
         lo3, hi3 = problem.controls(lo), problem.controls(hi)
-        rng = np.random.default_rng(None if seed is None else seed + 1_000_003)
-        disturbance = noise * rng.standard_normal((H, nc, 2))
+        push = disturbance(seed, noise, H, nc)
         u_plan = np.asarray(plan.controls, dtype=np.float64).copy()
         past = np.repeat(problem.initial[None], H + 1, axis=0)
         applied = np.zeros((H, nc, 2))
@@ -135,17 +134,39 @@ class RecedingHorizon:
                 u_plan[k:] = x.reshape(H - k, nc, 2)
                 step_seconds.append(time.perf_counter() - t0)
             applied[k] = np.clip(u_plan[k], lo3[k], hi3[k])
-            _advance(scenario, past, k, applied[k], disturbance[k])
+            _advance(scenario, past, k, applied[k], push[k])
         exact, verdict = _verdict(scenario, past)
         out = MPCRun(past, applied, exact, verdict, first_seconds, step_seconds)
         if open_loop:
-            blind = np.repeat(problem.initial[None], H + 1, axis=0)
-            for k in range(H):
-                _advance(scenario, blind, k, plan.controls[k], disturbance[k])
+            blind = apply_open_loop(scenario, problem.initial, np.asarray(plan.controls), push)
             out.open_loop_controls = np.asarray(plan.controls)
             out.open_loop_positions = blind
             out.open_loop_satisfied = _verdict(scenario, blind)[1]
         return out
+
+
+    def config(self) -> dict[str, Any]:
+        """The two optimisers' parameters (what a dataset manifest records)."""
+        import dataclasses
+
+        return {"first": {"method": getattr(self.first, "name", type(self.first).__name__),
+                          **(dataclasses.asdict(self.first) if dataclasses.is_dataclass(self.first) else {})},
+                "replan": {"method": self.replan.name, **dataclasses.asdict(self.replan)}}
+
+
+def disturbance(seed: int | None, noise: float, horizon: int, n_controlled: int) -> np.ndarray:
+    """The position disturbance (H, n_controlled, 2) of the start ``seed``: N(0, noise^2) per component and
+    step, drawn from its own stream so that every controller run from that start meets the same one."""
+    rng = np.random.default_rng(None if seed is None else seed + 1_000_003)
+    return noise * rng.standard_normal((horizon, n_controlled, 2))
+
+
+def apply_open_loop(scenario: Scenario, initial: np.ndarray, controls: np.ndarray, push: np.ndarray) -> np.ndarray:
+    """Positions (H+1, N, 2) of a fixed plan ``controls`` (H, nc, 2) run blind under the disturbance ``push``."""
+    positions = np.repeat(np.asarray(initial, dtype=np.float64)[None], scenario.horizon + 1, axis=0)
+    for k in range(scenario.horizon):
+        _advance(scenario, positions, k, controls[k], push[k])
+    return positions
 
 
 def _verdict(scenario: Scenario, positions: np.ndarray) -> tuple[float, bool]:
