@@ -139,3 +139,48 @@ def test_evaluate_paths_must_match_the_controller(tmp_path: Path, capsys: pytest
                    "expected SCENARIO.toml --controller mpc")
     one_line_error(["evaluate", str(SCENARIO), "--controller", "mpc", "--noise", "-1", "--out", str(tmp_path / "e")],
                    capsys, "--noise >= 0")
+
+
+def test_finetuning_resumes_to_the_same_weights_and_keeps_the_best_validated(model: Path, tmp_path: Path) -> None:
+    import copy
+
+    import torch
+
+    from strelc.learn.finetune import TuneSettings, finetune, validation_success
+
+    s, ctl = load_scenario(SCENARIO), load_controller(model)
+    cfg = TuneSettings(steps=4, batch=6, lr=3e-3, validate=12, every=2, seed=3)
+    whole = copy.deepcopy(ctl.torch_model)
+    h = finetune(s, whole, ctl.normalizer, settings=cfg, checkpoint=tmp_path / "a.ckpt")
+    assert h["val_step"] == [0, 2, 4] and h["best_step"] in (0, 2, 4) and len(h["objective"]) == 4
+    starts = initial_states(s, np.arange(900_000, 900_012))
+    assert validation_success(s, whole, ctl.normalizer, starts) == max(h["val_success"])  # the best weights kept
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_2(step: int, logs: dict[str, float]) -> None:
+        if step == 2:
+            raise Stop
+
+    part = copy.deepcopy(ctl.torch_model)
+    with pytest.raises(Stop):
+        finetune(s, part, ctl.normalizer, settings=cfg, checkpoint=tmp_path / "b.ckpt", callback=stop_after_2)
+    resumed = copy.deepcopy(ctl.torch_model)
+    h2 = finetune(s, resumed, ctl.normalizer, settings=cfg, checkpoint=tmp_path / "b.ckpt")
+    assert h2["objective"] == h["objective"] and h2["val_success"] == h["val_success"]
+    for (k, a), b in zip(whole.state_dict().items(), resumed.state_dict().values(), strict=True):
+        assert torch.equal(a, b), k
+    from strelc.learn.trainer import TrainError
+
+    with pytest.raises(TrainError, match="other settings"):
+        finetune(s, resumed, ctl.normalizer, settings=TuneSettings(steps=5, batch=6, validate=12, every=2),
+                 checkpoint=tmp_path / "b.ckpt")
+
+
+def test_train_start_fine_tunes_a_stored_model(model: Path, tmp_path: Path) -> None:
+    assert main(["train", str(model.parent / "ds"), "--out", str(tmp_path / "t.pt"), "--start", str(model),
+                 "--finetune", "2", "--finetune-validate", "8", "--quiet"]) == 0
+    tuned = load_controller(tmp_path / "t.pt")
+    assert tuned.info["history"]["finetune"]["val_step"] == [0, 2]
+    assert not (tmp_path / "t.pt.tune.ckpt").exists()

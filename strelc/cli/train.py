@@ -23,7 +23,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="learn from runs with smooth robustness >= 0.001 (default, the paper) or exact > 0")
     p.add_argument("--finetune", type=int, default=0, metavar="STEPS",
                    help="then fine-tune through the closed-loop robustness for STEPS batches of 64 (default 0: off)")
-    p.add_argument("--finetune-lr", type=float, default=1e-3, help="Adam learning rate of the fine-tuning (1e-3)")
+    p.add_argument("--finetune-lr", type=float, default=1e-3,
+                   help="Adam learning rate of the fine-tuning, cosine-annealed (1e-3)")
+    p.add_argument("--finetune-starts", choices=("fresh", "dataset"), default="fresh",
+                   help="fine-tune from new sampler draws at every step (default) or from the dataset's starts")
+    p.add_argument("--finetune-validate", type=int, default=256, metavar="M",
+                   help="score the closed loop on M fixed starts every 25 steps and keep the best weights "
+                        "(default 256; 0: keep the last)")
+    p.add_argument("--start", metavar="MODEL.pt",
+                   help="reuse this model's imitation (trained on the same dataset): only fine-tune it")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1: fastest for this small net)")
     p.add_argument("--restart", action="store_true", help="ignore a checkpoint of an earlier run")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -32,8 +40,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from strelc.diagnostics import StrelError
 
-    if args.finetune < 0 or not args.finetune_lr > 0:
-        raise StrelError("strelc train: --finetune must be >= 0 and --finetune-lr > 0")
+    if args.finetune < 0 or not args.finetune_lr > 0 or args.finetune_validate < 0:
+        raise StrelError("strelc train: --finetune and --finetune-validate must be >= 0 and --finetune-lr > 0")
+    if args.start is not None and not args.finetune:
+        raise StrelError("strelc train: --start reuses a model's imitation to fine-tune it; give --finetune STEPS")
     if args.epochs < 1 or args.hidden < 1 or args.layers < 1 or args.batch_size < 1 or not args.lr > 0:
         raise StrelError("strelc train: --epochs, --hidden, --layers, --batch-size must be >= 1 and --lr > 0")
     if not 0 <= args.val_fraction < 1:
@@ -48,8 +58,10 @@ def run(args: argparse.Namespace) -> int:
 
     settings = TrainSettings(epochs=args.epochs, seed=args.seed, hidden=args.hidden, layers=args.layers, lr=args.lr,
                              batch_size=args.batch_size, val_fraction=args.val_fraction, keep=args.keep,
-                             threads=args.threads, finetune_steps=args.finetune, finetune_lr=args.finetune_lr)
-    bar = tqdm(total=args.epochs, disable=args.quiet, unit="epoch", desc="train", dynamic_ncols=True)
+                             threads=args.threads, finetune_steps=args.finetune, finetune_lr=args.finetune_lr,
+                             finetune_starts=args.finetune_starts, finetune_validate=args.finetune_validate)
+    bar = tqdm(total=args.epochs, disable=args.quiet or args.start is not None, unit="epoch", desc="train",
+               dynamic_ncols=True)
 
     def progress(trainer: object, epoch: int, logs: dict[str, float]) -> None:
         bar.n = epoch
@@ -60,12 +72,16 @@ def run(args: argparse.Namespace) -> int:
                 dynamic_ncols=True)
 
     def tuning(step: int, logs: dict[str, float]) -> None:
-        tune.update(1)
-        tune.set_postfix(objective=f"{logs['objective']:.4g}", success=f"{logs['smooth_success']:.2f}", refresh=False)
+        tune.n = step
+        post = {"objective": f"{logs['objective']:.4g}", "batch_success": f"{logs['smooth_success']:.2f}"}
+        if "val_success" in logs:
+            post["val_strict"] = f"{logs['val_success']:.3f}"
+        tune.set_postfix(post, refresh=False)
+        tune.refresh()
 
     try:
         out = train_controller(args.dataset, args.out, settings, callbacks=(progress,), restart=args.restart,
-                               finetune_callback=tuning)
+                               finetune_callback=tuning, start=args.start)
     finally:
         bar.close()
         tune.close()

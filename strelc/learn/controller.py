@@ -41,6 +41,8 @@ class TrainSettings:
     keep: str = "smooth"  # which runs to learn from: "smooth" (rho~ >= eps_min, the paper) or "strict" (exact > 0)
     finetune_steps: int = 0  # > 0: then fine-tune through the closed-loop robustness (strelc.learn.finetune)
     finetune_lr: float = 1e-3
+    finetune_starts: str = "fresh"  # fresh sampler draws every step, or "dataset" (the dataset's starts)
+    finetune_validate: int = 256  # validation starts; the fine-tuned weights with the best strict success are kept
     threads: int | None = 1
 
 
@@ -60,8 +62,13 @@ def sequences(dataset_dir: str | os.PathLike[str], keep: str = "smooth") -> tupl
 
 def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str],
                      settings: TrainSettings = TrainSettings(), callbacks: tuple[Any, ...] = (),
-                     restart: bool = False, finetune_callback: Any = None) -> dict[str, Any]:
-    """Train on the kept runs of ``dataset_dir``; write ``out`` (and ``out``.ckpt while training)."""
+                     restart: bool = False, finetune_callback: Any = None,
+                     start: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """Train on the kept runs of ``dataset_dir``; write ``out`` (and ``out``.ckpt while training,
+    ``out``.tune.ckpt while fine-tuning).  ``start``: a model trained on this dataset before, whose
+    imitation is reused (only the fine-tuning runs)."""
+    if start is not None:
+        return _retune(dataset_dir, out, settings, start, restart, finetune_callback)
     data, arrays = sequences(dataset_dir, settings.keep)
     scenario = data.manifest["scenario"]
     u_scale = np.asarray(data.manifest["u_scale"], dtype=np.float64)
@@ -95,13 +102,7 @@ def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike
     assert isinstance(model, LSTMController)
     tuned = None
     if settings.finetune_steps:
-        from strelc.learn.finetune import finetune
-
-        seeds = np.asarray(sorted(data.manifest["seeds"]))
-        with _threads(settings.threads):
-            tuned = finetune(data.scenario(), model, norm, seeds, steps=settings.finetune_steps,
-                             lr=settings.finetune_lr, seed=settings.seed, callback=finetune_callback)
-        history["finetune"] = tuned
+        tuned = history["finetune"] = _tune(data, model, norm, settings, out, restart, finetune_callback, meta)
     file = {"format": FORMAT, "version": 1, "model": model.config, "state_dict": model.state_dict(),
             "normalizer": norm.to_dict(), "scenario": scenario,
             "dataset": {"dir": str(dataset_dir), "settings": data.manifest["settings"],
@@ -111,10 +112,55 @@ def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike
     atomic_write(out, lambda f: torch.save(file, f))
     plot_history(history, out.with_suffix(".loss.png"))
     ckpt.unlink(missing_ok=True)
+    out.with_name(out.name + ".tune.ckpt").unlink(missing_ok=True)
     return {"train_runs": len(train), "val_runs": len(val), "epochs": settings.epochs,
             "final_train_loss": history["train"][-1], "final_val_loss": history["val"][-1],
             "best_epoch": history.get("best_epoch"), "seconds": history["seconds"],
-            **({"finetune_objective": tuned["objective"][-1]} if tuned else {})}
+            **({"finetune_objective": tuned["objective"][-1], "best_step": tuned["best_step"],
+                "val_success": max(tuned["val_success"], default=None)} if tuned else {})}
+
+
+def _tune(data: Any, model: LSTMController, norm: Normalizer, settings: TrainSettings, out: Path, restart: bool,
+          callback: Any, meta: dict[str, Any]) -> dict[str, Any]:
+    """The fine-tuning stage, checkpointed to ``out``.tune.ckpt."""
+    from strelc.learn.finetune import TuneSettings, finetune
+
+    tune = TuneSettings(steps=settings.finetune_steps, lr=settings.finetune_lr, starts=settings.finetune_starts,
+                        validate=settings.finetune_validate, seed=settings.seed)
+    ckpt = out.with_name(out.name + ".tune.ckpt")
+    if restart:
+        ckpt.unlink(missing_ok=True)
+    with _threads(settings.threads):
+        history = finetune(data.scenario(), model, norm, np.asarray(sorted(data.manifest["seeds"])), tune,
+                           callback=callback, checkpoint=ckpt, meta=meta)
+    return history
+
+
+def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], settings: TrainSettings,
+            start: str | os.PathLike[str], restart: bool, callback: Any) -> dict[str, Any]:
+    """Fine-tune a stored model again (its imitation kept) and store the result as ``out``."""
+    data = load_dataset(dataset_dir)
+    base = load_controller(start)  # one-line errors for a missing or foreign file
+    d = torch.load(start, weights_only=True)
+    if d["scenario"] != data.manifest["scenario"]:
+        raise TrainError(f"{start} was trained for scenario '{d['scenario'].get('name')}', not for the dataset "
+                         f"{dataset_dir} ('{data.manifest['scenario'].get('name')}')")
+    model = base.torch_model
+    assert isinstance(model, LSTMController)
+    out = Path(out)
+    meta = {"start": str(start), "dataset": data.manifest["settings"]}
+    history = dict(d.get("history", {}))
+    tuned = None
+    if settings.finetune_steps:
+        tuned = history["finetune"] = _tune(data, model, base.normalizer, settings, out, restart, callback, meta)
+    file = {**d, "state_dict": model.state_dict(), "history": history,
+            "train": {**d.get("train", {}), **{k: v for k, v in asdict(settings).items() if k.startswith("finetune")}},
+            "start": str(start)}
+    atomic_write(out, lambda f: torch.save(file, f))
+    out.with_name(out.name + ".tune.ckpt").unlink(missing_ok=True)
+    return {"start": str(start), "finetune_steps": settings.finetune_steps,
+            **({"finetune_objective": tuned["objective"][-1], "best_step": tuned["best_step"],
+                "val_success": max(tuned["val_success"], default=None)} if tuned else {})}
 
 
 @contextmanager
