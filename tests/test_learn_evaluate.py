@@ -71,7 +71,8 @@ def test_closed_loop_is_reproducible_and_batched_equals_single(model: Path, tmp_
     q0 = initial_states(s, range(5))
     together, _ = closed_loop(s, ctl, q0)
     alone = np.concatenate([closed_loop(s, ctl, q[None])[0] for q in q0])
-    np.testing.assert_allclose(together, alone, atol=1e-12)
+    # float32 steps: one team takes BLAS's vector product, a batch the matrix one (another summation order)
+    np.testing.assert_allclose(together, alone, atol=1e-6)
     import torch
 
     from strelc.learn.finetune import torch_closed_loop

@@ -70,12 +70,10 @@ def test_the_numpy_lstm_steps_like_torch() -> None:
     with torch.no_grad():
         y, _ = model(torch.as_tensor(z, dtype=torch.float32))
     net = NumpyLSTM(model)
-    state = net.initial_state(3)
-    out = []
-    for k in range(6):
-        yk, state = net.step(z[:, k], state)
-        out.append(yk)
-    np.testing.assert_allclose(np.stack(out, axis=1), y.numpy(), atol=1e-5)
+    for batch, dtype in ((3, np.float32), (3, np.float64), (1, np.float32)):  # matrix and vector paths
+        step = net.stepper(batch, dtype=dtype)
+        out = np.stack([step(z[:batch, k]).copy() for k in range(6)], axis=-2)
+        np.testing.assert_allclose(out.reshape(batch, 6, 4), y.numpy()[:batch], atol=1e-5)
 
 
 def test_normalizer_inputs_and_targets() -> None:

@@ -71,14 +71,13 @@ def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
                          f"not {dyn.model} and {np.shape(disturbance)}")
     lo, hi = (None, None) if dyn.bounds is None else (np.asarray(dyn.bounds.lo), np.asarray(dyn.bounds.hi))
     first, biases, head = _folded(ctl, q, ctrl, H)
-    state = ctl.net.initial_state(B)
+    step = ctl.net.stepper(B, first, head)
     qc = q[:, ctrl]
     moving = np.empty((B, H + 1, nc, 2))
     controls = np.empty((B, H, nc, 2))
     moving[:, 0] = qc
     for k in range(H):
-        y, state = ctl.net.step(qc.reshape(B, 2 * nc), state, first=(first, biases[k]), head=head)
-        u = y.reshape(B, nc, 2)
+        u = step(qc.reshape(B, 2 * nc), biases[k]).reshape(B, nc, 2).astype(np.float64)
         if lo is not None and hi is not None and dyn.bounds is not None and dyn.bounds.mode == "clip":
             u = np.minimum(np.maximum(u, lo), hi)
         elif dyn.bounds is not None:
@@ -93,13 +92,14 @@ def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
     return positions, controls
 
 
-def _folded(ctl: Controller, q0: np.ndarray, ctrl: list[int], H: int) -> tuple[np.ndarray, list[np.ndarray], Any]:
+def _folded(ctl: Controller, q0: np.ndarray, ctrl: list[int],
+            H: int) -> tuple[tuple[np.ndarray, np.ndarray], list[np.ndarray], Any]:
     """The network with its input and output scaling folded into the weights (the same function).
 
     The first layer reads z = ((q - mean) / std, k / H); the agents that do not move and the
     clock enter it only through its bias, so per team and step it becomes a bias, and the layer
     reads the controlled agents' raw positions only.  The head absorbs the control scale.
-    Returns (first-layer weights, one bias (B, 4h) per step, (head weights, head bias)).
+    Returns ((first-layer weights, its unfolded bias), one folded bias (B, 4h) per step, (head weights, head bias)).
     """
     net, norm = ctl.net, ctl.normalizer
     w0, b0 = net.layers[0]
@@ -112,7 +112,7 @@ def _folded(ctl: Controller, q0: np.ndarray, ctrl: list[int], H: int) -> tuple[n
     team = const + q0.reshape(len(q0), n2)[:, fixed] @ wq[fixed]
     biases = [team + (k / norm.horizon) * w0[n2] for k in range(H)]
     scale = np.tile(norm.u_scale, len(ctrl))
-    return np.concatenate([wq[cols], w0[n2 + 1:]]), biases, (net.head_w * scale, net.head_b * scale)
+    return (np.concatenate([wq[cols], w0[n2 + 1:]]), const), biases, (net.head_w * scale, net.head_b * scale)
 
 
 def _admissible(dyn: Any, u: np.ndarray) -> np.ndarray:

@@ -68,22 +68,71 @@ class NumpyLSTM:
         self.head_w = np.ascontiguousarray(sd["head.weight"].T)
         self.head_b = sd["head.bias"]
 
-    def initial_state(self, batch: int) -> list[tuple[np.ndarray, np.ndarray]]:
-        z = np.zeros((batch, self.hidden))
-        return [(z, z) for _ in self.layers]
-
-    def step(self, x: np.ndarray, state: list[tuple[np.ndarray, np.ndarray]], first: Layer | None = None,
-             head: Layer | None = None) -> tuple[np.ndarray, list[Any]]:
-        """One step; ``first`` and ``head`` replace the first layer's and the head's (weights, bias),
-        e.g. with the input scaling folded in (:func:`strelc.learn.closed_loop.closed_loop`)."""
-        H = self.hidden
-        new = []
+    def stepper(self, batch: int, first: Layer | None = None, head: Layer | None = None,
+                dtype: Any = np.float32) -> LSTMStepper:
+        """A closed-loop stepper for ``batch`` teams; ``first`` and ``head`` replace the first layer's and
+        the head's (weights, bias), e.g. with the input scaling folded in
+        (:func:`strelc.learn.closed_loop.closed_loop`)."""
         layers = self.layers if first is None else [first, *self.layers[1:]]
-        for (w, b), (h, c) in zip(layers, state, strict=True):
-            t = np.tanh(np.concatenate([x, h], axis=1) @ w + b)
-            s = 0.5 * t[:, : 3 * H] + 0.5
-            c = s[:, H: 2 * H] * c + s[:, :H] * t[:, 3 * H:]
-            x = s[:, 2 * H: 3 * H] * np.tanh(c)
-            new.append((x, c))
-        hw, hb = (self.head_w, self.head_b) if head is None else head
-        return x @ hw + hb, new
+        return LSTMStepper(layers, (self.head_w, self.head_b) if head is None else head, batch, self.hidden, dtype)
+
+
+class LSTMStepper:
+    """One step of the network per call, ``y = stepper(x, bias0)``, for a fixed batch, with no allocation:
+
+    * one buffer holds [x, h_0, h_1, ..., h_L-1]; layer i multiplies its contiguous slice
+      [h_i-1, h_i] (new h_i-1, old h_i) by its stacked weights and writes its new h_i in place,
+      where layer i+1 reads it next;
+    * every slice is made once; one team (``batch`` = 1) uses vectors, whose products take the
+      BLAS gemv path (twice as fast as a 1-row matrix product);
+    * float32 by default, the precision the network was trained in: the weights of a 4 x 64
+      LSTM are 1 MB in float64, and reading them once per step is most of a step's time.
+
+    ``bias0`` (B, 4h), if given, replaces the first layer's bias (the closed loop folds the clock
+    and the fixed agents into it).  The returned ``y`` is the stepper's own buffer: copy it to keep it.
+    """
+
+    def __init__(self, layers: list[Layer], head: Layer, batch: int, hidden: int, dtype: Any = np.float32) -> None:
+        H = hidden
+        lead = () if batch == 1 else (batch,)
+        self.dtype = np.dtype(dtype)
+        self.weights = [np.ascontiguousarray(w, dtype=self.dtype) for w, _ in layers]
+        self.biases = [np.asarray(b, dtype=self.dtype) for _, b in layers]
+        n_in = self.weights[0].shape[0] - H
+        self.buffer = np.zeros((*lead, n_in + H * len(layers)), dtype=self.dtype)
+        starts = [0] + [n_in + H * i for i in range(len(layers) - 1)]
+        ends = [n_in + H * (i + 1) for i in range(len(layers))]
+        self.inputs = [self.buffer[..., a:b] for a, b in zip(starts, ends, strict=True)]
+        self.x = self.buffer[..., :n_in]
+        self.h = [self.buffer[..., b - H: b] for b in ends]
+        self.z = [np.empty((*lead, 4 * H), dtype=self.dtype) for _ in layers]
+        self.c = [np.zeros((*lead, H), dtype=self.dtype) for _ in layers]
+        self.tmp = [np.empty((*lead, H), dtype=self.dtype) for _ in layers]
+        self.gates = [(z[..., : 3 * H], z[..., :H], z[..., H: 2 * H], z[..., 2 * H: 3 * H], z[..., 3 * H:])
+                      for z in self.z]
+        self.head_w = np.ascontiguousarray(head[0], dtype=self.dtype)
+        self.head_b = np.asarray(head[1], dtype=self.dtype)
+        self.y = np.empty((*lead, self.head_w.shape[1]), dtype=self.dtype)
+        self.single = batch == 1
+
+    def __call__(self, x: np.ndarray, bias0: np.ndarray | None = None) -> np.ndarray:
+        np.copyto(self.x, x[0] if self.single and np.ndim(x) == 2 else x, casting="same_kind")
+        for i, (w, inp, z, c, tmp, h) in enumerate(zip(self.weights, self.inputs, self.z, self.c, self.tmp, self.h,
+                                                         strict=True)):
+            sig, gi, gf, go, gg = self.gates[i]
+            np.matmul(inp, w, out=z)
+            if i or bias0 is None:
+                z += self.biases[i]
+            else:
+                np.add(z, bias0[0] if self.single and np.ndim(bias0) == 2 else bias0, out=z, casting="same_kind")
+            np.tanh(z, out=z)
+            sig *= 0.5  # sigmoid(a) = (1 + tanh(a / 2)) / 2 (the rows were halved)
+            sig += 0.5
+            np.multiply(gf, c, out=c)
+            np.multiply(gi, gg, out=tmp)
+            c += tmp
+            np.tanh(c, out=tmp)
+            np.multiply(go, tmp, out=h)
+        np.matmul(self.h[-1], self.head_w, out=self.y)
+        self.y += self.head_b
+        return self.y
