@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -28,22 +28,20 @@ FORMAT = "strelc-controller"
 
 
 @dataclass(frozen=True)
-class TrainSettings:
-    """The defaults reproduce the paper: LSTM 4 x 64, 700 epochs, a quarter of the kept runs held out."""
+class TrainSettings(TrainConfig):
+    """The fitting loop's settings (epochs, batch size, seed, threads: :class:`TrainConfig`) and what
+    ``strelc train`` adds; the defaults reproduce the paper: LSTM 4 x 64, 700 epochs, a quarter of
+    the kept runs held out."""
 
-    epochs: int = 700
-    seed: int = 0
     hidden: int = 64
     layers: int = 4
     lr: float = 3e-3
-    batch_size: int = 64
     val_fraction: float = 0.245  # the paper: 850 training / 275 test of 1125 kept runs
     keep: str = "smooth"  # which runs to learn from: "smooth" (rho~ >= eps_min, the paper) or "strict" (exact > 0)
     finetune_steps: int = 0  # > 0: then fine-tune through the closed-loop robustness (strelc.learn.finetune)
     finetune_lr: float = 1e-3
     finetune_starts: str = "fresh"  # fresh sampler draws every step, or "dataset" (the dataset's starts)
     finetune_validate: int = 256  # validation starts; the fine-tuned weights with the best strict success are kept
-    threads: int | None = 1
 
 
 def sequences(dataset_dir: str | os.PathLike[str], keep: str = "smooth") -> tuple[Any, dict[str, np.ndarray]]:
@@ -86,8 +84,7 @@ def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike
 
     train, val = rows(tr), rows(va)
     n_out = int(train.targets.shape[-1])
-    cfg = TrainConfig(epochs=settings.epochs, batch_size=settings.batch_size, seed=settings.seed,
-                      threads=settings.threads)
+    cfg = TrainConfig(**{f.name: getattr(settings, f.name) for f in fields(TrainConfig)})
     trainer = Trainer(lambda: lstm_factory(norm.n_inputs, n_out, settings.hidden, settings.layers),
                       optimizer=adam(settings.lr), schedule=cosine, callbacks=callbacks, config=cfg)
     same = {k: v for k, v in asdict(settings).items() if k != "threads"}  # threads do not change the result
