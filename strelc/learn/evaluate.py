@@ -97,7 +97,7 @@ def _compare(scenario_path: Any, folder: Path, seeds: np.ndarray, executor: Any,
     from strelc.learn.store import load_dataset
 
     spec = JobSpec.from_file(scenario_path, method="pso+sqp")
-    generate(spec, folder, seeds.tolist(), executor, progress=progress)
+    generate(spec, folder, seeds.tolist(), executor, progress=progress, desc="pso+sqp")
     recs = load_dataset(folder).records(seeds.tolist())
     ok = [r for r in recs if r["status"] == "ok"]
     shape = np.shape(ok[0]["positions"]) if ok else (0,)
@@ -143,7 +143,7 @@ def evaluate_mpc(scenario_path: str | os.PathLike[str], out: str | os.PathLike[s
     out.mkdir(parents=True, exist_ok=True)
     seeds = np.arange(first_seed, first_seed + n)
     spec = JobSpec.from_file(scenario_path, method=MPC, options=(("noise", float(noise)),))
-    generate(spec, out / "mpc", seeds.tolist(), executor, progress=progress)
+    generate(spec, out / "mpc", seeds.tolist(), executor, progress=progress, desc="receding horizon")
     recs = load_dataset(out / "mpc").records(seeds.tolist())
     ok = [r for r in recs if r["status"] == "ok"]
     if not ok:

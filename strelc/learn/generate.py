@@ -32,7 +32,7 @@ class Report:
 
 
 def generate(spec: JobSpec, out: str | os.PathLike[str], seeds: Iterable[int], executor: Executor | None = None,
-             progress: bool = True, retry_failed: bool = False) -> Report:
+             progress: bool = True, retry_failed: bool = False, desc: str = "dataset") -> Report:
     """Run the jobs of ``seeds`` that are not stored in ``out`` yet (see the module doc)."""
     seeds = sorted(set(int(s) for s in seeds))
     data = open_dataset(out, spec, seeds)
@@ -42,7 +42,7 @@ def generate(spec: JobSpec, out: str | os.PathLike[str], seeds: Iterable[int], e
         done -= data.failed() & set(seeds)
     todo = [s for s in seeds if s not in done]
     counts = _counts(data, [s for s in seeds if s in done])
-    bar = _bar(len(seeds), len(seeds) - len(todo), progress)
+    bar = _bar(len(seeds), len(seeds) - len(todo), progress, desc)
     _postfix(bar, counts)
     ran = 0
     try:
@@ -75,11 +75,11 @@ def _count(counts: dict[str, int], rec: dict[str, Any]) -> None:
         counts["failed"] += 1
 
 
-def _bar(total: int, initial: int, enabled: bool) -> Any:
+def _bar(total: int, initial: int, enabled: bool, desc: str) -> Any:
     from tqdm import tqdm
 
     return tqdm(total=total, initial=initial, disable=not enabled, unit="job", dynamic_ncols=True,
-                desc="dataset", smoothing=0.05)
+                desc=desc, smoothing=0.05)
 
 
 def _postfix(bar: Any, counts: dict[str, int]) -> None:
