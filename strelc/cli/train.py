@@ -71,11 +71,13 @@ def run(args: argparse.Namespace) -> int:
     tune = tqdm(total=args.finetune, disable=args.quiet or not args.finetune, unit="step", desc="finetune",
                 dynamic_ncols=True)
 
+    last: dict[str, str] = {}  # the latest validation, shown until the next
+
     def tuning(step: int, logs: dict[str, float]) -> None:
         tune.n = step
-        post = {"objective": f"{logs['objective']:.4g}", "batch_success": f"{logs['smooth_success']:.2f}"}
         if "val_success" in logs:
-            post["val_strict"] = f"{logs['val_success']:.3f}"
+            last["val_strict"] = f"{logs['val_success']:.3f}"
+        post = {"objective": f"{logs['objective']:.4g}", "batch_success": f"{logs['smooth_success']:.2f}", **last}
         tune.set_postfix(post, refresh=False)
         tune.refresh()
 
