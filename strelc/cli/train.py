@@ -30,6 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--finetune-validate", type=int, default=256, metavar="M",
                    help="score the closed loop on M fixed starts every 25 steps and keep the best weights "
                         "(default 256; 0: keep the last)")
+    p.add_argument("--finetune-batch", type=int, default=64, metavar="B", help="teams per fine-tuning step (64)")
+    p.add_argument("--finetune-margin", type=float, default=0.05, metavar="M",
+                   help="cap on each team's robustness in the fine-tuning objective (0.05)")
     p.add_argument("--start", metavar="MODEL.pt",
                    help="reuse this model's imitation (trained on the same dataset): only fine-tune it")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1: fastest for this small net)")
@@ -40,8 +43,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from strelc.diagnostics import StrelError
 
-    if args.finetune < 0 or not args.finetune_lr > 0 or args.finetune_validate < 0:
-        raise StrelError("strelc train: --finetune and --finetune-validate must be >= 0 and --finetune-lr > 0")
+    if args.finetune < 0 or not args.finetune_lr > 0 or args.finetune_validate < 0 or args.finetune_batch < 1 \
+            or not args.finetune_margin > 0:
+        raise StrelError("strelc train: --finetune and --finetune-validate must be >= 0, --finetune-batch >= 1, "
+                         "--finetune-lr and --finetune-margin > 0")
     if args.start is not None and not args.finetune:
         raise StrelError("strelc train: --start reuses a model's imitation to fine-tune it; give --finetune STEPS")
     if args.epochs < 1 or args.hidden < 1 or args.layers < 1 or args.batch_size < 1 or not args.lr > 0:
@@ -59,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
     settings = TrainSettings(epochs=args.epochs, seed=args.seed, hidden=args.hidden, layers=args.layers, lr=args.lr,
                              batch_size=args.batch_size, val_fraction=args.val_fraction, keep=args.keep,
                              threads=args.threads, finetune_steps=args.finetune, finetune_lr=args.finetune_lr,
-                             finetune_starts=args.finetune_starts, finetune_validate=args.finetune_validate)
+                             finetune_starts=args.finetune_starts, finetune_validate=args.finetune_validate,
+                             finetune_batch=args.finetune_batch, finetune_margin=args.finetune_margin)
     bar = tqdm(total=args.epochs, disable=args.quiet or args.start is not None, unit="epoch", desc="train",
                dynamic_ncols=True)
 

@@ -42,6 +42,8 @@ class TrainSettings(TrainConfig):
     finetune_lr: float = 1e-3
     finetune_starts: str = "fresh"  # fresh sampler draws every step, or "dataset" (the dataset's starts)
     finetune_validate: int = 256  # validation starts; the fine-tuned weights with the best strict success are kept
+    finetune_batch: int = 64  # teams rolled out per fine-tuning step
+    finetune_margin: float = 0.05  # cap on each team's robustness in the fine-tuning objective
 
 
 def sequences(dataset_dir: str | os.PathLike[str], keep: str = "smooth") -> tuple[Any, dict[str, np.ndarray]]:
@@ -122,7 +124,8 @@ def _tune(data: Any, model: LSTMController, norm: Normalizer, settings: TrainSet
     """The fine-tuning stage, checkpointed to ``out``.tune.ckpt."""
     from strelc.learn.finetune import TuneSettings, finetune
 
-    tune = TuneSettings(steps=settings.finetune_steps, lr=settings.finetune_lr, starts=settings.finetune_starts,
+    tune = TuneSettings(steps=settings.finetune_steps, batch=settings.finetune_batch, lr=settings.finetune_lr,
+                        margin=settings.finetune_margin, starts=settings.finetune_starts,
                         validate=settings.finetune_validate, seed=settings.seed)
     ckpt = out.with_name(out.name + ".tune.ckpt")
     if restart:
