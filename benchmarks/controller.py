@@ -1,0 +1,92 @@
+"""Time of one control step of the paper's LSTM (4 x 64), one team and many, side by side.
+
+    python benchmarks/controller.py [--repeat 5] [--steps 2000] [--teams 1000]
+
+Rows: the NumPy stepper the closed loop uses (``strelc.learn.model.LSTMStepper``) in float32
+and float64, and torch's own ``nn.LSTM`` called one step at a time (what a torch user would
+write).  The weights are random (the time does not depend on them).  Each cell is the median
+over ``--repeat`` passes of wall-clock and CPU microseconds per step; one thread (BLAS and
+torch).  Prints a table and writes benchmarks/results/controller.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+N_INPUTS, N_OUTPUTS = 15, 4  # the case study: 7 agents x (x, y) + the clock in, 2 endDevices x (ux, uy) out
+
+
+def timed(step: Callable[[], Any], steps: int, repeat: int) -> tuple[float, float]:
+    """Median (wall, CPU) microseconds per call."""
+    step()
+    walls, cpus = [], []
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(steps):
+            step()
+        walls.append((time.perf_counter() - t0) / steps * 1e6)
+        cpus.append((time.process_time() - c0) / steps * 1e6)
+    return statistics.median(walls), statistics.median(cpus)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--teams", type=int, default=1000)
+    ap.add_argument("--out", default=str(ROOT / "benchmarks/results/controller.json"))
+    args = ap.parse_args()
+
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    from strelc.learn.model import LSTMController, NumpyLSTM
+
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    model = LSTMController(N_INPUTS, N_OUTPUTS).eval()
+    net = NumpyLSTM(model)
+    rows: list[dict[str, Any]] = []
+    with threadpool_limits(1):
+        for teams in (1, args.teams):
+            x = np.random.default_rng(0).normal(size=(teams, N_INPUTS))
+            n = args.steps if teams == 1 else max(args.steps // 50, 5)
+            for dtype in (np.float32, np.float64):
+                stepper = net.stepper(teams, dtype=dtype)
+                wall, cpu = timed(lambda s=stepper, x=x: s(x), n, args.repeat)
+                rows.append({"form": f"numpy stepper {np.dtype(dtype).name}", "teams": teams, "wall_us": wall,
+                             "cpu_us": cpu})
+            z = torch.as_tensor(x[:, None], dtype=torch.float32)
+            state: list[Any] = [None]
+
+            def torch_step(z: torch.Tensor = z, state: list[Any] = state) -> None:
+                with torch.no_grad():
+                    _, state[0] = model(z, state[0])
+
+            wall, cpu = timed(torch_step, n, args.repeat)
+            rows.append({"form": "torch nn.LSTM, one step per call", "teams": teams, "wall_us": wall, "cpu_us": cpu})
+    print("| form | teams | us per step (wall) | us per step (CPU) | CPU us per team step |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['form']} | {r['teams']} | {r['wall_us']:.1f} | {r['cpu_us']:.1f} | "
+              f"{r['cpu_us'] / r['teams']:.3f} |")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"rows": rows, "repeat": args.repeat}, indent=1) + "\n")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
