@@ -185,3 +185,30 @@ def test_train_start_fine_tunes_a_stored_model(model: Path, tmp_path: Path) -> N
     tuned = load_controller(tmp_path / "t.pt")
     assert tuned.info["history"]["finetune"]["val_step"] == [0, 2]
     assert not (tmp_path / "t.pt.tune.ckpt").exists()
+    assert (tmp_path / "t.loss.png").stat().st_size > 1000  # imitation and fine-tuning panels
+
+
+def test_the_history_plot_draws_the_fine_tuning_panel(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    from strelc.learn import trainer
+
+    drawn = {}
+    keep = trainer._plot_finetune
+
+    def spy(ax, tune):  # type: ignore[no-untyped-def]
+        keep(ax, tune)
+        drawn.update({line.get_gid(): line for a in ax.figure.axes for line in a.get_lines()})
+
+    history = {"train": [1.0, 0.5], "val": [1.2, 0.9], "best_epoch": 2,
+               "finetune": {"objective": [-0.3, -0.2, -0.1], "val_step": [0, 3], "val_success": [0.4, 0.7],
+                            "best_step": 3}}
+    monkeypatch.setattr(trainer, "_plot_finetune", spy)
+    trainer.plot_history(history, tmp_path / "h.png")
+    plt.close("all")
+    assert list(drawn["val_success"].get_ydata()) == [0.4, 0.7]
+    assert list(drawn["best_step"].get_xdata()) == [3, 3]
+    assert len(drawn["objective"].get_ydata()) == 3

@@ -157,6 +157,8 @@ def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], se
             "train": {**d.get("train", {}), **{k: v for k, v in asdict(settings).items() if k.startswith("finetune")}},
             "start": str(start)}
     atomic_write(out, lambda f: torch.save(file, f))
+    if history.get("train"):
+        plot_history(history, out.with_suffix(".loss.png"))
     out.with_name(out.name + ".tune.ckpt").unlink(missing_ok=True)
     return {"start": str(start), "finetune_steps": settings.finetune_steps,
             **({"finetune_objective": tuned["objective"][-1], "best_step": tuned["best_step"],

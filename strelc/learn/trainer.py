@@ -224,11 +224,14 @@ def print_every(n: int, write: Callable[[str], None] = print) -> Callback:
 
 
 def plot_history(history: dict[str, Any], path: str | os.PathLike[str]) -> None:
-    """The loss curves (log scale) to a PNG/SVG."""
+    """The loss curves (log scale) to a PNG/SVG; with a fine-tuning stage, a second panel with its
+    validation strict success and batch objective per step."""
     from strelc.agents.plot import _pyplot, save_figure
 
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4))
+    tune = history.get("finetune")
+    fig, axes = plt.subplots(1, 2 if tune else 1, figsize=(11 if tune else 6, 4), squeeze=False)
+    ax = axes[0, 0]
     epochs = np.arange(1, len(history["train"]) + 1)
     ax.semilogy(epochs, history["train"], label="training", gid="train")
     val = np.asarray(history["val"], dtype=np.float64)
@@ -239,8 +242,32 @@ def plot_history(history: dict[str, Any], path: str | os.PathLike[str]) -> None:
                    label=f"kept weights (epoch {history['best_epoch']})")
     ax.set_xlabel("epoch")
     ax.set_ylabel("loss (mean squared control error, scaled)")
+    ax.set_title("imitation")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
+    if tune:
+        _plot_finetune(axes[0, 1], tune)
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)
+
+
+def _plot_finetune(ax: Any, tune: dict[str, Any]) -> None:
+    steps = np.arange(1, len(tune["objective"]) + 1)
+    ax.plot(steps, tune["objective"], color="lightgrey", lw=0.8, label="batch objective", gid="objective")
+    ax.set_xlabel("fine-tuning step")
+    ax.set_ylabel("objective: mean min(rho~, margin) - cost")
+    ax.set_title("closed-loop fine-tuning")
+    ax.grid(True, alpha=0.3)
+    if tune.get("val_step"):
+        right = ax.twinx()
+        right.plot(tune["val_step"], tune["val_success"], "o-", ms=3, color="tab:green", gid="val_success",
+                   label="validation strict success")
+        right.set_ylabel("validation strict success", color="tab:green")
+        right.set_ylim(0, 1)
+        if tune.get("best_step") is not None:
+            right.axvline(tune["best_step"], color="grey", ls=":", gid="best_step",
+                          label=f"kept weights (step {tune['best_step']})")
+        lines = ax.get_legend_handles_labels()
+        more = right.get_legend_handles_labels()
+        right.legend(lines[0] + more[0], lines[1] + more[1], loc="lower right", fontsize=8)
