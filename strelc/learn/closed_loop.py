@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from strelc.diagnostics import StrelError
+from strelc.learn.features import pair_distances
 from strelc.learn.store import fingerprint
 
 if TYPE_CHECKING:
@@ -76,8 +77,15 @@ def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
     moving = np.empty((B, H + 1, nc, 2))
     controls = np.empty((B, H, nc, 2))
     moving[:, 0] = qc
+    norm = ctl.normalizer
+    team = q.copy() if norm.controlled is not None else None  # the whole team now, for the distances
+    others = norm.others if norm.controlled is not None else None
     for k in range(H):
-        u = step(qc.reshape(B, 2 * nc), biases[k]).reshape(B, nc, 2).astype(np.float64)
+        x = qc.reshape(B, 2 * nc)
+        if team is not None and norm.controlled is not None:
+            team[:, ctrl] = qc
+            x = np.concatenate([x, pair_distances(team, norm.controlled, others)], axis=1)
+        u = step(x, biases[k]).reshape(B, nc, 2).astype(np.float64)
         if lo is not None and hi is not None and dyn.bounds is not None and dyn.bounds.mode == "clip":
             u = np.minimum(np.maximum(u, lo), hi)
         elif dyn.bounds is not None:
@@ -99,6 +107,8 @@ def _folded(ctl: Controller, q0: np.ndarray, ctrl: list[int],
     The first layer reads z = ((q - mean) / std, k / H); the agents that do not move and the
     clock enter it only through its bias, so per team and step it becomes a bias, and the layer
     reads the controlled agents' raw positions only.  The head absorbs the control scale.
+    The distance features' scaling is folded the same way; the layer then reads
+    [controlled positions, raw distances].
     Returns ((first-layer weights, its unfolded bias), one folded bias (B, 4h) per step, (head weights, head bias)).
     """
     net, norm = ctl.net, ctl.normalizer
@@ -107,12 +117,18 @@ def _folded(ctl: Controller, q0: np.ndarray, ctrl: list[int],
     inv = 1.0 / norm.std.reshape(-1)
     wq = w0[:n2] * inv[:, None]
     const = b0 - (norm.mean.reshape(-1) * inv) @ w0[:n2]
+    nd = norm.n_distances
+    rows_d = slice(n2 + 1, n2 + 1 + nd)  # the distance features (none for a model without them)
+    wd = w0[rows_d] / norm.d_std[:, None] if nd and norm.d_std is not None else w0[rows_d]
+    if nd and norm.d_mean is not None and norm.d_std is not None:
+        const = const - (norm.d_mean / norm.d_std) @ w0[rows_d]
     cols = np.array([2 * i + c for i in ctrl for c in (0, 1)])
     fixed = np.setdiff1d(np.arange(n2), cols)
     team = const + q0.reshape(len(q0), n2)[:, fixed] @ wq[fixed]
     biases = [team + (k / norm.horizon) * w0[n2] for k in range(H)]
     scale = np.tile(norm.u_scale, len(ctrl))
-    return (np.concatenate([wq[cols], w0[n2 + 1:]]), const), biases, (net.head_w * scale, net.head_b * scale)
+    first = np.concatenate([wq[cols], wd, w0[n2 + 1 + nd:]])
+    return (first, const), biases, (net.head_w * scale, net.head_b * scale)
 
 
 def _admissible(dyn: Any, u: np.ndarray) -> np.ndarray:

@@ -37,6 +37,7 @@ class TrainSettings(TrainConfig):
     layers: int = 4
     lr: float = 3e-3
     val_fraction: float = 0.245  # the paper: 850 training / 275 test of 1125 kept runs
+    distances: bool = True  # inputs include the distances from each controlled agent to every other (features.py)
     keep: str = "smooth"  # which runs to learn from: "smooth" (rho~ >= eps_min, the paper) or "strict" (exact > 0)
     finetune_steps: int = 0  # > 0: then fine-tune through the closed-loop robustness (strelc.learn.finetune)
     finetune_lr: float = 1e-3
@@ -78,7 +79,9 @@ def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike
     pick = {int(s): i for i, s in enumerate(arrays["seed"])}
     tr = np.array([pick[int(s)] for s in train_ids])
     va = np.array([pick[int(s)] for s in val_ids], dtype=np.int64)
-    norm = Normalizer.fit(arrays["positions"][tr], u_scale, horizon)
+    # the fingerprint's labels are 1-based, as in scenario files
+    controlled = tuple(int(c) - 1 for c in scenario["controlled"]) if settings.distances else None
+    norm = Normalizer.fit(arrays["positions"][tr], u_scale, horizon, controlled)
 
     def rows(idx: np.ndarray) -> SequenceData:
         return SequenceData(norm.sequence(arrays["positions"][idx]), norm.targets(arrays["controls"][idx]),

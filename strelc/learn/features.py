@@ -2,11 +2,16 @@
 
 Input at step k (the paper's u[k] = g(x[0..k]); the LSTM's state carries x[0..k-1]):
 
-    z[k] = ( (q[k] - mean) / std  flattened over the N agents and (x, y),   k / H )   (2N + 1,)
+    z[k] = ( (q[k] - mean) / std  flattened over the N agents and (x, y),   k / H,
+             (d[k] - d_mean) / d_std )                                  (2N + 1 + nc (N - 1),)
 
 with ``mean`` and ``std`` (per agent and coordinate, std floored at 1e-3 for the agents that
-never move) taken from the training states.  Agent types are fixed by the scenario, so they
-are not inputs.  Output at step k: the controls of the controlled agents divided by the
+never move) taken from the training states.  ``d[k]`` (``distances=True``, the default of
+``strelc train``) are the distances from each controlled agent to every other agent, each
+normalised by its own training mean and std: the spec's collision and connection terms are
+functions of these distances, which the positions give only through a sharp function a small
+network learns slowly.  Agent types are fixed by the scenario, so they are not inputs.
+Output at step k: the controls of the controlled agents divided by the
 control scale (the half-width of the control box), flattened (2 n_controlled,).
 """
 
@@ -20,33 +25,77 @@ import numpy as np
 STD_FLOOR = 1e-3
 
 
+def other_agents(n_agents: int, controlled: tuple[int, ...]) -> np.ndarray:
+    """(nc, N - 1): for each controlled agent, the indices of the others, in order."""
+    return np.array([[j for j in range(n_agents) if j != c] for c in controlled], dtype=np.int64)
+
+
+def pair_distances(q: Any, controlled: tuple[int, ...], others: np.ndarray) -> Any:
+    """Distances (..., nc (N - 1)) from each controlled agent to each other agent, for positions
+    (..., N, 2) as a NumPy array or a torch tensor (differentiable: the square root is of the
+    squared distance plus 1e-12)."""
+    ctrl = list(controlled)
+    diff = q[..., ctrl, None, :] - q[..., None, :, :]  # (..., nc, N, 2)
+    d = ((diff**2).sum(-1) + 1e-12) ** 0.5
+    rows = np.arange(len(ctrl))[:, None]
+    picked = d[..., rows, others]  # (..., nc, N - 1)
+    return picked.reshape(*picked.shape[:-2], -1)
+
+
 @dataclass(frozen=True)
 class Normalizer:
-    """Input and output scaling: ``mean``, ``std`` (N, 2); ``u_scale`` (2,); ``horizon`` H."""
+    """Input and output scaling: ``mean``, ``std`` (N, 2); ``u_scale`` (2,); ``horizon`` H; with
+    ``controlled`` set, the distance features and their ``d_mean``, ``d_std`` (nc (N - 1),)."""
 
     mean: np.ndarray
     std: np.ndarray
     u_scale: np.ndarray
     horizon: int
+    controlled: tuple[int, ...] | None = None
+    d_mean: np.ndarray | None = None
+    d_std: np.ndarray | None = None
 
     @classmethod
-    def fit(cls, positions: np.ndarray, u_scale: np.ndarray, horizon: int) -> Normalizer:
-        """From training positions (M, T, N, 2) (steps 0..H-1, the ones the network sees)."""
+    def fit(cls, positions: np.ndarray, u_scale: np.ndarray, horizon: int,
+            controlled: tuple[int, ...] | None = None) -> Normalizer:
+        """From training positions (M, T, N, 2) (steps 0..H-1, the ones the network sees); with
+        ``controlled``, the distance features too."""
         q = np.asarray(positions, dtype=np.float64)[:, :horizon]
         flat = q.reshape(-1, *q.shape[-2:])
+        extra: dict[str, Any] = {}
+        if controlled is not None:
+            controlled = tuple(int(c) for c in controlled)
+            d = pair_distances(flat, controlled, other_agents(flat.shape[-2], controlled))
+            extra = {"controlled": controlled, "d_mean": d.mean(axis=0), "d_std": np.maximum(d.std(axis=0), STD_FLOOR)}
         return cls(flat.mean(axis=0), np.maximum(flat.std(axis=0), STD_FLOOR),
-                   np.asarray(u_scale, dtype=np.float64), int(horizon))
+                   np.asarray(u_scale, dtype=np.float64), int(horizon), **extra)
+
+    @property
+    def n_agents(self) -> int:
+        return int(self.mean.shape[0])
+
+    @property
+    def n_distances(self) -> int:
+        return 0 if self.controlled is None else len(self.controlled) * (self.n_agents - 1)
+
+    @property
+    def others(self) -> np.ndarray:
+        assert self.controlled is not None
+        return other_agents(self.n_agents, self.controlled)
 
     @property
     def n_inputs(self) -> int:
-        return int(self.mean.size) + 1
+        return int(self.mean.size) + 1 + self.n_distances
 
     def inputs(self, q: np.ndarray, k: int | np.ndarray) -> np.ndarray:
-        """z for positions (..., N, 2) at step(s) k (broadcast against the leading dims) -> (..., 2N + 1)."""
+        """z for positions (..., N, 2) at step(s) k (broadcast against the leading dims) -> (..., n_inputs)."""
         q = np.asarray(q, dtype=np.float64)
         z = ((q - self.mean) / self.std).reshape(*q.shape[:-2], 2 * q.shape[-2])
         t = np.broadcast_to(np.asarray(k, dtype=np.float64) / self.horizon, z.shape[:-1])[..., None]
-        return np.concatenate([z, t], axis=-1)
+        parts = [z, t]
+        if self.controlled is not None:
+            parts.append((pair_distances(q, self.controlled, self.others) - self.d_mean) / self.d_std)
+        return np.concatenate(parts, axis=-1)
 
     def sequence(self, positions: np.ndarray) -> np.ndarray:
         """Inputs for whole trajectories (..., T, N, 2) -> (..., H, 2N + 1), steps 0..H-1."""
@@ -63,13 +112,21 @@ class Normalizer:
         return np.asarray(y).reshape(*np.shape(y)[:-1], n_controlled, 2) * self.u_scale
 
     def to_dict(self) -> dict[str, Any]:
-        return {"mean": self.mean.tolist(), "std": self.std.tolist(), "u_scale": self.u_scale.tolist(),
-                "horizon": self.horizon}
+        out: dict[str, Any] = {"mean": self.mean.tolist(), "std": self.std.tolist(), "u_scale": self.u_scale.tolist(),
+                               "horizon": self.horizon}
+        if self.controlled is not None and self.d_mean is not None and self.d_std is not None:
+            out |= {"controlled": list(self.controlled), "d_mean": self.d_mean.tolist(), "d_std": self.d_std.tolist()}
+        return out
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Normalizer:
+        extra: dict[str, Any] = {}
+        if d.get("controlled") is not None:  # models of the first format have no distance features
+            extra = {"controlled": tuple(int(c) for c in d["controlled"]),
+                     "d_mean": np.asarray(d["d_mean"], dtype=np.float64),
+                     "d_std": np.asarray(d["d_std"], dtype=np.float64)}
         return cls(np.asarray(d["mean"], dtype=np.float64), np.asarray(d["std"], dtype=np.float64),
-                   np.asarray(d["u_scale"], dtype=np.float64), int(d["horizon"]))
+                   np.asarray(d["u_scale"], dtype=np.float64), int(d["horizon"]), **extra)
 
 
 def control_scale(scenario: Any) -> np.ndarray:

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from strelc.learn.features import Normalizer
+from strelc.learn.features import Normalizer, pair_distances
 from strelc.traces import atomic_write
 
 if TYPE_CHECKING:
@@ -36,7 +36,8 @@ if TYPE_CHECKING:
 def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalizer,
                       q0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Positions (B, T, N, 2) and admissible controls (B, H, nc, 2) of the closed loop, differentiable
-    (single-integrator steps q += dt u; the network reads every agent's normalised z[k], unfolded)."""
+    (single-integrator steps q += dt u; the network reads the normalised z[k] of
+    :mod:`strelc.learn.features`, unfolded)."""
     from strelc.backends import get_backend
 
     B = get_backend("torch")
@@ -49,8 +50,12 @@ def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalize
     scale = torch.as_tensor(norm.u_scale, dtype=q0.dtype)
     q, state, qs, us = q0, None, [q0], []
     for k in range(scenario.horizon):
-        z = torch.cat([((q - mean) / std).reshape(len(q), -1), torch.full((len(q), 1), k / norm.horizon,
-                                                                       dtype=q0.dtype)], dim=1)
+        parts = [((q - mean) / std).reshape(len(q), -1), torch.full((len(q), 1), k / norm.horizon, dtype=q0.dtype)]
+        if norm.controlled is not None and norm.d_mean is not None and norm.d_std is not None:
+            d = pair_distances(q, norm.controlled, norm.others)
+            d_mean, d_std = (torch.as_tensor(a, dtype=q0.dtype) for a in (norm.d_mean, norm.d_std))
+            parts.append((d - d_mean) / d_std)
+        z = torch.cat(parts, dim=1)
         y, state = model(z[:, None].float(), state)
         u = scenario.dynamics.admissible(B, y[:, 0].double().reshape(len(q), nc, 2) * scale)
         q = q + scenario.dynamics.dt * torch.einsum("nc,bcd->bnd", place, u)
