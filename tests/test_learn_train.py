@@ -89,3 +89,30 @@ def test_normalizer_inputs_and_targets() -> None:
     np.testing.assert_allclose(norm.controls(norm.targets(u), 2), u)
     again = Normalizer.from_dict(norm.to_dict())
     np.testing.assert_array_equal(again.sequence(pos), z)
+
+
+def test_distance_features_against_a_brute_force_on_numpy_and_torch() -> None:
+    from strelc.learn.features import other_agents, pair_distances
+
+    rng = np.random.default_rng(1)
+    q = rng.normal(size=(3, 5, 2))
+    ctrl = (0, 3)
+    brute = np.array([[np.hypot(*(q[b, c] - q[b, j])) for c in ctrl for j in range(5) if j != c] for b in range(3)])
+    others = other_agents(5, ctrl)
+    np.testing.assert_allclose(pair_distances(q, ctrl, others), brute, atol=1e-9)
+    t = torch.tensor(q, requires_grad=True)
+    d = pair_distances(t, ctrl, others)
+    np.testing.assert_allclose(d.detach().numpy(), brute, atol=1e-9)
+    d.sum().backward()
+    assert t.grad is not None and torch.isfinite(t.grad).all()
+    pos = rng.normal(size=(10, 5, 5, 2))
+    norm = Normalizer.fit(pos, np.array([0.2, 0.2]), horizon=4, controlled=ctrl)
+    z = norm.sequence(pos)
+    assert z.shape == (10, 4, 2 * 5 + 1 + 2 * 4) == (10, 4, norm.n_inputs)
+    flat = z[..., 11:].reshape(-1, 8)
+    np.testing.assert_allclose(flat.mean(0), 0, atol=1e-9)  # each distance normalised by its own statistics
+    np.testing.assert_allclose(flat.std(0), 1, atol=1e-9)
+    again = Normalizer.from_dict(norm.to_dict())
+    np.testing.assert_array_equal(again.sequence(pos), z)
+    plain = Normalizer.from_dict({k: v for k, v in norm.to_dict().items() if not k.startswith(("d_", "controlled"))})
+    assert plain.n_inputs == 11  # a model stored without the distance features reads as before
