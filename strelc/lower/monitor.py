@@ -14,7 +14,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from strelc.checker.model import CheckedProgram, CheckedSpec, Declarations
 from strelc.diagnostics import StrelError
@@ -24,6 +24,9 @@ from strelc.lower.evaluate import Hints, Inputs, evaluate, hinted_reaches, prepa
 from strelc.lower.layout import restore
 from strelc.lower.lower import lower_spec
 from strelc.traces import Trace, check_structure
+
+if TYPE_CHECKING:
+    from strelc.lower.online import OnlineMonitor
 
 Array = Any
 
@@ -103,6 +106,12 @@ class Monitor:
 
     def __call__(self, trace: Trace) -> MonitorResult:
         return self.robustness(trace.signals, trace.attributes, trace.adjacency, trace.edges)
+
+    def online(self, attributes: Mapping[str, Any] | None = None) -> OnlineMonitor:
+        """This spec fed one time step at a time, in constant memory (:mod:`strelc.lower.online`)."""
+        from strelc.lower.online import OnlineMonitor
+
+        return OnlineMonitor(self, attributes)
 
     def robustness(self, signals: Mapping[str, Array], attributes: Mapping[str, Any], adjacency: Array,
                    edges: Mapping[str, Array] | None = None) -> MonitorResult:
