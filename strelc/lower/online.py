@@ -123,6 +123,11 @@ class OnlineMonitor:
         self._boolean = monitor.params.semantics == "boolean"
         check_online(self._graph, self._kp.beta)
         self._plan = schedule(self._graph)
+        self._spatial = self._spatial_value
+        if monitor.backend == "jax":
+            import jax
+
+            self._spatial = jax.jit(self._spatial_value, static_argnums=0)
         self._attributes = dict(attributes or {})
         missing = [a for a in monitor.requirements.attributes if a not in self._attributes]
         if missing:
@@ -233,7 +238,16 @@ class OnlineMonitor:
             out = kernels.until(B, x1, x2, lo, hi, past=n.past, beta=beta)
             return out[..., hi:, :] if n.past else out[..., :1, :]
         vals = {a: self._get(a, s, last) for a in ir.operands(n)}
-        return _node(n, vals, B, self._kp, self._boolean, self._inputs[s], None)
+        inp = self._inputs[s]
+        if isinstance(n, ir.Reach | ir.Escape):
+            return self._spatial(i, vals, inp.adjacency, inp.edges, inp.zero)
+        return _node(n, vals, B, self._kp, self._boolean, inp, None)
+
+    def _spatial_value(self, i: int, vals: dict[int, Array], adjacency: Array, edges: Mapping[str, Array],
+                       zero: Array) -> Array:
+        """A reach or escape node at one step (jitted on jax, whose eager loops re-trace every call)."""
+        return _node(self._graph[i], vals, self._B, self._kp, self._boolean, Inputs({}, {}, adjacency, edges, zero),
+                     None)
 
     def _accumulate(self, i: int, n: ir.Temporal | ir.Until, s: int, last: int) -> Array:
         """Untimed past operators, exact: running max/min (O, H), and the since recursion
