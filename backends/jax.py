@@ -1,6 +1,8 @@
-"""The JAX backend: jax.numpy with float64 enabled; loops become ``lax.fori_loop`` so kernels jit.
+"""The JAX backend: jax.numpy; loops become ``lax.fori_loop`` so kernels jit.
 
-Importing this module turns on ``jax_enable_x64`` (strelc's reference precision is float64).
+The precision is the user's: float64 where ``jax_enable_x64`` is on, else float32 (jax's default).
+Importing strelc never changes a jax setting; code of strelc that needs float64 (synthesis, the
+command line) asks for it inside its own calls with :meth:`JaxBackend.float64`.
 """
 
 from __future__ import annotations
@@ -9,14 +11,11 @@ from collections.abc import Callable
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
-jax.config.update("jax_enable_x64", True)
-
-import jax.numpy as jnp  # noqa: E402
-from jax import lax  # noqa: E402
-
-from strelc.backends.numpy import NumpyBackend  # noqa: E402
+from strelc.backends.numpy import NumpyBackend
 
 Array = Any
 
@@ -33,14 +32,14 @@ class JaxBackend(NumpyBackend):
         return True  # a tracer may be differentiated
 
     def asarray(self, x: Any, like: Array | None = None) -> Array:
-        dtype = jnp.float64
+        dtype = _float()
         if like is not None and jnp.issubdtype(jnp.result_type(like), jnp.floating):
             dtype = jnp.result_type(like)
         return jnp.asarray(x).astype(dtype)
 
     def full_like(self, x: Array, value: float) -> Array:
         dt = jnp.result_type(x)
-        return jnp.full_like(x, value, dtype=dt if jnp.issubdtype(dt, jnp.floating) else jnp.float64)
+        return jnp.full_like(x, value, dtype=dt if jnp.issubdtype(dt, jnp.floating) else _float())
 
     def sigmoid(self, x: Array) -> Array:
         return jax.nn.sigmoid(x)
@@ -97,3 +96,11 @@ class JaxBackend(NumpyBackend):
 
     def to_numpy(self, x: Array) -> np.ndarray:
         return np.asarray(x)
+
+    def float64(self) -> Any:
+        return jax.enable_x64(True)
+
+
+def _float() -> Any:
+    """jax's default float dtype now: float64 under ``jax_enable_x64``, else float32 (no warning)."""
+    return jax.dtypes.canonicalize_dtype(jnp.float64)

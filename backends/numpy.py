@@ -7,6 +7,7 @@ A backend is a small set of array primitives; every piece of STREL meaning lives
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from typing import Any
 
 import numpy as np
@@ -222,3 +223,8 @@ class NumpyBackend:
 
     def to_numpy(self, x: Array) -> np.ndarray:
         return np.asarray(x)
+
+    def float64(self) -> AbstractContextManager[Any]:
+        """A context inside which float64 data stays float64 (jax: ``jax_enable_x64`` on inside it
+        only); for strelc's own entry points that need float64, never entered at import."""
+        return nullcontext()

@@ -16,7 +16,8 @@ from strelc.traces import Trace, load_npz
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "manet.strel"
 TRACE = ROOT / "examples" / "manet_trace.npz"
-ALLOWED = {"__future__", "numpy", "scipy", "torch", "jax", "math", "dataclasses", "typing", "collections", "functools"}
+ALLOWED = {"__future__", "numpy", "scipy", "torch", "jax", "math", "dataclasses", "typing", "collections", "contextlib",
+           "functools"}
 OPS = """attribute role: {router, endDevice}; signal x, y; edge dist;
 spec phi = (F[0, 2] x > 0 | H[0, 1] y < 0.5) & (x > 0 U[0, 2] y > 0)
          & (router -> router reach[dist <= 1.5] somewhere[hops <= 1] abs(x) - sqrt(abs(y)) > -1)

@@ -98,8 +98,9 @@ def _evaluate(program: Any, spec: Any, trace: Any, args: argparse.Namespace) -> 
     except TraceError as e:
         raise trace_error(args.trace, e.message) from None
     _check_terms(program, spec, trace)
-    result = monitor(trace if args.backend == "numpy" else _to_backend(trace, monitor))
-    return np.asarray(monitor._B.to_numpy(result.values)), np.asarray(monitor._B.to_numpy(result.team))
+    with monitor._B.float64():  # the command line prints float64 values on every backend
+        result = monitor(trace if args.backend == "numpy" else _to_backend(trace, monitor))
+        return np.asarray(monitor._B.to_numpy(result.values)), np.asarray(monitor._B.to_numpy(result.team))
 
 
 def _table(name: str, args: argparse.Namespace, at: dict[str, tuple[Any, Any]], roles: list[str]) -> None:

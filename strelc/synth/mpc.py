@@ -33,6 +33,7 @@ class TailObjective:
 
     scenario: Scenario
     _vg: Any = field(default=None, repr=False)
+    _float64: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         import jax
@@ -57,13 +58,15 @@ class TailObjective:
             return team[0] - s.cost(u * (steps[:H] >= k)[:, None, None], backend=B)
 
         self._vg = jax.jit(jax.value_and_grad(value))
+        self._float64 = B.float64
 
     def loss_and_grad(self, tail: np.ndarray, past: np.ndarray, k: int) -> tuple[float, np.ndarray]:
         H, nc = self.scenario.horizon, self.scenario.n_controlled
         u = np.zeros((H, nc, 2))
         u[k:] = tail.reshape(H - k, nc, 2)
-        v, g = self._vg(u, past, k)
-        return -float(v), -np.asarray(g)[k:].ravel()
+        with self._float64():  # float64 whatever the user's jax setting
+            v, g = self._vg(u, past, k)
+            return -float(v), -np.asarray(g)[k:].ravel()
 
 
 @dataclass

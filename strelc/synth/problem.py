@@ -79,7 +79,8 @@ class Objective:
     def values(self, U: np.ndarray, q0: np.ndarray) -> np.ndarray:
         """J of a batch of controls (P, H, n_controlled, 2) -> (P,)."""
         if self.backend == "jax":
-            return self._timed("batch", len(U), lambda: np.asarray(self._batch(U, q0)))
+            with self._B.float64():  # synthesis runs in float64 whatever the user's jax setting
+                return self._timed("batch", len(U), lambda: np.asarray(self._batch(U, q0)))
         import torch
 
         with torch.no_grad():
@@ -89,8 +90,9 @@ class Objective:
     def value_and_grad(self, u: np.ndarray, q0: np.ndarray) -> tuple[float, np.ndarray]:
         """J and dJ/du of one control sequence (H, n_controlled, 2)."""
         if self.backend == "jax":
-            v, g = self._timed("grad", 1, lambda: self._single(u, q0))
-            return float(v), np.asarray(g)
+            with self._B.float64():
+                v, g = self._timed("grad", 1, lambda: self._single(u, q0))
+                return float(v), np.asarray(g)
         import torch
 
         t = torch.as_tensor(u, dtype=torch.float64).clone().requires_grad_(True)
