@@ -106,7 +106,7 @@ def bench_jax(tr: Trace, repeat: int, dtype: str = "float64") -> dict[str, float
     import jax
     import jax.numpy as jnp
 
-    import strelc.backends.jax  # noqa: F401  (float64)
+    jax.config.update("jax_enable_x64", True)  # this script's own process: float64 arrays stay float64
 
     m = compile_monitor(str(SPEC), backend="jax", semantics="counting", beta=BETA)
     sig = {k: jnp.asarray(v, dtype=dtype) for k, v in tr.signals.items()}

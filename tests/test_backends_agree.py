@@ -10,7 +10,6 @@ from strelc.traces import Trace
 
 torch = pytest.importorskip("torch")
 jax = pytest.importorskip("jax")
-import strelc.backends.jax  # noqa: E402,F401  (turns on float64 in jax)
 
 jnp = jax.numpy
 

@@ -28,7 +28,6 @@ def particles(batch: int = 8, seed: int = 0) -> tuple[dict[str, np.ndarray], Any
 
 
 def test_jax_float32_matches_float64_values_and_gradients() -> None:
-    import strelc.backends.jax  # noqa: F401  (float64 enabled)
 
     jnp = jax.numpy
     m = compile_monitor(str(ROOT / "examples" / "manet.strel"), backend="jax", semantics="counting", beta=10.0)

@@ -14,7 +14,6 @@ from strelc.lower.monitor import compile_monitor
 
 torch = pytest.importorskip("torch")
 jax = pytest.importorskip("jax")
-import strelc.backends.jax  # noqa: E402,F401  (float64)
 
 jnp = jax.numpy
 

@@ -545,8 +545,6 @@ def test_descending_order_is_the_stable_argsort(backend: str, n: int) -> None:
     from strelc.backends import get_backend
     from strelc.lower.reach_dense import descending_order
 
-    if backend == "jax":
-        import strelc.backends.jax  # noqa: F401  (float64)
     B = get_backend(backend)
     rng = np.random.default_rng(n)
     r = np.round(rng.normal(size=(n, 40)) * 2) / 2  # many ties

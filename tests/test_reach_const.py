@@ -135,7 +135,6 @@ def test_host_form_equals_general_torch_values_and_gradients(spec: str, moves: b
 def test_host_form_equals_general_jax_values_and_gradients(spec: str, dtype: str, general: Any,
                                                            taken: list[int]) -> None:
     jax = pytest.importorskip("jax")
-    import strelc.backends.jax  # noqa: F401  (float64)
 
     jnp = jax.numpy
     m = compile_monitor(DECLS + f"spec phi = {spec};", backend="jax", semantics="counting", beta=8.0)

@@ -89,7 +89,6 @@ def test_hinted_equals_dynamic_torch_values_and_gradients(spec: str) -> None:
 @pytest.mark.parametrize("spec", SPECS[:3])
 def test_hinted_equals_dynamic_jax_values_and_gradients(spec: str) -> None:
     jax = pytest.importorskip("jax")
-    import strelc.backends.jax  # noqa: F401  (float64)
 
     jnp = jax.numpy
     m = compile_monitor(DECLS + f"spec phi = {spec};", backend="jax", semantics="counting", beta=8.0)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from strelc.agents import heading_controls, load_scenario
+from strelc.agents.goals import goal_discs
 from strelc.agents.plot import plot_robustness, plot_snapshots, save_figure
 
 HERE = Path(__file__).resolve().parent
@@ -33,7 +34,7 @@ def main() -> None:
     voronoi = Voronoi().adjacency(NumpyBackend(), r.positions)
     roles = list(s.attributes["role"])
     fig = plot_snapshots(r.positions, roles, r.adjacency, voronoi, steps=[0, 4, 8, 13], controlled=s.controlled,
-                         goal=((0.0, 0.0), 0.4))
+                         goals=goal_discs(s.monitor().spec.formula))
     save_figure(fig, out / "manet_snapshots.png")
     res = s.monitor(beta=None)(r)
     fig = plot_robustness(res.values, roles, res.team, title="manet: phi, counting semantics (exact max/min)")

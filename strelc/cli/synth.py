@@ -125,8 +125,6 @@ def _plot(scenario: Any, result: Any, initial: Any, path: Path) -> None:
 
     H = scenario.horizon
     steps = sorted({0, H // 3, (2 * H) // 3, H})
-    fig = rollout_figures(scenario, result.controls, steps, initial=initial)
-    fig.suptitle(f"{scenario.name}: {result.method}, robustness {result.robustness:.4f} smooth, "
-                 f"{result.exact_robustness:.4f} exact ({'satisfied' if result.satisfied else 'violated'})")
-    fig.subplots_adjust(top=0.8)
-    save_figure(fig, path)
+    title = (f"{scenario.name}: {result.method}, robustness {result.robustness:.4f} smooth, "
+             f"{result.exact_robustness:.4f} exact ({'satisfied' if result.satisfied else 'violated'})")
+    save_figure(rollout_figures(scenario, result.controls, steps, initial=initial, title=title), path)

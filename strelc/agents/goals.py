@@ -1,0 +1,77 @@
+"""Goal discs a spec states, for drawing: ``sqrt((x - a)^2 + (y - b)^2) <= r`` or ``d <= r`` with ``d``
+a scenario's distance-to-point signal.
+
+Only these readable forms are recognised (the checker has already inlined the constants); a spec
+that says "near a point" another way simply gets no disc.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from strelc.syntax import ast
+
+Disc = tuple[tuple[float, float], float]
+
+
+def goal_discs(formula: Any, xy: tuple[str, str] = ("x", "y"),
+               points: Mapping[str, tuple[float, float]] | None = None) -> list[Disc]:
+    """The (centre, radius) of every ``distance <= r`` atom of ``formula`` (a checked AST), each once,
+    in the plane of the position signals ``xy``."""
+    found: list[Disc] = []
+    for node in _walk(formula):
+        if isinstance(node, ast.Compare):
+            disc = _disc(node, xy, points or {})
+            if disc is not None and disc not in found:
+                found.append(disc)
+    return found
+
+
+def _walk(node: Any) -> Any:
+    yield node
+    if hasattr(node, "__dataclass_fields__"):
+        for name in node.__dataclass_fields__:
+            value = getattr(node, name)
+            for child in value if isinstance(value, tuple) else (value,):
+                if isinstance(child, ast.Formula | ast.Term):
+                    yield from _walk(child)
+
+
+def _disc(c: ast.Compare, xy: tuple[str, str], points: Mapping[str, tuple[float, float]]) -> Disc | None:
+    if c.op in ("<", "<=") and isinstance(c.right, ast.Num):
+        term, r = c.left, c.right.value
+    elif c.op in (">", ">=") and isinstance(c.left, ast.Num):
+        term, r = c.right, c.left.value
+    else:
+        return None
+    if isinstance(term, ast.Name) and term.name in points:
+        px, py = points[term.name]
+        return (float(px), float(py)), float(r)
+    if isinstance(term, ast.Call) and term.func == "sqrt" and len(term.args) == 1:
+        centre = _centre(term.args[0], xy)
+        return None if centre is None else (centre, float(r))
+    return None
+
+
+def _centre(t: ast.Term, xy: tuple[str, str]) -> tuple[float, float] | None:
+    """(a, b) of ``(x - a)^2 + (y - b)^2`` (either order, ``x^2`` for a = 0)."""
+    if not (isinstance(t, ast.BinOp) and t.op == "+"):
+        return None
+    parts = dict(p for p in (_square(t.left), _square(t.right)) if p is not None)
+    if set(parts) != set(xy):
+        return None
+    return parts[xy[0]], parts[xy[1]]
+
+
+def _square(t: ast.Term) -> tuple[str, float] | None:
+    """(name, a) of ``(name - a)^2``, ``(name + a)^2`` or ``name^2``."""
+    if not (isinstance(t, ast.BinOp) and t.op == "^" and isinstance(t.right, ast.Num) and t.right.value == 2):
+        return None
+    base = t.left
+    if isinstance(base, ast.Name):
+        return base.name, 0.0
+    if isinstance(base, ast.BinOp) and base.op in "+-" and isinstance(base.left, ast.Name) \
+            and isinstance(base.right, ast.Num):
+        return base.left.name, (base.right.value if base.op == "-" else -base.right.value)
+    return None
