@@ -205,8 +205,8 @@ def _agents(ax: Any, team: Team, p: np.ndarray) -> None:
             ax.add_patch(_shape(ROLE_MARKERS[roles.index(team.labels[i]) % len(ROLE_MARKERS)], p[i], r,
                                 VERDICT_COLOURS[bool(team.verdict[i])], f"agent-{i}", Circle, RegularPolygon))
         if inside[i]:
-            ax.text(p[i, 0], p[i, 1], str(i + 1), color="white", ha="center", va="center", fontsize=7, fontweight="bold",
-                    gid=f"label-{i}", zorder=6)
+            ax.text(p[i, 0], p[i, 1], str(i + 1), color="white", ha="center", va="center", fontsize=7,
+                    fontweight="bold", gid=f"label-{i}", zorder=6)
         else:
             ax.annotate(str(i + 1), tuple(p[i]), xytext=tuple(places[i]), ha="center", va="center", fontsize=7,
                         color="black", gid=f"label-{i}", zorder=6,
