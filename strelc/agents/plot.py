@@ -9,6 +9,7 @@ Inputs are NumPy arrays (call ``B.to_numpy`` on backend arrays first).
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -140,12 +141,8 @@ def save_animation(anim: Any, path: str | os.PathLike[str], fps: float = 3.0) ->
     """Write ``anim`` to ``path`` (.gif, PillowWriter) atomically, then close its figure."""
     from matplotlib.animation import PillowWriter
 
-    target = os.fspath(path)
-    if os.path.splitext(target)[1].lower() != ".gif":
-        raise StrelError(f"cannot write an animation to '{target}' (expected a name ending in .gif)")
+    target = check_animation_path(path)
     folder = os.path.dirname(os.path.abspath(target))
-    if not os.path.isdir(folder):
-        raise StrelError(f"cannot write '{target}': no such directory")
     tmp = os.path.join(folder, f".strelc-{os.getpid()}-{os.path.basename(target)}")
     try:
         anim.save(tmp, writer=PillowWriter(fps=fps))
@@ -154,6 +151,16 @@ def save_animation(anim: Any, path: str | os.PathLike[str], fps: float = 3.0) ->
         if os.path.exists(tmp):
             os.remove(tmp)
         _pyplot().close(anim._fig)
+
+
+def check_animation_path(path: str | os.PathLike[str]) -> str:
+    """``path`` if an animation can be written there (a .gif in an existing folder), else a one-line error."""
+    target = os.fspath(path)
+    if os.path.splitext(target)[1].lower() != ".gif":
+        raise StrelError(f"cannot write an animation to '{target}' (expected a name ending in .gif)")
+    if not os.path.isdir(os.path.dirname(os.path.abspath(target))):
+        raise StrelError(f"cannot write '{target}': no such directory")
+    return target
 
 
 def draw_step(ax: Any, team: Team, k: int) -> None:
@@ -225,20 +232,34 @@ def _shape(marker: str, c: np.ndarray, r: float, colour: str, gid: str, circle: 
 
 
 def label_positions(p: np.ndarray, r: float) -> tuple[np.ndarray, list[bool]]:
-    """Where each agent's number goes: on its disk when no other disk overlaps it, else 2.6 radii
-    out, away from the agents it overlaps (coincident agents fan out by index)."""
+    """Where each agent's number goes: on its disk when no other disk overlaps it; else, for each group
+    of overlapping disks, evenly around the group, 2.6 radii beyond its farthest member, in the order of
+    the members' own directions from the group's centre (so no two numbers of a group share a spot)."""
     n = len(p)
+    group = list(range(n))
+
+    def root(i: int) -> int:
+        while group[i] != i:
+            i = group[i]
+        return i
+
+    for i, j in itertools.combinations(range(n), 2):
+        if np.linalg.norm(p[i] - p[j]) < 2 * r:
+            group[root(j)] = root(i)
     places = p.copy()
-    inside = []
-    for i in range(n):
-        d = np.linalg.norm(p - p[i], axis=1)
-        near = [j for j in range(n) if j != i and d[j] < 2 * r]
-        inside.append(not near)
-        if near:
-            away = p[i] - p[near].mean(0)
-            if np.linalg.norm(away) < 1e-3 * r:
-                away = np.array([np.cos(2 * np.pi * i / n), np.sin(2 * np.pi * i / n)])
-            places[i] = p[i] + 2.6 * r * away / np.linalg.norm(away)
+    inside = [True] * n
+    for g in {root(i) for i in range(n)}:
+        members = [i for i in range(n) if root(i) == g]
+        if len(members) < 2:
+            continue
+        c = p[members].mean(0)
+        angle = {i: float(np.arctan2(*(p[i] - c)[::-1])) for i in members}
+        order = sorted(members, key=lambda i: (angle[i], i))
+        reach = max(float(np.linalg.norm(p[i] - c)) for i in members) + 2.6 * r
+        for k, i in enumerate(order):
+            theta = angle[order[0]] + 2 * np.pi * k / len(order)
+            places[i] = c + reach * np.array([np.cos(theta), np.sin(theta)])
+            inside[i] = False
     return places, inside
 
 
@@ -266,7 +287,8 @@ def _legend(fig: Any, team: Team, columns: int | None = None) -> None:
                               ms=10, label="goal (from the spec)"))
     if team.points:
         handles.append(Line2D([], [], marker="x", ls="none", color="tab:purple", ms=7, label="point"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=columns or min(len(handles), 8), fontsize=8,
+    fits = max(1, int(fig.get_figwidth() / 1.9))  # entries one row of this figure holds
+    fig.legend(handles=handles, loc="outside lower center", ncols=columns or min(len(handles), fits), fontsize=8,
                frameon=False)
 
 

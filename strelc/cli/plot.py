@@ -30,11 +30,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from strelc.agents.plot import save_animation, save_figure
+    from strelc.agents.plot import check_animation_path, save_animation, save_figure
     from strelc.diagnostics import StrelError
 
     if args.output is None and args.animate is None:
         raise StrelError("nothing to write: give -o OUT (.png, .svg, .pdf) and/or --animate OUT.gif")
+    if args.animate is not None:
+        check_animation_path(args.animate)
     steps = None
     if args.steps:
         try:
