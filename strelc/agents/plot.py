@@ -288,7 +288,8 @@ def _legend(fig: Any, team: Team, columns: int | None = None) -> None:
     if team.points:
         handles.append(Line2D([], [], marker="x", ls="none", color="tab:purple", ms=7, label="point"))
     fits = max(1, int(fig.get_figwidth() / 1.9))  # entries one row of this figure holds
-    fig.legend(handles=handles, loc="outside lower center", ncols=columns or min(len(handles), fits), fontsize=8,
+    rows = -(-len(handles) // fits)
+    fig.legend(handles=handles, loc="outside lower center", ncols=columns or -(-len(handles) // rows), fontsize=8,
                frameon=False)
 
 
