@@ -173,11 +173,15 @@ def main() -> None:
     print(f"\nbrute force on the first {args.brute_steps} steps of the hard case: "
           f"reach max |diff| = {check['reach_max_abs_diff']:.3g}, "
           f"escape max |diff| = {check['escape_max_abs_diff']:.3g}")
-    result = {"python": platform.python_version(), "numpy": np.__version__, "machine": platform.machine(),
-              "rows": rows, "brute_force": check}
-    out = Path(args.out)
+    write_result(args.out, {"rows": rows, "brute_force": check})
+
+
+def write_result(path: str, result: dict[str, object]) -> None:
+    """``result`` with the platform's versions, as JSON at ``path`` (benchmarks/results/ by default)."""
+    out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
+    out.write_text(json.dumps({"python": platform.python_version(), "numpy": np.__version__,
+                               "machine": platform.machine(), **result}, indent=2))
     print(f"wrote {out}")
 
 

@@ -14,15 +14,13 @@ Run with one thread:  OMP_NUM_THREADS=1 python benchmarks/online.py [--backends 
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import statistics
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from monitor import HEADER, SPECS, geometric_trace, timed
+from monitor import HEADER, SPECS, geometric_trace, timed, write_result
 
 import strelc
 from strelc.lower.online import samples
@@ -92,12 +90,7 @@ def main() -> None:
     for r in rows:
         print(f"{r['workload']:<20} {r['spec']:<16} {r['semantics']:<9} {r['backend']:<7} {r['delay']:>5} "
               f"{r['ms_per_update']:>9.3f} {r['offline_ms']:>12.2f} ({r['steps']:>3}) {r['max_abs_diff']:>9.2g}")
-    result = {"python": platform.python_version(), "numpy": np.__version__, "machine": platform.machine(),
-              "rows": rows}
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
-    print(f"wrote {out}")
+    write_result(args.out, {"rows": rows})
 
 
 if __name__ == "__main__":
