@@ -162,3 +162,14 @@ def test_sample_errors_name_the_array_and_its_shape() -> None:
     live.finish()
     with pytest.raises(strelc.StrelError, match="finished"):
         live.update(sig, adj, edges)
+
+
+def test_jax_online_equals_offline() -> None:
+    jax = pytest.importorskip("jax")
+    jnp = jax.numpy
+    tr = ref.random_trace(np.random.default_rng(3), 4, 8)
+    jt = Trace({k: jnp.asarray(v) for k, v in tr.signals.items()}, tr.attributes, jnp.asarray(tr.adjacency),
+               {k: jnp.asarray(v) for k, v in tr.edges.items()})
+    mon = strelc.compile(DECLS + "spec phi = G[0, 2] (x > 0 | O[0, 1] somewhere[hops <= 1] y > 0.5);",
+                         backend="jax")
+    assert_online_equals_offline(mon, jt, "jax")
