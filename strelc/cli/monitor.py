@@ -32,6 +32,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true",
                    help="print one JSON object per spec (one per line; infinities as the strings \"Infinity\", "
                         "\"-Infinity\")")
+    p.add_argument("--explain", action="store_true",
+                   help="say why the value at --at (and --agent) is what it is: the deciding sub-formula, step, "
+                        "agent and route, as a tree with source positions (exact robust values)")
+    p.add_argument("--agent", type=int, default=None, metavar="L",
+                   help="with --explain: the agent to explain (1-based, as in the table; default: the agent that "
+                        "decides the team value)")
     p.add_argument("--out", metavar="FILE.npz", default=None,
                    help="also write the full arrays: values (*batch, T, N) and team (*batch, T); with several "
                         "specs, <spec>/values and <spec>/team")
@@ -47,6 +53,10 @@ def run(args: argparse.Namespace) -> int:
     program = load(args.spec)
     specs = [program.spec(args.spec_name)] if args.spec_name or not program.specs else list(program.specs)
     trace = load_npz(args.trace)
+    if args.explain:
+        from strelc.cli.explain import explain_specs
+
+        return explain_specs(program, specs, trace, args)
     arrays: dict[str, Any] = {}
     for n, spec in enumerate(specs):
         values, team = _evaluate(program, spec, trace, args)

@@ -113,6 +113,21 @@ class Monitor:
 
         return OnlineMonitor(self, attributes)
 
+    def explain(self, trace: Trace, t: int = 0, agent: int | None = None, source: Any = None) -> Any:
+        """Why the spec has its value at (t, agent) (0-based; None: the team's deciding agent), as a
+        :class:`strelc.explain.Report` (``strelc.explain.render`` prints it).  Always the exact robust
+        value: under other semantics the report says so.  The trace must be unbatched."""
+        from strelc.explain import explain
+        from strelc.explain.witness import labels_of
+        from strelc.traces import Trace as _Trace
+
+        B = self._B
+        host = _Trace({k: B.to_numpy(v) for k, v in trace.signals.items()}, trace.attributes,
+                      B.to_numpy(trace.adjacency), {k: B.to_numpy(v) for k, v in trace.edges.items()})
+        n = host.adjacency.shape[-1]
+        return explain(self.spec, host, t, agent, source=source, labels=labels_of(trace.attributes, n),
+                       note=exact_robust_note(self.params))
+
     def robustness(self, signals: Mapping[str, Array], attributes: Mapping[str, Any], adjacency: Array,
                    edges: Mapping[str, Array] | None = None) -> MonitorResult:
         """Values (*batch, T, N) and team value (*batch, T) of the spec on these arrays."""
@@ -187,3 +202,12 @@ def _requirements(graph: ir.Graph, decls: Declarations | None) -> Requirements:
     for name, _ in graph.attributes():
         attrs[name] = tuple(decls.attributes[name]) if decls is not None and name in decls.attributes else None
     return Requirements(graph.signals(), attrs, graph.edge_functions())
+
+
+def exact_robust_note(p: Params) -> str:
+    """What an explanation says when the monitor's semantics is not the exact robust one it explains."""
+    if p.semantics == "robust" and p.beta is None:
+        return ""
+    what = p.semantics + ("" if p.beta is None else f", beta={p.beta:g}")
+    return f"explains the exact robust value (beta unset), not the {what} value"
+
