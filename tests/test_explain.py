@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from itertools import pairwise
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -151,3 +152,21 @@ def test_cli_explain_case_study(capsys: pytest.CaptureFixture[str]) -> None:
     assert "23:12  collision_free & connected & at_goal" in out
     assert main(["monitor", "examples/manet.strel", "examples/manet_trace.npz", "--explain", "--agent", "8"]) == 1
     assert "--agent 8 is outside the team (agents 1..7)" in capsys.readouterr().err
+
+
+def test_cli_explain_a_let_and_plot_its_route(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "route.png"
+    assert main(["monitor", "examples/manet.strel", "examples/manet_trace.npz", "--explain", "--spec", "connected",
+                 "--at", "2", "--plot", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "best route 1 -> 5 (dist 1.897): its endpoint's value decides" in text and out.stat().st_size > 0
+
+
+def test_draw_route_draws_arrows() -> None:
+    from strelc.agents.plot import _pyplot, draw_route
+
+    fig, ax = _pyplot().subplots()
+    draw_route(ax, np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), (0, 1, 2))
+    assert sum(p.get_gid() == "route" for p in ax.patches) == 3  # the start ring and two arrows
+    with pytest.raises(strelc.StrelError, match=r"shape \(N, 2\)"):
+        draw_route(ax, np.zeros((3, 3)), (0, 1))

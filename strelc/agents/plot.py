@@ -407,3 +407,17 @@ def role_labels(attributes: Mapping[str, Any], n: int) -> list[str]:
         if set(values) & set(COLOURS):
             return values
     return attrs[0] if attrs else ["agent"] * n
+
+
+def draw_route(ax: Any, positions: np.ndarray, route: Sequence[int], colour: str = "tab:orange") -> None:
+    """Draw a route (0-based agents, in order) over a team snapshot: arrows between the agents'
+    ``positions`` (N, 2) and a ring around its start; artists carry gid ``route``."""
+    from matplotlib.patches import Circle, FancyArrowPatch
+
+    p = np.asarray(positions, dtype=np.float64)
+    if p.ndim != 2 or p.shape[-1] != 2:
+        raise StrelError(f"positions must have shape (N, 2), got {p.shape}")
+    ax.add_patch(Circle(tuple(p[route[0]]), 0.14, fill=False, lw=2.0, color=colour, gid="route", zorder=6))
+    for a, b in itertools.pairwise(route):
+        ax.add_patch(FancyArrowPatch(tuple(p[a]), tuple(p[b]), arrowstyle="-|>", mutation_scale=14, lw=2.4,
+                                     color=colour, shrinkA=6, shrinkB=6, gid="route", zorder=6))

@@ -11,7 +11,15 @@ import json
 from typing import Any
 
 
-def explain_specs(program: Any, specs: list[Any], trace: Any, args: argparse.Namespace) -> int:
+def chosen(program: Any, name: str | None) -> list[Any]:
+    """The specs to explain: ``--spec NAME`` (a spec or a let), else every spec of the file."""
+    lets = {let.name: let for let in program.lets}
+    if name in lets:
+        return [lets[name]]
+    return [program.spec(name)] if name or not program.specs else list(program.specs)
+
+
+def explain_specs(program: Any, trace: Any, args: argparse.Namespace) -> int:
     """Print one explanation (text, or JSON with ``--json``) per monitored spec."""
     from strelc.cli.monitor import _check_terms
     from strelc.diagnostics import TraceError
@@ -24,7 +32,7 @@ def explain_specs(program: Any, specs: list[Any], trace: Any, args: argparse.Nam
 
     note = exact_robust_note(Params(semantics=args.semantics, beta=args.beta))
     agent = None if args.agent is None else args.agent - 1
-    for n, spec in enumerate(specs):
+    for n, spec in enumerate(chosen(program, args.spec_name)):
         try:
             validate(trace, program.decls, _requirements(lower_spec(spec, program.decls), program.decls))
         except TraceError as e:
@@ -34,6 +42,8 @@ def explain_specs(program: Any, specs: list[Any], trace: Any, args: argparse.Nam
         report = explain(spec, trace, args.at, agent, source=program.source,
                          labels=labels_of({a: trace.attributes[a] for a in program.decls.attributes
                                            if a in trace.attributes}, n_agents), note=note)
+        if args.plot:
+            plot_route(report, trace, args.plot)
         if args.json:
             print(json.dumps(report_json(report)))
             continue
@@ -41,3 +51,29 @@ def explain_specs(program: Any, specs: list[Any], trace: Any, args: argparse.Nam
             print()
         print(render(report))
     return 0
+
+
+def plot_route(report: Any, trace: Any, path: str) -> None:
+    """The team at the step of the explanation's deciding route, with that route drawn on it
+    (positions are the signals x and y)."""
+    import numpy as np
+
+    from strelc.agents.plot import draw_route, plot_snapshots, save_figure
+    from strelc.diagnostics import StrelError
+    from strelc.explain.tree import agent_name, deciding_route, fmt_value, source_text
+
+    if not {"x", "y"} <= set(trace.signals):
+        raise StrelError(f"--plot draws the team at its positions: the trace needs signals x and y "
+                         f"(it has {', '.join(sorted(trace.signals)) or 'none'})")
+    node = deciding_route(report.tree)
+    if node is None:
+        raise StrelError(f"--plot: the explanation of spec '{report.spec}' has no route to draw (no spatial "
+                         "operator decides its value)")
+    pos = np.stack([np.asarray(trace.signals["x"], float), np.asarray(trace.signals["y"], float)], axis=-1)
+    fig = plot_snapshots(pos, [lab.split(",")[0] for lab in report.labels] or ["agent"] * pos.shape[1],
+                         np.asarray(trace.adjacency, bool), steps=[node.t])
+    ax = fig.axes[0]
+    draw_route(ax, pos[node.t], node.route)
+    ax.set_title(f"{source_text(node.formula, report.source, 40)} = {fmt_value(node.value)}\n"
+                 f"at k = {node.t}, agent {agent_name(node.agent, report.labels)}", fontsize=8)
+    save_figure(fig, path)

@@ -21,7 +21,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", metavar="SPEC", help="a .strel file ('-' reads standard input)")
     p.add_argument("trace", metavar="TRACE", help="a trace .npz (keys signal/<name>, attribute/<name>, adjacency, "
                                                   "edge/<name>; see docs/traces.md)")
-    add_semantics_arguments(p, spec_help="monitor only this spec (default: every spec of the file, in order)")
+    add_semantics_arguments(p, spec_help="monitor only this spec (default: every spec of the file, in order); "
+                                         "with --explain also a let")
     p.add_argument("--at", type=int, default=0, metavar="T", help="time step to report (default 0)")
     p.add_argument("--backend", choices=("numpy", "torch", "jax"), default="numpy")
     p.add_argument("--lets", action="store_true",
@@ -38,6 +39,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--agent", type=int, default=None, metavar="L",
                    help="with --explain: the agent to explain (1-based, as in the table; default: the agent that "
                         "decides the team value)")
+    p.add_argument("--plot", metavar="OUT.png", default=None,
+                   help="with --explain: draw the team at the step of the deciding route, with the route "
+                        "(positions from the signals x and y)")
     p.add_argument("--out", metavar="FILE.npz", default=None,
                    help="also write the full arrays: values (*batch, T, N) and team (*batch, T); with several "
                         "specs, <spec>/values and <spec>/team")
@@ -51,12 +55,12 @@ def run(args: argparse.Namespace) -> int:
     from strelc.traces import atomic_write, load_npz
 
     program = load(args.spec)
-    specs = [program.spec(args.spec_name)] if args.spec_name or not program.specs else list(program.specs)
-    trace = load_npz(args.trace)
     if args.explain:
         from strelc.cli.explain import explain_specs
 
-        return explain_specs(program, specs, trace, args)
+        return explain_specs(program, load_npz(args.trace), args)
+    specs = [program.spec(args.spec_name)] if args.spec_name or not program.specs else list(program.specs)
+    trace = load_npz(args.trace)
     arrays: dict[str, Any] = {}
     for n, spec in enumerate(specs):
         values, team = _evaluate(program, spec, trace, args)

@@ -122,3 +122,17 @@ def report_json(report: Report) -> dict[str, Any]:
 
     return {"spec": report.spec, "t": report.t, "agent": report.agent + 1, "team": json_ready(report.team),
             "note": report.note, "tree": node(report.tree)}
+
+
+def deciding_route(e: Explanation) -> Explanation | None:
+    """The first node (top down) with a route of at least one hop, else the first with any route."""
+    found: list[Explanation] = []
+
+    def walk(n: Explanation) -> None:
+        if n.route is not None:
+            found.append(n)
+        for c in n.children:
+            walk(c)
+
+    walk(e)
+    return next((n for n in found if len(n.route or ()) > 1), found[0] if found else None)

@@ -196,7 +196,9 @@ class _Evaluator:
             child = self.explain(left, t, j)
             part = f"the left side at agent {j + 1} on the way is its bottleneck"
         word = "worst endpoint" if negated else "best route"
-        why = f"{word} {' -> '.join(str(j + 1) for j in route)} ({b.function} {length:g}): {part}"
+        why = f"{word} {' -> '.join(str(j + 1) for j in route)} ({b.function} {length:.4g}): {part}"
+        if (v < 0) != negated:
+            why += "; no route does better" if not negated else "; no endpoint is worse"
         return Explanation(f, t, l, v, why, (child,), sign, route, length, rv)
 
     def _spatial(self, f: ast.Spatial, t: int, l: int, v: float, sign: int) -> Explanation:
@@ -211,7 +213,7 @@ class _Evaluator:
         route, d = found
         rv = tuple((j, float(x[j])) for j in route)
         j = next(j for j, xv in rv if xv == v)
-        why = (f"best escape {' -> '.join(str(a + 1) for a in route)} (shortest {f.bound.function} {d:g} to its end): "
+        why = (f"best escape {' -> '.join(str(a + 1) for a in route)} (shortest {f.bound.function} {d:.4g} to its end): "
                f"agent {j + 1} is its bottleneck")
         return Explanation(f, t, l, v, why, (self.explain(f.operand, t, j),), sign, route, d, rv)
 
