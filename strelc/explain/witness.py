@@ -213,8 +213,8 @@ class _Evaluator:
         route, d = found
         rv = tuple((j, float(x[j])) for j in route)
         j = next(j for j, xv in rv if xv == v)
-        why = (f"best escape {' -> '.join(str(a + 1) for a in route)} (shortest {f.bound.function} {d:.4g} to its end): "
-               f"agent {j + 1} is its bottleneck")
+        path = " -> ".join(str(a + 1) for a in route)
+        why = f"best escape {path} (shortest {f.bound.function} {d:.4g} to its end): agent {j + 1} is its bottleneck"
         return Explanation(f, t, l, v, why, (self.explain(f.operand, t, j),), sign, route, d, rv)
 
 
