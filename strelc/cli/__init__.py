@@ -20,16 +20,19 @@ class ExitCode(IntEnum):
     INTERNAL = 3
 
 
-SUBCOMMANDS: tuple[str, ...] = ("check", "fmt", "compile", "monitor", "plot", "synth", "dataset", "train", "evaluate")
+SUBCOMMANDS: tuple[str, ...] = ("check", "fmt", "compile", "monitor", "plot", "synth", "dataset", "train", "evaluate",
+                                "import", "export")
+#: Subcommands whose module name differs from the command (``import`` is a Python keyword).
+MODULES: dict[str, str] = {"import": "import_mls", "export": "export_mls"}
 
 
 def _available() -> dict[str, object]:
     mods = {}
     for name in SUBCOMMANDS:
         try:
-            mods[name] = importlib.import_module(f"strelc.cli.{name}")
+            mods[name] = importlib.import_module(f"strelc.cli.{MODULES.get(name, name)}")
         except ModuleNotFoundError as e:  # a subcommand not written yet
-            if e.name != f"strelc.cli.{name}":
+            if e.name != f"strelc.cli.{MODULES.get(name, name)}":
                 raise
     return mods
 

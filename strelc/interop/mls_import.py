@@ -1,0 +1,246 @@
+"""MoonLight script -> strelc program (``strelc import FILE.mls``).
+
+What maps to what (docs/moonlight.md): ``real``/``int`` signals -> ``signal``; a signal of an
+enumerated ``type`` -> an ``attribute`` (constant over time in strelc); edge variables ->
+``edge``, except ``hop``, which becomes the built-in ``hops`` (MoonLight's examples give it 1 on
+every edge); a formula referenced by another -> ``let``, every other -> ``spec``.  MoonLight's
+precedence is decided by :mod:`strelc.interop.mls_parse`; the strelc printer then parenthesises
+for strelc's, so meaning is kept.  Anything without a strelc form is an error at its line and
+column in the .mls file.
+"""
+
+from __future__ import annotations
+
+from strelc.diagnostics import StrelError, UnsupportedError, error_from
+from strelc.interop.mls_parse import Interval, Node, Script, VarDecl, parse_script
+from strelc.source import Span
+from strelc.syntax import ast
+
+#: The MoonLight edge variable read as strelc's built-in hop count.
+HOP = "hop"
+_TEMPORAL = {"eventually": "F", "globally": "G", "once": "O", "historically": "H"}
+_REL = {"<": "<", "<=": "<=", "=<": "<=", "==": "==", ">=": ">=", "=>": ">=", ">": ">"}
+_ARITH = {"+": "+", "-": "-", "*": "*", "/": "/"}
+_STREL_WORDS = frozenset("F G O H U S and or not implies iff always until since surround signal attribute edge const "
+                         "let spec hops in abs sqrt min max true false inf".split())
+
+
+def import_mls(text: str, name: str = "<string>") -> ast.Program:
+    """The strelc program of a MoonLight script (raises StrelError at the .mls position)."""
+    return _Importer(parse_script(text, name)).program()
+
+
+class _Importer:
+    def __init__(self, script: Script) -> None:
+        self.s = script
+        self.types = {n: elems for n, elems, _ in script.types}
+        self.signals: dict[str, VarDecl] = {}
+        self.attributes: dict[str, VarDecl] = {}
+        self.edges: dict[str, VarDecl] = {}
+        self.constants = {n for n, _, _ in script.constants}
+        self.formulas = {f[0] for f in script.formulas}
+        self.referenced: set[str] = set()
+
+    def error(self, span: Span, message: str, cls: type[StrelError] = UnsupportedError) -> StrelError:
+        return error_from(self.s.source, span, message, cls)
+
+    def name(self, n: str, span: Span) -> str:
+        if n in _STREL_WORDS:
+            raise self.error(span, f"'{n}' is a strelc keyword; rename it in the script")
+        return n
+
+    # -- declarations -------------------------------------------------------------------
+    def program(self) -> ast.Program:
+        for v in self.s.signals:
+            self.name(v.name, v.span)
+            if v.type in ("int", "real"):
+                self.signals[v.name] = v
+            elif v.type == "bool":
+                raise self.error(v.span, f"boolean signal '{v.name}' has no strelc form (strelc signals are real); "
+                                 f"declare it 'real {v.name};' and test '{v.name} > 0'")
+            elif v.type in self.types:
+                self.attributes[v.name] = v
+            else:
+                raise self.error(v.span, f"unknown type '{v.type}' (declare it with 'type {v.type} = a | b;')",
+                                 StrelError)
+        for v in self.s.edges:
+            if v.type == "bool" or v.type in self.types:
+                raise self.error(v.span, f"edge variable '{v.name}' must be int or real to be a distance in strelc")
+            if v.name != HOP:
+                self.edges[self.name(v.name, v.span)] = v
+        decls: list[ast.Decl] = [ast.AttributeDecl(n, self.types[v.type], v.span) for n, v in self.attributes.items()]
+        if self.signals:
+            decls.append(ast.SignalDecl(tuple(self.signals), self.s.signals[0].span))
+        if self.edges:
+            decls.append(ast.EdgeDecl(tuple(self.edges), next(iter(self.edges.values())).span))
+        for n, value, span in self.s.constants:
+            decls.append(ast.ConstDecl(self.name(n, span), self.term(value), span))
+        bodies = []
+        for n, params, body, span, _ in self.s.formulas:
+            if params:
+                raise self.error(params[0].span, f"formula '{n}' has parameters; strelc formulas have none "
+                                 "(write one formula per parameter value)")
+            bodies.append((self.name(n, span), self.formula(body), span))
+        for n, body, span in bodies:
+            cls = ast.LetDecl if n in self.referenced else ast.SpecDecl
+            decls.append(cls(n, body, span))
+        return ast.Program(tuple(decls))
+
+    # -- formulas -----------------------------------------------------------------------
+    def formula(self, m: Node) -> ast.Formula:
+        k, sp = m.kind, m.span
+        if k == "group":
+            return self.formula(m.args[0])
+        if k in ("true", "false"):
+            return ast.BoolConst(k == "true", sp)
+        if k == "ref":
+            if m.text in self.formulas:
+                self.referenced.add(m.text)
+                return ast.Ref(m.text, sp)
+            what = "a signal" if m.text in self.signals else "a constant" if m.text in self.constants else None
+            if what:
+                raise self.error(sp, f"'{m.text}' is {what}, not a formula; compare it, e.g. '{m.text} > 0'",
+                                 StrelError)
+            raise self.error(sp, f"unknown name '{m.text}'", StrelError)
+        if k == "not":
+            return ast.Not(self.formula(m.args[0]), sp)
+        if k == "bin" and m.text in ("&", "|", "->"):
+            cls = {"&": ast.And, "|": ast.Or, "->": ast.Implies}[m.text]
+            return cls(self.formula(m.args[0]), self.formula(m.args[1]), sp)
+        if k == "rel":
+            return self.compare(m)
+        if k in _TEMPORAL:
+            iv, arg = m.args
+            return ast.Temporal(_TEMPORAL[k], self.steps(iv, sp), self.formula(arg), sp)  # type: ignore[arg-type]
+        if k in ("until", "since"):
+            iv, left, right = m.args
+            return ast.TemporalBinary("U" if k == "until" else "S", self.steps(iv, sp), self.formula(left),
+                                      self.formula(right), sp)
+        if k == "reach":
+            dist, iv, left, right = m.args
+            return ast.Reach(self.bound(dist, iv, "reach", sp), self.formula(left), self.formula(right), sp)
+        if k == "escape":
+            dist, iv, arg = m.args
+            return ast.Escape(self.bound(dist, iv, "escape", sp), self.formula(arg), sp)
+        if k in ("somewhere", "everywhere"):
+            dist, iv, arg = m.args
+            if iv is None:
+                raise self.error(sp, f"'{k}' needs a distance interval here ('{k}(hop)[0, 2] ...'): MoonLight "
+                                 "0.3.1 cannot monitor it without one")
+            return ast.Spatial(k, self.bound(dist, iv, k, sp), self.formula(arg), sp)  # type: ignore[arg-type]
+        if k == "next":
+            raise self.error(sp, "MoonLight's spatial 'next' has no strelc form")
+        if k == "call":
+            raise self.error(sp, f"'{m.text}(...)' calls a parametric formula; strelc formulas have no parameters")
+        if k == "sign":
+            raise self.error(sp, f"MoonLight reads '{m.text}' here as applied to everything on its right (its unary "
+                             f"'{m.text}' binds loosest); add parentheses")
+        raise self.error(sp, "expected a formula here, found a value (MoonLight's comparisons bind looser than "
+                         "'|', '&', '->' and the temporal and spatial operators; add parentheses)", StrelError)
+
+    def compare(self, m: Node) -> ast.Formula:
+        left, right = (_strip(a) for a in m.args)
+        for a, b in ((left, right), (right, left)):
+            if a.kind == "ref" and a.text in self.attributes:
+                elems = self.types[self.attributes[a.text].type]
+                if m.text != "==" or b.kind != "ref" or b.text not in elems:
+                    raise self.error(m.span, f"'{a.text}' is an enumerated signal: strelc tests it as "
+                                     f"'{a.text} == label' with a label of {{{', '.join(elems)}}}")
+                return ast.AttrTest(a.text, b.text, m.span)
+        return ast.Compare(_REL[m.text], self.term(m.args[0]), self.term(m.args[1]), m.span)  # type: ignore[arg-type]
+
+    # -- terms --------------------------------------------------------------------------
+    def term(self, m: Node) -> ast.Term:
+        k, sp = m.kind, m.span
+        if k == "group":
+            return self.term(m.args[0])
+        if k in ("int", "real"):
+            return ast.Num(float(m.text), sp)
+        if k == "ref":
+            if m.text in self.signals or m.text in self.constants:
+                return ast.Name(m.text, sp)
+            if m.text in self.attributes:
+                raise self.error(sp, f"'{m.text}' is an enumerated signal; strelc tests it only as "
+                                 f"'{m.text} == label'")
+            raise self.error(sp, f"unknown name '{m.text}'" + (" (a formula, where a value is expected)"
+                                                                 if m.text in self.formulas else ""), StrelError)
+        if k == "sign":
+            inner = self.term(m.args[0])
+            return inner if m.text == "+" else ast.Neg(inner, sp)
+        if k == "bin" and m.text in _ARITH:
+            return ast.BinOp(_ARITH[m.text], self.term(m.args[0]), self.term(m.args[1]), sp)  # type: ignore[arg-type]
+        if k == "bin" and m.text == "%":
+            raise self.error(sp, "MoonLight's '%' has no strelc form")
+        if k == "fn":
+            args = tuple(self.term(a) for a in m.args)
+            if m.text in ("abs", "sqrt", "min", "max"):
+                return ast.Call(m.text, args, sp)  # type: ignore[arg-type]
+            if m.text == "pow":
+                return ast.BinOp("^", args[0], args[1], sp)
+            if m.text == "hypot":
+                sq = tuple(ast.BinOp("^", a, ast.Num(2.0, sp), sp) for a in args)
+                return ast.Call("sqrt", (ast.BinOp("+", sq[0], sq[1], sp),), sp)
+            raise self.error(sp, f"MoonLight's '{m.text}' has no strelc form (strelc has abs, sqrt, min, max, ^)")
+        if k == "inf":
+            raise self.error(sp, "'inf' is only an interval end in strelc", StrelError)
+        if k == "bin" or k in ("not", "rel", "true", "false") or k in _TEMPORAL or k in ("until", "since", "reach"):
+            raise self.error(sp, f"MoonLight reads '{_text(self.s, m)}' here as a value: its formula operators bind "
+                             "tighter than its comparisons and arithmetic; add parentheses", StrelError)
+        raise self.error(sp, "expected a value here")
+
+    # -- intervals ----------------------------------------------------------------------
+    def steps(self, iv: Interval | None, span: Span) -> ast.Interval:
+        if iv is None:
+            return ast.Interval(0, "inf", span)
+        return ast.Interval(self.step(iv.lo, False), self.step(iv.hi, True), iv.span)
+
+    def step(self, m: Node, upper: bool) -> ast.Step:
+        m = _strip(m)
+        if m.kind == "inf" and upper:
+            return "inf"
+        if m.kind == "int" or (m.kind == "real" and float(m.text).is_integer()):
+            return int(float(m.text))
+        if m.kind == "ref" and m.text in self.constants:
+            return m.text
+        raise self.error(m.span, "a time bound must be a whole number of steps, a constant or inf (strelc samples "
+                         "the signals at t = 0, 1, 2, ...)")
+
+    def end(self, m: Node) -> ast.Term:
+        m = _strip(m)
+        if m.kind == "inf":
+            return ast.Name("inf", m.span)
+        if m.kind in ("int", "real"):
+            return ast.Num(float(m.text), m.span)
+        if m.kind == "ref" and m.text in self.constants:
+            return ast.Name(m.text, m.span)
+        raise self.error(m.span, "a distance bound must be a number, a constant or inf")
+
+    def bound(self, dist: Node | None, iv: Interval, op: str, span: Span) -> ast.DistBound:
+        fn = "hops"
+        if dist is not None:
+            d = _strip(dist)
+            if d.kind != "ref" or (d.text not in self.edges and d.text != HOP):
+                raise self.error(dist.span, "a distance must be an edge variable of the 'space' block (strelc "
+                                 "distances are sums of one edge attribute)")
+            fn = "hops" if d.text == HOP else d.text
+        lo, hi = self.end(iv.lo), self.end(iv.hi)
+        if isinstance(lo, ast.Name) and lo.name == "inf":
+            raise self.error(iv.lo.span, "the lower end of a distance interval cannot be inf", StrelError)
+        unbounded = isinstance(hi, ast.Name) and hi.name == "inf"
+        zero = isinstance(lo, ast.Num) and lo.value == 0
+        if op == "escape" and unbounded:
+            return ast.DistBound(fn, ">=", lo, None, iv.span)
+        if op != "escape" and zero:
+            return ast.DistBound(fn, "<=", hi, None, iv.span)
+        return ast.DistBound(fn, "in", hi, lo, iv.span)
+
+
+def _strip(m: Node) -> Node:
+    while m.kind == "group":
+        m = m.args[0]
+    return m
+
+
+def _text(script: Script, m: Node) -> str:
+    text = " ".join(script.source.text[m.span.start:m.span.end].split())
+    return text if len(text) <= 40 else text[:39] + "…"
