@@ -184,8 +184,9 @@ class _Importer:
         if k == "inf":
             raise self.error(sp, "'inf' is only an interval end in strelc", StrelError)
         if k == "bin" or k in ("not", "rel", "true", "false") or k in _TEMPORAL or k in ("until", "since", "reach"):
-            raise self.error(sp, f"MoonLight reads '{_text(self.s, m)}' here as a value: its formula operators bind "
-                             "tighter than its comparisons and arithmetic; add parentheses", StrelError)
+            trap = _formula_operator(m) or m
+            raise self.error(trap.span, f"MoonLight reads '{_text(self.s, trap)}' here as a value: its formula "
+                             "operators bind tighter than its comparisons and arithmetic; add parentheses", StrelError)
         raise self.error(sp, "expected a value here")
 
     # -- intervals ----------------------------------------------------------------------
@@ -239,6 +240,20 @@ def _strip(m: Node) -> Node:
     while m.kind == "group":
         m = m.args[0]
     return m
+
+
+def _formula_operator(m: Node) -> Node | None:
+    """The first formula operator (| & -> temporal reach) inside ``m``, where MoonLight's precedence
+    put it among values: the place to add parentheses."""
+    if (m.kind == "bin" and m.text in ("&", "|", "->")) or m.kind in _TEMPORAL or m.kind in ("until", "since",
+                                                                                             "reach"):
+        return m
+    for a in m.args:
+        if isinstance(a, Node) and a.kind != "group":
+            found = _formula_operator(a)
+            if found is not None:
+                return found
+    return None
 
 
 def _text(script: Script, m: Node) -> str:
