@@ -44,7 +44,7 @@ HOPS1 = ast.DistBound("hops", "<=", ast.Num(1.0))
     ("escape (hop)[2, inf] A", ast.Escape(ast.DistBound("hops", ">=", ast.Num(2.0)), A)),
     ("somewhere (dist)[1, 3] A",
      ast.Spatial("somewhere", ast.DistBound("dist", "in", ast.Num(3.0), ast.Num(1.0)), A)),
-    ("somewhere [0, 2] A", ast.Spatial("somewhere", ast.DistBound("hops", "<=", ast.Num(2.0)), A)),  # default: 1 per edge
+    ("somewhere [0, 2] A", ast.Spatial("somewhere", ast.DistBound("hops", "<=", ast.Num(2.0)), A)),  # 1 per edge
     ("{A} | B", ast.Or(A, B)),
 ])
 def test_moonlight_precedence(mls: str, expected: ast.Formula) -> None:
