@@ -29,64 +29,61 @@ from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from test_conformance import TRACES, fast  # noqa: E402
 
+import strelc  # noqa: E402
+from strelc.interop import export_mls, import_mls  # noqa: E402
+from strelc.interop.mls_import import HOP  # noqa: E402
+from strelc.interop.mls_parse import parse_script  # noqa: E402
 from strelc.lower.config import Params  # noqa: E402
-from strelc.syntax import ast  # noqa: E402
+from strelc.syntax import ast, printer  # noqa: E402
 
-HEADER = "signal { real x; real y; }\nspace { edges { real hop; real w; } }\ndomain minmax;\n"
-
-
-def ml_formula(f: ast.Formula) -> str:
-    """MoonLight script text of the fragment we cross-check."""
-    if isinstance(f, ast.Compare):
-        assert isinstance(f.left, ast.Name) and isinstance(f.right, ast.Num) and f.op in ("<", ">")
-        return f"({f.left.name} {f.op} {float(f.right.value)!r})"
-    if isinstance(f, ast.Not):
-        return f"(!{ml_formula(f.operand)})"
-    if isinstance(f, (ast.And, ast.Or)):
-        op = "&" if isinstance(f, ast.And) else "|"
-        return f"({ml_formula(f.left)} {op} {ml_formula(f.right)})"
-    if isinstance(f, ast.Reach):
-        lo, hi = ref.ref_bound(f.bound).lo, ref.ref_bound(f.bound).hi
-        fn = "hop" if f.bound.function == "hops" else f.bound.function
-        return f"({ml_formula(f.left)} reach ({fn})[{float(lo)!r}, {float(hi)!r}] {ml_formula(f.right)})"
-    if isinstance(f, ast.Escape):
-        b = ref.ref_bound(f.bound)
-        fn = "hop" if f.bound.function == "hops" else f.bound.function
-        return f"(escape ({fn})[{float(b.lo)!r}, {float(b.hi)!r}] {ml_formula(f.operand)})"
-    if isinstance(f, ast.Spatial):
-        b = ref.ref_bound(f.bound)
-        fn = "hop" if f.bound.function == "hops" else f.bound.function
-        return f"({f.op} ({fn})[{float(b.lo)!r}, {float(b.hi)!r}] {ml_formula(f.operand)})"
-    raise TypeError(f"outside the cross-checked fragment: {f!r}")
+def script_of(f: ast.Formula) -> str:
+    """The MoonLight script ``strelc export --mls`` writes for one formula over x, y and the edge w."""
+    return export_mls(strelc.check(f"signal x, y;\nedge w;\nspec phi = {printer.format_formula(f)};\n"))
 
 
 _SCRIPTS: dict[str, Any] = {}
 
 
-def moonlight_values(f: ast.Formula, trace: ref.Trace) -> np.ndarray:
-    """(T, N) MoonLight min-max values of ``f`` on ``trace`` (``w`` and ``hop`` edge labels)."""
-    text = HEADER + f"formula phi = {ml_formula(f)};\n"
-    if text not in _SCRIPTS:
-        _SCRIPTS[text] = moonlight.ScriptLoader.loadFromText(text).getMonitor("phi")
-    mon = _SCRIPTS[text]
+def moonlight_run(script: str, trace: ref.Trace, formula: str = "phi") -> np.ndarray:
+    """(T, N) MoonLight values of ``formula`` of ``script``: signals and edge variables in the
+    script's order (its ``hop`` is 1 on every edge)."""
+    if script not in _SCRIPTS:
+        _SCRIPTS[script] = moonlight.ScriptLoader.loadFromText(script)
+    mon = _SCRIPTS[script].getMonitor(formula)
+    decl = parse_script(script)
     adj = np.asarray(trace.adjacency, dtype=bool)
-    w = np.asarray(trace.edges.get("w", adj * 1.0), dtype=float)
     T, N = adj.shape[0], adj.shape[1]
+    weights = [adj * 1.0 if v.name == HOP else np.asarray(trace.edges[v.name], dtype=float) for v in decl.edges]
     times = [float(t) for t in range(T)]
-    graph = [[[float(i), float(j), 1.0, float(w[t, i, j])] for i in range(N) for j in range(N) if adj[t, i, j]]
-             for t in range(T)]
+    graph = [[[float(i), float(j), *(float(w[t, i, j]) for w in weights)] for i in range(N) for j in range(N)
+              if adj[t, i, j]] for t in range(T)]
     for t in range(T):  # jnius cannot convert an empty edge list; a self loop is harmless for reach with lo = 0
         if not graph[t]:
-            graph[t] = [[0.0, 0.0, 1.0, 1.0]]
-    x, y = (np.asarray(trace.signals[s], dtype=float) for s in ("x", "y"))
-    sig = [[[float(x[t, n]), float(y[t, n])] for t in range(T)] for n in range(N)]
-    res = mon.monitor(times, graph, times, sig)
+            graph[t] = [[0.0, 0.0, *([1.0] * len(weights))]]
+    sig = [np.asarray(trace.signals[v.name], dtype=float) for v in decl.signals]
+    values = [[[float(x[t, n]) for x in sig] for t in range(T)] for n in range(N)]
+    if not decl.edges:  # a temporal script: MoonLight monitors one signal at a time
+        res = [mon.monitor(times, values[n]) for n in range(N)]
+    else:
+        res = mon.monitor(times, graph, times, values)
     out = np.empty((T, N))
     for n, loc in enumerate(res):
         pts = np.array(loc, dtype=float)
         for t in range(T):
-            out[t, n] = pts[pts[:, 0] <= t + 1e-9][-1, 1]
+            seen = pts[pts[:, 0] <= t + 1e-9]
+            out[t, n] = seen[-1, 1] if len(seen) else np.nan  # past operators' output starts late
     return out
+
+
+def strelc_run(script: str, trace: ref.Trace, formula: str = "phi") -> np.ndarray:
+    """(T, N) strelc values of ``formula`` of ``script``, through ``strelc import``."""
+    prog = strelc.check(import_mls(script, "script.mls"))
+    return np.asarray(strelc.compile(prog, spec=formula)(trace).values)
+
+
+def moonlight_values(f: ast.Formula, trace: ref.Trace) -> np.ndarray:
+    """(T, N) MoonLight min-max values of ``f`` on ``trace`` (signals x, y; edge w)."""
+    return moonlight_run(script_of(f), trace)
 
 
 def _path(n: int, x: list[float], y: list[float] | None = None, T: int = 1) -> ref.Trace:
@@ -162,3 +159,76 @@ def test_counterexample_somewhere_everywhere_timing() -> None:
     # while reach (same graph, same step) reads the right step: (x > -1) reach[hops <= 1] (y > 0) = 3 at t = 0
     r = ast.Reach(b, ast.Compare(">", ast.Name("x"), ast.Num(-10.0)), Y0)
     np.testing.assert_array_equal(moonlight_values(r, trace), ref.evaluate(r, trace))
+
+
+# ------------------------------------------- imported scripts, where MoonLight follows the definition
+
+
+@st.composite
+def _fragment(draw: st.DrawFn) -> ast.Formula:
+    """Boolean and bounded future temporal operators over reach with a zero lower bound, over atoms: the
+    fragment where MoonLight follows the published semantics when every operand changes at every step
+    (temporal operators only at the top, so reach never reads a temporal operand that stays constant)."""
+    atom = st.builds(ast.Compare, st.sampled_from(("<", ">")), st.sampled_from((ast.Name("x"), ast.Name("y"))),
+                     st.integers(-4, 4).map(lambda k: ast.Num(k / 4)))
+    boolean = st.recursive(atom, lambda s: st.one_of(st.builds(ast.Not, s), st.builds(ast.And, s, s),
+                                                       st.builds(ast.Or, s, s), st.builds(ast.Implies, s, s)),
+                           max_leaves=3)
+    bound = st.builds(lambda fn, d: ast.DistBound(fn, "<=", ast.Num(d)), st.sampled_from(("hops", "w")),
+                      st.integers(0, 6).map(lambda k: k / 2))
+    spatial = st.one_of(boolean, st.builds(ast.Reach, bound, boolean, boolean),
+                        st.builds(ast.Reach, bound, boolean, st.builds(ast.Reach, bound, boolean, boolean)))
+    iv = st.tuples(st.integers(0, 2), st.integers(0, 2)).map(lambda ab: ast.Interval(min(ab), max(ab)))
+    temporal = st.one_of(spatial, st.builds(ast.Temporal, st.sampled_from(("F", "G")), iv, spatial),
+                         st.builds(ast.TemporalBinary, st.just("U"), iv, spatial, spatial))
+    return draw(st.one_of(temporal, st.builds(ast.And, temporal, temporal), st.builds(ast.Or, temporal, temporal),
+                          st.builds(ast.Not, temporal)))
+
+
+@st.composite
+def _changing_traces(draw: st.DrawFn) -> ref.Trace:
+    """Random graphs whose signals are continuous random numbers: every operand changes at every step."""
+    n, T = draw(st.integers(2, 5)), draw(st.integers(3, 6))
+    rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
+    tr = ref.random_trace(rng, n, T, draw(st.sampled_from((0.3, 0.6, 0.9))))
+    return ref.Trace({s: rng.normal(size=(T, n)) for s in ("x", "y")}, tr.attributes, tr.adjacency, tr.edges)
+
+
+@settings(max_examples=40, deadline=None)
+@given(_fragment(), _changing_traces())
+def test_imported_scripts_agree_with_moonlight(f: ast.Formula, trace: ref.Trace) -> None:
+    script = script_of(f)
+    horizon = int(strelc.check(import_mls(script)).spec("phi").horizon)
+    T = np.asarray(trace.adjacency).shape[0]
+    inside = slice(0, max(T - horizon, 0))  # MoonLight's output ends where a window leaves the trace
+    ours = strelc_run(script, trace)
+    np.testing.assert_array_equal(ours, ref.evaluate(f, trace))
+    np.testing.assert_allclose(moonlight_run(script, trace)[inside], ours[inside], rtol=0, atol=1e-12,
+                               err_msg=script)
+
+
+def test_counterexample_reach_reads_the_next_change_point() -> None:
+    # path 1 - 2, q = 1, 1, -2 at both agents: (q > 0) reach[hops <= 1] (q > 0) is 1, 1, -2 by the definition;
+    # MoonLight reads the operand of the next change point (t = 2) already at t = 1
+    script = ("signal { real q; }\nspace { edges { int hop; } }\ndomain minmax;\n"
+              "formula phi = (q > 0) reach (hop)[0, 1] (q > 0);\n")
+    q = np.array([[1.0, 1.0], [1.0, 1.0], [-2.0, -2.0]])
+    trace = ref.Trace({"q": q}, {}, _path(2, [0.0, 0.0], T=3).adjacency, {})
+    np.testing.assert_array_equal(strelc_run(script, trace), [[1, 1], [1, 1], [-2, -2]])
+    np.testing.assert_array_equal(moonlight_run(script, trace), [[1, 1], [-2, -2], [-2, -2]])
+
+
+def _one_agent(x: list[float]) -> ref.Trace:
+    return ref.Trace({"x": np.array(x, dtype=float).reshape(-1, 1)}, {}, np.zeros((len(x), 1, 1), dtype=bool), {})
+
+
+def test_counterexample_temporal_windows() -> None:
+    head = "signal { real x; }\ndomain minmax;\n"
+    # a value repeated inside the window: x = 2, 1, 2, 3, eventually [0, 2] at t = 1 is max(1, 2, 3) = 3
+    ev = head + "formula phi = eventually [0, 2] (x > 0);\n"
+    assert strelc_run(ev, _one_agent([2, 1, 2, 3]))[:2, 0].tolist() == [2.0, 3.0]
+    assert moonlight_run(ev, _one_agent([2, 1, 2, 3]))[:2, 0].tolist() == [2.0, 2.0]
+    # once [1, 2] at t = 2 is max(x(0), x(1)) = 5; MoonLight gives max(x(1), x(2)), once [0, 1]
+    once = head + "formula phi = once [1, 2] (x > 0);\n"
+    assert strelc_run(once, _one_agent([5, 1, 2, 3, 0]))[2:, 0].tolist() == [5.0, 2.0, 3.0]
+    assert moonlight_run(once, _one_agent([5, 1, 2, 3, 0]))[2:, 0].tolist() == [2.0, 3.0, 3.0]
