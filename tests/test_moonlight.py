@@ -36,6 +36,7 @@ from strelc.interop.mls_parse import parse_script  # noqa: E402
 from strelc.lower.config import Params  # noqa: E402
 from strelc.syntax import ast, printer  # noqa: E402
 
+
 def script_of(f: ast.Formula) -> str:
     """The MoonLight script ``strelc export --mls`` writes for one formula over x, y and the edge w."""
     return export_mls(strelc.check(f"signal x, y;\nedge w;\nspec phi = {printer.format_formula(f)};\n"))
