@@ -159,12 +159,30 @@ def _refs(f: ast.Formula) -> bool:
 def test_cli_import_export(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     mls, back = tmp_path / "manet.mls", tmp_path / "manet.strel"
     assert main(["export", "--mls", "examples/manet.strel", "-o", str(mls)]) == 0
-    assert "formula connected = (globally [3, 13] ((role == endDevice) -> " in mls.read_text()
+    assert "formula connected = (globally [3, 13] ((role_endDevice > 0) -> " in mls.read_text()
     assert main(["import", str(mls), "-o", str(back)]) == 0
-    original, imported = strelc.load("examples/manet.strel"), strelc.load(str(back))
-    assert [s.formula for s in imported.specs] == [s.formula for s in original.specs]  # the same meaning, checked
+    from strelc.traces import load_npz
+
+    trace = load_npz("examples/manet_trace.npz")  # the same values (x^2 went out as x * x)
+    original, imported = (strelc.compile(p, spec="phi")(trace).values for p in ("examples/manet.strel", str(back)))
+    assert (original == imported).all()
     bad = tmp_path / "bad.mls"
     bad.write_text(HEAD + "formula p = globally (a > 0) | a;\n")
     assert main(["import", str(bad), "-o", str(tmp_path / "out.strel")]) == 1
     err = capsys.readouterr().err
     assert f"{bad}:4:32: error: 'a' is a signal, not a formula" in err and not (tmp_path / "out.strel").exists()
+
+
+def test_attribute_passed_as_label_signals() -> None:
+    text = ("/* strelc attribute kind: sensor, relay */\nsignal { real kind_sensor; real kind_relay; real b; }\n"
+            "domain minmax;\nformula p = (kind_relay > 0) | (b > 1);\n")
+    prog = import_mls(text)
+    assert prog.decls[:2] == (ast.AttributeDecl("kind", ("sensor", "relay")), ast.SignalDecl(("b",)))
+    assert prog.decls[2] == ast.SpecDecl("p", ast.Or(ast.AttrTest("kind", "relay"),
+                                                     ast.Compare(">", ast.Name("b"), ast.Num(1.0))))
+    with pytest.raises(StrelError, match="tests it only as 'kind_relay > 0'") as e:
+        import_mls(text.replace("(kind_relay > 0)", "(kind_relay > 1)"))
+    assert (e.value.line, e.value.column) == (4, 14)
+    with pytest.raises(StrelError, match="needs the signals kind_relay") as e:
+        import_mls(text.replace("real kind_relay; ", ""))
+    assert (e.value.line, e.value.column) == (1, 1)

@@ -61,7 +61,8 @@ def moonlight_run(script: str, trace: ref.Trace, formula: str = "phi") -> np.nda
     for t in range(T):  # jnius cannot convert an empty edge list; a self loop is harmless for reach with lo = 0
         if not graph[t]:
             graph[t] = [[0.0, 0.0, *([1.0] * len(weights))]]
-    sig = [np.asarray(trace.signals[v.name], dtype=float) for v in decl.signals]
+    sig = [np.asarray(trace.signals[v.name], dtype=float) if v.name in trace.signals else label_signal(v.name, trace)
+           for v in decl.signals]
     values = [[[float(x[t, n]) for x in sig] for t in range(T)] for n in range(N)]
     if not decl.edges:  # a temporal script: MoonLight monitors one signal at a time
         res = [mon.monitor(times, values[n]) for n in range(N)]
@@ -76,10 +77,21 @@ def moonlight_run(script: str, trace: ref.Trace, formula: str = "phi") -> np.nda
     return out
 
 
+def label_signal(name: str, trace: ref.Trace) -> np.ndarray:
+    """The (T, N) +-1 signal ``role_a`` by which an exported script receives the attribute label ``role == a``."""
+    T = np.asarray(trace.adjacency).shape[0]
+    for attr, labels in trace.attributes.items():
+        for lab in set(np.asarray(labels).tolist()):
+            if name == f"{attr}_{lab}":
+                return np.broadcast_to(np.where(np.asarray(labels) == lab, 1.0, -1.0), (T, len(labels)))
+    raise KeyError(name)
+
+
 def strelc_run(script: str, trace: ref.Trace, formula: str = "phi") -> np.ndarray:
     """(T, N) strelc values of ``formula`` of ``script``, through ``strelc import``."""
     prog = strelc.check(import_mls(script, "script.mls"))
-    return np.asarray(strelc.compile(prog, spec=formula)(trace).values)
+    spec = next((let for let in prog.lets if let.name == formula), None) or prog.spec(formula)
+    return np.asarray(strelc.compile(spec)(trace).values)
 
 
 def moonlight_values(f: ast.Formula, trace: ref.Trace) -> np.ndarray:
@@ -233,3 +245,17 @@ def test_counterexample_temporal_windows() -> None:
     once = head + "formula phi = once [1, 2] (x > 0);\n"
     assert strelc_run(once, _one_agent([5, 1, 2, 3, 0]))[2:, 0].tolist() == [5.0, 2.0, 3.0]
     assert moonlight_run(once, _one_agent([5, 1, 2, 3, 0]))[2:, 0].tolist() == [2.0, 3.0, 3.0]
+
+
+def test_exported_case_study_agrees_with_moonlight() -> None:
+    # strelc export --mls examples/manet.strel, run by MoonLight on examples/manet_trace.npz (the role passed
+    # as the +-1 signals role_endDevice, role_router, role_coordinator): the values at t = 0, horizon 13 of 13
+    from strelc.traces import load_npz
+
+    script = export_mls(strelc.load("examples/manet.strel"))
+    trace = load_npz("examples/manet_trace.npz")
+    for name in ("collision_free", "connected", "at_goal", "phi"):
+        np.testing.assert_array_equal(moonlight_run(script, trace, name)[0], strelc_run(script, trace, name)[0],
+                                      err_msg=name)
+    phi = np.asarray(strelc.compile("examples/manet.strel")(trace).values)[0]
+    np.testing.assert_array_equal(strelc_run(script, trace)[0], phi)

@@ -43,6 +43,7 @@ class _Exporter:
         self.checked = checked
         self.decls = checked.decls
         self.labels = {lab: a for a, labs in checked.decls.attributes.items() for lab in labs}
+        self._uses_hops = False
 
     def error(self, span: Span, message: str) -> StrelError:
         return error_from(self.checked.source, span, message, UnsupportedError)
@@ -55,18 +56,14 @@ class _Exporter:
     def script(self, domain: str) -> str:
         prog = self.checked.program
         out = [f"/* exported by strelc from {self.checked.source.name} */"]
-        types = {a: "T_" + a for a in self.decls.attributes}
-        for d in prog.decls:
-            if isinstance(d, ast.AttributeDecl):
-                for lab in d.labels:
-                    self.name(lab, d.span)
-                out.append(f"type {self.name(types[d.name], d.span)} = {' | '.join(d.labels)};")
         for d in prog.decls:
             if isinstance(d, ast.ConstDecl):
                 out.append(f"const {self.name(d.name, d.span)} = {self.term(d.value)};")
         sigs = [f"real {self.name(n, d.span)};" for d in prog.decls if isinstance(d, ast.SignalDecl) for n in d.names]
-        sigs += [f"{types[d.name]} {self.name(d.name, d.span)};" for d in prog.decls
-                 if isinstance(d, ast.AttributeDecl)]
+        for d in prog.decls:  # MoonLight 0.3.1 cannot name a type's elements in a formula: +-1 signals instead
+            if isinstance(d, ast.AttributeDecl):
+                out.append(f"/* strelc attribute {d.name}: {', '.join(d.labels)} */")
+                sigs += [f"real {self.name(f'{d.name}_{lab}', d.span)};" for lab in d.labels]
         if not sigs:
             raise StrelError(f"{self.checked.source.name}: error: a MoonLight script needs a signal; this program "
                              "declares none")
@@ -82,15 +79,13 @@ class _Exporter:
             out.append(f"formula {self.name(d.name, d.span)} = {text};")
         return "\n".join(out) + "\n"
 
-    _uses_hops = False
-
     # -- formulas -----------------------------------------------------------------------
     def formula(self, f: ast.Formula) -> str:
         if isinstance(f, ast.BoolConst):
             return "true" if f.value else "false"
         if isinstance(f, ast.AttrTest):
-            attr = f.attribute or self.labels.get(f.label)
-            return f"({attr} == {f.label})"
+            attr = f.attribute or self.labels[f.label]
+            return f"({attr}_{f.label} > 0)"
         if isinstance(f, ast.Ref):
             return f.name
         if isinstance(f, ast.Compare):
@@ -160,13 +155,16 @@ class _Exporter:
             return f"(-{self.term(t.operand)})"
         if isinstance(t, ast.BinOp):
             if t.op == "^":
-                return f"pow({self.term(t.left)}, {self.term(t.right)})"
+                k = t.right.value if isinstance(t.right, ast.Num) else None
+                if k is None or not k.is_integer() or not 1 <= k <= 8:
+                    raise self.error(t.span, "MoonLight 0.3.1 cannot load pow() (its type checker recurses "
+                                     "forever on binary functions): only powers 1..8 export, as products")
+                base = self.term(t.left)
+                return "(" + " * ".join([base] * int(k)) + ")"
             return f"({self.term(t.left)} {t.op} {self.term(t.right)})"
         if isinstance(t, ast.Call):
             if t.func in ("abs", "sqrt"):
                 return f"{t.func}({self.term(t.args[0])})"
-            out = self.term(t.args[-1])
-            for a in reversed(t.args[:-1]):
-                out = f"{t.func}({self.term(a)}, {out})"
-            return out
+            raise self.error(t.span, f"MoonLight 0.3.1 cannot load {t.func}() (its type checker recurses forever "
+                             "on binary functions)")
         raise TypeError(f"not a term: {t!r}")

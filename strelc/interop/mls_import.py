@@ -1,7 +1,9 @@
 """MoonLight script -> strelc program (``strelc import FILE.mls``).
 
-What maps to what (docs/moonlight.md): ``real``/``int`` signals -> ``signal``; a signal of an
-enumerated ``type`` -> an ``attribute`` (constant over time in strelc); edge variables ->
+What maps to what (docs/moonlight.md): ``real``/``int`` signals -> ``signal``; the signals
+``role_a, role_b`` of a ``/* strelc attribute role: a, b */`` comment (+1 where the agent has
+the label, -1 elsewhere, tested as ``role_a > 0``), or a signal of an enumerated ``type``, -> an
+``attribute`` (constant over time in strelc); edge variables ->
 ``edge``, except ``hop``, which becomes the built-in ``hops`` (MoonLight's examples give it 1 on
 every edge); a formula referenced by another -> ``let``, every other -> ``spec``.  MoonLight's
 precedence is decided by :mod:`strelc.interop.mls_parse`; the strelc printer then parenthesises
@@ -35,7 +37,10 @@ class _Importer:
         self.s = script
         self.types = {n: elems for n, elems, _ in script.types}
         self.signals: dict[str, VarDecl] = {}
-        self.attributes: dict[str, VarDecl] = {}
+        self.attributes: dict[str, tuple[str, ...]] = {}
+        #: signal role_a -> (role, a), for the attributes passed as +-1 signals
+        self.label_signals = {f"{n}_{lab}": (n, lab) for n, (labels, _) in script.attributes.items()
+                              for lab in labels}
         self.edges: dict[str, VarDecl] = {}
         self.constants = {n for n, _, _ in script.constants}
         self.formulas = {f[0] for f in script.formulas}
@@ -53,13 +58,15 @@ class _Importer:
     def program(self) -> ast.Program:
         for v in self.s.signals:
             self.name(v.name, v.span)
+            if v.type in ("int", "real") and v.name in self.label_signals:
+                continue
             if v.type in ("int", "real"):
                 self.signals[v.name] = v
             elif v.type == "bool":
                 raise self.error(v.span, f"boolean signal '{v.name}' has no strelc form (strelc signals are real); "
                                  f"declare it 'real {v.name};' and test '{v.name} > 0'")
             elif v.type in self.types:
-                self.attributes[v.name] = v
+                self.attributes[v.name] = self.types[v.type]
             else:
                 raise self.error(v.span, f"unknown type '{v.type}' (declare it with 'type {v.type} = a | b;')",
                                  StrelError)
@@ -68,7 +75,14 @@ class _Importer:
                 raise self.error(v.span, f"edge variable '{v.name}' must be int or real to be a distance in strelc")
             if v.name != HOP:
                 self.edges[self.name(v.name, v.span)] = v
-        decls: list[ast.Decl] = [ast.AttributeDecl(n, self.types[v.type], v.span) for n, v in self.attributes.items()]
+        declared = {v.name for v in self.s.signals}
+        for n, (labels, span) in self.s.attributes.items():
+            missing = [f"{n}_{lab}" for lab in labels if f"{n}_{lab}" not in declared]
+            if missing:
+                raise self.error(span, f"attribute '{n}' needs the signals {', '.join(missing)} (+1 where the agent "
+                                 "has the label, -1 elsewhere)", StrelError)
+            self.attributes[n] = labels
+        decls: list[ast.Decl] = [ast.AttributeDecl(n, labels) for n, labels in self.attributes.items()]
         if self.signals:
             decls.append(ast.SignalDecl(tuple(self.signals), self.s.signals[0].span))
         if self.edges:
@@ -140,13 +154,18 @@ class _Importer:
 
     def compare(self, m: Node) -> ast.Formula:
         left, right = (_strip(a) for a in m.args)
+        if left.kind == "ref" and left.text in self.label_signals:
+            if m.text != ">" or right.kind != "int" or int(right.text) != 0:
+                raise self.error(m.span, f"'{left.text}' passes an attribute label: strelc tests it only as "
+                                 f"'{left.text} > 0'")
+            return ast.AttrTest(*self.label_signals[left.text], m.span)
         for a, b in ((left, right), (right, left)):
             if a.kind == "ref" and a.text in self.attributes:
-                elems = self.types[self.attributes[a.text].type]
-                if m.text != "==" or b.kind != "ref" or b.text not in elems:
-                    raise self.error(m.span, f"'{a.text}' is an enumerated signal: strelc tests it as "
-                                     f"'{a.text} == label' with a label of {{{', '.join(elems)}}}")
-                return ast.AttrTest(a.text, b.text, m.span)
+                labels = self.attributes[a.text]
+                if m.text == "==" and b.kind == "ref" and b.text in labels:
+                    return ast.AttrTest(a.text, b.text, m.span)
+                raise self.error(m.span, f"'{a.text}' is an attribute in strelc: it is tested only as "
+                                 f"'{a.text} == label' with a label of {{{', '.join(labels)}}}")
         return ast.Compare(_REL[m.text], self.term(m.args[0]), self.term(m.args[1]), m.span)  # type: ignore[arg-type]
 
     # -- terms --------------------------------------------------------------------------
@@ -159,8 +178,10 @@ class _Importer:
         if k == "ref":
             if m.text in self.signals or m.text in self.constants:
                 return ast.Name(m.text, sp)
+            if m.text in self.label_signals:
+                raise self.error(sp, f"'{m.text}' passes an attribute label; strelc tests it only as '{m.text} > 0'")
             if m.text in self.attributes:
-                raise self.error(sp, f"'{m.text}' is an enumerated signal; strelc tests it only as "
+                raise self.error(sp, f"'{m.text}' is an attribute in strelc; it is tested only as "
                                  f"'{m.text} == label'")
             raise self.error(sp, f"unknown name '{m.text}'" + (" (a formula, where a value is expected)"
                                                                  if m.text in self.formulas else ""), StrelError)

@@ -65,6 +65,8 @@ class Script:
     edges: tuple[VarDecl, ...]
     domain: str
     formulas: tuple[tuple[str, tuple[VarDecl, ...], Node, Span, bool], ...]  # name, parameters, body, span, default
+    #: ``/* strelc attribute role: a, b */``: the attribute ``role`` passed as signals role_a, role_b (+-1)
+    attributes: dict[str, tuple[tuple[str, ...], Span]] = field(default_factory=dict)
 
 
 KEYWORDS = frozenset("""const formula default int real bool type minmax boolean domain signal space edges until since
@@ -86,6 +88,8 @@ BINARY: dict[str, int] = {"->": 27, "|": 26, "&": 25, "until": 24, "since": 23, 
 #: Prefix operators and the precedence their operand is read at.
 PREFIX: dict[str, int] = {"escape": 21, "eventually": 20, "globally": 19, "once": 18, "historically": 17,
                           "somewhere": 16, "everywhere": 15, "next": 14, "!": 10, "+": 3, "-": 3}
+_HINT = re.compile(r"/\*\s*strelc attribute\s+([A-Za-z_]\w*)\s*:\s*(.*?)\s*\*/", re.S)
+_LABEL = re.compile(r"^[A-Za-z_]\w*$")
 _TEMPORAL = ("eventually", "globally", "once", "historically")
 _SPATIAL = ("escape", "somewhere", "everywhere", "next")
 
@@ -215,7 +219,18 @@ class _Parser:
         if not formulas:
             raise self.error(self.tok, "a MoonLight script needs at least one formula")
         return Script(self.source, tuple(types), tuple(consts), tuple(signals), tuple(edges), domain.text,
-                      tuple(formulas))
+                      tuple(formulas), self.attribute_hints())
+
+    def attribute_hints(self) -> dict[str, tuple[tuple[str, ...], Span]]:
+        """The ``/* strelc attribute role: a, b */`` comments: an attribute passed as +-1 signals role_a, role_b."""
+        out: dict[str, tuple[tuple[str, ...], Span]] = {}
+        for m in _HINT.finditer(self.source.text):
+            labels = tuple(x.strip() for x in m.group(2).split(","))
+            if not all(_LABEL.match(x) for x in labels) or len(set(labels)) != len(labels):
+                raise _error(self.source, m.start(), m.end(), "expected 'strelc attribute NAME: label, label, ...' "
+                             "(distinct names) in this comment")
+            out[m.group(1)] = (labels, span_of(self.source, m.start(), m.end()))
+        return out
 
     def var(self, end: str | None) -> VarDecl:
         t = self.tok
