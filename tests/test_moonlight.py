@@ -192,8 +192,9 @@ def _fragment(draw: st.DrawFn) -> ast.Formula:
     spatial = st.one_of(boolean, st.builds(ast.Reach, bound, boolean, boolean),
                         st.builds(ast.Reach, bound, boolean, st.builds(ast.Reach, bound, boolean, boolean)))
     iv = st.tuples(st.integers(0, 2), st.integers(0, 2)).map(lambda ab: ast.Interval(min(ab), max(ab)))
+    from0 = st.integers(0, 2).map(lambda b: ast.Interval(0, b))  # MoonLight's until with a > 0 differs
     temporal = st.one_of(spatial, st.builds(ast.Temporal, st.sampled_from(("F", "G")), iv, spatial),
-                         st.builds(ast.TemporalBinary, st.just("U"), iv, spatial, spatial))
+                         st.builds(ast.TemporalBinary, st.just("U"), from0, spatial, spatial))
     return draw(st.one_of(temporal, st.builds(ast.And, temporal, temporal), st.builds(ast.Or, temporal, temporal),
                           st.builds(ast.Not, temporal)))
 
@@ -207,7 +208,7 @@ def _changing_traces(draw: st.DrawFn) -> ref.Trace:
     return ref.Trace({s: rng.normal(size=(T, n)) for s in ("x", "y")}, tr.attributes, tr.adjacency, tr.edges)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=int(os.environ.get('STRELC_ML_EXAMPLES', '40')), deadline=None)
 @given(_fragment(), _changing_traces())
 def test_imported_scripts_agree_with_moonlight(f: ast.Formula, trace: ref.Trace) -> None:
     script = script_of(f)
@@ -245,6 +246,11 @@ def test_counterexample_temporal_windows() -> None:
     once = head + "formula phi = once [1, 2] (x > 0);\n"
     assert strelc_run(once, _one_agent([5, 1, 2, 3, 0]))[2:, 0].tolist() == [5.0, 2.0, 3.0]
     assert moonlight_run(once, _one_agent([5, 1, 2, 3, 0]))[2:, 0].tolist() == [2.0, 3.0, 3.0]
+    # until with a lower bound > 0: x = 1, -2, 3, -4, 5, (x < 0) until [1, 2] (x > 0) at t = 0 is
+    # max(min(x(1), -x(0)), min(x(2), -x(0), -x(1))) = max(-2, -1) = -1
+    until = head + "formula phi = (x < 0) until [1, 2] (x > 0);\n"
+    assert strelc_run(until, _one_agent([1, -2, 3, -4, 5]))[:3, 0].tolist() == [-1.0, 2.0, -3.0]
+    assert moonlight_run(until, _one_agent([1, -2, 3, -4, 5]))[:3, 0].tolist() == [1.0, 2.0, 3.0]
 
 
 def test_exported_case_study_agrees_with_moonlight() -> None:
