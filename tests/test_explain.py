@@ -170,3 +170,17 @@ def test_draw_route_draws_arrows() -> None:
     assert sum(p.get_gid() == "route" for p in ax.patches) == 3  # the start ring and two arrows
     with pytest.raises(strelc.StrelError, match=r"shape \(N, 2\)"):
         draw_route(ax, np.zeros((3, 3)), (0, 1))
+
+
+@pytest.mark.parametrize("doc", ["docs/explain.md", "README.md"])
+def test_documented_explanations_are_real(doc: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import re
+    import shlex
+
+    blocks = re.findall(r"```console\n\$ (strelc monitor [^\n]*--explain[^\n]*)\n(.*?)```", Path(doc).read_text(),
+                        re.S)
+    assert blocks
+    for command, expected in blocks:
+        argv = [str(tmp_path / "route.png") if a.endswith(".png") else a for a in shlex.split(command)[1:]]
+        assert main(argv) == 0
+        assert capsys.readouterr().out == expected, command
