@@ -184,3 +184,9 @@ def test_documented_explanations_are_real(doc: str, tmp_path: Path, capsys: pyte
         argv = [str(tmp_path / "route.png") if a.endswith(".png") else a for a in shlex.split(command)[1:]]
         assert main(argv) == 0
         assert capsys.readouterr().out == expected, command
+
+
+def test_nan_is_reported_not_chased() -> None:
+    prog = strelc.check(SRC + "spec p = F[0, 0] (x > 1) & (x < 5);")
+    e = explain(prog.spec("p"), _path_trace([math.nan, 2.0]), 0, 0).tree
+    assert math.isnan(e.value) and "not a number" in e.why and not e.children

@@ -83,6 +83,8 @@ class _Evaluator:
         def node(why: str, children: tuple[Explanation, ...] = (), **kw: Any) -> Explanation:
             return Explanation(f, t, l, v, why, children, sign, **kw)
 
+        if math.isnan(v):
+            return node("not a number: a term is undefined here (strelc monitor reports where)")
         if isinstance(f, ast.BoolConst):
             return node("constant")
         if isinstance(f, ast.AttrTest):

@@ -177,20 +177,12 @@ class _Parser:
             self.expect(";")
             consts.append((name, value, self.span(t0.start)))
         self.expect("signal", "'signal' (a script declares its signals after its types and constants)")
-        self.expect("{")
-        signals = [self.var(";")]
-        while self.tok.kind != "}":
-            signals.append(self.var(";"))
-        self.take()
+        signals = self.variables()
         if self.tok.kind == "space":
             self.take()
             self.expect("{")
             self.expect("edges", "'edges'")
-            self.expect("{")
-            edges = [self.var(";")]
-            while self.tok.kind != "}":
-                edges.append(self.var(";"))
-            self.take()
+            edges = self.variables()
             self.expect("}")
         self.expect("domain", "'domain'")
         domain = self.take()
@@ -230,6 +222,15 @@ class _Parser:
                 raise _error(self.source, m.start(), m.end(), "expected 'strelc attribute NAME: label, label, ...' "
                              "(distinct names) in this comment")
             out[m.group(1)] = (labels, span_of(self.source, m.start(), m.end()))
+        return out
+
+    def variables(self) -> list[VarDecl]:
+        """``{ type name; ... }`` (at least one)."""
+        self.expect("{")
+        out = [self.var(";")]
+        while self.tok.kind != "}":
+            out.append(self.var(";"))
+        self.take()
         return out
 
     def var(self, end: str | None) -> VarDecl:
