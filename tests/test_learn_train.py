@@ -92,16 +92,16 @@ def test_normalizer_inputs_and_targets() -> None:
 
 
 def test_distance_features_against_a_brute_force_on_numpy_and_torch() -> None:
-    from strelc.learn.features import other_agents, pair_distances
+    from strelc.learn.features import distance_pairs, pair_distances
 
     rng = np.random.default_rng(1)
     q = rng.normal(size=(3, 5, 2))
     ctrl = (0, 3)
     brute = np.array([[np.hypot(*(q[b, c] - q[b, j])) for c in ctrl for j in range(5) if j != c] for b in range(3)])
-    others = other_agents(5, ctrl)
-    np.testing.assert_allclose(pair_distances(q, ctrl, others), brute, atol=1e-9)
+    pairs = distance_pairs(5, ctrl)
+    np.testing.assert_allclose(pair_distances(q, pairs), brute, atol=1e-9)
     t = torch.tensor(q, requires_grad=True)
-    d = pair_distances(t, ctrl, others)
+    d = pair_distances(t, pairs)
     np.testing.assert_allclose(d.detach().numpy(), brute, atol=1e-9)
     d.sum().backward()
     assert t.grad is not None and torch.isfinite(t.grad).all()

@@ -16,7 +16,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from strelc.diagnostics import StrelError
-from strelc.learn.features import pair_distances
 from strelc.learn.store import fingerprint
 
 if TYPE_CHECKING:
@@ -78,26 +77,48 @@ def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
     controls = np.empty((B, H, nc, 2))
     moving[:, 0] = qc
     norm = ctl.normalizer
-    team = q.copy() if norm.controlled is not None else None  # the whole team now, for the distances
-    others = norm.others if norm.controlled is not None else None
+    pairs = _pair_offsets(q, ctrl, norm.pairs) if norm.controlled is not None else None
+    x = np.empty((B, 2 * nc + norm.n_distances))  # what the folded first layer reads
+    clip = lo is not None and hi is not None and dyn.bounds is not None and dyn.bounds.mode == "clip"
     for k in range(H):
-        x = qc.reshape(B, 2 * nc)
-        if team is not None and norm.controlled is not None:
-            team[:, ctrl] = qc
-            x = np.concatenate([x, pair_distances(team, norm.controlled, others)], axis=1)
-        u = step(x, biases[k]).reshape(B, nc, 2).astype(np.float64)
-        if lo is not None and hi is not None and dyn.bounds is not None and dyn.bounds.mode == "clip":
-            u = np.minimum(np.maximum(u, lo), hi)
-        elif dyn.bounds is not None:
-            u = _admissible(dyn, u)
-        controls[:, k] = u
-        qc = qc + dyn.dt * u if simple else _integrate(scenario, q, controls[:, : k + 1])[:, ctrl]
+        x[:, : 2 * nc] = qc.reshape(B, 2 * nc)
+        if pairs is not None:  # pair_distances of the team now, as one small product on the moving agents
+            diff = np.matmul(pairs[0], qc)
+            diff += pairs[1]
+            np.hypot(diff[..., 0], diff[..., 1], out=x[:, 2 * nc:])
+        y = step(x, biases[k]).reshape(B, nc, 2)
+        if clip:  # the usual case, in as few calls as the step allows
+            np.clip(y, lo, hi, out=controls[:, k])
+        else:
+            controls[:, k] = y if dyn.bounds is None else _admissible(dyn, y.astype(np.float64))
+        if simple:
+            np.add(qc, controls[:, k] if dyn.dt == 1 else dyn.dt * controls[:, k], out=moving[:, k + 1])
+        else:
+            moving[:, k + 1] = _integrate(scenario, q, controls[:, : k + 1])[:, ctrl]
         if disturbance is not None:
-            qc = qc + disturbance[:, k]
-        moving[:, k + 1] = qc
+            moving[:, k + 1] += disturbance[:, k]
+        qc = moving[:, k + 1]
     positions = np.repeat(q[:, None], H + 1, axis=1)
     positions[:, :, ctrl] = moving
     return positions, controls
+
+
+def _pair_offsets(q0: np.ndarray, ctrl: list[int],
+                  pairs: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The differences q[src] - q[dst] of :func:`strelc.learn.features.pair_distances` as A @ q_c + offset:
+    A (P, nc) has +1 / -1 where src / dst is a moving agent, the offset (B, P, 2) holds the fixed agents'
+    positions (they never move in closed loop)."""
+    src, dst = pairs
+    where = {a: i for i, a in enumerate(ctrl)}
+    A = np.zeros((len(src), len(ctrl)))
+    offset = np.zeros((len(q0), len(src), 2))
+    for p, (a, b) in enumerate(zip(src, dst, strict=True)):
+        for agent, sign in ((a, 1.0), (b, -1.0)):
+            if agent in where:
+                A[p, where[agent]] += sign
+            else:
+                offset[:, p] += sign * q0[:, agent]
+    return A, offset
 
 
 def _folded(ctl: Controller, q0: np.ndarray, ctrl: list[int],

@@ -25,21 +25,22 @@ import numpy as np
 STD_FLOOR = 1e-3
 
 
-def other_agents(n_agents: int, controlled: tuple[int, ...]) -> np.ndarray:
-    """(nc, N - 1): for each controlled agent, the indices of the others, in order."""
-    return np.array([[j for j in range(n_agents) if j != c] for c in controlled], dtype=np.int64)
+def distance_pairs(n_agents: int, controlled: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(src, dst), each (nc (N - 1),): controlled agent c against every other agent j, c-major."""
+    pairs = [(c, j) for c in controlled for j in range(n_agents) if j != c]
+    return np.array([c for c, _ in pairs], dtype=np.int64), np.array([j for _, j in pairs], dtype=np.int64)
 
 
-def pair_distances(q: Any, controlled: tuple[int, ...], others: np.ndarray) -> Any:
-    """Distances (..., nc (N - 1)) from each controlled agent to each other agent, for positions
-    (..., N, 2) as a NumPy array or a torch tensor (differentiable: the square root is of the
-    squared distance plus 1e-12)."""
-    ctrl = list(controlled)
-    diff = q[..., ctrl, None, :] - q[..., None, :, :]  # (..., nc, N, 2)
-    d = ((diff**2).sum(-1) + 1e-12) ** 0.5
-    rows = np.arange(len(ctrl))[:, None]
-    picked = d[..., rows, others]  # (..., nc, N - 1)
-    return picked.reshape(*picked.shape[:-2], -1)
+def pair_distances(q: Any, pairs: tuple[np.ndarray, np.ndarray], out: np.ndarray | None = None) -> Any:
+    """Distances (..., nc (N - 1)) of the ``pairs`` (:func:`distance_pairs`) for positions (..., N, 2),
+    a NumPy array (into ``out`` if given) or a torch tensor (differentiable: the square root is of
+    the squared distance plus 1e-12).  Two gathers, one difference, one hypot: this runs at every
+    closed-loop step."""
+    src, dst = pairs
+    diff = q[..., src, :] - q[..., dst, :]
+    if isinstance(diff, np.ndarray):
+        return np.hypot(diff[..., 0], diff[..., 1], out=out)
+    return ((diff**2).sum(-1) + 1e-12) ** 0.5
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,7 @@ class Normalizer:
         extra: dict[str, Any] = {}
         if controlled is not None:
             controlled = tuple(int(c) for c in controlled)
-            d = pair_distances(flat, controlled, other_agents(flat.shape[-2], controlled))
+            d = pair_distances(flat, distance_pairs(flat.shape[-2], controlled))
             extra = {"controlled": controlled, "d_mean": d.mean(axis=0), "d_std": np.maximum(d.std(axis=0), STD_FLOOR)}
         return cls(flat.mean(axis=0), np.maximum(flat.std(axis=0), STD_FLOOR),
                    np.asarray(u_scale, dtype=np.float64), int(horizon), **extra)
@@ -79,9 +80,9 @@ class Normalizer:
         return 0 if self.controlled is None else len(self.controlled) * (self.n_agents - 1)
 
     @property
-    def others(self) -> np.ndarray:
+    def pairs(self) -> tuple[np.ndarray, np.ndarray]:
         assert self.controlled is not None
-        return other_agents(self.n_agents, self.controlled)
+        return distance_pairs(self.n_agents, self.controlled)
 
     @property
     def n_inputs(self) -> int:
@@ -94,7 +95,7 @@ class Normalizer:
         t = np.broadcast_to(np.asarray(k, dtype=np.float64) / self.horizon, z.shape[:-1])[..., None]
         parts = [z, t]
         if self.controlled is not None:
-            parts.append((pair_distances(q, self.controlled, self.others) - self.d_mean) / self.d_std)
+            parts.append((pair_distances(q, self.pairs) - self.d_mean) / self.d_std)
         return np.concatenate(parts, axis=-1)
 
     def sequence(self, positions: np.ndarray) -> np.ndarray:

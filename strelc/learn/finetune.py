@@ -49,10 +49,11 @@ def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalize
     std = torch.as_tensor(norm.std, dtype=q0.dtype)
     scale = torch.as_tensor(norm.u_scale, dtype=q0.dtype)
     q, state, qs, us = q0, None, [q0], []
+    pairs = norm.pairs if norm.controlled is not None else None
     for k in range(scenario.horizon):
         parts = [((q - mean) / std).reshape(len(q), -1), torch.full((len(q), 1), k / norm.horizon, dtype=q0.dtype)]
         if norm.controlled is not None and norm.d_mean is not None and norm.d_std is not None:
-            d = pair_distances(q, norm.controlled, norm.others)
+            d = pair_distances(q, pairs)
             d_mean, d_std = (torch.as_tensor(a, dtype=q0.dtype) for a in (norm.d_mean, norm.d_std))
             parts.append((d - d_mean) / d_std)
         z = torch.cat(parts, dim=1)
