@@ -312,6 +312,12 @@ def sigma_ag(ag_plus: int, ag_minus: int, k_ag: float) -> float:
 # ---------------------------------------------------------------------------- evaluator
 
 
+def held_end(a: int, b: float, T: int) -> int:
+    """An interval end the loops can run to: past offset a + T every window only adds copies of
+    the held edge sample, which change no max or min, so an infinite ``b`` stops there."""
+    return int(min(b, a + T))
+
+
 class Reference:
     """Evaluates a checked formula on one trace (no batch) to a (T, N) float array."""
 
@@ -409,8 +415,9 @@ class Reference:
         raise TypeError(f"not a checked formula node: {f!r}")
 
     # -- temporal -----------------------------------------------------------------------
-    def temporal(self, op: str, a: int, b: int, x: np.ndarray) -> np.ndarray:
+    def temporal(self, op: str, a: int, b: float, x: np.ndarray) -> np.ndarray:
         T = self.T
+        b = held_end(a, b, T)
         out = np.empty_like(x)
         for t in range(T):
             if op in ("F", "G"):
@@ -421,8 +428,9 @@ class Reference:
             out[t] = vals.max(axis=0) if op in ("F", "O") else vals.min(axis=0)
         return out
 
-    def until(self, op: str, a: int, b: int, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+    def until(self, op: str, a: int, b: float, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
         T, N = self.T, self.N
+        b = held_end(a, b, T)
         out = np.full((T, N), -INF)
         for t in range(T):
             for l in range(N):
@@ -594,7 +602,7 @@ class BoolReference:
             return [[fn(a[t][n], b[t][n]) for n in range(N)] for t in range(T)]
         if isinstance(f, ast.Temporal):
             x = self.formula(f.operand)
-            lo, hi = f.interval.lo, f.interval.hi
+            lo, hi = f.interval.lo, held_end(f.interval.lo, f.interval.hi, T)
             for t in range(T):
                 if f.op in ("F", "G"):
                     ts = [min(s, T - 1) for s in range(t + lo, t + hi + 1)]
@@ -606,7 +614,7 @@ class BoolReference:
             return grid
         if isinstance(f, ast.TemporalBinary):
             x1, x2 = self.formula(f.left), self.formula(f.right)
-            lo, hi = f.interval.lo, f.interval.hi
+            lo, hi = f.interval.lo, held_end(f.interval.lo, f.interval.hi, T)
             for t in range(T):
                 for n in range(N):
                     ok = False
@@ -732,6 +740,8 @@ def _strategies() -> Any:
     @st.composite
     def intervals(draw: Any) -> ast.Interval:
         a = draw(st.integers(0, 2))
+        if draw(st.integers(0, 4)) == 0:  # to the end of the trace: [a, inf], untimed when a = 0
+            return ast.Interval(a, INF)
         return ast.Interval(a, a + draw(st.integers(0, 2)))
 
     terms = st.one_of(
@@ -790,7 +800,8 @@ def random_trace(rng: np.random.Generator, n: int, t: int, p: float = 0.5) -> Tr
 # ------------------------------------------------------------------- smooth error bound
 
 
-def smooth_error_bound(f: ast.Formula, n_agents: int, beta: float, counting: bool = False) -> float:
+def smooth_error_bound(f: ast.Formula, n_agents: int, beta: float, counting: bool = False,
+                       n_steps: int | None = None) -> float:
     """A conservative bound on |smooth - exact| for the fast implementation's smoothing.
 
     Every (smooth) max/min is 1-Lipschitz in the sup norm and a log-sum-exp over n values is
@@ -799,11 +810,17 @@ def smooth_error_bound(f: ast.Formula, n_agents: int, beta: float, counting: boo
     their |/& expansions, which bounds any flattening), temporal windows, until/since (one smin
     over the prefix and x2, one smax over the window), and the outer aggregation of reach and
     escape (min(bottleneck, rho2): 2 values; max over at most N endpoints; counting: one more
-    binary min with sigma_dist).  The inner path bottleneck is exact.
+    binary min with sigma_dist).  The inner path bottleneck is exact.  A window to ``inf`` has
+    max(a, T - 1) - a + 1 samples on a trace of ``n_steps`` = T steps (the fast form's clipping).
     """
     ln2 = math.log(2.0)
     lnN = math.log(max(n_agents, 1))
     extra = ln2 if counting else 0.0
+
+    def top(iv: ast.Interval) -> float:
+        if math.isinf(iv.hi) and n_steps is not None:
+            return max(iv.lo, n_steps - 1)
+        return iv.hi
 
     def err(g: ast.Formula) -> float:
         if isinstance(g, (ast.BoolConst, ast.AttrTest, ast.Compare)):
@@ -818,9 +835,9 @@ def smooth_error_bound(f: ast.Formula, n_agents: int, beta: float, counting: boo
         if isinstance(g, ast.Iff):
             return 2 * ln2 + max(err(g.left), err(g.right))
         if isinstance(g, ast.Temporal):
-            return math.log(g.interval.hi - g.interval.lo + 1) + err(g.operand)
+            return math.log(top(g.interval) - g.interval.lo + 1) + err(g.operand)
         if isinstance(g, ast.TemporalBinary):
-            a, b = g.interval.lo, g.interval.hi
+            a, b = g.interval.lo, top(g.interval)
             return math.log(b - a + 1) + math.log(b + 1) + max(err(g.left), err(g.right))
         if isinstance(g, ast.Reach):
             return ln2 + lnN + extra + max(err(g.left), err(g.right))

@@ -54,10 +54,15 @@ def terms(
     return st.recursive(leaves, extend, max_leaves=max_leaves)
 
 
-def intervals(max_step: int = 4) -> st.SearchStrategy[ast.Interval]:
-    return st.tuples(st.integers(0, max_step), st.integers(0, max_step)).map(
+def intervals(max_step: int = 4, unbounded: bool = False) -> st.SearchStrategy[ast.Interval]:
+    """``[a, b]`` with whole steps; with ``unbounded`` also ``[a, inf]`` and the untimed ``[0, inf]``
+    as the parser writes them (the end ``"inf"``)."""
+    bounded = st.tuples(st.integers(0, max_step), st.integers(0, max_step)).map(
         lambda ab: ast.Interval(min(ab), max(ab))
     )
+    if not unbounded:
+        return bounded
+    return bounded | st.integers(0, max_step).map(lambda a: ast.Interval(a, "inf")) | st.just(ast.Interval(0, "inf"))
 
 
 def bounds(op: str, edges: Sequence[str] = DEFAULT_EDGES) -> st.SearchStrategy[ast.DistBound]:
@@ -118,10 +123,11 @@ def formulas(
         ]
         ops = (["F", "G"] if temporal else []) + (["O", "H"] if past else [])
         if ops:
-            options.append(st.builds(ast.Temporal, st.sampled_from(ops), intervals(max_step), inner))
+            options.append(st.builds(ast.Temporal, st.sampled_from(ops), intervals(max_step, not checked), inner))
         bops = (["U"] if temporal else []) + (["S"] if past else [])
         if bops:
-            options.append(st.builds(ast.TemporalBinary, st.sampled_from(bops), intervals(max_step), inner, inner))
+            options.append(st.builds(ast.TemporalBinary, st.sampled_from(bops), intervals(max_step, not checked),
+                                      inner, inner))
         if spatial:
             options += [
                 st.builds(ast.Reach, bounds("reach", edges), inner, inner),

@@ -14,8 +14,8 @@ HEADER = "attribute role: {coordinator, router, endDevice};\nsignal x, y;\nedge 
 
 CASES = [
     ('spec phi = router & endDevice\nspec psi = router;', 1, 30, "expected ';' after the spec"),
-    ('spec phi = F router;', 1, 13, "'F' needs a time interval, e.g. 'F[0, 5]'"),
-    ('spec phi = G (x > 0);', 1, 13, "'G' needs a time interval, e.g. 'G[0, 5]'"),
+    ('spec phi = F;', 1, 13, "expected a formula or term after 'F', found ';'"),
+    ('spec phi = G ;', 1, 14, "expected a formula or term after 'G', found ';'"),
     ('spec phi = (router & endDevice;', 1, 31, "expected ')' before ';'"),
     ('spec phi = router & & endDevice;', 1, 21, "expected a formula or term after '&', found '&'"),
     ('spec phi = router reach endDevice;', 1, 24, "'reach' needs a distance bound, e.g. 'reach[hops <= 2]'"),
@@ -37,7 +37,7 @@ CASES = [
     ('const c = 1', 1, 12, "expected ';' after the constant"),
     ('spec phi = F[0, ] router;', 1, 17, "expected a whole number of steps (or a constant, or inf), found ']'"),
     ('spec phi = min(x) > 0;', 1, 12, 'min() takes at least 2 arguments, got 1'),
-    ('spec phi = x > 0 U router;', 1, 19, "'U' needs a time interval, e.g. 'U[0, 5]'"),
+    ('spec phi = x > 0 U ;', 1, 20, "expected a formula or term after 'U', found ';'"),
     ('signal x;', 1, 8, "'x' is already declared as a signal at line 2"),
     ('spec phi = unknown;', 1, 12, "unknown name 'unknown'"),
     ('spec phi = role == boss;', 1, 12, "'boss' is not a label of attribute 'role' (its labels: coordinator, router, endDevice)"),  # noqa: E501
@@ -133,11 +133,11 @@ def test_syntax_and_check_errors_have_their_own_classes() -> None:
 
 def test_render_has_the_source_line_and_a_caret() -> None:
     with pytest.raises(StrelError) as info:
-        strelc.check("signal x;\nspec p = F (x > 0);\n", "f.strel")
+        strelc.check("signal x;\nspec p = F (x > 0;\n", "f.strel")
     assert str(info.value) == (
-        "f.strel:2:11: error: 'F' needs a time interval, e.g. 'F[0, 5]'\n"
-        "    spec p = F (x > 0);\n"
-        "              ^"
+        "f.strel:2:18: error: expected ')' before ';'\n"
+        "    spec p = F (x > 0;\n"
+        "                     ^"
     )
 
 

@@ -41,12 +41,12 @@ def test_check_several_files_prefixes_names(tmp_path: Path, capsys: pytest.Captu
 
 def test_check_reports_errors_with_exit_1_and_goes_on(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.strel"
-    bad.write_text("signal x;\nspec p = F (x > 0);\n")
+    bad.write_text("signal x;\nspec p = F (x > 0;\n")
     code, out, err = run(["check", str(bad), MANET], capsys)
     assert code == 1
     assert f"{MANET}: phi: horizon 13" in out
-    head = f"{bad}:2:11: error: 'F' needs a time interval, e.g. 'F[0, 5]'"
-    assert err == f"{head}\n    spec p = F (x > 0);\n              ^\n"
+    head = f"{bad}:2:18: error: expected ')' before ';'"
+    assert err == f"{head}\n    spec p = F (x > 0;\n                     ^\n"
 
 
 def test_check_all_errors_of_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -227,8 +227,8 @@ def test_counting_matches_reference(f: ast.Formula, trace: ref.Trace, ks: tuple[
 def test_smooth_robust_within_error_bound(f: ast.Formula, trace: ref.Trace, beta: float) -> None:
     values, team = fast(f, trace, beta=beta)
     exact = ref.evaluate(f, trace, Params(), empty="strelc")
-    n = np.asarray(trace.adjacency).shape[1]
-    bound = ref.smooth_error_bound(f, n, beta)
+    T, n = np.asarray(trace.adjacency).shape[:2]
+    bound = ref.smooth_error_bound(f, n, beta, n_steps=T)
     assert np.all(np.abs(values - exact) <= bound + 1e-9), (printer.format_formula(f), bound)
     assert np.all(np.abs(team - exact.min(axis=1)) <= bound + np.log(n) / beta + 1e-9)
 

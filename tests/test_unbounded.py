@@ -72,8 +72,9 @@ def test_generated_module_reads_inf(tmp_path: Path) -> None:
 
 
 def test_round_trip_and_horizons(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    text = HEAD + "spec p = F[1, inf] (x > 0) & G[0, h] (y > 0);\nspec q = O[0, inf] (x > 0);\n"
+    text = HEAD + "spec p = F[1, inf] (x > 0) & G[0, h] (y > 0);\nspec q = O (x > 0);\n"
     assert strelc.format(text) == text
+    assert strelc.format(text.replace("O (", "O[0, inf] (")) == text  # [0, inf] is written untimed
     c = strelc.check(text)
     assert c.spec("p").horizon == float("inf") and c.spec("q").past_horizon == float("inf")
     (tmp_path / "u.strel").write_text(text)

@@ -8,9 +8,16 @@ future operators subtract a (never below 0).  ``phi S[a,b] psi`` reads phi at t 
 horizon is max(hrz(phi), hrz(psi) - a, 0); likewise the past horizon of ``phi U[a,b] psi`` is
 max(past(phi), past(psi) - a, 0).  Both are upper bounds on the steps read (exact for
 future-only formulas), which tests/test_check.py checks against brute-force enumeration.
+
+An interval to ``inf`` (``F phi``, ``G[2, inf] phi``, ``phi U psi``) makes the future horizon
+math.inf: the value at t reads to the end of whatever trace it is given.  That is a fine
+monitor, but a plan of H steps cannot be sized for it; :func:`unbounded_future` finds the
+operator to blame for the error synthesis reports.
 """
 
 from __future__ import annotations
+
+import math
 
 from strelc.syntax import ast
 
@@ -42,6 +49,19 @@ def horizons(f: ast.Formula) -> Steps:
         case ast.Ref(name=name):
             raise ValueError(f"horizon of an unchecked formula (let '{name}' not inlined)")
     raise TypeError(f"not a formula: {f!r}")
+
+
+def unbounded_future(f: ast.Formula) -> ast.Temporal | ast.TemporalBinary | None:
+    """The first (pre-order) ``F``, ``G`` or ``U`` of a checked formula whose interval runs to inf."""
+    if isinstance(f, ast.Temporal | ast.TemporalBinary) and f.op in _FUTURE and _end(f.interval.hi) == math.inf:
+        return f
+    for name in getattr(f, "__dataclass_fields__", {}):
+        child = getattr(f, name)
+        if isinstance(child, ast.Formula):  # type: ignore[misc, arg-type]
+            found = unbounded_future(child)
+            if found is not None:
+                return found
+    return None
 
 
 def _max(a: Steps, b: Steps) -> Steps:

@@ -55,6 +55,11 @@ def _tspan(tok: Token) -> Span:
                 tok.end_pos or 0)
 
 
+def _untimed(meta: Any) -> ast.Interval:
+    """The interval of an operator written without one (``F phi``, ``phi U psi``): [0, inf]."""
+    return ast.Interval(0, "inf", span=_span(meta))
+
+
 class _SoftError(Exception):
     """A grammatical mistake found while building the AST (reported with the others)."""
 
@@ -163,7 +168,12 @@ class _Build(Transformer):  # type: ignore[type-arg]
         return ast.Interval(ch[0], ch[1], span=_span(meta))
 
     def _temporal(self, op: str, meta: Any, ch: list[Any]) -> ast.Temporal:
-        return ast.Temporal(op, ch[0], self.formula(ch[1]), span=_span(meta))  # type: ignore[arg-type]
+        iv = ch[0] if len(ch) == 2 else _untimed(meta)
+        return ast.Temporal(op, iv, self.formula(ch[-1]), span=_span(meta))  # type: ignore[arg-type]
+
+    def _binary_temporal(self, op: str, meta: Any, ch: list[Any]) -> ast.TemporalBinary:
+        iv = ch[1] if len(ch) == 3 else _untimed(meta)
+        return ast.TemporalBinary(op, iv, self.formula(ch[0]), self.formula(ch[-1]), span=_span(meta))  # type: ignore[arg-type]
 
     def eventually(self, meta: Any, ch: list[Any]) -> ast.Temporal:
         return self._temporal("F", meta, ch)
@@ -178,10 +188,10 @@ class _Build(Transformer):  # type: ignore[type-arg]
         return self._temporal("H", meta, ch)
 
     def until(self, meta: Any, ch: list[Any]) -> ast.TemporalBinary:
-        return ast.TemporalBinary("U", ch[1], self.formula(ch[0]), self.formula(ch[2]), span=_span(meta))
+        return self._binary_temporal("U", meta, ch)
 
     def since(self, meta: Any, ch: list[Any]) -> ast.TemporalBinary:
-        return ast.TemporalBinary("S", ch[1], self.formula(ch[0]), self.formula(ch[2]), span=_span(meta))
+        return self._binary_temporal("S", meta, ch)
 
     # -- spatial -----------------------------------------------------------------
     def bound(self, meta: Any, ch: list[Any]) -> ast.DistBound:
@@ -256,7 +266,6 @@ _DECL_WORDS = {
     "let": "let definition",
     "spec": "spec",
 }
-_TEMPORAL_KW = {"F", "G", "O", "H", "U", "S", "eventually", "always", "once", "historically", "until", "since"}
 _SPATIAL_KW = {"reach", "escape", "somewhere", "everywhere", "surround"}
 _BINARY_KW = {"U", "S", "until", "since", "reach", "surround"}
 _EXAMPLE = {"U": "[0, 5]", "S": "[0, 5]", "until": "[0, 5]", "since": "[0, 5]", "reach": "[hops <= 2]",
@@ -339,8 +348,6 @@ def _syntax_message(text: str, err: UnexpectedInput) -> tuple[str, Span]:
             decl = _DECL_WORDS[s]
             break
 
-    if prev and prev[0] in _TEMPORAL_KW and "LSQB" in expected:
-        return f"'{prev[0]}' needs a time interval, e.g. '{prev[0]}[0, 5]'", after_prev
     if prev and prev[0] in _SPATIAL_KW and "LSQB" in expected:
         return f"'{prev[0]}' needs a distance bound, e.g. '{prev[0]}[hops <= 2]'", after_prev
     near = _near_miss(text, tok, prev, expected)

@@ -80,6 +80,9 @@ def _step(v: ast.Step) -> str:
 
 
 def _interval(iv: ast.Interval) -> str:
+    """``[a, b]``; the empty string for [0, inf], which the canonical text writes untimed (``F phi``)."""
+    if iv.lo == 0 and _step(iv.hi) == "inf":
+        return ""
     return f"[{_step(iv.lo)}, {_step(iv.hi)}]"
 
 

@@ -13,6 +13,7 @@ decision with the exact (beta unset) semantics and the boolean verdict on NumPy.
 
 from __future__ import annotations
 
+import math
 import time
 import weakref
 from dataclasses import dataclass, field
@@ -20,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from strelc.checker.horizon import unbounded_future
 from strelc.diagnostics import StrelError
 
 if TYPE_CHECKING:
@@ -266,7 +268,14 @@ def check_scenario(scenario: Scenario) -> None:
         raise SynthError(f"{scenario._where()}: error: the scenario names no [spec] file")
     if scenario.n_controlled == 0:
         raise SynthError(f"{scenario._where()}: error: the scenario has no controlled agents")
-    hrz = scenario.monitor("numpy").spec.horizon
+    spec = scenario.monitor("numpy").spec
+    hrz = spec.horizon
+    if math.isinf(hrz):
+        op = unbounded_future(spec.formula)
+        at = f" ('{op.op}' at line {op.span.line}, column {op.span.column} of {scenario.spec_file})" \
+            if op is not None and op.span.line else ""
+        raise SynthError(f"{scenario._where()}: error: spec '{spec.name}' needs a bounded horizon: an interval to inf"
+                         f"{at} reads to the end of the trace, so no plan length H covers it; give it an upper end")
     if scenario.horizon < hrz:
         raise SynthError(f"{scenario._where()}: error: horizon {scenario.horizon} is shorter than the spec's "
                          f"horizon hrz(phi) = {hrz}; the robustness at time 0 would read past the plan")
