@@ -42,11 +42,7 @@ def check(program_or_text: ast.Program | str, name: str = "<string>", text: str 
         diags = sorted(r.diags, key=lambda d: (d.line, d.column))
         raise StrelCheckError(render_all(diags), diags)
     decls = Declarations(tuple(r.signals), dict(r.attributes), tuple(r.edges), dict(r.constants))
-    lets = []
-    for name, decl in r.lets.items():
-        body = r.let_body(name)
-        if body is not None:
-            lets.append(CheckedSpec(name, body, *horizons(body), decl.span))
+    lets = [CheckedSpec(name, body, *horizons(body), r.lets[name.split("(")[0]].span) for name, body in r.let_uses()]
     return CheckedProgram(source, program, decls, tuple(specs), tuple(lets))
 
 

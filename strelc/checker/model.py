@@ -37,7 +37,8 @@ class CheckedSpec:
 
 @dataclass(frozen=True)
 class CheckedProgram:
-    """A checked file: its declarations, its specs and (as specs of their own) its ``let`` formulas."""
+    """A checked file: its declarations, its specs and (as specs of their own) its ``let`` formulas,
+    one per use with its arguments (``near(0.3)``) for a let with parameters."""
 
     source: Source
     program: ast.Program
@@ -46,17 +47,18 @@ class CheckedProgram:
     lets: tuple[CheckedSpec, ...] = ()
 
     def lets_of(self, name: str | None = None) -> tuple[CheckedSpec, ...]:
-        """The lets spec ``name`` uses, directly or through other lets, in declaration order."""
+        """The lets spec ``name`` uses, directly or through other lets and specs, in the order the
+        checker resolved them."""
         spec = self.spec(name)
         bodies = {d.name: d.body for d in self.program.decls if isinstance(d, ast.LetDecl | ast.SpecDecl)}
         used: set[str] = set()
         todo = [bodies[spec.name]] if spec.name in bodies else []
         while todo:
             for ref in _names(todo.pop()):
-                if ref in bodies and ref not in used and any(let.name == ref for let in self.lets):
+                if ref in bodies and ref not in used:  # a let, or an earlier spec used by name
                     used.add(ref)
                     todo.append(bodies[ref])
-        return tuple(let for let in self.lets if let.name in used)
+        return tuple(let for let in self.lets if let.name.split("(")[0] in used)  # near(0.3): let 'near'
 
     def spec(self, name: str | None = None) -> CheckedSpec:
         """The spec called ``name``; with None, the only (or the last) spec of the file."""

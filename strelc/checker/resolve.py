@@ -14,6 +14,11 @@ from strelc.diagnostics import Diagnostic
 from strelc.source import Source, Span
 from strelc.suggest import did_you_mean
 from strelc.syntax import ast
+from strelc.syntax.printer import format_number
+
+#: The values of a let's parameters at one use; None where a value is not known (the let's own
+#: check, which runs its body once with every parameter unknown).
+Values = tuple[float | None, ...]
 
 BUILTIN_DISTANCE = "hops"
 #: The unbounded end of an interval or a distance range (``F[2, inf]``, ``hops in [5, inf]``).
@@ -55,12 +60,18 @@ class Resolver:
         self.edges: list[str] = []
         self.constants: dict[str, float] = {}
         self.lets: dict[str, ast.LetDecl] = {}
-        self._let_done: dict[str, ast.Formula | None] = {}
+        self.spec_order: dict[str, ast.SpecDecl] = {}
+        self._let_done: dict[tuple[str, Values], ast.Formula | None] = {}
+        self._let_bad: set[str] = set()  # lets whose own check failed (their uses say nothing more)
         self._let_stack: list[str] = []
+        self._scope: dict[str, float | None] = {}  # the parameters of the let body being resolved
+        self._spec_done: dict[str, ast.Formula | None] = {}
+        self._spec_now: str | None = None
         self._declare(program)
+        self._parameters()
         self._constants(program)
-        for name in self.lets:
-            self._let(name, None)
+        for name, decl in self.lets.items():
+            self._let(name, None, (None,) * len(decl.params))
 
     # ------------------------------------------------------------- diagnostics
     def error(self, span: Span | None, message: str) -> None:
@@ -84,6 +95,8 @@ class Resolver:
     def _hint(self, name: str, *kinds: str) -> str:
         """A "did you mean" over the declared names of ``kinds`` ('label': the labels), or ''."""
         pool = [n for n, (k, _) in self.kinds.items() if k in kinds]
+        if "const" in kinds:
+            pool += list(self._scope)
         if "label" in kinds:
             pool += list(self.label_owner)
         return did_you_mean(name, pool)
@@ -128,14 +141,30 @@ class Resolver:
                         self.attributes[name] = tuple(seen)
                 case ast.ConstDecl(name=name) | ast.LetDecl(name=name) | ast.SpecDecl(name=name):
                     kind = {ast.ConstDecl: "const", ast.LetDecl: "let", ast.SpecDecl: "spec"}[type(d)]
-                    if self._add(name, kind, self._name_span(d.span, name)) and isinstance(d, ast.LetDecl):
-                        self.lets[name] = d
+                    if self._add(name, kind, self._name_span(d.span, name)):
+                        if isinstance(d, ast.LetDecl):
+                            self.lets[name] = d
+                        elif isinstance(d, ast.SpecDecl):
+                            self.spec_order[name] = d
         for lab, attr, span in labels:
             if lab in self.kinds or lab == BUILTIN_DISTANCE:
                 what = "the built-in distance" if lab == BUILTIN_DISTANCE else _KIND_WORDS[self.kinds[lab][0]]
                 self.error(span, f"label '{lab}' of attribute '{attr}' clashes with {what} '{lab}'")
                 continue
             self.label_owner.setdefault(lab, []).append(attr)
+
+    def _parameters(self) -> None:
+        """A let's parameter names: distinct, and none of them a declared or built-in name (a
+        parameter would hide it inside the body)."""
+        for name, decl in self.lets.items():
+            for i, p in enumerate(decl.params):
+                span = self._name_span(decl.span, p, decl.params[:i].count(p) + (1 if p == name else 0))
+                if p in decl.params[:i]:
+                    self.error(span, f"parameter '{p}' is listed twice in let '{name}'")
+                elif p in self.kinds or p in self.label_owner or p in (INF, BUILTIN_DISTANCE):
+                    kind = self.kinds.get(p, ("label", None))[0] if p not in (INF, BUILTIN_DISTANCE) else ""
+                    what = f"{_KIND_WORDS[kind]} '{p}'" if kind else f"the built-in '{p}'"
+                    self.error(span, f"parameter '{p}' of let '{name}' has the name of {what}; give it another name")
 
     def _constants(self, program: ast.Program) -> None:
         for d in program.decls:
@@ -172,6 +201,9 @@ class Resolver:
         def walk(u: ast.Term) -> ast.Term:
             nonlocal ok
             match u:
+                case ast.Name(name=n) if n in self._scope:
+                    value = self._scope[n]
+                    return u if value is None else ast.Num(value, span=u.span)  # None: the let's own check
                 case ast.Name(name=n):
                     kind = self.kinds.get(n, ("", None))[0]
                     if kind == "const":
@@ -208,34 +240,91 @@ class Resolver:
             return ast.Num(0.0, span=t.span)
 
     # ---------------------------------------------------------------- formulas
-    def _let(self, name: str, use: Span | None) -> ast.Formula | None:
-        """The normalised body of ``let name`` (None after an error), detecting cycles."""
-        if name in self._let_done:
-            return self._let_done[name]
+    def _let(self, name: str, use: Span | None, values: Values = ()) -> ast.Formula | None:
+        """The normalised body of ``let name`` with its parameters at ``values`` (None after an
+        error), detecting cycles.  A use with known values first runs the let's own check (every
+        value unknown); the mistakes a use's values make are reported at the use."""
+        key = (name, values)
+        if key in self._let_done:
+            return self._let_done[key]
         if name in self._let_stack:
             cycle = [*self._let_stack[self._let_stack.index(name) :], name]
             start = self.lets[cycle[0]]
             self.error(self._name_span(start.span, start.name),
                        f"let '{cycle[0]}' is defined in terms of itself ({' -> '.join(cycle)})")
             for n in cycle:
-                self._let_done[n] = None
+                self._let_done[(n, (None,) * len(self.lets[n].params))] = None
+                self._let_bad.add(n)
             return None
+        decl = self.lets[name]
+        if any(v is not None for v in values):
+            self._let(name, None, (None,) * len(values))
         self._let_stack.append(name)
-        n_before = len(self.diags)
-        body = self.formula(self.lets[name].body)
-        self._let_stack.pop()
-        if name not in self._let_done:  # a cycle through this let already marked it
-            self._let_done[name] = body if len(self.diags) == n_before else None
-        return self._let_done[name]
-
-    def let_body(self, name: str) -> ast.Formula | None:
-        """The normalised body of ``let name`` (None if it had an error)."""
-        return self._let_done.get(name)
-
-    def spec_body(self, decl: ast.SpecDecl) -> ast.Formula | None:
+        outer, self._scope = self._scope, dict(zip(decl.params, values, strict=True))
         n_before = len(self.diags)
         body = self.formula(decl.body)
-        return body if len(self.diags) == n_before else None
+        self._scope = outer
+        self._let_stack.pop()
+        if len(self.diags) > n_before and use is not None and any(v is not None for v in values):
+            mine = self.diags[n_before:]
+            del self.diags[n_before:]
+            if name not in self._let_bad:
+                call = self.source.text[use.start:use.end] or name
+                for d in mine:
+                    where = f" (line {d.line} of let '{name}')" if d.line else ""
+                    self.error(use, f"in '{call}': {d.message}{where}")
+        elif len(self.diags) > n_before and not any(v is not None for v in values):
+            self._let_bad.add(name)
+        if key not in self._let_done:  # a cycle through this let already marked it
+            self._let_done[key] = body if len(self.diags) == n_before else None
+        return self._let_done[key]
+
+    def let_body(self, name: str) -> ast.Formula | None:
+        """The normalised body of a let without parameters (None if it had an error)."""
+        return self._let_done.get((name, ()))
+
+    def let_uses(self) -> list[tuple[str, ast.Formula]]:
+        """Each let without parameters, and each use of a parametric one with known values
+        (``near(0.3)``), with its normalised body, in the order they were first resolved."""
+        out = []
+        for (name, values), body in self._let_done.items():
+            if body is None or any(v is None for v in values):
+                continue
+            shown = f"{name}({', '.join(format_number(v) for v in values if v is not None)})" if values else name
+            out.append((shown, body))
+        return out
+
+    def spec_body(self, decl: ast.SpecDecl) -> ast.Formula | None:
+        """The normalised body of a spec; earlier specs it uses by name are inlined."""
+        self._spec_now = decl.name
+        n_before = len(self.diags)
+        body = self.formula(decl.body)
+        self._spec_now = None
+        done = body if len(self.diags) == n_before else None
+        if self.spec_order.get(decl.name) is decl:  # not a second spec of that name (an error already)
+            self._spec_done[decl.name] = done
+        return done
+
+    def _spec_ref(self, name: str, span: Span) -> ast.Formula:
+        """A spec used by name: allowed in a later spec only (so no cycle can form)."""
+        target = self.spec_order[name]
+        if self._let_stack:
+            self.error(span, f"'{name}' is a spec; a let cannot use a spec (a later spec can); "
+                       f"make the shared part a let")
+        elif self._spec_now == name:
+            self.error(span, f"spec '{name}' cannot use itself")
+        elif self._spec_now is not None and name not in self._spec_done:
+            cycle = any(isinstance(n, ast.AttrTest | ast.Ref) and self._spec_now in (getattr(n, "label", None),
+                                                                                     getattr(n, "name", None))
+                        for n in _nodes(target.body))
+            extra = f", and '{name}' uses '{self._spec_now}': a cycle" if cycle else ""
+            self.error(span, f"spec '{name}' is declared below this one (line {target.span.line}){extra}; "
+                       "a spec may use only the specs declared above it")
+        else:
+            body = self._spec_done.get(name)
+            if body is not None:
+                return body
+        return ast.BoolConst(True, span=span)
 
     def _bare(self, f: ast.AttrTest) -> ast.Formula:
         name, span = f.label, f.span
@@ -243,6 +332,8 @@ class Resolver:
         owners = self.label_owner.get(name, [])
         if kind == "let":
             return self._ref(ast.Ref(name, span=span))
+        if kind == "spec" and name in self.spec_order:
+            return self._spec_ref(name, span)
         if len(owners) == 1 and not kind:
             return ast.AttrTest(owners[0], name, span=span)
         if len(owners) > 1:
@@ -266,8 +357,23 @@ class Resolver:
     def _ref(self, f: ast.Ref) -> ast.Formula:
         if self.kinds.get(f.name, ("", None))[0] != "let":
             return self._bare(ast.AttrTest(None, f.name, span=f.span))
-        body = self._let(f.name, f.span)
+        params = self.lets[f.name].params
+        if len(f.args) != len(params):
+            if not params:
+                self.error(f.span, f"let '{f.name}' takes no arguments, got {len(f.args)}")
+            else:
+                want = f"{len(params)} argument{'s' if len(params) > 1 else ''} ({', '.join(params)})"
+                self.error(f.span, f"let '{f.name}' takes {want}, got {len(f.args)}")
+            return ast.BoolConst(True, span=f.span)
+        n_before = len(self.diags)
+        values = tuple(self._argument(f.name, i, a) for i, a in enumerate(f.args))
+        body = self._let(f.name, f.span, values) if len(self.diags) == n_before else None
         return body if body is not None else ast.BoolConst(True, span=f.span)
+
+    def _argument(self, let: str, i: int, t: ast.Term) -> float | None:
+        """The value of an argument (a constant term); None while it depends on an unknown parameter."""
+        v = self.term(t, constant=f"argument {i + 1} of '{let}'")
+        return float(v.value) if isinstance(v, ast.Num) else None
 
     def _test(self, f: ast.AttrTest) -> ast.Formula:
         attr = f.attribute
@@ -297,11 +403,17 @@ class Resolver:
             self.error(span, f"the lower end of an interval of '{op}' cannot be inf")
             return None
         kind = self.kinds.get(v, ("", None))[0]
-        if kind != "const":
+        if v in self._scope:
+            value = self._scope[v]
+            kind = "parameter"
+            if value is None:
+                return None  # the let's own check: known at each use
+        elif kind != "const":
             what = f"'{v}' is {_KIND_WORDS[kind]}" if kind else f"unknown name '{v}'{self._hint(v, 'const')}"
             self.error(span, f"interval ends of '{op}' are whole numbers of steps, constants or inf; {what}")
             return None
-        value = self.constants.get(v)
+        else:
+            value = self.constants.get(v)
         if value is None:
             return None  # the constant's own error is reported where it is declared
         if value != int(value):
@@ -402,3 +514,18 @@ class Resolver:
             case ast.Spatial(op=op, bound=bd, operand=g):
                 return ast.Spatial(op, self._bound(op, bd), self.formula(g), span=f.span)
         raise TypeError(f"not a formula: {f!r}")  # pragma: no cover - a bug, not user input
+
+
+def _nodes(f: object) -> list[object]:
+    """Every AST node under ``f`` (``f`` included)."""
+    out, stack = [], [f]
+    while stack:
+        node = stack.pop()
+        out.append(node)
+        for name in getattr(node, "__dataclass_fields__", {}):
+            child = getattr(node, name)
+            if hasattr(child, "__dataclass_fields__"):
+                stack.append(child)
+            elif isinstance(child, tuple):
+                stack.extend(c for c in child if hasattr(c, "__dataclass_fields__"))
+    return out

@@ -8,7 +8,8 @@ parse -> print -> parse round trip compares equal.  Nodes are grouped in three f
 * declarations (:data:`Decl`) and the whole :class:`Program`.
 
 A *checked* formula (what :func:`strelc.check` hands to the lowering) is normalised:
-it contains no :class:`Ref` (``let`` bodies are inlined), no :class:`Name` that refers
+it contains no :class:`Ref` (``let`` bodies are inlined, with their arguments, and so are earlier
+specs used by name), no :class:`Name` that refers
 to a ``const`` (constants are folded into :class:`Num`), every :class:`AttrTest` has its
 ``attribute`` filled in, every :class:`DistBound` bound is a :class:`Num`, and every
 :class:`Compare` is one of ``< <= > >=`` (``a == b`` becomes ``a >= b & a <= b``).
@@ -111,9 +112,10 @@ class Compare:
 
 @dataclass(frozen=True, slots=True)
 class Ref:
-    """A reference to a ``let``-defined formula (only in unchecked ASTs)."""
+    """A use of a ``let`` (only in unchecked ASTs): ``near``, or ``near(0.3)`` with arguments."""
 
     name: str
+    args: tuple[Term, ...] = ()
     span: Span = field(default=NOSPAN, compare=False, repr=False)
 
 
@@ -312,10 +314,15 @@ class ConstDecl:
 
 @dataclass(frozen=True, slots=True)
 class LetDecl:
-    """``let name = formula;``"""
+    """``let name = formula;`` or, with parameters, ``let near(d) = nearest < d;``.
+
+    A parameter stands for a constant: it may appear wherever a constant may (terms, interval
+    ends, distance bounds); each use ``near(0.3)`` is the body with the arguments' values.
+    """
 
     name: str
     body: Formula
+    params: tuple[str, ...] = ()
     span: Span = field(default=NOSPAN, compare=False, repr=False)
 
 

@@ -121,8 +121,12 @@ class _Build(Transformer):  # type: ignore[type-arg]
     def const_decl(self, meta: Any, ch: list[Any]) -> ast.ConstDecl:
         return ast.ConstDecl(self._decl_name(ch[0]), self.term(ch[1]), span=_span(meta))
 
+    def params(self, meta: Any, ch: list[Token]) -> tuple[str, ...]:
+        return tuple(self._decl_name(t) for t in ch)
+
     def let_decl(self, meta: Any, ch: list[Any]) -> ast.LetDecl:
-        return ast.LetDecl(self._decl_name(ch[0]), self.formula(ch[1]), span=_span(meta))
+        params = ch[1] if len(ch) == 3 else ()
+        return ast.LetDecl(self._decl_name(ch[0]), self.formula(ch[-1]), params, span=_span(meta))
 
     def spec_decl(self, meta: Any, ch: list[Any]) -> ast.SpecDecl:
         return ast.SpecDecl(self._decl_name(ch[0]), self.formula(ch[1]), span=_span(meta))
@@ -242,9 +246,11 @@ class _Build(Transformer):  # type: ignore[type-arg]
     def name(self, meta: Any, ch: list[Token]) -> ast.Name:
         return ast.Name(str(ch[0]), span=_span(meta))
 
-    def call(self, meta: Any, ch: list[Any]) -> ast.Call:
+    def call(self, meta: Any, ch: list[Any]) -> ast.Call | ast.Ref:
         func, args = str(ch[0]), tuple(self.term(a) for a in ch[1:])
         span = _span(meta)
+        if func in self.let_names:  # a parametric let: near(0.3)
+            return ast.Ref(func, args, span=span)
         if func not in FUNCTIONS:
             hint = did_you_mean(func, FUNCTIONS)
             self._err(_tspan(ch[0]), f"unknown function '{func}'{hint} (known: {', '.join(FUNCTIONS)})")

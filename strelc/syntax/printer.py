@@ -111,8 +111,10 @@ def _formula(f: ast.Formula) -> tuple[str, int]:
             return lab, ATOM
         case ast.AttrTest(attribute=attr, label=lab):
             return f"{attr} == {lab}", COMPARE
-        case ast.Ref(name=n):
+        case ast.Ref(name=n, args=()):
             return n, ATOM
+        case ast.Ref(name=n, args=args):
+            return f"{n}({', '.join(format_term(a) for a in args)})", ATOM
         case ast.Compare(op=op, left=a, right=b):
             return f"{format_term(a)} {op} {format_term(b)}", COMPARE
         case ast.Not(operand=ast.AttrTest(attribute=str() as attr, label=lab)):
@@ -155,8 +157,10 @@ def format_decl(d: ast.Decl) -> str:
             return f"attribute {name}: {{{', '.join(labels)}}};"
         case ast.ConstDecl(name=name, value=v):
             return f"const {name} = {format_term(v)};"
-        case ast.LetDecl(name=name, body=b):
+        case ast.LetDecl(name=name, body=b, params=()):
             return f"let {name} = {format_formula(b)};"
+        case ast.LetDecl(name=name, body=b, params=params):
+            return f"let {name}({', '.join(params)}) = {format_formula(b)};"
         case ast.SpecDecl(name=name, body=b):
             return f"spec {name} = {format_formula(b)};"
     raise TypeError(f"not a declaration: {d!r}")
