@@ -76,9 +76,14 @@ def _values(t: ast.Term, signals: Mapping[str, Any], found: list[Finding], sqrt_
     with np.errstate(all="ignore"):
         out = arith(NumpyBackend(), op, args, zero)  # type: ignore[arg-type]
     if not found and all(np.all(np.isfinite(a)) for a in args):
-        why = "division by zero" if op == "/" else "overflow or no real value"
+        why = _WHY.get(op, "overflow or no real value")
         _first(t, out, lambda v: ~np.isfinite(v), why, found)
     return out
+
+
+#: Why a term with finite operands is not finite, by its operation.
+_WHY = {"/": "division by zero", "log": "the logarithm of a number <= 0", "exp": "overflow",
+        "^": "no real value (a negative base to a fractional power) or overflow"}
 
 
 def _first(t: ast.Term, value: Any, bad: Any, why: str, into: list[Finding]) -> None:

@@ -356,9 +356,9 @@ class Reference:
             args = [self.term(a) for a in x.args]
             if x.func == "abs":
                 return np.abs(args[0])
-            if x.func == "sqrt":
+            if x.func in ("sqrt", "exp", "log", "sin", "cos"):
                 with np.errstate(all="ignore"):
-                    return np.sqrt(args[0])
+                    return getattr(np, x.func)(args[0])
             red = np.minimum if x.func == "min" else np.maximum
             out = args[0]
             for a in args[1:]:

@@ -46,7 +46,9 @@ def terms(
         return st.one_of(
             inner.map(ast.Neg),
             st.builds(ast.BinOp, st.sampled_from(["+", "-", "*", "/", "^"]), inner, inner),
-            st.builds(lambda f, a: ast.Call(f, (a,)), st.sampled_from(["abs", "sqrt"]), inner),
+            st.builds(lambda f, a: ast.Call(f, (a,)), st.sampled_from(["abs", "sqrt", "exp", "log", "sin", "cos"]),
+                      inner),
+            st.builds(lambda a, b: ast.Call("pow", (a, b)), inner, inner),
             st.builds(lambda f, a: ast.Call(f, tuple(a)), st.sampled_from(["min", "max"]),
                       st.lists(inner, min_size=2, max_size=3)),
         )

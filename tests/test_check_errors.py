@@ -23,7 +23,7 @@ CASES = [
     ('signal F;', 1, 8, "'F' is a reserved word and cannot be used as a name"),
     ('spec phi = (router & x) + 1 > 2;', 1, 13, 'expected a number, a signal or a constant here, found a formula'),
     ('spec phi = F[0.5, 2] router;', 1, 14, "interval bounds are whole numbers of steps, found '0.5'"),
-    ('spec phi = foo(x) > 1;', 1, 12, "unknown function 'foo' (known: abs, sqrt, min, max)"),
+    ('spec phi = foo(x) > 1;', 1, 12, "unknown function 'foo' (known: abs, sqrt, min, max, exp, log, pow, sin, cos)"),
     ('spec phi = x == (y > 0);', 1, 18, 'expected a number, a signal or a constant here, found a formula'),
     ('spec phi = router @ endDevice;', 1, 19, "unexpected character '@'"),
     ('spec phi = ', 1, 12, "expected a formula or term after '=', found end of file"),
@@ -86,7 +86,8 @@ CASES = [
     ('spec phi = x > 0 || router;', 1, 18, "unknown operator '||'; did you mean '|'?"),
     ('sepc phi = true;', 1, 1, "expected a declaration (signal, attribute, edge, const, let or spec), found 'sepc'; "
      "did you mean 'spec'?"),
-    ('spec phi = Sqrt(x) > 1;', 1, 12, "unknown function 'Sqrt'; did you mean 'sqrt'? (known: abs, sqrt, min, max)"),
+    ('spec phi = Sqrt(x) > 1;', 1, 12,
+     "unknown function 'Sqrt'; did you mean 'sqrt'? (known: abs, sqrt, min, max, exp, log, pow, sin, cos)"),
     # unknown names: the nearest declared name of the kind the place needs
     ('spec phi = Router;', 1, 12, "unknown name 'Router'; did you mean 'router'?"),
     ('spec phi = F[0, 2] Y > 0;', 1, 20, "unknown name 'Y'; did you mean 'y'?"),

@@ -55,7 +55,8 @@ def test_nan_from_a_power_and_batch_index() -> None:
     spec = strelc.check("signal x, y;\nspec phi = F[0, 1] (x + 1) ^ 0.5 > y;").spec()
     bad, _ = check_terms(spec.formula, tr.signals)
     assert bad is not None and bad.index == (1, 3, 2) and np.isnan(bad.value)
-    assert bad.where() == "batch (1,), t=3, agent 3" and bad.why == "overflow or no real value"
+    assert bad.where() == "batch (1,), t=3, agent 3"
+    assert bad.why == "no real value (a negative base to a fractional power) or overflow"
 
 
 def test_the_innermost_term_is_named() -> None:

@@ -14,6 +14,7 @@ from strelc.diagnostics import Diagnostic
 from strelc.source import Source, Span
 from strelc.suggest import did_you_mean
 from strelc.syntax import ast
+from strelc.syntax.parser import FUNCTIONS
 from strelc.syntax.printer import format_number
 
 #: The values of a let's parameters at one use; None where a value is not known (the let's own
@@ -157,6 +158,8 @@ class Resolver:
         """A let's parameter names: distinct, and none of them a declared or built-in name (a
         parameter would hide it inside the body)."""
         for name, decl in self.lets.items():
+            if name in FUNCTIONS:  # 'abs(x)' in a term is the function
+                self.error(self._name_span(decl.span, name), f"'{name}' is a built-in function and cannot name a let")
             for i, p in enumerate(decl.params):
                 span = self._name_span(decl.span, p, decl.params[:i].count(p) + (1 if p == name else 0))
                 if p in decl.params[:i]:
@@ -226,6 +229,8 @@ class Resolver:
                     return ast.Neg(walk(a), span=u.span)
                 case ast.BinOp(op=op, left=a, right=b):
                     return ast.BinOp(op, walk(a), walk(b), span=u.span)
+                case ast.Call(func="pow", args=(a, b)):  # one power: pow(a, b) is a ^ b
+                    return ast.BinOp("^", walk(a), walk(b), span=u.span)
                 case ast.Call(func=f, args=args):
                     return ast.Call(f, tuple(walk(a) for a in args), span=u.span)
             return u

@@ -48,6 +48,16 @@ def fold(op: str, args: list[float]) -> float:
                 if args[0] < 0:
                     raise FoldError(f"square root of a negative number ({args[0]:g})")
                 v = math.sqrt(args[0])
+            case "exp":
+                v = math.exp(args[0])
+            case "log":
+                if args[0] <= 0:
+                    raise FoldError(f"logarithm of a number <= 0 ({args[0]:g})")
+                v = math.log(args[0])
+            case "sin":
+                v = math.sin(args[0])
+            case "cos":
+                v = math.cos(args[0])
             case "min":
                 v = min(args)
             case "max":

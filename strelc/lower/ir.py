@@ -35,7 +35,7 @@ class Const:
     value: float
 
 
-ArithOp = Literal["+", "-", "*", "/", "^", "neg", "abs", "sqrt", "min", "max"]
+ArithOp = Literal["+", "-", "*", "/", "^", "neg", "abs", "sqrt", "min", "max", "exp", "log", "sin", "cos"]
 
 
 @dataclass(frozen=True, slots=True)

@@ -185,6 +185,10 @@ _FOLD = {
     "sqrt": lambda a: math.sqrt(a) if a > 0 else 0.0,
     "min": min,
     "max": max,
+    "exp": math.exp,
+    "log": math.log,
+    "sin": math.sin,
+    "cos": math.cos,
 }
 
 

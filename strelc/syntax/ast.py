@@ -9,8 +9,8 @@ parse -> print -> parse round trip compares equal.  Nodes are grouped in three f
 
 A *checked* formula (what :func:`strelc.check` hands to the lowering) is normalised:
 it contains no :class:`Ref` (``let`` bodies are inlined, with their arguments, and so are earlier
-specs used by name), no :class:`Name` that refers
-to a ``const`` (constants are folded into :class:`Num`), every :class:`AttrTest` has its
+specs used by name), no :class:`Name` that refers to a ``const`` (constants are folded into
+:class:`Num`), no ``pow(a, b)`` (it is ``a ^ b``), every :class:`AttrTest` has its
 ``attribute`` filled in, every :class:`DistBound` bound is a :class:`Num`, and every
 :class:`Compare` is one of ``< <= > >=`` (``a == b`` becomes ``a >= b & a <= b``).
 """
@@ -28,7 +28,7 @@ NOSPAN = Span(0, 0, 0, 0)
 # --------------------------------------------------------------------------- terms
 
 ArithOp = Literal["+", "-", "*", "/", "^"]
-FuncName = Literal["abs", "sqrt", "min", "max"]
+FuncName = Literal["abs", "sqrt", "min", "max", "exp", "log", "pow", "sin", "cos"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,7 +67,8 @@ class BinOp:
 
 @dataclass(frozen=True, slots=True)
 class Call:
-    """``abs(t)``, ``sqrt(t)``, ``min(t1, ..., tn)``, ``max(t1, ..., tn)``."""
+    """``abs(t)``, ``sqrt(t)``, ``exp(t)``, ``log(t)``, ``sin(t)``, ``cos(t)``, ``pow(a, b)`` (checked:
+    ``a ^ b``), ``min(t1, ..., tn)``, ``max(t1, ..., tn)``."""
 
     func: FuncName
     args: tuple[Term, ...]

@@ -25,7 +25,10 @@ from strelc.syntax import ast
 
 __all__ = ["FUNCTIONS", "KEYWORDS", "parse", "parse_formula", "parse_term"]
 
-FUNCTIONS: dict[str, tuple[int, int | None]] = {"abs": (1, 1), "sqrt": (1, 1), "min": (2, None), "max": (2, None)}
+#: Functions of terms: name -> (fewest, most arguments; None: any number).
+FUNCTIONS: dict[str, tuple[int, int | None]] = {"abs": (1, 1), "sqrt": (1, 1), "min": (2, None), "max": (2, None),
+                                                "exp": (1, 1), "log": (1, 1), "pow": (2, 2), "sin": (1, 1),
+                                                "cos": (1, 1)}
 
 #: Words the grammar reserves; they cannot name a signal, label, constant, ``let`` or spec.
 KEYWORDS: frozenset[str] = frozenset(
@@ -257,7 +260,7 @@ class _Build(Transformer):  # type: ignore[type-arg]
             return ast.Call("abs", args[:1], span=span)
         lo, hi = FUNCTIONS[func]
         if len(args) < lo or (hi is not None and len(args) > hi):
-            want = f"exactly {lo} argument" if hi == lo else f"at least {lo} arguments"
+            want = f"exactly {lo} argument{'s' if lo > 1 else ''}" if hi == lo else f"at least {lo} arguments"
             self._err(_tspan(ch[0]), f"{func}() takes {want}, got {len(args)}")
         return ast.Call(func, args, span=span)  # type: ignore[arg-type]
 
