@@ -148,3 +148,17 @@ def test_scenario_with_what_its_spec_reads_loads(tmp_path: Path) -> None:
     f = tmp_path / "ok.toml"
     f.write_text(MINIMAL + "[spec]\nfile = 's.strel'\n[signals.points]\ngoal_dist = [0.0, 0.0]\n")
     assert load_scenario(f).signals.points == {"goal_dist": (0.0, 0.0)}
+
+
+def test_error_caret_skips_commented_out_keys_and_strings(tmp_path: Path) -> None:
+    """The position of a bad key is where it is set, not a comment or a string mentioning it."""
+    f = tmp_path / "bad.toml"
+    text = MINIMAL.replace("horizon = 3", 'horizon = 3\nname = "radius = 1"  # radius = 2 was better')
+    text = text.replace("[graph]\n", "[graph]\n# rules = [{ kind = \"proximity\", radius = 3 }]\n")
+    f.write_text(text.replace("radius = 1.5 }", "radius = -1 }"))
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(f)
+    line = next(i for i, ln in enumerate(f.read_text().splitlines(), 1) if "radius = -1" in ln)
+    col = f.read_text().splitlines()[line - 1].index("radius = -1") + 1
+    d = e.value.diagnostics[0]
+    assert (d.line, d.column) == (line, col), str(e.value)
