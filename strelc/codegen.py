@@ -18,6 +18,7 @@ import math
 import textwrap
 from typing import Any
 
+from strelc.diagnostics import UnsupportedError
 from strelc.lower import evaluate, ir
 from strelc.lower.config import Params
 from strelc.lower.evaluate import hint_operands, hinted_reaches, host_closure, kernel_params
@@ -41,6 +42,10 @@ def generate(monitor: Any) -> str:
 def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: str = "phi",
                     spec_text: str = "") -> str:
     kp = kernel_params(params)
+    for n in graph:  # a generated module reads intervals in steps: time units need the embedding
+        if isinstance(n, ir.Temporal | ir.Until) and any(v != int(v) for v in (n.lo, n.hi) if not math.isinf(v)):
+            raise UnsupportedError(f"interval [{n.lo:g}, {n.hi:g}] is in time units; a generated module reads "
+                                   "intervals in steps (monitor traces with times through strelc.compile)")
     parts = [_docstring(graph, params, backend, spec_name, spec_text), "from __future__ import annotations\n"]
     seen: dict[str, str] = {}
     imports: list[str] = []

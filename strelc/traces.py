@@ -5,11 +5,14 @@ Shapes (``*batch`` are optional leading batch dimensions, shared by all arrays):
 * ``signals[name]``: (*batch, T, N) float — per-agent real signals;
 * ``attributes[name]``: (N,) label strings — static agent attributes (plain NumPy);
 * ``adjacency``: (*batch, T, N, N) bool — the graph of each step (no self loops needed);
-* ``edges[name]``: (*batch, T, N, N) float — edge attributes; ignored where there is no edge.
+* ``edges[name]``: (*batch, T, N, N) float — edge attributes; ignored where there is no edge;
+* ``time`` (optional): (T,) float, strictly increasing — the sampling times; intervals are then
+  read in its units (None: in steps).
 
 File format (``.npz``, :func:`save_npz` / :func:`load_npz`): one array per key —
 ``signal/<name>`` (*batch, T, N) float64, ``attribute/<name>`` (N,) unicode labels,
-``adjacency`` (*batch, T, N, N) bool, ``edge/<name>`` (*batch, T, N, N) float64.  No other
+``adjacency`` (*batch, T, N, N) bool, ``edge/<name>`` (*batch, T, N, N) float64, and optionally
+``time`` (T,) float64 or the sampling period ``dt`` (a scalar: time = dt * (0, 1, ..., T - 1)).  No other
 kind of key, no pickled objects.  Only what a spec reads is required (more is allowed);
 weights on absent edges are ignored (any value); on present edges they must be finite and
 >= 0.  Signals read must be finite.  docs/traces.md documents the format with an example.
@@ -47,12 +50,14 @@ class Trace:
     attributes: Mapping[str, Any]
     adjacency: Any
     edges: Mapping[str, Any]
+    time: Any = None  # (T,) sampling times, strictly increasing; None: intervals count steps
 
     def __repr__(self) -> str:
         """Shapes and dtypes, never the arrays: ``Trace(signals={x: float64 (14, 7)}, ...)``."""
         from dataclasses import fields
 
-        parts = [f"{f.name}={describe_arrays(getattr(self, f.name))}" for f in fields(self)]
+        parts = [f"{f.name}={describe_arrays(getattr(self, f.name))}" for f in fields(self)
+                 if f.name != "time" or self.time is not None]
         return f"{type(self).__name__}({', '.join(parts)})"
 
 
@@ -140,6 +145,24 @@ def check_structure(B: Any, signals: Mapping[str, Any], attributes: Mapping[str,
     return (*batch, T, N, N)
 
 
+def check_time(time: Any, T: int) -> np.ndarray:
+    """The sampling times as a float64 (T,) NumPy array: finite and strictly increasing, or a
+    TraceError naming what is wrong (times are host data: they choose windows, never values)."""
+    try:
+        t = np.asarray(time, dtype=np.float64)
+    except (TypeError, ValueError, RuntimeError):
+        raise TraceError(f"time must be a (T,) = ({T},) array of numbers, got {type(time).__name__}") from None
+    if t.shape != (T,):
+        raise TraceError(f"time has shape {_fmt(t.shape)}, expected ({T},) (one time per step)")
+    if not np.all(np.isfinite(t)):
+        raise TraceError(f"time has a non-finite value at index {int(np.argwhere(~np.isfinite(t))[0][0])}")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        i = int(np.argwhere(steps <= 0)[0][0])
+        raise TraceError(f"time must be strictly increasing: time[{i}] = {t[i]:g}, time[{i + 1}] = {t[i + 1]:g}")
+    return t
+
+
 def validate(trace: Trace, decls: Any, reads: Any | None = None) -> Trace:
     """Check a trace against a program's declarations (``decls`` has ``signals``,
     ``attributes`` (name -> labels) and ``edges``) and return it.
@@ -158,7 +181,10 @@ def validate(trace: Trace, decls: Any, reads: Any | None = None) -> Trace:
     else:
         need_s, need_e = tuple(reads.signals), tuple(reads.edges)
         need_a = {k: tuple(decls.attributes[k]) if k in decls.attributes else None for k in reads.attributes}
-    check_structure(None, trace.signals, trace.attributes, trace.adjacency, trace.edges, need_s, need_a, need_e)
+    shape = check_structure(None, trace.signals, trace.attributes, trace.adjacency, trace.edges, need_s, need_a,
+                            need_e)
+    if trace.time is not None:
+        check_time(trace.time, shape[-3])
     if not isinstance(trace.adjacency, np.ndarray):
         return trace
     for name in need_s:
@@ -196,6 +222,7 @@ def load_npz(path: str | os.PathLike[str], decls: Any | None = None, reads: Any 
     attributes: dict[str, Any] = {}
     edges: dict[str, Any] = {}
     adjacency = None
+    timing: dict[str, Any] = {}
     with data:
         for key in data.files:
             try:
@@ -209,6 +236,8 @@ def load_npz(path: str | os.PathLike[str], decls: Any | None = None, reads: Any 
             kind, _, name = key.partition("/")
             if key == "adjacency":
                 adjacency = arr
+            elif key in ("time", "dt"):
+                timing[key] = arr
             elif kind == "signal" and name:
                 signals[name] = arr
             elif kind == "attribute" and name:
@@ -217,16 +246,34 @@ def load_npz(path: str | os.PathLike[str], decls: Any | None = None, reads: Any 
                 edges[name] = arr
             else:
                 raise trace_error(path, f"unknown key '{key}' (expected signal/<name>, "
-                                 "attribute/<name>, adjacency or edge/<name>)")
+                                 "attribute/<name>, adjacency, edge/<name>, time or dt)")
     if adjacency is None:
         raise trace_error(path, "missing key 'adjacency' (expected (*batch, T, N, N) bool)")
-    trace = Trace(signals, attributes, adjacency, edges)
+    try:
+        time = _sampling_times(timing, int(np.shape(adjacency)[-3]) if np.ndim(adjacency) >= 3 else 0)
+    except TraceError as e:
+        raise trace_error(path, e.message) from None
+    trace = Trace(signals, attributes, adjacency, edges, time)
     if decls is not None:
         try:
             validate(trace, decls, reads)
         except TraceError as e:
             raise trace_error(path, e.message) from None
     return trace
+
+
+def _sampling_times(timing: Mapping[str, Any], T: int) -> np.ndarray | None:
+    """The trace's times from its ``time`` (T,) or ``dt`` () array (not both), or None (steps)."""
+    if "time" in timing and "dt" in timing:
+        raise TraceError("both 'time' and 'dt' are given; keep one (dt means time = dt * (0, 1, ..., T - 1))")
+    if "dt" in timing:
+        dt = np.asarray(timing["dt"])
+        if dt.shape != () or dt.dtype.kind not in "fiu" or not np.isfinite(dt) or dt <= 0:
+            raise TraceError(f"dt must be one positive number (shape ()), got shape {_fmt(dt.shape)}: {dt!r}")
+        return check_time(float(dt) * np.arange(T), T)
+    if "time" in timing:
+        return check_time(timing["time"], T)
+    return None
 
 
 _ZIP_MAGIC = b"PK\x03\x04"
@@ -263,6 +310,8 @@ def save_npz(path: str | os.PathLike[str], trace: Trace) -> None:
     arrays.update({f"signal/{k}": np.asarray(v, dtype=np.float64) for k, v in trace.signals.items()})
     arrays.update({f"attribute/{k}": np.asarray(v, dtype=str) for k, v in trace.attributes.items()})
     arrays.update({f"edge/{k}": np.asarray(v, dtype=np.float64) for k, v in trace.edges.items()})
+    if trace.time is not None:
+        arrays["time"] = np.asarray(trace.time, dtype=np.float64)
     atomic_write(path, lambda f: np.savez(f, **arrays))
 
 

@@ -22,7 +22,6 @@ CASES = [
     ('spec phi = router);', 1, 18, "unexpected ')' without a matching '('"),
     ('signal F;', 1, 8, "'F' is a reserved word and cannot be used as a name"),
     ('spec phi = (router & x) + 1 > 2;', 1, 13, 'expected a number, a signal or a constant here, found a formula'),
-    ('spec phi = F[0.5, 2] router;', 1, 14, "interval bounds are whole numbers of steps, found '0.5'"),
     ('spec phi = foo(x) > 1;', 1, 12, "unknown function 'foo' (known: abs, sqrt, min, max, exp, log, pow, sin, cos)"),
     ('spec phi = x == (y > 0);', 1, 18, 'expected a number, a signal or a constant here, found a formula'),
     ('spec phi = router @ endDevice;', 1, 19, "unexpected character '@'"),
@@ -35,7 +34,7 @@ CASES = [
     ('spec phi = escape[hops == 2] router;', 1, 24, "a distance bound uses <=, <, >, >= or 'in', not '=='"),
     ('spec phi = reach[hops <= 1] router;', 1, 12, "'reach' needs a formula on its left, e.g. 'a reach[hops <= 2] b'"),
     ('const c = 1', 1, 12, "expected ';' after the constant"),
-    ('spec phi = F[0, ] router;', 1, 17, "expected a whole number of steps (or a constant, or inf), found ']'"),
+    ('spec phi = F[0, ] router;', 1, 17, "expected an interval end (a number, a constant or inf), found ']'"),
     ('spec phi = min(x) > 0;', 1, 12, 'min() takes at least 2 arguments, got 1'),
     ('spec phi = x > 0 U ;', 1, 20, "expected a formula or term after 'U', found ';'"),
     ('signal x;', 1, 8, "'x' is already declared as a signal at line 2"),
@@ -44,7 +43,7 @@ CASES = [
     ('spec phi = x;', 1, 12, "'x' is a signal, not a formula; compare it, e.g. 'x > 0'"),
     ('spec phi = router + 1 > 0;', 1, 12, "'router' is a label of attribute 'role', not a number"),
     ('spec phi = F[5, 3] router;', 1, 13, "interval [5, 3] of 'F' is empty: its lower bound exceeds its upper"),
-    ('spec phi = G[-1, 2] router;', 1, 13, "interval bounds of 'G' must be non-negative steps, found [-1, 2]"),
+    ('spec phi = G[-1, 2] router;', 1, 13, "interval bounds of 'G' must be non-negative, found [-1, 2]"),
     ('spec phi = router reach[euclid <= 1] endDevice;', 1, 25, "unknown distance function in 'reach': 'euclid' is not declared; use 'hops' or declare 'edge euclid;'"),  # noqa: E501
     ('spec phi = escape[hops <= 1] router;', 1, 18, "'escape' takes a distance bound 'hops > d', 'hops >= d' or 'hops in [d1, d2]', not 'hops <= d'"),  # noqa: E501
     ('spec phi = router surround[hops in [0, 1]] endDevice;', 1, 27, "'surround' takes a distance bound 'hops <= d' or 'hops < d', not 'hops in [d1, d2]'"),  # noqa: E501
@@ -166,8 +165,8 @@ def test_all_errors_of_a_file_are_reported_in_source_order() -> None:
 
 def test_syntax_errors_found_while_building_are_all_reported() -> None:
     with pytest.raises(StrelSyntaxError) as info:
-        strelc.parse("spec a = F[0.5, 1] x > 0;\nspec b = foo(x) > 0;\n")
-    assert [(d.line, d.column) for d in info.value.diagnostics] == [(1, 12), (2, 10)]
+        strelc.parse("spec a = sin(x, 1) > 0;\nspec b = foo(x) > 0;\n")
+    assert [(d.line, d.column) for d in info.value.diagnostics] == [(1, 10), (2, 10)]
 
 
 def test_errors_inside_a_let_are_reported_once_even_if_used_twice() -> None:

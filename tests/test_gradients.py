@@ -47,25 +47,28 @@ def case(seed: int = 0, T: int = 4, N: int = 5, isolate: bool = False) -> Case:
     return {"x": rng.normal(size=(T, N)), "y": rng.normal(size=(T, N))}, {"role": roles}, adj, {"dist": dist}
 
 
-def objective_np(m: object, sig: dict, attrs: dict, adj: np.ndarray, edges: dict) -> float:
-    r = m.robustness(sig, attrs, adj, edges)  # type: ignore[attr-defined]
+def objective_np(m: object, sig: dict, attrs: dict, adj: np.ndarray, edges: dict,
+                 time: np.ndarray | None = None) -> float:
+    r = m.robustness(sig, attrs, adj, edges, time)  # type: ignore[attr-defined]
     return float(np.sum(r.values) + np.sum(r.team))
 
 
-def gradients(text: str, semantics: str, beta: float, c: Case, jit: bool = False) -> dict[str, np.ndarray]:
-    """Torch and jax gradients of sum(values) + sum(team) w.r.t. x, y, dist: equal, finite; the torch ones."""
+def gradients(text: str, semantics: str, beta: float, c: Case, jit: bool = False,
+              time: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Torch and jax gradients of sum(values) + sum(team) w.r.t. x, y, dist: equal, finite; the torch ones
+    (``time``: the trace's sampling times, intervals in its units)."""
     sig, attrs, adj, edges = c
     m_t = compile_monitor(text, backend="torch", semantics=semantics, beta=beta)
     m_j = compile_monitor(text, backend="jax", semantics=semantics, beta=beta)
     xt = {k: torch.tensor(v, requires_grad=True) for k, v in sig.items()}
     dt = torch.tensor(edges["dist"], requires_grad=True)
-    r = m_t.robustness(xt, attrs, torch.tensor(adj), {"dist": dt})
+    r = m_t.robustness(xt, attrs, torch.tensor(adj), {"dist": dt}, time)
     (r.values.sum() + r.team.sum()).backward()
     g_torch = {k: np.zeros_like(v.detach().numpy()) if v.grad is None else v.grad.numpy()
                for k, v in (("x", xt["x"]), ("y", xt["y"]), ("dist", dt))}  # None: an input the spec ignores
 
     def f(x: object, y: object, d: object) -> object:
-        rr = m_j.robustness({"x": x, "y": y}, attrs, jnp.asarray(adj), {"dist": d})
+        rr = m_j.robustness({"x": x, "y": y}, attrs, jnp.asarray(adj), {"dist": d}, time)
         return jnp.sum(rr.values) + jnp.sum(rr.team)
 
     grad = jax.grad(f, argnums=(0, 1, 2))
@@ -80,7 +83,7 @@ def gradients(text: str, semantics: str, beta: float, c: Case, jit: bool = False
 
 
 def check_finite_differences(text: str, semantics: str, beta: float, c: Case, g: dict[str, np.ndarray],
-                             k: int = 5, seed: int = 1) -> None:
+                             k: int = 5, seed: int = 1, time: np.ndarray | None = None) -> None:
     """Central differences of the numpy monitor at k random entries of x, y and (present) dist."""
     sig, attrs, adj, edges = c
     m_np = compile_monitor(text, semantics=semantics, beta=beta)
@@ -96,7 +99,7 @@ def check_finite_differences(text: str, semantics: str, beta: float, c: Case, g:
                 vals[name][idx] += delta
                 if name == "dist":  # keep the graph symmetric as the trace is
                     vals[name][idx[0], idx[2], idx[1]] += delta
-                return objective_np(m_np, {"x": vals["x"], "y": vals["y"]}, attrs, adj, {"dist": vals["dist"]})
+                return objective_np(m_np, {"x": vals["x"], "y": vals["y"]}, attrs, adj, {"dist": vals["dist"]}, time)
 
             fd = (at(eps) - at(-eps)) / (2 * eps)
             gi = g[name][idx]

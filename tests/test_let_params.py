@@ -56,11 +56,11 @@ def test_specs_as_formulas_keep_their_horizon_and_values(tmp_path: Path) -> None
     ("let near(d) = nearest < e;\nspec p = near(1);", 1, 25, "unknown name 'e'"),
     ("let near(dist0) = nearest < dist1;\nspec p = near(1);", 1, 29, "unknown name 'dist1'; did you mean 'dist0'?"),
     ("let soon(n) = F[0, m] x > 0;\nspec p = soon(1);", 1, 20,
-     "interval ends of 'F' are whole numbers of steps, constants or inf; unknown name 'm'"),
+     "interval ends of 'F' are numbers, constants or inf; unknown name 'm'"),
     ("let near(d) = nearest < d;\nspec p = near(x);", 2, 15,
      "argument 1 of 'near' must be a constant, but 'x' is a signal"),
-    ("let soon(n) = F[0, n] x > 0;\nspec p = soon(1.5);", 2, 10,
-     "in 'soon(1.5)': interval end 'n' of 'F' is 1.5, not a whole number of steps (line 6 of let 'soon')"),
+    ("let soon(n) = F[0, n] x > 0;\nspec p = soon(0 - 1.5);", 2, 10,
+     "in 'soon(0 - 1.5)': interval bounds of 'F' must be non-negative, found [0, n] (line 6 of let 'soon')"),
     ("let soon(n) = F[n, 3] x > 0;\nspec p = soon(4);", 2, 10,
      "in 'soon(4)': interval [n, 3] of 'F' is empty: its lower bound exceeds its upper (line 6 of let 'soon')"),
     ("let ring(d) = escape[hops > d] a;\nspec p = ring(0 - 1);", 2, 10,
@@ -96,11 +96,11 @@ def test_an_error_in_the_body_is_reported_once() -> None:
 
 def test_caret_under_the_use(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     f = tmp_path / "p.strel"
-    f.write_text("signal x;\nlet soon(n) = F[0, n] (x > 0);\nspec p = x > 1 & soon(1.5);\n")
+    f.write_text("signal x;\nlet soon(n) = F[n, 2] (x > 0);\nspec p = x > 1 & soon(3);\n")
     assert main(["check", str(f)]) == 1
     assert capsys.readouterr().err == (
-        f"{f}:3:18: error: in 'soon(1.5)': interval end 'n' of 'F' is 1.5, not a whole number of steps "
-        "(line 2 of let 'soon')\n    spec p = x > 1 & soon(1.5);\n                     ^~~~~~~~~\n")
+        f"{f}:3:18: error: in 'soon(3)': interval [n, 2] of 'F' is empty: its lower bound exceeds its upper "
+        "(line 2 of let 'soon')\n    spec p = x > 1 & soon(3);\n                     ^~~~~~~\n")
 
 
 def test_round_trip_keeps_parameters_and_arguments() -> None:

@@ -85,10 +85,10 @@ def test_round_trip_and_horizons(capsys: pytest.CaptureFixture[str], tmp_path: P
 @pytest.mark.parametrize(("snippet", "column", "message"), [
     ("spec p = F[inf, 3] x > 0;", 12, "the lower end of an interval of 'F' cannot be inf"),
     ("spec p = F[0, x] x > 0;", 15,
-     "interval ends of 'F' are whole numbers of steps, constants or inf; 'x' is a signal"),
+     "interval ends of 'F' are numbers, constants or inf; 'x' is a signal"),
     ("const wait = 2;\nspec p = F[0, wiat] x > 0;", 15,
-     "interval ends of 'F' are whole numbers of steps, constants or inf; unknown name 'wiat'; did you mean 'wait'?"),
-    ("const k = 1.5;\nspec p = G[0, k] x > 0;", 15, "interval end 'k' of 'G' is 1.5, not a whole number of steps"),
+     "interval ends of 'F' are numbers, constants or inf; unknown name 'wiat'; did you mean 'wait'?"),
+    ("const k = -1.5;\nspec p = G[0, k] x > 0;", 11, "interval bounds of 'G' must be non-negative, found [0, k]"),
     ("spec p = F[4, h] x > 0;", 11, "interval [4, h] of 'F' is empty: its lower bound exceeds its upper"),
     ("spec p = escape[hops > inf] x > 0;", 24, "'hops > inf' admits no route; the bound of 'escape' must be finite"),
     ("spec p = escape[hops in [inf, 3]] x > 0;", 26, "the lower end of a distance range of 'escape' cannot be inf"),

@@ -399,7 +399,8 @@ class Resolver:
         return f
 
     def _step(self, op: str, v: ast.Step, span: Span, upper: bool) -> int | float | None:
-        """The value of an interval end: a whole number, a constant's (whole) value, or inf as the upper end."""
+        """The value of an interval end: a number (whole: steps or time units; else time units only), a
+        constant's or a parameter's value, or inf as the upper end."""
         if not isinstance(v, str):
             return v
         if v == INF:
@@ -415,16 +416,13 @@ class Resolver:
                 return None  # the let's own check: known at each use
         elif kind != "const":
             what = f"'{v}' is {_KIND_WORDS[kind]}" if kind else f"unknown name '{v}'{self._hint(v, 'const')}"
-            self.error(span, f"interval ends of '{op}' are whole numbers of steps, constants or inf; {what}")
+            self.error(span, f"interval ends of '{op}' are numbers, constants or inf; {what}")
             return None
         else:
             value = self.constants.get(v)
         if value is None:
             return None  # the constant's own error is reported where it is declared
-        if value != int(value):
-            self.error(span, f"interval end '{v}' of '{op}' is {value:g}, not a whole number of steps")
-            return None
-        return int(value)
+        return int(value) if value == int(value) else value  # not whole: time units (docs/semantics.md)
 
     def _equal(self, f: ast.Compare) -> ast.Formula:
         """``a == b`` as ``a >= b & a <= b`` (robustness min(a - b, b - a) = -|a - b|, as MoonLight's);
@@ -443,7 +441,7 @@ class Resolver:
             return ast.Interval(0, 0, span=iv.span)
         shown = f"[{iv.lo}, {iv.hi}]"  # as written: names stay names
         if lo < 0 or hi < 0:
-            self.error(iv.span, f"interval bounds of '{op}' must be non-negative steps, found {shown}")
+            self.error(iv.span, f"interval bounds of '{op}' must be non-negative, found {shown}")
         elif lo > hi:
             self.error(iv.span, f"interval {shown} of '{op}' is empty: its lower bound exceeds its upper")
         else:

@@ -25,7 +25,9 @@ def describe(spec: CheckedSpec) -> str:
 
 
 def _steps(n: float) -> str:
-    return "unbounded" if math.isinf(n) else str(int(n))
+    from strelc.syntax.printer import format_number
+
+    return "unbounded" if math.isinf(n) else format_number(n)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         T = values.shape[-2]
         if not 0 <= args.at < T:
             raise StrelError(f"--at {args.at} is outside the trace (time steps 0..{T - 1})")
-        if spec.horizon and not math.isinf(spec.horizon) and args.at + spec.horizon > T - 1:
+        if trace.time is None and spec.horizon and not math.isinf(spec.horizon) and args.at + spec.horizon > T - 1:
             print(f"warning: spec '{spec.name}' looks {spec.horizon} steps ahead; from t={args.at} it reads past "
                   f"the last step {T - 1} (the last sample is held)", file=sys.stderr)
         prefix = "" if len(specs) == 1 else f"{spec.name}/"
@@ -158,7 +158,7 @@ def _to_backend(trace: Any, monitor: Any) -> Any:
 
     B = monitor._B
     return Trace({k: B.asarray(v) for k, v in trace.signals.items()}, trace.attributes, B.asbool(trace.adjacency),
-                 {k: B.asarray(v) for k, v in trace.edges.items()})
+                 {k: B.asarray(v) for k, v in trace.edges.items()}, trace.time)
 
 
 def _labels(program: Any, trace: Any, n: int) -> list[str]:

@@ -172,12 +172,19 @@ def kernel_params(params: Params) -> Params:
     return params.with_(empty=empty)
 
 
-def evaluate(graph: ir.Graph, B: Any, params: Params, inputs: Inputs, hints: Hints = ()) -> Array:
-    """The value (*batch, T, N) of ``graph.root`` (robustness; +-1-valued for boolean)."""
+#: Sampled-time windows (strelc.lower.sampled): ((temporal node, (i0, i1, early) per step), ...); hashable.
+Windows = tuple[tuple[int, tuple[tuple[int, ...], tuple[int, ...], tuple[bool, ...]]], ...]
+
+
+def evaluate(graph: ir.Graph, B: Any, params: Params, inputs: Inputs, hints: Hints = (),
+             windows: Windows = ()) -> Array:
+    """The value (*batch, T, N) of ``graph.root`` (robustness; +-1-valued for boolean); ``windows``
+    (a trace with sampling times) replace the step windows of the temporal nodes they name."""
     kp = kernel_params(params)
     vals: dict[int, Any] = {}
     for i in graph.live():
-        vals[i] = _node(graph[i], vals, B, kp, params.semantics == "boolean", inputs, hint(hints, i))
+        vals[i] = _node(graph[i], vals, B, kp, params.semantics == "boolean", inputs, hint(hints, i),
+                        dict(windows).get(i) if windows else None)
     return vals[graph.root]
 
 
@@ -194,7 +201,7 @@ def _arr(x: Any, zero: Array) -> Array:
 
 
 def _node(n: ir.Node, v: dict[int, Any], B: Any, kp: Params, boolean: bool, inp: Inputs,
-          h: tuple[tuple[float, ...], tuple[float, ...] | None] | None) -> Any:
+          h: tuple[tuple[float, ...], tuple[float, ...] | None] | None, w: Any = None) -> Any:
     z = inp.zero
     rho = kp.rho_max
     beta = kp.beta
@@ -220,8 +227,12 @@ def _node(n: ir.Node, v: dict[int, Any], B: Any, kp: Params, boolean: bool, inp:
     if isinstance(n, ir.NaryMin):
         return kernels.smin_all(B, [v[a] for a in n.args], beta)
     if isinstance(n, ir.Temporal):
+        if w is not None:
+            return kernels.temporal_sampled(B, v[n.x], *w, reduce=n.reduce, beta=beta)
         return kernels.temporal(B, v[n.x], n.lo, n.hi, past=n.past, reduce=n.reduce, beta=beta)
     if isinstance(n, ir.Until):
+        if w is not None:
+            return kernels.until_sampled(B, v[n.x1], v[n.x2], *w, past=n.past, beta=beta)
         return kernels.until(B, v[n.x1], v[n.x2], n.lo, n.hi, past=n.past, beta=beta)
     if isinstance(n, ir.Reach):
         w = None if n.fn is None else inp.edges[n.fn]

@@ -12,8 +12,10 @@ The equations are in docs/semantics.md; the bodies live in :mod:`strelc.lower.sm
 from __future__ import annotations
 
 from strelc.lower.bound import Bound
+from strelc.lower.sampled import temporal_sampled, until_sampled
 from strelc.lower.smooth import BIG, smax, smax_all, smin, smin_all, team
 from strelc.lower.spatial import escape, reach
 from strelc.lower.temporal import temporal, until
 
-__all__ = ["BIG", "Bound", "escape", "reach", "smax", "smax_all", "smin", "smin_all", "team", "temporal", "until"]
+__all__ = ["BIG", "Bound", "escape", "reach", "smax", "smax_all", "smin", "smin_all", "team", "temporal",
+           "temporal_sampled", "until", "until_sampled"]

@@ -17,13 +17,15 @@ from functools import cached_property
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from strelc.checker.model import CheckedProgram, CheckedSpec, Declarations
-from strelc.diagnostics import StrelError
+from strelc.diagnostics import StrelError, TraceError
 from strelc.lower import ir
 from strelc.lower.config import Params
-from strelc.lower.evaluate import Hints, Inputs, evaluate, hinted_reaches, prepare, reach_hints
+from strelc.lower.evaluate import Hints, Inputs, Windows, evaluate, hinted_reaches, prepare, reach_hints
 from strelc.lower.layout import restore
 from strelc.lower.lower import lower_spec
-from strelc.traces import Trace, check_structure
+from strelc.lower.sampled import sample_windows
+from strelc.syntax import ast
+from strelc.traces import Trace, check_structure, check_time
 
 if TYPE_CHECKING:
     from strelc.lower.online import OnlineMonitor
@@ -71,6 +73,7 @@ class Monitor:
     _B: Any = field(default=None, repr=False)
     _run: Any = field(default=None, repr=False)
     _hint_cache: dict[Any, Hints] = field(default_factory=dict, repr=False)
+    _window_cache: dict[bytes, Windows] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         if self._B is None:
@@ -81,15 +84,16 @@ class Monitor:
         if self.backend == "jax":  # eager jax re-traces every lax loop on every call: jit the evaluation once
             import jax
 
-            self._run = jax.jit(self._core, static_argnames=("hints",))
+            self._run = jax.jit(self._core, static_argnames=("hints", "windows"))
 
     def _core(self, signals: Mapping[str, Array], signs: Mapping[tuple[str, str], Array], adjacency: Array,
-              edges: Mapping[str, Array], zero: Array, hints: Hints = ()) -> tuple[Array, Array]:
+              edges: Mapping[str, Array], zero: Array, hints: Hints = (), windows: Windows = ()) -> tuple[Array, Array]:
         from strelc.lower import kernels
         from strelc.lower.evaluate import kernel_params
 
         af = self._agents_first
-        values = evaluate(self.ir, self._B, self.params, Inputs(signals, signs, adjacency, edges, zero, af), hints)
+        values = evaluate(self.ir, self._B, self.params, Inputs(signals, signs, adjacency, edges, zero, af), hints,
+                          windows)
         return values, kernels.team(self._B, values, kernel_params(self.params), 0 if af else -1)
 
     @property
@@ -105,7 +109,7 @@ class Monitor:
         return generate(self)
 
     def __call__(self, trace: Trace) -> MonitorResult:
-        return self.robustness(trace.signals, trace.attributes, trace.adjacency, trace.edges)
+        return self.robustness(trace.signals, trace.attributes, trace.adjacency, trace.edges, trace.time)
 
     def online(self, attributes: Mapping[str, Any] | None = None) -> OnlineMonitor:
         """This spec fed one time step at a time, in constant memory (:mod:`strelc.lower.online`)."""
@@ -129,12 +133,14 @@ class Monitor:
                        note=exact_robust_note(self.params))
 
     def robustness(self, signals: Mapping[str, Array], attributes: Mapping[str, Any], adjacency: Array,
-                   edges: Mapping[str, Array] | None = None) -> MonitorResult:
-        """Values (*batch, T, N) and team value (*batch, T) of the spec on these arrays."""
+                   edges: Mapping[str, Array] | None = None, time: Any = None) -> MonitorResult:
+        """Values (*batch, T, N) and team value (*batch, T) of the spec on these arrays; with
+        ``time`` (T,) sampling times, intervals are read in its units (docs/semantics.md)."""
         shape, inp = self._inputs(signals, attributes, adjacency, edges or {})
         hints = self._hints(attributes, shape[-3], shape[-1])
+        windows = self._windows(time, shape[-3])
         values, team = self._run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero,
-                                 hints=hints)
+                                 hints=hints, windows=windows)
         if inp.agents_first:
             values, team = restore(self._B, values, team, shape[:-3])
         if self.params.semantics == "boolean":
@@ -150,6 +156,43 @@ class Monitor:
             self._hint_cache[key] = reach_hints(self.ir, self.params, attributes, T, N)
         return self._hint_cache[key]
 
+    def _windows(self, time: Any, T: int) -> Windows:
+        """The sampled-time windows of every temporal node (none for steps, the default), cached per
+        time array; without times, an interval end that is not a whole number is an error."""
+        if time is None:
+            if self._fractional is not None:
+                f = self._fractional
+                where = f" (line {f.span.line}, column {f.span.column})" if f.span.line else ""
+                raise TraceError(f"spec '{self.spec.name}': interval [{_end(f.interval.lo)}, {_end(f.interval.hi)}] "
+                                 f"of '{f.op}'{where} is not a whole number of steps, and the trace has no "
+                                 "sampling times to read it in (Trace(time=...), or the .npz key 'time' or 'dt')")
+            return ()
+        t = check_time(time, T)
+        key = t.tobytes()
+        if key not in self._window_cache:
+            out = []
+            for i in self.ir.live():
+                n = self.ir[i]
+                if isinstance(n, ir.Temporal | ir.Until):
+                    i0, i1, early = sample_windows(t, n.lo, n.hi, n.past)
+                    out.append((i, (tuple(int(v) for v in i0), tuple(int(v) for v in i1),
+                                    tuple(bool(v) for v in early))))
+            self._window_cache[key] = tuple(out)
+        return self._window_cache[key]
+
+    @cached_property
+    def _fractional(self) -> ast.Temporal | ast.TemporalBinary | None:
+        """A temporal operator of the spec whose interval is not whole steps (it needs times), or None."""
+        stack: list[Any] = [self.spec.formula]
+        while stack:
+            f = stack.pop()
+            if isinstance(f, ast.Temporal | ast.TemporalBinary) and any(
+                    v != int(v) for v in (f.interval.lo, f.interval.hi) if v != float("inf")):
+                return f
+            stack.extend(getattr(f, k) for k in getattr(f, "__dataclass_fields__", {})
+                         if isinstance(getattr(f, k), ast.Formula))  # type: ignore[arg-type, misc]
+        return None
+
     @cached_property
     def _hinted(self) -> bool:
         return bool(hinted_reaches(self.ir))
@@ -161,6 +204,12 @@ class Monitor:
         shape = check_structure(self._B, signals, attributes, adjacency, edges, req.signals, req.attributes, req.edges)
         return shape, prepare(self._B, shape, g.signals(), g.edge_functions(), g.attributes(), signals, attributes,
                               adjacency, edges, self._agents_first)
+
+
+def _end(v: float) -> str:
+    from strelc.syntax.printer import format_number
+
+    return "inf" if v == float("inf") else format_number(float(v))
 
 
 def compile_monitor(source_or_spec: Any, backend: str = "numpy", semantics: str = "robust",

@@ -154,16 +154,17 @@ class Iff:
     span: Span = field(default=NOSPAN, compare=False, repr=False)
 
 
-#: An interval end as written: a whole number of steps, a constant's name, or ``inf`` (math.inf
-#: once checked; the parser keeps the name ``"inf"``).
+#: An interval end as written: a number (whole: steps; any: time units, for a trace with sampling
+#: times), a constant's name, or ``inf`` (math.inf once checked; the parser keeps the name ``"inf"``).
 Step: TypeAlias = int | float | str
 
 
 @dataclass(frozen=True, slots=True)
 class Interval:
-    """A discrete time interval ``[lo, hi]`` with ``0 <= lo <= hi`` (steps).
+    """A time interval ``[lo, hi]`` with ``0 <= lo <= hi``: steps, or the units of a trace's times.
 
-    Checked intervals hold ints, and ``hi`` may be ``math.inf`` (to the end of the trace);
+    Checked intervals hold ints where whole (floats where not: time units only), and ``hi`` may be
+    ``math.inf`` (to the end of the trace);
     before checking an end may be a name (a constant, or ``inf``).
     """
 

@@ -160,13 +160,11 @@ class _Build(Transformer):  # type: ignore[type-arg]
         return ast.BoolConst(False, span=_span(meta))
 
     # -- temporal ----------------------------------------------------------------
-    def step(self, meta: Any, ch: list[Token]) -> int:
-        num = ch[-1]
-        text = str(num)
-        if not text.isdigit():
-            self._err(_span(meta), f"interval bounds are whole numbers of steps, found '{text}'")
-            return 0
-        return -int(text) if len(ch) == 2 else int(text)
+    def step(self, meta: Any, ch: list[Token]) -> int | float:
+        """A whole number of steps, or a real interval end (time units, for a trace with times)."""
+        text = str(ch[-1])
+        value = int(text) if text.isdigit() else float(text)
+        return -value if len(ch) == 2 else value
 
     def step_name(self, meta: Any, ch: list[Token]) -> str:
         return str(ch[0])
@@ -371,7 +369,7 @@ def _syntax_message(text: str, err: UnexpectedInput) -> tuple[str, Span]:
     if tok is not None and tok.type == "RPAR" and "RPAR" not in expected:
         return "unexpected ')' without a matching '('", here
     if expected and "NUMBER" in expected and expected <= {"MINUS", "NUMBER", "NAME"}:
-        return f"expected a whole number of steps (or a constant, or inf), found {found}", here
+        return f"expected an interval end (a number, a constant or inf), found {found}", here
     if "SEMICOLON" in expected and decl is not None:
         return f"expected ';' after the {decl}", after_prev
     if (expected <= {"RPAR", "COMMA"} and "RPAR" in expected) or ("RPAR" in expected and not _EXPR_START & expected):

@@ -76,7 +76,9 @@ def format_term(t: ast.Term) -> str:
 
 
 def _step(v: ast.Step) -> str:
-    return "inf" if isinstance(v, float) and math.isinf(v) else str(v)
+    if isinstance(v, str):
+        return v
+    return "inf" if math.isinf(v) else format_number(v)
 
 
 def _interval(iv: ast.Interval) -> str:
