@@ -265,3 +265,28 @@ def test_exported_case_study_agrees_with_moonlight() -> None:
                                       err_msg=name)
     phi = np.asarray(strelc.compile("examples/manet.strel")(trace).values)[0]
     np.testing.assert_array_equal(strelc_run(script, trace)[0], phi)
+
+
+def _moonlight_q(script: str, q: tuple[float, ...]) -> np.ndarray:
+    """MoonLight's values at agent 0 of ``script`` on the path 0 - 1, q the same at both agents, T = len(q)."""
+    text = "signal { real q; }\nspace { edges { real hop; } }\ndomain minmax;\n" + f"formula phi = {script};\n"
+    mon = moonlight.ScriptLoader.loadFromText(text).getMonitor("phi")
+    T = len(q)
+    times = [float(t) for t in range(T)]
+    graph = [[[0.0, 1.0, 1.0], [1.0, 0.0, 1.0]] for _ in range(T)]
+    pts = np.array(mon.monitor(times, graph, times, [[[float(v)] for v in q]] * 2)[0], dtype=float)
+    return np.array([pts[pts[:, 0] <= t + 1e-9][-1, 1] if np.any(pts[:, 0] <= t + 1e-9) else np.nan
+                     for t in range(T)])
+
+
+def test_counterexamples_of_docs_semantics() -> None:
+    """The MoonLight column of examples/moonlight_cases.py (docs/semantics.md, "Cross-checks")."""
+    from pathlib import Path
+
+    from generated import load_module
+
+    cases = load_module(Path(__file__).resolve().parents[1] / "examples" / "moonlight_cases.py")
+    for c in cases.CASES:
+        got = _moonlight_q(c.moonlight, c.q)
+        np.testing.assert_array_equal(got[list(c.steps)], c.moonlight_values, err_msg=c.moonlight)
+        assert cases.strelc_values(c) != tuple(c.moonlight_values)
