@@ -101,7 +101,8 @@ class _Lowerer:
         if isinstance(t, ast.BinOp):
             return self.arith(t.op, (self.term(t.left), self.term(t.right)))
         if isinstance(t, ast.Call):
-            return self.arith(t.func, tuple(self.term(a) for a in t.args))
+            op: ir.ArithOp = "^" if t.func == "pow" else t.func  # the checker already writes pow(a, b) as a ^ b
+            return self.arith(op, tuple(self.term(a) for a in t.args))
         raise AssertionError(f"unknown term node {t!r}")
 
     def arith(self, op: ir.ArithOp, args: tuple[int, ...]) -> int:

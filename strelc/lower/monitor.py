@@ -206,10 +206,10 @@ class Monitor:
                               adjacency, edges, self._agents_first)
 
 
-def _end(v: float) -> str:
+def _end(v: ast.Step) -> str:
     from strelc.syntax.printer import format_number
 
-    return "inf" if v == float("inf") else format_number(float(v))
+    return "inf" if v in (float("inf"), "inf") else format_number(float(v))
 
 
 def compile_monitor(source_or_spec: Any, backend: str = "numpy", semantics: str = "robust",
