@@ -94,11 +94,11 @@ def test_smooth_max_error_bound() -> None:
 @given(FORMULAS, TRACES())
 def test_smooth_converges_to_exact(f: ast.Formula, trace: ref.Trace) -> None:
     exact = ref.evaluate(f, trace, Params(), empty="strelc")
-    n = np.asarray(trace.adjacency).shape[1]
+    T, n = np.asarray(trace.adjacency).shape[:2]
     errors = []
     for beta in (1.0, 10.0, 100.0, 1e4):
         smooth, _ = fast(f, trace, beta=beta)
         err = float(np.max(np.abs(smooth - exact)))
-        assert err <= ref.smooth_error_bound(f, n, beta) + 1e-9
+        assert err <= ref.smooth_error_bound(f, n, beta, n_steps=T) + 1e-9
         errors.append(err)
-    assert errors[-1] <= ref.smooth_error_bound(f, n, 1e4) + 1e-9 < 0.05
+    assert errors[-1] <= ref.smooth_error_bound(f, n, 1e4, n_steps=T) + 1e-9 < 0.05
