@@ -14,9 +14,10 @@ from typing import Any
 import numpy as np
 import pytest
 import reference as ref
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 
 import strelc
+from strelc.checker.horizon import unbounded_future
 from strelc.checker.model import CheckedSpec
 from strelc.diagnostics import TraceError, UnsupportedError
 from strelc.lower.online import OnlineMonitor, samples
@@ -92,6 +93,7 @@ def test_case_study_batched_and_longer_than_the_horizon() -> None:
 @settings(max_examples=60, deadline=None)
 @given(FORMULAS, TRACES(max_t=7))
 def test_random_formulas_online_equal_offline(f: ast.Formula, tr: Trace) -> None:
+    assume(unbounded_future(f) is None)  # refused online (tests below): it needs the rest of the trace
     spec = CheckedSpec("phi", f, 0, 0, ast.NOSPAN)
     for semantics in ("robust", "counting", "boolean"):
         try:

@@ -205,3 +205,8 @@ def test_compile_refuses_time_units(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert main(["compile", str(tmp_path / "s.strel"), "--backend", "numpy", "-o", str(tmp_path / "m.py")]) == 1
     assert "a generated module reads intervals in steps" in capsys.readouterr().err
     assert not (tmp_path / "m.py").exists()
+
+
+def test_online_refuses_time_units() -> None:
+    with pytest.raises(strelc.StrelError, match="the online monitor reads intervals in steps"):
+        strelc.compile("signal x;\nspec p = F[0, 0.5] x > 0;").online()

@@ -74,6 +74,9 @@ def check_online(graph: ir.Graph, beta: float | None) -> None:
     step left in the trace, so it is not known until the trace ends)."""
     for i in graph.live():
         n = graph[i]
+        if isinstance(n, ir.Temporal | ir.Until) and any(v != int(v) for v in (n.lo, n.hi) if not _unbounded(v)):
+            raise UnsupportedError(f"error: interval [{n.lo:g}, {n.hi:g}] is in time units; the online monitor "
+                                   "reads intervals in steps (monitor a trace with times offline)")
         if isinstance(n, ir.Temporal | ir.Until) and _unbounded(n.hi):
             if not n.past:
                 raise UnsupportedError(f"error: {_name(n)} cannot be monitored online: its value at t needs the "
