@@ -83,10 +83,15 @@ class _Exporter:
     def formula(self, f: ast.Formula) -> str:
         if isinstance(f, ast.BoolConst):
             return "true" if f.value else "false"
+        if isinstance(f, ast.AttrTest) and f.attribute is None and f.label not in self.labels:
+            return f.label  # an earlier spec used by name: a MoonLight formula reference
         if isinstance(f, ast.AttrTest):
             attr = f.attribute or self.labels[f.label]
             return f"({attr}_{f.label} > 0)"
         if isinstance(f, ast.Ref):
+            if f.args:
+                raise UnsupportedError(f"{self.checked.source.name}: error: '{f.name}(...)' uses a let with "
+                                       "parameters; the exporter writes lets without parameters only")
             return f.name
         if isinstance(f, ast.Compare):
             if f.op == "!=":

@@ -97,7 +97,7 @@ class _Importer:
             bodies.append((self.name(n, span), self.formula(body), span))
         for n, body, span in bodies:
             cls = ast.LetDecl if n in self.referenced else ast.SpecDecl
-            decls.append(cls(n, body, span))
+            decls.append(cls(n, body, span=span))
         return ast.Program(tuple(decls))
 
     # -- formulas -----------------------------------------------------------------------
@@ -110,7 +110,7 @@ class _Importer:
         if k == "ref":
             if m.text in self.formulas:
                 self.referenced.add(m.text)
-                return ast.Ref(m.text, sp)
+                return ast.Ref(m.text, span=sp)
             what = "a signal" if m.text in self.signals else "a constant" if m.text in self.constants else None
             if what:
                 raise self.error(sp, f"'{m.text}' is {what}, not a formula; compare it, e.g. '{m.text} > 0'",
