@@ -21,11 +21,20 @@ class NumpyBackend:
     * ``host_arrays``: the arrays are NumPy ndarrays (the SciPy / exact-size-block forms apply);
     * :meth:`concrete`: the data of an array can be read during the call (data-sized blocks);
     * :meth:`may_need_grad`: could an array carry a gradient?
+
+    and two the monitor reads: ``agents_first`` (evaluate in the layout of strelc/lower/layout.py,
+    (N, T, K), which XLA vectorises better) and :meth:`jit` (compile the evaluation once).
     """
 
     name = "numpy"
     xp: Any = np  # subclasses whose library mirrors NumPy (jax.numpy) swap this and inherit the methods
     host_arrays = True
+    agents_first = False
+
+    def jit(self, fn: Callable[..., Any], static_argnames: tuple[str, ...] = ()) -> Callable[..., Any]:
+        """``fn`` compiled for repeated calls (the arguments ``static_argnames`` are hashable
+        constants); eager libraries return it as it is."""
+        return fn
 
     def concrete(self, x: Array) -> bool:
         """Can ``x``'s values be read during the call (to size blocks by the data)?"""

@@ -17,6 +17,7 @@ import numpy as np
 from strelc.agents.dynamics import team_positions
 from strelc.agents.graphs import Rule, distances, edge_attributes
 from strelc.agents.signals import BUILTIN_SIGNALS, SignalSpec
+from strelc.backends import get_backend
 from strelc.diagnostics import StrelError
 from strelc.traces import Trace
 
@@ -42,15 +43,6 @@ class Rollout(Trace):
         return Trace(self.signals, self.attributes, self.adjacency, self.edges)
 
 
-def resolve_backend(backend: Any) -> Any:
-    """A backend object from a name (``numpy``, ``torch``, ``jax``) or a backend object."""
-    if isinstance(backend, str):
-        from strelc.backends import get_backend
-
-        return get_backend(backend)
-    return backend
-
-
 def heading_controls(scenario: Scenario, targets: np.ndarray, steps: int, limit: float = 0.2,
                      initial: np.ndarray | None = None) -> np.ndarray:
     """Controls (H, n_controlled, 2) that steer the controlled agents in straight lines to ``targets``,
@@ -74,7 +66,7 @@ def rollout(scenario: Scenario, controls: Array, backend: Any = "numpy", initial
     initial state per sample.  NumPy inputs are converted to the backend's arrays; backend
     arrays are used as given, so a torch tensor with ``requires_grad`` keeps its graph.
     """
-    B = resolve_backend(backend)
+    B = get_backend(backend)
     if isinstance(controls, list | tuple | np.ndarray):
         controls = B.asarray(np.asarray(controls, dtype=np.float64))
     shape = tuple(B.shape(controls))
@@ -113,7 +105,7 @@ def trace_from_positions(positions: Array, graph: Rule, attributes: Mapping[str,
     name; ``edges``: edge attributes (``dist``, ``hops``); ``attributes``: one label per agent.
     Differentiable in the positions on torch and jax, as a rollout is.
     """
-    B = resolve_backend(backend)
+    B = get_backend(backend)
     if isinstance(positions, list | tuple | np.ndarray):
         positions = B.asarray(np.asarray(positions, dtype=np.float64))
     shape = tuple(B.shape(positions))

@@ -150,9 +150,9 @@ class Scenario:
 
     def cost(self, controls: Array, backend: Any = "numpy") -> Array:
         """gamma * sum_k sum_l ||u_l[k]||^2 of the admissible controls (*batch,)."""
-        from strelc.agents.rollout import resolve_backend
+        from strelc.backends import get_backend
 
-        B = resolve_backend(backend)
+        B = get_backend(backend)
         u = self.dynamics.admissible(B, controls)
         return self.gamma * B.sum(B.sum(B.sum(u * u, axis=-1), axis=-1), axis=-1)
 

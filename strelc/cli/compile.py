@@ -1,4 +1,4 @@
-"""``strelc compile SPEC --backend numpy|torch|jax -o monitor.py``: a standalone robustness module."""
+"""``strelc compile SPEC --backend NAME -o monitor.py``: a standalone robustness module."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ HELP = "compile a spec to a standalone Python module (numpy, torch or jax) with 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", metavar="SPEC", help="a .strel file ('-' reads standard input)")
-    p.add_argument("--backend", choices=("numpy", "torch", "jax"), default="numpy")
+    p.add_argument("--backend", default="numpy", metavar="NAME",
+                   help="numpy (default), torch, jax or a registered backend (docs/backends.md)")
     add_semantics_arguments(p)
     p.add_argument("-o", "--output", metavar="FILE.py", default="-", help="output file (default: standard output)")
 

@@ -24,7 +24,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_semantics_arguments(p, spec_help="monitor only this spec (default: every spec of the file, in order); "
                                          "with --explain also a let")
     p.add_argument("--at", type=int, default=0, metavar="T", help="time step to report (default 0)")
-    p.add_argument("--backend", choices=("numpy", "torch", "jax"), default="numpy")
+    p.add_argument("--backend", default="numpy", metavar="NAME",
+                   help="numpy (default), torch, jax or a registered backend (docs/backends.md)")
     p.add_argument("--lets", action="store_true",
                    help="also report the value of every let the spec uses (one column each)")
     p.add_argument("--empty", choices=("definition", "finite"), default=None,
@@ -106,14 +107,14 @@ def _evaluate(program: Any, spec: Any, trace: Any, args: argparse.Namespace) -> 
     kw = semantics_kwargs(args)
     if args.empty is not None:
         kw["empty"] = args.empty
-    monitor = compile_monitor(target, backend=args.backend, spec=spec.name, **kw)
+    monitor = compile_monitor(target, backend=args.backend, spec=spec.name, **kw)  # an unknown name: one line
     try:
         validate(trace, program.decls, monitor.requirements)
     except TraceError as e:
         raise trace_error(args.trace, e.message) from None
     _check_terms(program, spec, trace)
     with monitor._B.float64():  # the command line prints float64 values on every backend
-        result = monitor(trace if args.backend == "numpy" else _to_backend(trace, monitor))
+        result = monitor(_to_backend(trace, monitor))
         return np.asarray(monitor._B.to_numpy(result.values)), np.asarray(monitor._B.to_numpy(result.team))
 
 

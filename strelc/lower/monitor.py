@@ -80,11 +80,7 @@ class Monitor:
             from strelc.backends import get_backend
 
             self._B = get_backend(self.backend)
-        self._run = self._core
-        if self.backend == "jax":  # eager jax re-traces every lax loop on every call: jit the evaluation once
-            import jax
-
-            self._run = jax.jit(self._core, static_argnames=("hints", "windows"))
+        self._run = self._B.jit(self._core, static_argnames=("hints", "windows"))
 
     def _core(self, signals: Mapping[str, Array], signs: Mapping[tuple[str, str], Array], adjacency: Array,
               edges: Mapping[str, Array], zero: Array, hints: Hints = (), windows: Windows = ()) -> tuple[Array, Array]:
@@ -98,8 +94,8 @@ class Monitor:
 
     @property
     def _agents_first(self) -> bool:
-        """The evaluation layout (:mod:`strelc.lower.layout`): jax runs agents first."""
-        return self.backend == "jax"
+        """The evaluation layout (:mod:`strelc.lower.layout`) the backend declares: jax runs agents first."""
+        return bool(self._B.agents_first)
 
     @cached_property
     def source(self) -> str:
