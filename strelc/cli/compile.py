@@ -20,7 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from strelc.checker import load
-    from strelc.codegen import generate_module, spec_text
+    from strelc.codegen import generate_module, spec_document
     from strelc.lower.config import Params
     from strelc.lower.lower import lower_spec
     from strelc.traces import atomic_write
@@ -32,8 +32,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"note: {program.source.name} has specs {names}; compiling '{spec.name}' (choose with --spec)",
               file=sys.stderr)
     params = Params(**semantics_kwargs(args))
-    # lowering and codegen only: the backend library need not be installed to write its module
-    text = generate_module(lower_spec(spec, program.decls), params, args.backend, spec.name, spec_text(spec.formula))
+    # the backend's class is copied from its module (an unknown name or an uninstalled library: one line)
+    text = generate_module(lower_spec(spec, program.decls, program.lets), params, args.backend, spec.name,
+                           spec_document(program, spec.name))
     if args.output == "-":
         sys.stdout.write(text)
     else:

@@ -1,12 +1,14 @@
 """Run an IR graph on a backend ``B``: one kernel call per live node, no Python loop over data.
 
-The interpreter is the embedding's hot path; :mod:`strelc.codegen` writes the same calls,
-in the same order, as straight-line code, so both give bit-identical results.
+Each node is one expression of :func:`node_call` (a function of :data:`FUNCTIONS` or an operator,
+its operands); the interpreter (:func:`run`) evaluates it and :mod:`strelc.codegen` writes it out as
+one line of straight-line code, so both make the same calls and give bit-identical results.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import operator
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -118,13 +120,8 @@ def host_signs(attributes: Mapping[str, Any], keys: Sequence[tuple[str, str]]) -
 def host_values(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], T: int, N: int,
                 wanted: Sequence[int]) -> dict[int, np.ndarray]:
     """Values (T, N) of the host-known nodes ``wanted`` (and what they read), in NumPy, float64."""
-    HB = _host_backend()
     inp = Inputs({}, host_signs(attributes, graph.attributes()), None, {}, np.zeros((T, N)))
-    kp = kernel_params(params)
-    vals: dict[int, Any] = {}
-    for i in host_closure(graph, wanted):
-        vals[i] = _node(graph[i], vals, HB, kp, params.semantics == "boolean", inp, None)
-    return {i: vals[i] for i in wanted}
+    return run_nodes(graph, host_closure(graph, wanted), _host_backend(), params, inp, wanted)
 
 
 def reach_hints(graph: ir.Graph, params: Params, attributes: Mapping[str, Any], T: int, N: int) -> Hints:
@@ -180,12 +177,22 @@ def evaluate(graph: ir.Graph, B: Any, params: Params, inputs: Inputs, hints: Hin
              windows: Windows = ()) -> Array:
     """The value (*batch, T, N) of ``graph.root`` (robustness; +-1-valued for boolean); ``windows``
     (a trace with sampling times) replace the step windows of the temporal nodes they name."""
+    return run_nodes(graph, graph.live(), B, params, inputs, (graph.root,), hints, windows)[graph.root]
+
+
+def run_nodes(graph: ir.Graph, order: Sequence[int], B: Any, params: Params, inputs: Inputs,
+              wanted: Sequence[int], hints: Hints = (), windows: Windows = ()) -> dict[int, Any]:
+    """The values of the nodes ``wanted``, running the calls of :func:`node_calls` for ``order``
+    (a temporal node that ``windows`` names runs :func:`sampled_call` instead)."""
     kp = kernel_params(params)
+    env = {"B": B, "zero": inputs.zero, "adjacency": inputs.adjacency, "PARAMS": kp, "RHO": kp.rho_max,
+           "BETA": kp.beta, "AGENTS_FIRST": inputs.agents_first, "hints": hints, "signals": inputs.signals,
+           "signs": inputs.signs, "edges": inputs.edges}
     vals: dict[int, Any] = {}
-    for i in graph.live():
-        vals[i] = _node(graph[i], vals, B, kp, params.semantics == "boolean", inputs, hint(hints, i),
-                        dict(windows).get(i) if windows else None)
-    return vals[graph.root]
+    sampled = dict(windows)
+    for i, call in node_calls(graph, order, params.semantics == "boolean"):
+        vals[i] = run(sampled_call(graph[i], sampled[i]) if i in sampled else call, vals, env)
+    return {i: vals[i] for i in wanted}
 
 
 def hint(hints: Hints, i: int) -> tuple[tuple[float, ...], tuple[float, ...] | None] | None:
@@ -200,48 +207,149 @@ def _arr(x: Any, zero: Array) -> Array:
     return zero + x if isinstance(x, float) else x
 
 
-def _node(n: ir.Node, v: dict[int, Any], B: Any, kp: Params, boolean: bool, inp: Inputs,
-          h: tuple[tuple[float, ...], tuple[float, ...] | None] | None, w: Any = None) -> Any:
-    z = inp.zero
-    rho = kp.rho_max
-    beta = kp.beta
+# ------------------------------------------------------------------------------------------------
+# one call per IR node: the table the interpreter runs and strelc.codegen writes out
+
+
+@dataclass(frozen=True)
+class Val:
+    """The value of node ``i``."""
+
+    i: int
+
+
+@dataclass(frozen=True)
+class Env:
+    """A name bound for the whole evaluation: B, zero, adjacency, PARAMS (the kernel parameters),
+    RHO, BETA, AGENTS_FIRST, hints."""
+
+    name: str
+
+
+@dataclass(frozen=True)
+class Item:
+    """``table[key]`` of an input table: signals, signs or edges."""
+
+    table: str
+    key: Any
+
+
+@dataclass(frozen=True)
+class Seq:
+    """A list argument."""
+
+    items: tuple[Any, ...]
+
+
+@dataclass(frozen=True)
+class Call:
+    """``fn(*args, **kwargs)``: ``fn`` a name of :data:`FUNCTIONS`; an argument is a :class:`Val`,
+    :class:`Env`, :class:`Item`, :class:`Seq`, a nested :class:`Call` or a Python constant."""
+
+    fn: str
+    args: tuple[Any, ...]
+    kwargs: tuple[tuple[str, Any], ...] = ()
+
+
+#: The operators (name -> (function, Python template)); the other names are functions of the module.
+OPERATORS: dict[str, tuple[Callable[..., Any], str]] = {
+    "add": (operator.add, "{} + {}"),
+    "sub": (operator.sub, "{} - {}"),
+    "mul": (operator.mul, "{} * {}"),
+    "div": (operator.truediv, "{} / {}"),
+    "pow": (operator.pow, "{} ** {}"),
+    "neg": (operator.neg, "-{}"),
+}
+_ARITH_OPERATORS = {"+": "add", "-": "sub", "*": "mul", "/": "div", "neg": "neg"}
+
+
+def node_call(i: int, n: ir.Node, boolean: bool) -> Any:
+    """The expression computing node ``i``: what :func:`run` evaluates and strelc.codegen writes."""
+    zero, B = Env("zero"), Env("B")
     if isinstance(n, ir.Signal):
-        return inp.signals[n.name]
+        return Item("signals", n.name)
     if isinstance(n, ir.Const):
         return n.value
     if isinstance(n, ir.Arith):
-        return arith(B, n.op, [v[a] for a in n.args], z)
+        args = tuple(Val(a) for a in n.args)
+        if n.op in _ARITH_OPERATORS:
+            return Call(_ARITH_OPERATORS[n.op], args)
+        if n.op == "^":
+            return Call("pow", (Call("_arr", (args[0], zero)), args[1]))
+        return Call("arith", (B, n.op, Seq(args), zero))
     if isinstance(n, ir.Truth):
-        return z + (rho if n.value else -rho)
+        return Call("add" if n.value else "sub", (zero, Env("RHO")))
     if isinstance(n, ir.Attr):
-        return z + rho * inp.signs[(n.name, n.label)]
+        return Call("add", (zero, Call("mul", (Env("RHO"), Item("signs", (n.name, n.label))))))
     if isinstance(n, ir.Cmp):
-        left, right = v[n.left], v[n.right]
+        left, right = Val(n.left), Val(n.right)
         if boolean:
-            return atom_verdict(B, n.op, n.strict, _arr(left, z), right, z)
-        return z + ((left - right) if n.op == ">" else (right - left))
+            return Call("atom_verdict", (B, n.op, n.strict, Call("_arr", (left, zero)), right, zero))
+        return Call("add", (zero, Call("sub", (left, right) if n.op == ">" else (right, left))))
     if isinstance(n, ir.Neg):
-        return -v[n.x]
-    if isinstance(n, ir.NaryMax):
-        return kernels.smax_all(B, [v[a] for a in n.args], beta)
-    if isinstance(n, ir.NaryMin):
-        return kernels.smin_all(B, [v[a] for a in n.args], beta)
+        return Call("neg", (Val(n.x),))
+    if isinstance(n, ir.NaryMax | ir.NaryMin):
+        fn = "smax_all" if isinstance(n, ir.NaryMax) else "smin_all"
+        return Call(fn, (B, Seq(tuple(Val(a) for a in n.args)), Env("BETA")))
     if isinstance(n, ir.Temporal):
-        if w is not None:
-            return kernels.temporal_sampled(B, v[n.x], *w, reduce=n.reduce, beta=beta)
-        return kernels.temporal(B, v[n.x], n.lo, n.hi, past=n.past, reduce=n.reduce, beta=beta)
+        return Call("temporal", (B, Val(n.x), n.lo, n.hi),
+                    (("past", n.past), ("reduce", n.reduce), ("beta", Env("BETA"))))
     if isinstance(n, ir.Until):
-        if w is not None:
-            return kernels.until_sampled(B, v[n.x1], v[n.x2], *w, past=n.past, beta=beta)
-        return kernels.until(B, v[n.x1], v[n.x2], n.lo, n.hi, past=n.past, beta=beta)
+        return Call("until", (B, Val(n.x1), Val(n.x2), n.lo, n.hi), (("past", n.past), ("beta", Env("BETA"))))
     if isinstance(n, ir.Reach):
-        w = None if n.fn is None else inp.edges[n.fn]
-        return kernels.reach(B, None if n.x1 is None else v[n.x1], v[n.x2], inp.adjacency, w, n.bound, kp, h,
-                             inp.agents_first)
+        w = None if n.fn is None else Item("edges", n.fn)
+        x1 = None if n.x1 is None else Val(n.x1)
+        return Call("reach", (B, x1, Val(n.x2), Env("adjacency"), w, n.bound, Env("PARAMS"),
+                              Call("hint", (Env("hints"), i)), Env("AGENTS_FIRST")))
     if isinstance(n, ir.Escape):
-        w = None if n.fn is None else inp.edges[n.fn]
-        return kernels.escape(B, v[n.x], inp.adjacency, w, n.bound, kp, inp.agents_first)
+        w = None if n.fn is None else Item("edges", n.fn)
+        return Call("escape", (B, Val(n.x), Env("adjacency"), w, n.bound, Env("PARAMS"), Env("AGENTS_FIRST")))
     raise AssertionError(f"unknown IR node {n!r}")
+
+
+def sampled_call(n: ir.Node, w: tuple[tuple[int, ...], tuple[int, ...], tuple[bool, ...]]) -> Any:
+    """The call of a temporal node on a trace with sampling times, its windows ``w`` = (i0, i1, early)
+    per step.  The embedding's only: generated modules read intervals in steps."""
+    B, beta = Env("B"), ("beta", Env("BETA"))
+    if isinstance(n, ir.Temporal):
+        return Call("temporal_sampled", (B, Val(n.x), *w), (("reduce", n.reduce), beta))
+    assert isinstance(n, ir.Until)
+    return Call("until_sampled", (B, Val(n.x1), Val(n.x2), *w), (("past", n.past), beta))
+
+
+def node_calls(graph: ir.Graph, order: Sequence[int], boolean: bool) -> list[tuple[int, Any]]:
+    """(node, its expression) for the nodes ``order``, in that order."""
+    return [(i, node_call(i, graph[i], boolean)) for i in order]
+
+
+def run(e: Any, vals: Mapping[int, Any], env: Mapping[str, Any]) -> Any:
+    """The value of an expression of :func:`node_call`."""
+    if isinstance(e, Val):
+        return vals[e.i]
+    if isinstance(e, Env):
+        return env[e.name]
+    if isinstance(e, Item):
+        return env[e.table][e.key]
+    if isinstance(e, Seq):
+        return [run(x, vals, env) for x in e.items]
+    if isinstance(e, Call):
+        args = [run(a, vals, env) for a in e.args]
+        kwargs = {k: run(a, vals, env) for k, a in e.kwargs}
+        fn = OPERATORS[e.fn][0] if e.fn in OPERATORS else FUNCTIONS[e.fn]
+        return fn(*args, **kwargs)
+    return e
+
+
+def called(e: Any) -> set[str]:
+    """The function names (not operators) an expression calls."""
+    if isinstance(e, Call):
+        out = {e.fn} - set(OPERATORS)
+        for a in (*e.args, *(a for _, a in e.kwargs)):
+            out |= called(a)
+        return out
+    if isinstance(e, Seq):
+        return set().union(*(called(x) for x in e.items))
+    return set()
 
 
 def atom_verdict(B: Any, op: str, strict: bool, left: Array, right: Any, zero: Array) -> Array:
@@ -279,3 +387,11 @@ def arith(B: Any, op: str, args: list[Any], zero: Array) -> Array:
     for x in xs[1:]:
         out = B.maximum(out, x) if op == "max" else B.minimum(out, x)
     return out
+
+
+#: The functions the node calls name (strelc.codegen copies exactly these, and what they reach).
+FUNCTIONS: dict[str, Callable[..., Any]] = {
+    "_arr": _arr, "arith": arith, "atom_verdict": atom_verdict, "hint": hint, "smax_all": kernels.smax_all,
+    "smin_all": kernels.smin_all, "temporal": kernels.temporal, "until": kernels.until, "reach": kernels.reach,
+    "escape": kernels.escape, "temporal_sampled": kernels.temporal_sampled, "until_sampled": kernels.until_sampled,
+}

@@ -166,11 +166,16 @@ def operands(node: Node) -> tuple[int, ...]:
 
 @dataclass
 class Graph:
-    """A hash-consed DAG: ``add`` returns the index of an equal node if one exists."""
+    """A hash-consed DAG: ``add`` returns the index of an equal node if one exists.
+
+    ``names`` and ``origins`` are for people (strelc.codegen): the ``let`` or ``const`` name of a
+    node, and the spec's formula (AST) a node was lowered from, first one wins."""
 
     nodes: list[Node] = field(default_factory=list)
     _index: dict[Node, int] = field(default_factory=dict, repr=False)
     root: int = -1
+    names: dict[int, str] = field(default_factory=dict, repr=False, compare=False)
+    origins: dict[int, object] = field(default_factory=dict, repr=False, compare=False)
 
     def add(self, node: Node) -> int:
         found = self._index.get(node)

@@ -15,6 +15,7 @@ Expansions done here (docs/semantics.md, "Lowering"):
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 
 from strelc.checker.model import CheckedSpec, Declarations
 from strelc.diagnostics import UnsupportedError
@@ -23,10 +24,15 @@ from strelc.lower.bound import Bound
 from strelc.syntax import ast
 
 
-def lower_spec(spec: CheckedSpec, decls: Declarations | None = None) -> ir.Graph:
-    """The IR graph of one checked spec (``graph.root`` is the formula)."""
-    lw = _Lowerer(ir.Graph(), decls)
+def lower_spec(spec: CheckedSpec, decls: Declarations | None = None,
+               lets: Sequence[CheckedSpec] = ()) -> ir.Graph:
+    """The IR graph of one checked spec (``graph.root`` is the formula).
+
+    ``lets``: the program's checked lets; the nodes of their bodies keep the let's name
+    (``graph.names``, for generated code)."""
+    lw = _Lowerer(ir.Graph(), decls, {id(let.formula): let.name for let in lets})
     lw.graph.root = lw.formula(spec.formula)
+    lw.graph.names.setdefault(lw.graph.root, spec.name)
     return lw.graph
 
 
@@ -59,9 +65,10 @@ def _num(t: ast.Term) -> float:
 
 
 class _Lowerer:
-    def __init__(self, graph: ir.Graph, decls: Declarations | None) -> None:
+    def __init__(self, graph: ir.Graph, decls: Declarations | None, lets: Mapping[int, str] | None = None) -> None:
         self.graph = graph
         self.constants = dict(decls.constants) if decls is not None else {}
+        self.lets = lets or {}
 
     # -- helpers that keep the graph canonical ------------------------------------
     def add(self, node: ir.Node) -> int:
@@ -90,7 +97,9 @@ class _Lowerer:
             return self.add(ir.Const(float(t.value)))
         if isinstance(t, ast.Name):
             if t.name in self.constants:
-                return self.add(ir.Const(float(self.constants[t.name])))
+                i = self.add(ir.Const(float(self.constants[t.name])))
+                self.graph.names.setdefault(i, t.name)
+                return i
             return self.add(ir.Signal(t.name))
         if isinstance(t, ast.Neg):
             x = self.term(t.operand)
@@ -118,6 +127,13 @@ class _Lowerer:
 
     # -- formulas -----------------------------------------------------------------
     def formula(self, f: ast.Formula) -> int:
+        i = self._formula(f)
+        self.graph.origins.setdefault(i, f)
+        if id(f) in self.lets:
+            self.graph.names.setdefault(i, self.lets[id(f)])
+        return i
+
+    def _formula(self, f: ast.Formula) -> int:
         if isinstance(f, ast.BoolConst):
             return self.add(ir.Truth(bool(f.value)))
         if isinstance(f, ast.AttrTest):

@@ -70,6 +70,7 @@ class Monitor:
     ir: ir.Graph
     requirements: Requirements
     decls: Declarations | None = None
+    program: CheckedProgram | None = field(default=None, repr=False)  # the spec's file (generated code's document)
     _B: Any = field(default=None, repr=False)
     _run: Any = field(default=None, repr=False)
     _hint_cache: dict[Any, Hints] = field(default_factory=dict, repr=False)
@@ -216,27 +217,28 @@ def compile_monitor(source_or_spec: Any, backend: str = "numpy", semantics: str 
     route_count).  Parsing, checking and lowering happen here, once.
     """
     p = Params(semantics=semantics, beta=beta, **params)  # type: ignore[arg-type]
-    checked_spec, decls = _resolve(source_or_spec, spec)
-    graph = lower_spec(checked_spec, decls)
-    return Monitor(checked_spec, p, backend, graph, _requirements(graph, decls), decls)
+    checked_spec, program = _resolve(source_or_spec, spec)
+    decls = None if program is None else program.decls
+    graph = lower_spec(checked_spec, decls, () if program is None else program.lets)
+    return Monitor(checked_spec, p, backend, graph, _requirements(graph, decls), decls, program)
 
 
-def _resolve(obj: Any, name: str | None) -> tuple[CheckedSpec, Declarations | None]:
+def _resolve(obj: Any, name: str | None) -> tuple[CheckedSpec, CheckedProgram | None]:
     if isinstance(obj, CheckedSpec):
         return obj, None
     if isinstance(obj, CheckedProgram):
-        return obj.spec(name), obj.decls
+        return obj.spec(name), obj
     if isinstance(obj, os.PathLike) or (isinstance(obj, str) and obj.endswith(".strel") and "\n" not in obj
                                          and ";" not in obj):
         from strelc.checker import load
 
         prog = load(os.fspath(obj))
-        return prog.spec(name), prog.decls
+        return prog.spec(name), prog
     if isinstance(obj, str):
         from strelc.checker import check
 
         prog = check(obj)
-        return prog.spec(name), prog.decls
+        return prog.spec(name), prog
     raise StrelError(f"cannot compile a {type(obj).__name__}; pass STREL text, a .strel path, "
                      "a CheckedProgram or a CheckedSpec")
 

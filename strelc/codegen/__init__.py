@@ -1,0 +1,406 @@
+"""IR -> a standalone, readable Python module (what ``strelc compile`` writes).
+
+The module opens with the spec as written, then holds only what its formula calls: the
+functions, classes and backend primitives its IR reaches, copied from strelc's own source
+(:mod:`strelc.codegen.shake`), with the forms the spec cannot pick and the branches its fixed
+parameters never take left out (:mod:`strelc.codegen.forms`, :mod:`strelc.codegen.fold`).
+``_formula`` has one line per IR node, written from the very expressions the embedding's
+interpreter runs (:func:`strelc.lower.evaluate.node_call`), named after the spec's lets,
+signals and constants, so ``robustness(...)`` gives exactly what the embedding gives.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import importlib
+import math
+import textwrap
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from strelc.codegen import fold, forms, shake
+from strelc.diagnostics import StrelError, UnsupportedError
+from strelc.lower import ir
+from strelc.lower.bound import Bound
+from strelc.lower.config import Params
+from strelc.lower.evaluate import (
+    OPERATORS,
+    Call,
+    Env,
+    Item,
+    Seq,
+    Val,
+    hint_operands,
+    hinted_reaches,
+    host_closure,
+    kernel_params,
+    node_calls,
+)
+from strelc.lower.forms import Form
+
+#: What the input preparation and the entry point call (the formula's own calls come from the IR).
+_ENTRY_MODULE = "strelc.lower.evaluate"
+_SUPPORT_ERRORS = ("StrelError", "UnsupportedError", "TraceError")
+
+
+def generate(monitor: Any) -> str:
+    """The module text for a :class:`strelc.lower.monitor.Monitor`."""
+    program = getattr(monitor, "program", None)
+    doc = spec_document(program, monitor.spec.name) if program is not None else ""
+    return generate_module(monitor.ir, monitor.params, monitor.backend, monitor.spec.name,
+                           doc or f"spec {monitor.spec.name} = {spec_text(monitor.spec.formula)};")
+
+
+def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: str = "phi",
+                    document: str = "") -> str:
+    """The module text: ``document`` (the spec as written) heads its docstring."""
+    from strelc.backends import backend_class
+
+    for n in graph:  # a generated module reads intervals in steps: time units need the embedding
+        if isinstance(n, ir.Temporal | ir.Until) and any(v != int(v) for v in (n.lo, n.hi) if not math.isinf(v)):
+            raise UnsupportedError(f"interval [{n.lo:g}, {n.hi:g}] is in time units; a generated module reads "
+                                   "intervals in steps (monitor traces with times through strelc.compile)")
+
+    cls = backend_class(backend)
+    if cls is None:
+        raise StrelError(f"strelc compile can copy a backend class, but backend '{backend}' was registered "
+                         "with another factory (register the class itself: register(name, MyBackend))")
+    kp = kernel_params(params)
+    boolean = params.semantics == "boolean"
+    B = cls()
+    host = _host_class()
+    chain = [c for c in reversed(cls.__mro__) if c is not object]
+    if host not in chain:
+        chain = [host, *chain]
+    names = _names(graph)
+    hints = _hints_code(graph, boolean)
+    tail = "\n\n".join([_formula_code(graph, kp, boolean, names), hints,
+                        _entry_code(graph, params, cls.__name__, bool(B.agents_first), "HB" in hints)])
+    packages = tuple(dict.fromkeys(["strelc", *(c.__module__.split(".")[0] for c in chain)]))
+    pool = shake.build_pool([*(c.__module__ for c in chain), _ENTRY_MODULE], packages)
+    _filter_forms(pool, graph, B, kp, boolean)
+    _fold(pool, kp)
+    instances = {c.__name__: [k.__name__ for k in c.__mro__ if k is not object]
+                 for c in ([cls, host] if "HB = " in tail else [cls])}
+    kept, used, attrs = shake.reachable(pool, *shake.references(ast.parse(tail)), instances)
+    clash = shake.conflicts(pool, kept)
+    if clash:
+        where = "; ".join(f"{k} in {', '.join(u.module for u in us)}" for k, us in clash.items())
+        raise AssertionError(f"codegen: copied modules define the same name differently: {where}")
+    imports, bodies = _copied(pool, kept, attrs, instances)
+    parts = [_docstring(graph, params, backend, spec_name, document), "from __future__ import annotations",
+             "\n".join(["import math", *(i for i in imports if i != "import math")]),
+             _support(used), *bodies, tail]
+    return "\n\n\n".join(p.strip("\n") for p in parts if p.strip()) + "\n"
+
+
+def _host_class() -> type:
+    from strelc.backends.numpy import NumpyBackend
+
+    return NumpyBackend
+
+
+# -------------------------------------------------------------------- copied source
+
+def _form_tables(pool: shake.Pool) -> dict[int, tuple[shake.Unit, tuple[Form, ...]]]:
+    """The pool's module-level form tables: id(unit) -> (unit, the table object)."""
+    out = {}
+    for u in pool.units:
+        if isinstance(u.node, ast.Assign | ast.AnnAssign) and len(u.defines) == 1:
+            value = getattr(importlib.import_module(u.module), u.defines[0], None)
+            if isinstance(value, tuple) and value and all(isinstance(f, Form) for f in value):
+                out[id(u)] = (u, value)
+    return out
+
+
+def _filter_forms(pool: shake.Pool, graph: ir.Graph, B: Any, kp: Params, boolean: bool) -> None:
+    """Drop from each form table the forms no node of the spec can pick (on B, or on the host
+    backend for the host-side hint arithmetic)."""
+    triples = hinted_reaches(graph)
+    calls = node_calls(graph, graph.live(), boolean)
+    hints = {i: (not _steady(graph, x1), x2 is not None) for i, x1, x2 in triples}
+    possible = forms.tables_for(calls, B, kp, hints)
+    if triples:
+        host_calls = node_calls(graph, host_closure(graph, hint_operands(triples)), boolean)
+        for k, v in forms.tables_for(host_calls, _host_class()(), kp, {}).items():
+            possible.setdefault(k, set()).update(v)
+    for u, table in _form_tables(pool).values():
+        if id(table) not in possible:
+            continue
+        value = u.node.value
+        assert isinstance(value, ast.Tuple), f"codegen: form table {u.defines[0]} is not a tuple literal"
+        keep = possible[id(table)]
+        drop = [(e.lineno - 1, e.end_lineno or e.lineno) for e, f in zip(value.elts, table, strict=True)
+                if f.name not in keep]
+        if any(e.lineno == value.lineno for e in value.elts):
+            raise AssertionError(f"codegen: write the forms of {u.defines[0]} one per line")
+        value.elts = [e for e, f in zip(value.elts, table, strict=True) if f.name in keep]
+        u.text = shake.drop_lines(u, drop, blank_after=False)
+
+
+def _steady(graph: ir.Graph, i: int) -> bool:
+    """Is host-known node ``i`` surely the same finite value at every step (so its reach always gets
+    a hint)?  Label tests, truth values and their negations, minima and maxima are."""
+    return all(isinstance(graph[j], ir.Attr | ir.Truth | ir.Neg | ir.NaryMax | ir.NaryMin)
+               for j in host_closure(graph, [i]))
+
+
+def _fold(pool: shake.Pool, kp: Params) -> None:
+    """Fold each top-level function on the module's fixed parameters (``PARAMS``)."""
+    functions = {u.defines[0]: u for u in pool.units if isinstance(u.node, ast.FunctionDef)}
+    values = {f.name: getattr(kp, f.name) for f in dataclasses.fields(Params)}
+    for name, fn in fold.fold_functions({k: u.node for k, u in functions.items()}, values).items():  # type: ignore[misc]
+        u = functions[name]
+        u.node = fn
+        lead = [line for line in u.text.split("\n")[: fn.lineno - 1 - len(fn.decorator_list) - u.start]
+                if line.lstrip().startswith("#")]
+        u.text = "\n".join([*lead, ast.unparse(fn)])
+
+
+def _copied(pool: shake.Pool, kept: set[int], attrs: set[str],
+            instances: Mapping[str, Sequence[str]]) -> tuple[list[str], list[str]]:
+    """(the import lines, one text block per module) of the kept units."""
+    imports: list[str] = []
+    seen: set[str] = set()
+    blocks = []
+    for module in pool.modules:
+        texts = []
+        for u in pool.units:
+            if u.module != module or id(u) not in kept:
+                continue
+            if isinstance(u.node, ast.Import | ast.ImportFrom):
+                if u.text not in imports:
+                    imports.append(u.text)
+                continue
+            text = shake.class_text(u, attrs, instances, pool) if isinstance(u.node, ast.ClassDef) else u.text
+            key = text if u.defines else f"{module}:{text}"
+            if key in seen:
+                continue
+            seen.add(key)
+            texts.append(text.strip("\n"))
+        if texts:
+            path = module.replace(".", "/") + ".py"
+            blocks.append(f"# {'-' * 20} from {path}\n\n" + "\n\n\n".join(texts))
+    return imports, blocks
+
+
+def _support(used: set[str]) -> str:
+    """Params (fields only, no validation) and the error classes kept code raises."""
+    fields = "\n".join(f"    {f.name}: Any = {f.default!r}" for f in dataclasses.fields(Params))
+    parts = [f"# {'-' * 20} support\n\nfrom dataclasses import dataclass as _dataclass\nfrom typing import Any"]
+    errors = [e for e in _SUPPORT_ERRORS if e in used]
+    if errors:
+        parts.append('class StrelError(Exception):\n    """A user error (the spec or the arrays)."""')
+        parts += [f"class {e}(StrelError):\n    pass" for e in errors if e != "StrelError"]
+    parts.append('@_dataclass(frozen=True)\nclass Params:\n    """Semantics parameters (see the module docstring)."""'
+                 f"\n\n{fields}")
+    return "\n\n\n".join(parts)
+
+
+# ---------------------------------------------------------------- generated code
+
+_RESERVED = {"B", "HB", "zero", "signals", "signs", "adjacency", "edges", "hints", "PARAMS", "RHO", "BETA",
+             "AGENTS_FIRST", "math", "np"}
+
+
+def _names(graph: ir.Graph) -> dict[int, str]:
+    """A Python name per live node: its let, signal or constant name where it has one, else ``v<i>``;
+    unnamed constants are written as literals."""
+    import builtins
+    import keyword
+
+    taken = set(_RESERVED)
+    out: dict[int, str] = {}
+    for i in graph.live():
+        n = graph[i]
+        want = graph.names.get(i) or (n.name if isinstance(n, ir.Signal) else None)
+        if isinstance(n, ir.Const) and want is None:
+            out[i] = _literal(n.value)
+            continue
+        name = want if want and want.isidentifier() else f"v{i}"
+        if keyword.iskeyword(name) or hasattr(builtins, name) or name in taken:
+            name = f"{name}_{i}"
+        taken.add(name)
+        out[i] = name
+    return out
+
+
+def _literal(v: Any) -> str:
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "math.nan"
+        if math.isinf(v):
+            return "math.inf" if v > 0 else "-math.inf"
+        return repr(v)
+    if isinstance(v, Bound):
+        return (f"Bound({_literal(float(v.lo))}, {_literal(float(v.hi))}, lo_open={v.lo_open}, "
+                f"hi_open={v.hi_open})")
+    return repr(v)
+
+
+def render(e: Any, names: Mapping[int, str], env: Mapping[str, str] | None = None) -> str:
+    """Python source of an expression of :func:`strelc.lower.evaluate.node_call`."""
+    env = env or {}
+
+    def r(x: Any, operand: bool = False) -> str:
+        if isinstance(x, Val):
+            text = names[x.i]
+            return f"({text})" if operand and text.startswith("-") else text
+        if isinstance(x, Env):
+            return env.get(x.name, x.name)
+        if isinstance(x, Item):
+            return f"{x.table}[{x.key!r}]"
+        if isinstance(x, Seq):
+            return "[" + ", ".join(r(a) for a in x.items) + "]"
+        if isinstance(x, Call):
+            if x.fn in OPERATORS:
+                text = OPERATORS[x.fn][1].format(*(r(a, True) for a in x.args))
+                return f"({text})" if operand else text
+            args = [r(a) for a in x.args] + [f"{k}={r(a)}" for k, a in x.kwargs]
+            return f"{x.fn}({', '.join(args)})"
+        text = _literal(x)
+        return f"({text})" if operand and text.startswith("-") else text
+
+    return r(e)
+
+
+def _comment(graph: ir.Graph, i: int) -> str:
+    f = graph.origins.get(i)
+    text = spec_text(f) if f is not None else ""
+    return textwrap.shorten(text, 100, placeholder=" ...") if text else ""
+
+
+def _formula_code(graph: ir.Graph, kp: Params, boolean: bool, names: Mapping[int, str]) -> str:
+    lines = []
+    consts = [i for i in graph.live() if isinstance(graph[i], ir.Const) and i in graph.names]
+    for i in consts:
+        lines.append(f"{names[i]} = {_literal(graph[i].value)}  # const")  # type: ignore[union-attr]
+    for i, e in node_calls(graph, graph.live(), boolean):
+        if isinstance(graph[i], ir.Const):
+            continue
+        note = _comment(graph, i)
+        if note and not isinstance(graph[i], ir.Signal):
+            lines.append(f"# {note}")
+        lines.append(f"{names[i]} = {render(e, names)}")
+    body = "\n".join(f"    {ln}" for ln in lines)
+    return (f"# {'-' * 20} the formula, one line per IR node\n\n"
+            f"PARAMS = {_params_repr(kp)}\nRHO = PARAMS.rho_max\nBETA = PARAMS.beta\n\n\n"
+            "def _formula(signals, signs, adjacency, edges, zero, hints=()):\n"
+            f"    \"\"\"The spec's value (*batch, T, N).\"\"\"\n{body}\n    return {names[graph.root]}")
+
+
+def _hints_code(graph: ir.Graph, boolean: bool) -> str:
+    """``_hints(attributes, T, N)``: the host-known reach operands (the embedding's ``reach_hints``)."""
+    triples = hinted_reaches(graph)
+    if not triples:
+        return ""
+    keys = graph.attributes()
+    wanted = hint_operands(triples)
+    order = host_closure(graph, wanted)
+    names = {i: (_literal(graph[i].value) if isinstance(graph[i], ir.Const) else f"h{i}") for i in order}  # type: ignore[union-attr]
+    lines = [f"signs = host_signs(attributes, {keys!r})", "zero = np.zeros((T, N))"]
+    lines += [f"{names[i]} = {render(e, names, {'B': 'HB'})}" for i, e in node_calls(graph, order, boolean)
+              if not isinstance(graph[i], ir.Const)]
+    vals = ", ".join(f"{x}: h{x}" for x in wanted)
+    lines.append(f"return collect_hints(HINTED, {{{vals}}})")
+    body = "\n".join(f"    {ln}" for ln in lines)
+    return (f"HINTED = {triples!r}  # (reach node, rho1 node, rho2 node): operands that read only labels\n\n\n"
+            "def _hints(attributes, T, N):\n"
+            "    \"\"\"rho1 (and rho2) per agent of each hinted reach, computed with NumPy before the call.\"\"\"\n"
+            f"{body}")
+
+
+def _params_repr(p: Params) -> str:
+    args = ", ".join(f"{f.name}={getattr(p, f.name)!r}" for f in dataclasses.fields(Params))
+    return f"Params({args})"
+
+
+def _entry_code(graph: ir.Graph, params: Params, cls_name: str, agents_first: bool, uses_host: bool) -> str:
+    hinted = bool(hinted_reaches(graph))
+    verdict = "values > 0, team > 0" if params.semantics == "boolean" else "values, team"
+    host = "HB = NumpyBackend()  # host-side label arithmetic (_hints)\n" if uses_host else ""
+    hints = "_hints(attributes, shape[-3], shape[-1])" if hinted else "()"
+    restore = ("    values, team = restore(B, values, team, shape[:-3])  # back from the agents-first layout\n"
+               if agents_first else "")
+    return f'''# {'-' * 20} entry point
+
+B = {cls_name}()
+{host}SIGNALS = {graph.signals()!r}
+EDGES = {graph.edge_functions()!r}
+ATTRIBUTES = {graph.attributes()!r}
+AGENTS_FIRST = {agents_first!r}  # the backend's evaluation layout (strelc/lower/layout.py)
+
+
+def _core(signals, signs, adjacency, edges, zero, hints=()):
+    values = _formula(signals, signs, adjacency, edges, zero, hints)
+    return values, team(B, values, PARAMS, {0 if agents_first else -1})
+
+
+_run = B.jit(_core, static_argnames=("hints",))
+
+
+def robustness(signals, attributes, adjacency, edges=None):
+    """(values (*batch, T, N), team (*batch, T)) of the spec; arrays of the backend's type.
+
+    signals[name]: (*batch, T, N) float; attributes[name]: (N,) label strings;
+    adjacency: (*batch, T, N, N) bool; edges[name]: (*batch, T, N, N) float.
+    """
+    edges = edges or {{}}
+    shape = input_shape(B, signals, adjacency, edges, SIGNALS, EDGES)
+    inp = prepare(B, shape, SIGNALS, EDGES, ATTRIBUTES, signals, attributes, adjacency, edges,
+                  agents_first=AGENTS_FIRST)
+    values, team = _run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero,
+                        hints={hints})
+{restore}    return {verdict}'''
+
+
+def spec_text(formula: Any) -> str:
+    """A formula as STREL text ('' when the printer cannot print it)."""
+    try:
+        from strelc.syntax.printer import format_formula
+
+        return str(format_formula(formula))
+    except (ImportError, AttributeError, TypeError, AssertionError):
+        return ""
+
+
+def spec_document(program: Any, spec_name: str) -> str:
+    """The declarations spec ``spec_name`` reads, as written: its constants, its lets, itself."""
+    from strelc.syntax import ast as sast
+    from strelc.syntax.printer import format_decl
+
+    spec = program.spec(spec_name)
+    lets = {let.name for let in program.lets_of(spec.name)}
+    decls: Sequence[Any] = program.program.decls
+    used = {spec.name} | lets
+    consts = {d.name for d in decls if isinstance(d, sast.ConstDecl)}
+    text = [format_decl(d) for d in decls if isinstance(d, sast.LetDecl | sast.SpecDecl) and d.name in used]
+    mentioned = {c for c in consts if any(_mentions(t, c) for t in text)}
+    return "\n".join([*(format_decl(d) for d in decls if isinstance(d, sast.ConstDecl) and d.name in mentioned),
+                      *text])
+
+
+def _mentions(text: str, name: str) -> bool:
+    import re
+
+    return re.search(rf"\b{re.escape(name)}\b", text) is not None
+
+
+def _docstring(graph: ir.Graph, params: Params, backend: str, name: str, document: str) -> str:
+    p = ", ".join(f"{f.name}={getattr(params, f.name)!r}" for f in dataclasses.fields(Params))
+    doc = "\n".join(textwrap.fill(line, 96, subsequent_indent="    ", break_on_hyphens=False)
+                    for line in (document or f"spec {name}").splitlines())
+    return f'''"""{doc}
+
+STREL monitor of spec {name}, generated by strelc ({backend} backend); regenerate with `strelc compile`.
+
+semantics: {params.semantics}
+parameters: {p}
+inputs: signals {', '.join(graph.signals()) or '-'}; edge attributes {', '.join(graph.edge_functions()) or '-'};
+        attributes {', '.join(sorted({a for a, _ in graph.attributes()})) or '-'}
+
+Call ``robustness(signals, attributes, adjacency, edges)`` -> (values (*batch, T, N), team (*batch, T)).
+``_formula`` computes the spec, one line per node of its lowered formula; above it is what that
+code calls, copied from strelc.
+"""'''

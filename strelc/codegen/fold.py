@@ -1,0 +1,174 @@
+"""Fold the branches a generated module can never take: its semantics parameters are fixed.
+
+Every kernel receives the one parameter object of the module (``PARAMS``; the kernels never
+derive another), so ``params.semantics`` or ``p.params.route_count`` is a constant there.  This
+pass replaces such reads by their values, folds comparisons, ``not``, ``and``/``or`` prefixes,
+conditional expressions and ``if`` statements with a constant test, drops statements after a
+``return``, and replaces calls of functions that became ``return <constant>`` by that constant,
+until nothing changes.  A function that changed is written back with :func:`ast.unparse`.
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+import operator
+from collections.abc import Callable, Mapping
+from typing import Any
+
+_COMPARE: dict[type[ast.cmpop], Callable[[Any, Any], bool]] = {
+    ast.Eq: operator.eq, ast.NotEq: operator.ne, ast.Is: operator.is_, ast.IsNot: operator.is_not,
+    ast.In: lambda a, b: a in b, ast.NotIn: lambda a, b: a not in b,
+    ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
+}
+_NO_VALUE = object()
+
+
+def constant(node: ast.AST) -> Any:
+    """The value of a constant expression (a literal or a tuple of literals), else ``_NO_VALUE``."""
+    if isinstance(node, ast.Constant):
+        return node.value
+    if isinstance(node, ast.Tuple):
+        vals = [constant(e) for e in node.elts]
+        return _NO_VALUE if any(v is _NO_VALUE for v in vals) else tuple(vals)
+    return _NO_VALUE
+
+
+def _pure(node: ast.AST) -> bool:
+    """Reading it has no effect (names, attributes, constants, subscripts of those)."""
+    return all(isinstance(n, ast.Name | ast.Attribute | ast.Constant | ast.Load | ast.Tuple | ast.Subscript)
+               for n in ast.walk(node))
+
+
+class _Fold(ast.NodeTransformer):
+    def __init__(self, params: Mapping[str, Any], const_functions: Mapping[str, Any]) -> None:
+        self.params = params
+        self.const_functions = const_functions
+
+    def visit_Attribute(self, node: ast.Attribute) -> ast.AST:
+        self.generic_visit(node)
+        base = node.value
+        is_params = (isinstance(base, ast.Name) and base.id == "params") or (
+            isinstance(base, ast.Attribute) and base.attr == "params")
+        if is_params and isinstance(node.ctx, ast.Load) and node.attr in self.params:
+            return ast.copy_location(ast.Constant(self.params[node.attr]), node)
+        return node
+
+    def visit_Call(self, node: ast.Call) -> ast.AST:
+        self.generic_visit(node)
+        f = node.func
+        if (isinstance(f, ast.Name) and f.id in self.const_functions
+                and all(_pure(a) for a in node.args) and all(_pure(k.value) for k in node.keywords)):
+            return ast.copy_location(ast.Constant(self.const_functions[f.id]), node)
+        return node
+
+    def visit_Compare(self, node: ast.Compare) -> ast.AST:
+        self.generic_visit(node)
+        if len(node.ops) != 1:
+            return node
+        a, b = constant(node.left), constant(node.comparators[0])
+        if a is _NO_VALUE or b is _NO_VALUE:
+            return node
+        return ast.copy_location(ast.Constant(_COMPARE[type(node.ops[0])](a, b)), node)
+
+    def visit_UnaryOp(self, node: ast.UnaryOp) -> ast.AST:
+        self.generic_visit(node)
+        v = constant(node.operand)
+        if isinstance(node.op, ast.Not) and v is not _NO_VALUE:
+            return ast.copy_location(ast.Constant(not v), node)
+        return node
+
+    def visit_BoolOp(self, node: ast.BoolOp) -> ast.AST:
+        self.generic_visit(node)
+        is_and = isinstance(node.op, ast.And)
+        values = list(node.values)
+        while len(values) > 1 and constant(values[0]) is not _NO_VALUE:
+            v = constant(values[0])
+            if bool(v) != is_and:  # False and ... / True or ...: the first operand is the value
+                return values[0]
+            values.pop(0)
+        if len(values) == 1:
+            return values[0]
+        node.values = values
+        return node
+
+    def visit_IfExp(self, node: ast.IfExp) -> ast.AST:
+        self.generic_visit(node)
+        v = constant(node.test)
+        if v is _NO_VALUE:
+            return node
+        return node.body if v else node.orelse
+
+    def _block(self, stmts: list[ast.stmt]) -> list[ast.stmt]:
+        out: list[ast.stmt] = []
+        for s in stmts:
+            new = self.visit(s)
+            items = new if isinstance(new, list) else [new] if new is not None else []
+            for item in items:
+                out.append(item)
+                if isinstance(item, ast.Return | ast.Raise):
+                    return out
+        return out
+
+    def generic_visit(self, node: ast.AST) -> ast.AST:
+        for name in ("body", "orelse", "finalbody"):
+            stmts = getattr(node, name, None)
+            if isinstance(stmts, list) and stmts and isinstance(stmts[0], ast.stmt):
+                setattr(node, name, self._block(stmts))
+        for name, value in ast.iter_fields(node):
+            if name in ("body", "orelse", "finalbody") and isinstance(value, list):
+                continue
+            if isinstance(value, ast.AST):
+                setattr(node, name, self.visit(value))
+            elif isinstance(value, list):
+                new: list[Any] = []
+                for v in value:
+                    if not isinstance(v, ast.AST):
+                        new.append(v)  # e.g. the None of a keyword-only argument without default
+                        continue
+                    r = self.visit(v)
+                    if isinstance(r, list):
+                        new.extend(r)
+                    elif r is not None:
+                        new.append(r)
+                setattr(node, name, new)
+        return node
+
+    def visit_If(self, node: ast.If) -> Any:
+        node.test = self.visit(node.test)
+        v = constant(node.test)
+        if v is _NO_VALUE:
+            node.body = self._block(node.body) or [ast.Pass()]
+            node.orelse = self._block(node.orelse)
+            return node
+        chosen = self._block(node.body if v else node.orelse)
+        return chosen or None
+
+
+def _const_return(fn: ast.FunctionDef) -> Any:
+    """The constant a function returns whatever its arguments, else ``_NO_VALUE``."""
+    body = [s for s in fn.body if not (isinstance(s, ast.Expr) and isinstance(s.value, ast.Constant))]
+    if len(body) == 1 and isinstance(body[0], ast.Return) and body[0].value is not None:
+        return constant(body[0].value)
+    return _NO_VALUE
+
+
+def fold_functions(functions: Mapping[str, ast.FunctionDef], params: Mapping[str, Any]) -> dict[str, ast.FunctionDef]:
+    """The functions of ``functions`` (top-level, by name) that folding changes, folded."""
+    current = {k: copy.deepcopy(f) for k, f in functions.items()}
+    changed: set[str] = set()
+    while True:
+        consts = {k: v for k, f in current.items() if (v := _const_return(f)) is not _NO_VALUE}
+        grew = False
+        for k, f in current.items():
+            before = ast.dump(f)
+            new = _Fold(params, consts).visit(copy.deepcopy(f))
+            assert isinstance(new, ast.FunctionDef)
+            if not new.body:
+                new.body = [ast.Pass()]
+            if ast.dump(new) != before:
+                current[k] = ast.fix_missing_locations(new)
+                changed.add(k)
+                grew = True
+        if not grew:
+            return {k: current[k] for k in changed}
