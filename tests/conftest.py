@@ -1,10 +1,21 @@
-"""The test session runs jax in float64, strelc's reference precision, so that jax values can be
-compared with NumPy's to 1e-9; set before any test imports jax.  strelc itself never changes the
-setting: tests/test_jax_precision.py checks that in fresh processes, with it off and on, and
-checks the float32 values against NumPy."""
+"""Test-session setup.
+
+* jax runs in float64, strelc's reference precision, so that jax values can be compared with
+  NumPy's to 1e-9; set before any test imports jax.  strelc itself never changes the setting:
+  tests/test_jax_precision.py checks that in fresh processes, with it off and on, and checks the
+  float32 values against NumPy.
+* a backend registered in-process (tests/float32_backend.py, as ``numpy32``), so the
+  registry-wide tests run on it too (docs/backends.md).
+"""
 
 from __future__ import annotations
 
 import os
 
 os.environ.setdefault("JAX_ENABLE_X64", "1")
+
+from float32_backend import Float32Backend  # noqa: E402
+
+from strelc.backends import register  # noqa: E402
+
+register("numpy32", Float32Backend)

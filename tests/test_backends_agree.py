@@ -1,10 +1,16 @@
-"""NumPy, PyTorch and JAX give the same values (float64, 1e-9) for every operator and semantics."""
+"""Every registered backend gives NumPy's values for every operator and semantics (float64: 1e-9).
+
+The backends are the registry's (strelc.backends.names()): a backend registered in-process or
+through the ``strelc.backends`` entry points is tested by being registered (docs/backends.md).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from strelc.backends import get_backend, names
+from strelc.diagnostics import StrelError
 from strelc.lower.monitor import compile_monitor
 from strelc.traces import Trace
 
@@ -46,15 +52,23 @@ def random_trace(seed: int, batch: tuple[int, ...] = (3,), T: int = 5, N: int = 
                  adj, {"dist": dist})
 
 
+def installed(name: str) -> bool:
+    try:
+        get_backend(name)
+    except StrelError:
+        return False
+    return True
+
+
+#: Every registered backend but the reference, NumPy.
+OTHERS = [b for b in names() if b != "numpy" and installed(b)]
+
+
 def convert(tr: Trace, backend: str) -> Trace:
-    if backend == "numpy":
-        return tr
-    if backend == "torch":
-        f, b = (lambda a: torch.tensor(a, dtype=torch.float64)), (lambda a: torch.tensor(a))
-    else:
-        f, b = (lambda a: jnp.asarray(a, dtype=jnp.float64)), jnp.asarray
-    return Trace({k: f(v) for k, v in tr.signals.items()}, tr.attributes, b(tr.adjacency),
-                 {k: f(v) for k, v in tr.edges.items()})
+    """The trace in the backend's arrays (its own asarray / asbool)."""
+    B = get_backend(backend)
+    return Trace({k: B.asarray(v) for k, v in tr.signals.items()}, tr.attributes, B.asbool(tr.adjacency),
+                 {k: B.asarray(v) for k, v in tr.edges.items()})
 
 
 def as_np(x: object) -> np.ndarray:
@@ -63,13 +77,19 @@ def as_np(x: object) -> np.ndarray:
     return np.asarray(x)
 
 
+def tolerance(x: np.ndarray) -> float:
+    """1e-9 in float64; a float32 backend agrees to float32 rounding."""
+    return 1e-9 if x.dtype == np.float64 else 2e-4
+
+
 @pytest.mark.parametrize("formula", FORMULAS)
 def test_backends_agree(formula: str) -> None:
+    assert "numpy32" in OTHERS  # the suite's own registered backend (tests/conftest.py)
     text = DECLS + f"spec phi = {formula};"
     traces = [random_trace(sum(map(ord, formula)))]
     for semantics, beta in CONFIGS:
         ref = [compile_monitor(text, semantics=semantics, beta=beta)(t) for t in traces]
-        for backend in ("torch", "jax"):
+        for backend in OTHERS:
             m = compile_monitor(text, backend=backend, semantics=semantics, beta=beta)
             for tr, want in zip(traces, ref, strict=True):
                 # op-by-op jax (compiled ops are cached across specs): a jit per spec and config
@@ -81,9 +101,11 @@ def test_backends_agree(formula: str) -> None:
                     np.testing.assert_array_equal(as_np(got.values), want.values, err_msg=tag)
                     np.testing.assert_array_equal(as_np(got.team), want.team, err_msg=tag)
                 else:
-                    assert as_np(got.values).dtype == np.float64
-                    np.testing.assert_allclose(as_np(got.values), want.values, atol=1e-9, rtol=0, err_msg=tag)
-                    np.testing.assert_allclose(as_np(got.team), want.team, atol=1e-9, rtol=0, err_msg=tag)
+                    values, team = as_np(got.values), as_np(got.team)
+                    assert values.dtype == as_np(get_backend(backend).asarray(0.0)).dtype, tag  # the backend's own
+                    tol = tolerance(values)
+                    np.testing.assert_allclose(values, want.values, atol=tol, rtol=tol, err_msg=tag)
+                    np.testing.assert_allclose(team, want.team, atol=tol, rtol=tol, err_msg=tag)
 
 
 def test_jax_jit_and_vmap_match_numpy() -> None:

@@ -91,15 +91,107 @@ def test_torch_and_jax_modules_equal_embedding(tmp_path: Path, backend: str) -> 
 def test_embedding_source_is_the_same_text() -> None:
     m = compile_monitor(str(SPEC), semantics="robust")
     assert "def robustness(signals, attributes, adjacency, edges=None):" in m.source
-    call = ("reach(B, v4, v6, adjacency, edges['dist'], Bound(0.0, 2.0, lo_open=False, hi_open=False), PARAMS, "
+    call = ("v7 = reach(B, v4, v6, adjacency, edges['dist'], Bound(0.0, 2.0, lo_open=False, hi_open=False), PARAMS, "
             "hint(hints, 7), AGENTS_FIRST)")
     assert call in m.source
+    assert "    connected = temporal(B, v8, 3, 13, past=False, reduce='min', beta=BETA)\n" in m.source
+    assert "    # G[3, 13] (role == endDevice -> (role == endDevice) reach[dist <= 2] (role == router))\n" in m.source
+    assert m.source.startswith('"""const safe = 0.15;\nconst range = 2;\n')
+    assert "spec phi = collision_free & connected & at_goal;" in m.source.split("\n\n")[0]
     compile(m.source, "<generated>", "exec")
+
+
+def defs_unreachable(text: str, root: str = "robustness") -> set[str]:
+    """The functions, classes and methods of a module that no path of names and attribute reads from
+    ``root`` (and from the module's top-level statements) reaches."""
+    tree = ast.parse(text)
+    defs: dict[str, list[ast.AST]] = {}
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef | ast.ClassDef):
+            defs.setdefault(node.name, []).append(node)
+            if isinstance(node, ast.ClassDef):
+                for m in node.body:
+                    if isinstance(m, ast.FunctionDef) and not m.name.startswith("__"):
+                        defs.setdefault("." + m.name, []).append(m)
+    statements = [n for n in tree.body if not isinstance(n, ast.FunctionDef | ast.ClassDef)]
+    seen: set[str] = set()
+    todo = [root]
+    for st in statements:  # module-level code runs: what it names is used (B = TorchBackend(), _run = B.jit(...))
+        todo += [n.id for n in ast.walk(st) if isinstance(n, ast.Name)]
+        todo += ["." + n.attr for n in ast.walk(st) if isinstance(n, ast.Attribute)]
+    while todo:
+        name = todo.pop()
+        if name in seen or name not in defs:
+            continue
+        seen.add(name)
+        for node in defs[name]:
+            parts = [node] if not isinstance(node, ast.ClassDef) else [
+                *node.bases, *node.decorator_list,
+                *(m for m in node.body if not isinstance(m, ast.FunctionDef) or m.name.startswith("__"))]
+            for part in parts:
+                todo += [n.id for n in ast.walk(part) if isinstance(n, ast.Name)]
+                todo += ["." + n.attr for n in ast.walk(part) if isinstance(n, ast.Attribute)]
+    return {k.lstrip(".") for k in defs} - {k.lstrip(".") for k in seen}
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch", "jax", "numpy32"])
+def test_module_holds_only_what_it_calls(tmp_path: Path, backend: str) -> None:
+    """Every def of the module is reachable from robustness; the case study and a one-operator spec
+    stay small (the kernels and forms the spec cannot reach are left out)."""
+    if backend in ("torch", "jax"):
+        pytest.importorskip(backend)
+    simple = tmp_path / "f.strel"
+    simple.write_text("signal x; spec phi = F[0,2] x > 0;")
+    sizes = {}
+    for spec, limit in ((SPEC, 1600), (simple, 420)):
+        out = tmp_path / f"{spec.stem}_{backend}.py"
+        assert main(["compile", str(spec), "--backend", backend, "-o", str(out)]) == 0
+        text = out.read_text()
+        assert defs_unreachable(text) == set(), spec
+        sizes[spec.stem] = len(text.splitlines())
+        assert sizes[spec.stem] < limit, (spec, sizes)
+        for absent in ("def escape(", "def until(", "def _simple_reach_counts(", "def _count_reach("):
+            assert absent not in text, (spec, absent)
+    simple_text = (tmp_path / f"f_{backend}.py").read_text()
+    assert "def reach(" not in simple_text and "class Bound" not in simple_text
+
+
+def test_registered_backend_module_equals_embedding(tmp_path: Path) -> None:
+    """A backend registered by the test suite (tests/float32_backend.py) is copied like the built-in ones."""
+    out = tmp_path / "mon32.py"
+    assert main(["compile", str(SPEC), "--backend", "numpy32", "--semantics", "counting", "--beta", "10",
+                 "-o", str(out)]) == 0
+    text = out.read_text()
+    assert "class Float32Backend(NumpyBackend):" in text and top_imports(text) <= ALLOWED
+    mod = load_module(out)
+    m = compile_monitor(str(SPEC), backend="numpy32", semantics="counting", beta=10.0)
+    tr = load_npz(TRACE)
+    sig = {k: m._B.asarray(v) for k, v in tr.signals.items()}
+    edg = {k: m._B.asarray(v) for k, v in tr.edges.items()}
+    want = m.robustness(sig, tr.attributes, tr.adjacency, edg)
+    values, team = mod.robustness(sig, tr.attributes, tr.adjacency, edg)
+    assert values.dtype == np.float32
+    np.testing.assert_array_equal(values, want.values)
+    np.testing.assert_array_equal(team, want.team)
+
+
+def test_a_backend_registered_by_factory_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    from float32_backend import Float32Backend
+
+    from strelc.backends import register, unregister
+
+    register("numpy32_made", lambda: Float32Backend())
+    try:
+        assert main(["compile", str(SPEC), "--backend", "numpy32_made"]) == 1
+        assert "register the class itself" in capsys.readouterr().err
+    finally:
+        unregister("numpy32_made")
 
 
 def test_compile_to_stdout_and_errors(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["compile", str(SPEC)]) == 0
-    assert capsys.readouterr().out.startswith('"""STREL monitor generated by strelc (numpy backend)')
+    out = capsys.readouterr().out
+    assert out.startswith('"""const safe = 0.15;') and "generated by strelc (numpy backend)" in out
     assert main(["compile", str(SPEC), "--spec", "nope"]) == 1
     assert "no spec named 'nope'" in capsys.readouterr().err
     assert main(["compile", str(SPEC), "--beta", "-1"]) == 1
