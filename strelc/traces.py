@@ -312,7 +312,7 @@ def save_npz(path: str | os.PathLike[str], trace: Trace) -> None:
     arrays.update({f"edge/{k}": np.asarray(v, dtype=np.float64) for k, v in trace.edges.items()})
     if trace.time is not None:
         arrays["time"] = np.asarray(trace.time, dtype=np.float64)
-    atomic_write(path, lambda f: np.savez(f, **arrays))
+    atomic_write(path, lambda f: np.savez(f, **arrays))  # type: ignore[arg-type]  # (the stubs read a name as allow_pickle)
 
 
 def atomic_write(path: str | os.PathLike[str], write: Callable[[Any], None], mode: str = "wb") -> None:
@@ -324,9 +324,8 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[Any], None], mod
     target = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(target))
     fd, tmp = tempfile.mkstemp(prefix=".strelc-", dir=directory)
-    text = {} if "b" in mode else {"encoding": "utf-8", "newline": ""}
     try:
-        with os.fdopen(fd, mode, **text) as f:
+        with (os.fdopen(fd, mode) if "b" in mode else os.fdopen(fd, mode, encoding="utf-8", newline="")) as f:
             write(f)
         try:
             perms = os.stat(target).st_mode & 0o7777

@@ -487,7 +487,7 @@ def test_empty_sets_no_nan_gradient():
         assert torch.isfinite(g).all()
 
 
-def test_sparse_block_sweep_and_sorted_escape_match_dense(monkeypatch):
+def test_sparse_block_sweep_and_sorted_escape_match_dense():
     """The fast paths (sparse-block sweep, boolean sorted escape) agree with the dense DP on 20 agents."""
     from strelc.lower import spatial as S
     rng = np.random.default_rng(7)
@@ -497,11 +497,9 @@ def test_sparse_block_sweep_and_sorted_escape_match_dense(monkeypatch):
     r1, r2 = np.round(rng.normal(size=(2, 3, 20)), 1)
     for p in (ROBUST, Params(semantics="counting"), Params(beta=3.0)):
         for b in (Bound(0, 0.4), Bound(0, 0.5, lo_open=True)):
-            fast = K.reach(B, r1, r2, A, dist, b, p)
-            monkeypatch.setattr(S, "BLOCK_MIN_N", 10**9)
-            dense = K.reach(B, r1, r2, A, dist, b, p)
-            monkeypatch.setattr(S, "BLOCK_MIN_N", 8)
-            np.testing.assert_allclose(fast, dense, atol=1e-12)
+            fast = K.reach(B, r1, r2, A, dist, b, p)  # NumPy, 20 agents: the capped sparse blocks
+            for form in ("blocks", "dense"):
+                np.testing.assert_allclose(fast, K.reach(B, r1, r2, A, dist, b, p, force_form=form), atol=1e-12)
     for b in (Bound(0.3, INF, lo_open=True), Bound(0.2, 0.6)):
         fast = K.escape(B, r1, A, dist, b, ROBUST)
         D = S.shortest_paths(B, np.where(A, dist, S.BIG))

@@ -11,6 +11,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 from enum import IntEnum
+from typing import Any, NoReturn
 
 
 class ExitCode(IntEnum):
@@ -26,8 +27,8 @@ SUBCOMMANDS: tuple[str, ...] = ("check", "fmt", "compile", "monitor", "plot", "s
 MODULES: dict[str, str] = {"import": "import_mls", "export": "export_mls"}
 
 
-def _available() -> dict[str, object]:
-    mods = {}
+def _available() -> dict[str, Any]:
+    mods: dict[str, Any] = {}
     for name in SUBCOMMANDS:
         try:
             mods[name] = importlib.import_module(f"strelc.cli.{MODULES.get(name, name)}")
@@ -38,7 +39,7 @@ def _available() -> dict[str, object]:
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # usage errors exit 2, as argparse does, but quietly
+    def error(self, message: str) -> NoReturn:  # usage errors exit 2, as argparse does, but quietly
         self.print_usage(sys.stderr)
         print(f"{self.prog}: error: {message}", file=sys.stderr)
         raise SystemExit(ExitCode.USAGE)

@@ -128,6 +128,7 @@ def _filter_forms(pool: shake.Pool, graph: ir.Graph, B: Any, kp: Params, boolean
     for u, table in _form_tables(pool).values():
         if id(table) not in possible:
             continue
+        assert isinstance(u.node, ast.Assign | ast.AnnAssign)
         value = u.node.value
         assert isinstance(value, ast.Tuple), f"codegen: form table {u.defines[0]} is not a tuple literal"
         keep = possible[id(table)]

@@ -104,7 +104,7 @@ class Temporal:
 
     reduce: Literal["max", "min"]
     lo: int
-    hi: int
+    hi: float  # a whole number of steps, or math.inf (to the end of the trace)
     past: bool
     x: int
 
@@ -114,7 +114,7 @@ class Until:
     """x1 U[lo,hi] x2 (``past=False``) or x1 S[lo,hi] x2 (``past=True``)."""
 
     lo: int
-    hi: int
+    hi: float  # a whole number of steps, or math.inf
     past: bool
     x1: int
     x2: int

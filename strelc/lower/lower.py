@@ -15,7 +15,8 @@ Expansions done here (docs/semantics.md, "Lowering"):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Literal
 
 from strelc.checker.model import CheckedSpec, Declarations
 from strelc.diagnostics import UnsupportedError
@@ -141,7 +142,7 @@ class _Lowerer:
             return self.add(ir.Attr(f.attribute, f.label))
         if isinstance(f, ast.Compare):
             left, right = self.term(f.left), self.term(f.right)
-            op = ">" if f.op in (">", ">=") else "<"
+            op: Literal[">", "<"] = ">" if f.op in (">", ">=") else "<"
             return self.add(ir.Cmp(op, f.op in (">", "<"), left, right))
         if isinstance(f, ast.Not):
             return self.neg(self.formula(f.operand))
@@ -156,12 +157,13 @@ class _Lowerer:
             return self.nary(ir.NaryMin, [self.nary(ir.NaryMax, [self.neg(a), b]),
                                           self.nary(ir.NaryMax, [self.neg(b), a])])
         if isinstance(f, ast.Temporal):
-            reduce = "max" if f.op in ("F", "O") else "min"
+            reduce: Literal["max", "min"] = "max" if f.op in ("F", "O") else "min"
             past = f.op in ("O", "H")
-            return self.add(ir.Temporal(reduce, f.interval.lo, f.interval.hi, past, self.formula(f.operand)))
+            lo, hi = _steps(f.interval)
+            return self.add(ir.Temporal(reduce, lo, hi, past, self.formula(f.operand)))
         if isinstance(f, ast.TemporalBinary):
-            return self.add(ir.Until(f.interval.lo, f.interval.hi, f.op == "S",
-                                     self.formula(f.left), self.formula(f.right)))
+            lo, hi = _steps(f.interval)
+            return self.add(ir.Until(lo, hi, f.op == "S", self.formula(f.left), self.formula(f.right)))
         if isinstance(f, ast.Reach):
             return self.add(ir.Reach(dist_bound(f.bound), _fn(f.bound), self.formula(f.left), self.formula(f.right)))
         if isinstance(f, ast.Escape):
@@ -192,7 +194,7 @@ class _Lowerer:
         return self.nary(ir.NaryMin, [p1, self.neg(leaks), self.neg(escapes), reaches])
 
 
-_FOLD = {
+_FOLD: dict[str, Callable[..., float]] = {
     "+": lambda a, b: a + b,
     "-": lambda a, b: a - b,
     "*": lambda a, b: a * b,
@@ -207,6 +209,14 @@ _FOLD = {
     "sin": math.sin,
     "cos": math.cos,
 }
+
+
+def _steps(iv: ast.Interval) -> tuple[int, float]:
+    """A checked interval's ends: an int and an int or math.inf (the checker resolves names)."""
+    lo, hi = iv.lo, iv.hi
+    if isinstance(lo, str) or isinstance(hi, str):
+        raise AssertionError(f"unresolved interval end in [{lo}, {hi}] reached the lowering")
+    return int(lo), hi if math.isinf(hi) else int(hi)
 
 
 def _fn(b: ast.DistBound) -> str | None:

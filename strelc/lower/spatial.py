@@ -129,8 +129,8 @@ def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Ar
     r2 = B.broadcast_to(rho2, node)
     want = params.semantics == "counting" and weights is not None and B.may_need_grad(weights)
     here = "agents" if agents_first else "batch"
-    args = ReachArgs(*(_move(B, x, here, form.layout, pair) for x, pair in
-                       ((r1, False), (None if rho1 is None else r1, False), (r2, False), (D0, True))), want)
+    r1m, r2m, D0m = (_move(B, x, here, form.layout, pair) for x, pair in ((r1, False), (r2, False), (D0, True)))
+    args = ReachArgs(r1m, None if rho1 is None else r1m, r2m, D0m, want)
     parts = form.run(B, args, problem)
     axis = 0 if form.layout == "agents" else -1
     empty = empty_value(B, params, axis, args.rho1, args.r2)

@@ -246,8 +246,9 @@ def np_reach_capped(r1: np.ndarray | None, D0: np.ndarray, bound: Any) -> tuple[
         order = np.argsort(-r1, axis=-1, kind="stable")  # = NumpyBackend.argsort(descending=True)
         vals = np.take_along_axis(r1, order, -1)
         Bt0 = np.where(bound.admits(D0), r1[..., :, None], -BIG)
-        Bt, D = np_sweep_blocks(D0, order, vals, r1, Bt0, bound.admits, cap)
-        assert Bt is not None
+        swept, D = np_sweep_blocks(D0, order, vals, r1, Bt0, bound.admits, cap)
+        assert swept is not None
+        Bt = swept
     if bound.zero_ok:
         Bt.reshape(-1, n * n)[:, :: n + 1] = BIG
     D.reshape(-1, n * n)[:, :: n + 1] = 0.0
