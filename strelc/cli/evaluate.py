@@ -50,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
         s = evaluate_mpc(args.paths[0], args.out, n=args.n, first_seed=args.seed, noise=args.noise,
                          compare=args.compare, executor=LocalExecutor(args.workers), plot=args.plot,
                          progress=not args.quiet)
-        keys = ("success_rate", "success_rate_smooth", "mean_robustness", "ms_per_replan", "ms_per_trajectory")
+        keys: tuple[str, ...] = ("success_rate", "success_rate_smooth", "mean_robustness", "ms_per_replan",
+                                 "ms_per_trajectory")
         print(f"receding horizon ({s['n']} teams, noise {args.noise}): " +
               json.dumps({k: round(s[k], 5) for k in keys}))
         if "compare" in s:

@@ -142,7 +142,7 @@ def evaluate_mpc(scenario_path: str | os.PathLike[str], out: str | os.PathLike[s
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     seeds = np.arange(first_seed, first_seed + n)
-    spec = JobSpec.from_file(scenario_path, method=MPC, options=(("noise", float(noise)),))
+    spec = JobSpec.from_file(Path(scenario_path), method=MPC, options=(("noise", float(noise)),))
     generate(spec, out / "mpc", seeds.tolist(), executor, progress=progress, desc="receding horizon")
     recs = load_dataset(out / "mpc").records(seeds.tolist())
     ok = [r for r in recs if r["status"] == "ok"]

@@ -15,6 +15,7 @@ set of starts (seeds VAL_FIRST_SEED..), scored every few steps.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Callable
@@ -159,7 +160,7 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
                 state = {"step": done, "model": model.state_dict(), "optimizer": opt.state_dict(),
                          "schedule": sched.state_dict(), "history": history, "best": best,
                          "meta": {"settings": asdict(cfg), **(meta or {})}}
-                atomic_write(ckpt, lambda f, state=state: torch.save(state, f))
+                atomic_write(ckpt, functools.partial(torch.save, state))
         if callback is not None:
             callback(done, logs)
     if best is not None:

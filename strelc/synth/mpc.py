@@ -153,7 +153,8 @@ class RecedingHorizon:
         import dataclasses
 
         return {"first": {"method": getattr(self.first, "name", type(self.first).__name__),
-                          **(dataclasses.asdict(self.first) if dataclasses.is_dataclass(self.first) else {})},
+                          **(dataclasses.asdict(self.first) if dataclasses.is_dataclass(self.first)
+                             and not isinstance(self.first, type) else {})},
                 "replan": {"method": self.replan.name, **dataclasses.asdict(self.replan)}}
 
 
