@@ -74,16 +74,15 @@ def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: st
     if host not in chain:
         chain = [host, *chain]
     names = _names(graph)
-    hints = _hints_code(graph, boolean)
-    tail = "\n\n".join([_formula_code(graph, kp, boolean, names), hints,
+    hints = _hints_code(graph, boolean, kp)
+    tail = "\n\n".join([_formula_code(graph, kp, boolean, names, bool(B.agents_first)), hints,
                         _entry_code(graph, params, cls.__name__, bool(B.agents_first), "HB" in hints)])
     packages = tuple(dict.fromkeys(["strelc", *(c.__module__.split(".")[0] for c in chain)]))
     pool = shake.build_pool([*(c.__module__ for c in chain), _ENTRY_MODULE], packages)
     _filter_forms(pool, graph, B, kp, boolean)
-    _fold(pool, kp)
     instances = {c.__name__: [k.__name__ for k in c.__mro__ if k is not object]
                  for c in ([cls, host] if "HB = " in tail else [cls])}
-    kept, used, attrs = shake.reachable(pool, *shake.references(ast.parse(tail)), instances)
+    kept, used, attrs = _specialise(pool, kp, ast.parse(tail), instances)
     clash = shake.conflicts(pool, kept)
     if clash:
         where = "; ".join(f"{k} in {', '.join(u.module for u in us)}" for k, us in clash.items())
@@ -147,16 +146,38 @@ def _steady(graph: ir.Graph, i: int) -> bool:
                for j in host_closure(graph, [i]))
 
 
-def _fold(pool: shake.Pool, kp: Params) -> None:
-    """Fold each top-level function on the module's fixed parameters (``PARAMS``)."""
-    functions = {u.defines[0]: u for u in pool.units if isinstance(u.node, ast.FunctionDef)}
+def _specialise(pool: shake.Pool, kp: Params, tail: ast.Module,
+                instances: Mapping[str, Sequence[str]]) -> tuple[set[int], set[str], set[str]]:
+    """Fold each top-level function on the module's fixed parameters (``PARAMS``) and on the
+    arguments every kept call gives it the same constant, until nothing changes; then what the
+    generated code reaches (:func:`strelc.codegen.shake.reachable`)."""
+    units = {u.defines[0]: u for u in pool.units if isinstance(u.node, ast.FunctionDef)}
+    original: dict[str, tuple[ast.FunctionDef, str]] = {
+        k: (u.node, u.text) for k, u in units.items() if isinstance(u.node, ast.FunctionDef)}
     values = {f.name: getattr(kp, f.name) for f in dataclasses.fields(Params)}
-    for name, fn in fold.fold_functions({k: u.node for k, u in functions.items()}, values).items():  # type: ignore[misc]
-        u = functions[name]
-        u.node = fn
-        lead = [line for line in u.text.split("\n")[: fn.lineno - 1 - len(fn.decorator_list) - u.start]
-                if line.lstrip().startswith("#")]
-        u.text = "\n".join([*lead, ast.unparse(fn)])
+    applied: dict[str, dict[str, Any]] = {}
+    while True:
+        nodes = {k: fold.substitute(original[k][0], applied[k]) if k in applied else original[k][0] for k in units}
+        folded = fold.fold_functions(nodes, values)
+        for k, u in units.items():
+            fn = folded.get(k, nodes[k])
+            if ast.dump(fn) == ast.dump(original[k][0]):
+                u.node, u.text = original[k]
+                continue
+            u.node = fn
+            text = original[k][1]
+            lead = [line for line in text.split("\n")[: fn.lineno - 1 - len(fn.decorator_list) - u.start]
+                    if line.lstrip().startswith("#")]
+            u.text = "\n".join([*lead, ast.unparse(fn)])
+        kept, used, attrs = shake.reachable(pool, *shake.references(tail), instances)
+        live = {k: nodes[k] for k, u in units.items() if id(u) in kept}
+        live = {k: folded.get(k, fn) for k, fn in live.items()}
+        code: list[ast.AST] = [u.node for u in pool.units if id(u) in kept]
+        consts = fold.constant_arguments(live, [*code, tail])
+        if all(applied.get(k) == v for k, v in consts.items()):
+            return kept, used, attrs
+        for k, v in consts.items():
+            applied[k] = applied.get(k, {}) | v
 
 
 def _copied(pool: shake.Pool, kept: set[int], attrs: set[str],
@@ -272,7 +293,7 @@ def _comment(graph: ir.Graph, i: int) -> str:
     return textwrap.shorten(text, 100, placeholder=" ...") if text else ""
 
 
-def _formula_code(graph: ir.Graph, kp: Params, boolean: bool, names: Mapping[int, str]) -> str:
+def _formula_code(graph: ir.Graph, kp: Params, boolean: bool, names: Mapping[int, str], agents_first: bool) -> str:
     lines = []
     consts = [i for i in graph.live() if isinstance(graph[i], ir.Const) and i in graph.names]
     for i in consts:
@@ -283,15 +304,15 @@ def _formula_code(graph: ir.Graph, kp: Params, boolean: bool, names: Mapping[int
         note = _comment(graph, i)
         if note and not isinstance(graph[i], ir.Signal):
             lines.append(f"# {note}")
-        lines.append(f"{names[i]} = {render(e, names)}")
+        lines.append(f"{names[i]} = {render(e, names, {'BETA': repr(kp.beta), 'AGENTS_FIRST': repr(agents_first)})}")
     body = "\n".join(f"    {ln}" for ln in lines)
     return (f"# {'-' * 20} the formula, one line per IR node\n\n"
-            f"PARAMS = {_params_repr(kp)}\nRHO = PARAMS.rho_max\nBETA = PARAMS.beta\n\n\n"
+            f"PARAMS = {_params_repr(kp)}\nRHO = PARAMS.rho_max\n\n\n"
             "def _formula(signals, signs, adjacency, edges, zero, hints=()):\n"
             f"    \"\"\"The spec's value (*batch, T, N).\"\"\"\n{body}\n    return {names[graph.root]}")
 
 
-def _hints_code(graph: ir.Graph, boolean: bool) -> str:
+def _hints_code(graph: ir.Graph, boolean: bool, kp: Params) -> str:
     """``_hints(attributes, T, N)``: the host-known reach operands (the embedding's ``reach_hints``)."""
     triples = hinted_reaches(graph)
     if not triples:
@@ -301,7 +322,8 @@ def _hints_code(graph: ir.Graph, boolean: bool) -> str:
     order = host_closure(graph, wanted)
     names = {i: (_literal(graph[i].value) if isinstance(graph[i], ir.Const) else f"h{i}") for i in order}  # type: ignore[union-attr]
     lines = [f"signs = host_signs(attributes, {keys!r})", "zero = np.zeros((T, N))"]
-    lines += [f"{names[i]} = {render(e, names, {'B': 'HB'})}" for i, e in node_calls(graph, order, boolean)
+    lines += [f"{names[i]} = {render(e, names, {'B': 'HB', 'BETA': repr(kp.beta)})}"
+              for i, e in node_calls(graph, order, boolean)
               if not isinstance(graph[i], ir.Const)]
     vals = ", ".join(f"{x}: h{x}" for x in wanted)
     lines.append(f"return collect_hints(HINTED, {{{vals}}})")
@@ -323,14 +345,13 @@ def _entry_code(graph: ir.Graph, params: Params, cls_name: str, agents_first: bo
     host = "HB = NumpyBackend()  # host-side label arithmetic (_hints)\n" if uses_host else ""
     hints = "_hints(attributes, shape[-3], shape[-1])" if hinted else "()"
     restore = ("    values, team = restore(B, values, team, shape[:-3])  # back from the agents-first layout\n"
-               if agents_first else "")
+               if agents_first else "")  # (the backend's layout, strelc/lower/layout.py)
     return f'''# {'-' * 20} entry point
 
 B = {cls_name}()
 {host}SIGNALS = {graph.signals()!r}
 EDGES = {graph.edge_functions()!r}
 ATTRIBUTES = {graph.attributes()!r}
-AGENTS_FIRST = {agents_first!r}  # the backend's evaluation layout (strelc/lower/layout.py)
 
 
 def _core(signals, signs, adjacency, edges, zero, hints=()):
@@ -349,8 +370,8 @@ def robustness(signals, attributes, adjacency, edges=None):
     """
     edges = edges or {{}}
     shape = input_shape(B, signals, adjacency, edges, SIGNALS, EDGES)
-    inp = prepare(B, shape, SIGNALS, EDGES, ATTRIBUTES, signals, attributes, adjacency, edges,
-                  agents_first=AGENTS_FIRST)
+    inp = prepare(B, shape, signal_names=SIGNALS, edge_names=EDGES, attribute_keys=ATTRIBUTES, signals=signals,
+                  attributes=attributes, adjacency=adjacency, edges=edges, agents_first={agents_first!r})
     values, team = _run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero,
                         hints={hints})
 {restore}    return {verdict}'''

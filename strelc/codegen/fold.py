@@ -172,3 +172,80 @@ def fold_functions(functions: Mapping[str, ast.FunctionDef], params: Mapping[str
                 grew = True
         if not grew:
             return {k: current[k] for k in changed}
+
+
+# ------------------------------------------------------------------ constant arguments
+
+def _params_of(fn: ast.FunctionDef) -> tuple[list[str], dict[str, Any], list[str]]:
+    """(positional parameter names, the constant defaults, keyword-only names)."""
+    a = fn.args
+    positional = [x.arg for x in (*a.posonlyargs, *a.args)]
+    defaults: dict[str, Any] = {}
+    for name, d in zip(positional[len(positional) - len(a.defaults):], a.defaults, strict=True):
+        defaults[name] = constant(d)
+    kwonly = [x.arg for x in a.kwonlyargs]
+    for name, kd in zip(kwonly, a.kw_defaults, strict=True):
+        defaults[name] = _NO_VALUE if kd is None else constant(kd)
+    return positional, defaults, kwonly
+
+
+def constant_arguments(functions: Mapping[str, ast.FunctionDef], code: list[ast.AST]) -> dict[str, dict[str, Any]]:
+    """For each function of ``functions`` only called (never passed as a value) in ``code``: the
+    parameters that every call gives the same constant (or leaves at a constant default)."""
+    calls: dict[str, list[ast.Call]] = {k: [] for k in functions}
+    as_value: set[str] = set()
+    for tree in code:
+        called_names: set[int] = set()
+        for n in ast.walk(tree):
+            if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id in calls:
+                calls[n.func.id].append(n)
+                called_names.add(id(n.func))
+        for n in ast.walk(tree):
+            if isinstance(n, ast.Name) and n.id in calls and id(n) not in called_names and isinstance(n.ctx, ast.Load):
+                as_value.add(n.id)
+    out: dict[str, dict[str, Any]] = {}
+    for name, fn in functions.items():
+        if name in as_value or not calls[name] or fn.args.vararg or fn.args.kwarg:
+            continue
+        positional, defaults, kwonly = _params_of(fn)
+        values: dict[str, Any] = {}
+        for param in [*positional, *kwonly]:
+            seen: set[Any] = set()
+            for c in calls[name]:
+                if any(isinstance(a, ast.Starred) for a in c.args) or any(k.arg is None for k in c.keywords):
+                    seen.add(_NO_VALUE)
+                    break
+                given = [k.value for k in c.keywords if k.arg == param]
+                if param in positional and positional.index(param) < len(c.args):
+                    given.append(c.args[positional.index(param)])
+                v = constant(given[0]) if given else defaults.get(param, _NO_VALUE)
+                try:
+                    seen.add(v)
+                except TypeError:
+                    seen.add(_NO_VALUE)
+            if len(seen) == 1 and _NO_VALUE not in seen:
+                values[param] = next(iter(seen))
+        if values:
+            out[name] = values
+    return out
+
+
+class _Substitute(ast.NodeTransformer):
+    def __init__(self, values: Mapping[str, Any]) -> None:
+        self.values = values
+
+    def visit_Name(self, node: ast.Name) -> ast.AST:
+        if isinstance(node.ctx, ast.Load) and node.id in self.values:
+            return ast.copy_location(ast.Constant(self.values[node.id]), node)
+        return node
+
+
+def substitute(fn: ast.FunctionDef, values: Mapping[str, Any]) -> ast.FunctionDef:
+    """``fn`` with the parameters ``values`` read as those constants (those it never rebinds)."""
+    rebound = {n.id for n in ast.walk(fn) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store | ast.Del)}
+    rebound |= {a.arg for sub in ast.walk(fn) if isinstance(sub, ast.Lambda | ast.FunctionDef) and sub is not fn
+                for a in (*sub.args.args, *sub.args.kwonlyargs, *sub.args.posonlyargs)}
+    usable = {k: v for k, v in values.items() if k not in rebound}
+    new = copy.deepcopy(fn)
+    new.body = [_Substitute(usable).visit(s) for s in new.body]
+    return ast.fix_missing_locations(new)

@@ -166,6 +166,11 @@ def _defined(node: ast.stmt) -> list[str]:
 
 # ------------------------------------------------------------------------------ references
 
+#: Attribute reads on these are the library's, not methods of a copied class (``np.where``,
+#: ``self.xp.exp``): they keep no method alive.
+LIBRARY_NAMES = {"np", "numpy", "math", "torch", "jax", "jnp", "lax", "scipy", "xp", "functools", "itertools"}
+
+
 def references(node: ast.AST) -> tuple[set[str], set[str]]:
     """(global names read, attribute names read) by ``node``, outside type annotations.
 
@@ -176,11 +181,16 @@ def references(node: ast.AST) -> tuple[set[str], set[str]]:
     for n in _walk(node):
         if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load):
             names.add(n.id)
-        elif isinstance(n, ast.Attribute):
+        elif isinstance(n, ast.Attribute) and not _library(n.value):
             attrs.add(n.attr)
     if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda):
         names -= _bound(node)
     return names, attrs
+
+
+def _library(base: ast.expr) -> bool:
+    return ((isinstance(base, ast.Name) and base.id in LIBRARY_NAMES)
+            or (isinstance(base, ast.Attribute) and base.attr in LIBRARY_NAMES))
 
 
 def _bound(fn: ast.AST) -> set[str]:

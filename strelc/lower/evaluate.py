@@ -318,8 +318,12 @@ def sampled_call(n: ir.Node, w: tuple[tuple[int, ...], tuple[int, ...], tuple[bo
 
 
 def node_calls(graph: ir.Graph, order: Sequence[int], boolean: bool) -> list[tuple[int, Any]]:
-    """(node, its expression) for the nodes ``order``, in that order."""
-    return [(i, node_call(i, graph[i], boolean)) for i in order]
+    """(node, its expression) for the nodes ``order``, in that order (kept with the graph: a node
+    never changes once added)."""
+    key = ("node_calls", tuple(order), boolean)
+    if key not in graph.cache:
+        graph.cache[key] = [(i, node_call(i, graph[i], boolean)) for i in order]
+    return graph.cache[key]  # type: ignore[return-value]
 
 
 def run(e: Any, vals: Mapping[int, Any], env: Mapping[str, Any]) -> Any:

@@ -176,6 +176,7 @@ class Graph:
     root: int = -1
     names: dict[int, str] = field(default_factory=dict, repr=False, compare=False)
     origins: dict[int, object] = field(default_factory=dict, repr=False, compare=False)
+    cache: dict[object, object] = field(default_factory=dict, repr=False, compare=False)  # per-graph derived data
 
     def add(self, node: Node) -> int:
         found = self._index.get(node)
