@@ -66,6 +66,24 @@ def test_numpy_module_equals_embedding(tmp_path: Path, semantics: str) -> None:
     np.testing.assert_array_equal(team, want.team)
 
 
+@pytest.mark.parametrize(("semantics", "beta", "route_count"),
+                         [("robust", 5.0, "targets"), ("counting", None, "simple"), ("boolean", None, "targets")])
+def test_module_on_twelve_agents_equals_embedding(tmp_path: Path, semantics: str, beta: float | None,
+                                                  route_count: str) -> None:
+    """Twelve agents take the sparse-block forms, simple route counts the exponential counter: the forms
+    and branches the module keeps are the ones the embedding takes."""
+    from generated import load_source
+
+    m = compile_monitor(OPS, semantics=semantics, beta=beta, route_count=route_count)
+    mod = load_source(m.source, tmp_path / f"twelve_{semantics}.py")
+    assert ("def _count_reach(" in m.source) == (route_count == "simple")
+    tr = random_trace(seed=3, T=3, N=12)
+    values, team = mod.robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges)
+    want = m(tr)
+    np.testing.assert_array_equal(values, want.values)
+    np.testing.assert_array_equal(team, want.team)
+
+
 @pytest.mark.parametrize("backend", ["torch", "jax"])
 def test_torch_and_jax_modules_equal_embedding(tmp_path: Path, backend: str) -> None:
     pytest.importorskip(backend)
@@ -92,9 +110,9 @@ def test_embedding_source_is_the_same_text() -> None:
     m = compile_monitor(str(SPEC), semantics="robust")
     assert "def robustness(signals, attributes, adjacency, edges=None):" in m.source
     call = ("v7 = reach(B, v4, v6, adjacency, edges['dist'], Bound(0.0, 2.0, lo_open=False, hi_open=False), PARAMS, "
-            "hint(hints, 7), AGENTS_FIRST)")
+            "hint(hints, 7), False)")
     assert call in m.source
-    assert "    connected = temporal(B, v8, 3, 13, past=False, reduce='min', beta=BETA)\n" in m.source
+    assert "    connected = temporal(B, v8, 3, 13, past=False, reduce='min', beta=None)\n" in m.source
     assert "    # G[3, 13] (role == endDevice -> (role == endDevice) reach[dist <= 2] (role == router))\n" in m.source
     assert m.source.startswith('"""const safe = 0.15;\nconst range = 2;\n')
     assert "spec phi = collision_free & connected & at_goal;" in m.source.split("\n\n")[0]

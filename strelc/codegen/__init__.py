@@ -156,12 +156,14 @@ def _specialise(pool: shake.Pool, kp: Params, tail: ast.Module,
         k: (u.node, u.text) for k, u in units.items() if isinstance(u.node, ast.FunctionDef)}
     values = {f.name: getattr(kp, f.name) for f in dataclasses.fields(Params)}
     applied: dict[str, dict[str, Any]] = {}
-    while True:
-        nodes = {k: fold.substitute(original[k][0], applied[k]) if k in applied else original[k][0] for k in units}
+    kept, used, attrs = shake.reachable(pool, *shake.references(tail), instances)
+    while True:  # folding only removes calls: each pass folds what the previous one kept
+        live = [k for k, u in units.items() if id(u) in kept and k in original]
+        nodes = {k: fold.substitute(original[k][0], applied[k]) if k in applied else original[k][0] for k in live}
         folded = fold.fold_functions(nodes, values)
-        for k, u in units.items():
-            fn = folded.get(k, nodes[k])
-            if ast.dump(fn) == ast.dump(original[k][0]):
+        for k in live:
+            u, fn = units[k], folded.get(k, nodes[k])
+            if fn is original[k][0]:
                 u.node, u.text = original[k]
                 continue
             u.node = fn
@@ -170,10 +172,9 @@ def _specialise(pool: shake.Pool, kp: Params, tail: ast.Module,
                     if line.lstrip().startswith("#")]
             u.text = "\n".join([*lead, ast.unparse(fn)])
         kept, used, attrs = shake.reachable(pool, *shake.references(tail), instances)
-        live = {k: nodes[k] for k, u in units.items() if id(u) in kept}
-        live = {k: folded.get(k, fn) for k, fn in live.items()}
+        calls = {k: folded.get(k, nodes[k]) for k in live if id(units[k]) in kept}
         code: list[ast.AST] = [u.node for u in pool.units if id(u) in kept]
-        consts = fold.constant_arguments(live, [*code, tail])
+        consts = fold.constant_arguments(calls, [*code, tail])
         if all(applied.get(k) == v for k, v in consts.items()):
             return kept, used, attrs
         for k, v in consts.items():

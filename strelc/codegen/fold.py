@@ -153,14 +153,34 @@ def _const_return(fn: ast.FunctionDef) -> Any:
     return _NO_VALUE
 
 
+def _foldable(fn: ast.FunctionDef, params: Mapping[str, Any], consts: Mapping[str, Any]) -> bool:
+    """Could :class:`_Fold` change ``fn``?  (A cheap test: most functions read no parameter.)"""
+    for n in ast.walk(fn):
+        if isinstance(n, ast.Attribute) and n.attr in params and (
+                (isinstance(n.value, ast.Name) and n.value.id == "params")
+                or (isinstance(n.value, ast.Attribute) and n.value.attr == "params")):
+            return True
+        if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id in consts:
+            return True
+        if isinstance(n, ast.If | ast.IfExp | ast.BoolOp | ast.UnaryOp) and any(
+                isinstance(c, ast.Constant) for c in ast.iter_child_nodes(n)):
+            return True
+        if isinstance(n, ast.Compare) and all(isinstance(c, ast.Constant) for c in (n.left, *n.comparators)):
+            return True
+    return False
+
+
 def fold_functions(functions: Mapping[str, ast.FunctionDef], params: Mapping[str, Any]) -> dict[str, ast.FunctionDef]:
     """The functions of ``functions`` (top-level, by name) that folding changes, folded."""
-    current = {k: copy.deepcopy(f) for k, f in functions.items()}
+    current = dict(functions)
     changed: set[str] = set()
-    while True:
-        consts = {k: v for k, f in current.items() if (v := _const_return(f)) is not _NO_VALUE}
-        grew = False
-        for k, f in current.items():
+    consts: dict[str, Any] = {}
+    todo = set(current)
+    while todo:
+        for k in todo:
+            f = current[k]
+            if not _foldable(f, params, consts):
+                continue
             before = ast.dump(f)
             new = _Fold(params, consts).visit(copy.deepcopy(f))
             assert isinstance(new, ast.FunctionDef)
@@ -169,9 +189,10 @@ def fold_functions(functions: Mapping[str, ast.FunctionDef], params: Mapping[str
             if ast.dump(new) != before:
                 current[k] = ast.fix_missing_locations(new)
                 changed.add(k)
-                grew = True
-        if not grew:
-            return {k: current[k] for k in changed}
+        now = {k: v for k, f in current.items() if (v := _const_return(f)) is not _NO_VALUE}
+        todo = set(current) if now != consts else set()  # a function became a constant: fold its callers
+        consts = now
+    return {k: current[k] for k in changed}
 
 
 # ------------------------------------------------------------------ constant arguments
