@@ -14,8 +14,8 @@ import os
 
 os.environ.setdefault("JAX_ENABLE_X64", "1")
 
-from float32_backend import Float32Backend  # noqa: E402
+from float32_backend import Float32Backend
 
-from strelc.backends import register  # noqa: E402
+from strelc.backends import register
 
 register("numpy32", Float32Backend)

@@ -184,15 +184,26 @@ def run_nodes(graph: ir.Graph, order: Sequence[int], B: Any, params: Params, inp
               wanted: Sequence[int], hints: Hints = (), windows: Windows = ()) -> dict[int, Any]:
     """The values of the nodes ``wanted``, running the calls of :func:`node_calls` for ``order``
     (a temporal node that ``windows`` names runs :func:`sampled_call` instead)."""
-    kp = kernel_params(params)
-    env = {"B": B, "zero": inputs.zero, "adjacency": inputs.adjacency, "PARAMS": kp, "RHO": kp.rho_max,
-           "BETA": kp.beta, "AGENTS_FIRST": inputs.agents_first, "hints": hints, "signals": inputs.signals,
-           "signs": inputs.signs, "edges": inputs.edges}
+    env = _env(B, kernel_params(params), inputs, hints)
     vals: dict[int, Any] = {}
     sampled = dict(windows)
     for i, call in node_calls(graph, order, params.semantics == "boolean"):
         vals[i] = run(sampled_call(graph[i], sampled[i]) if i in sampled else call, vals, env)
     return {i: vals[i] for i in wanted}
+
+
+def node_value(n: ir.Node, vals: Mapping[int, Any], B: Any, kp: Params, boolean: bool, inputs: Inputs,
+               h: tuple[tuple[float, ...], tuple[float, ...] | None] | None = None) -> Any:
+    """One node's value from its operands' values ``vals`` (kernel parameters ``kp``, reach hint
+    ``h``): the interpreter's step, for callers that run nodes one at a time (the online monitor)."""
+    return run(node_call(-1, n, boolean), vals, _env(B, kp, inputs, () if h is None else ((-1, h),)))
+
+
+def _env(B: Any, kp: Params, inputs: Inputs, hints: Hints) -> dict[str, Any]:
+    """The names the expressions of :func:`node_call` read."""
+    return {"B": B, "zero": inputs.zero, "adjacency": inputs.adjacency, "PARAMS": kp, "RHO": kp.rho_max,
+            "BETA": kp.beta, "AGENTS_FIRST": inputs.agents_first, "hints": hints, "signals": inputs.signals,
+            "signs": inputs.signs, "edges": inputs.edges}
 
 
 def hint(hints: Hints, i: int) -> tuple[tuple[float, ...], tuple[float, ...] | None] | None:

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 from strelc.diagnostics import StrelError, TraceError, UnsupportedError
 from strelc.lower import ir, kernels
 from strelc.lower.definitions import offsets_definition
-from strelc.lower.evaluate import Inputs, _node, kernel_params, prepare
+from strelc.lower.evaluate import Inputs, kernel_params, node_value, prepare
 from strelc.lower.smooth import smax, smin
 from strelc.traces import _dtype_name, _shape, check_structure
 
@@ -244,13 +244,13 @@ class OnlineMonitor:
         inp = self._inputs[s]
         if isinstance(n, ir.Reach | ir.Escape):
             return self._spatial(i, vals, inp.adjacency, inp.edges, inp.zero)
-        return _node(n, vals, B, self._kp, self._boolean, inp, None)
+        return node_value(n, vals, B, self._kp, self._boolean, inp)
 
     def _spatial_value(self, i: int, vals: dict[int, Array], adjacency: Array, edges: Mapping[str, Array],
                        zero: Array) -> Array:
         """A reach or escape node at one step (jitted on jax, whose eager loops re-trace every call)."""
-        return _node(self._graph[i], vals, self._B, self._kp, self._boolean, Inputs({}, {}, adjacency, edges, zero),
-                     None)
+        return node_value(self._graph[i], vals, self._B, self._kp, self._boolean,
+                          Inputs({}, {}, adjacency, edges, zero))
 
     def _accumulate(self, i: int, n: ir.Temporal | ir.Until, s: int, last: int) -> Array:
         """Untimed past operators, exact: running max/min (O, H), and the since recursion
