@@ -145,7 +145,7 @@ def save_animation(anim: Any, path: str | os.PathLike[str], fps: float = 3.0) ->
     folder = os.path.dirname(os.path.abspath(target))
     tmp = os.path.join(folder, f".strelc-{os.getpid()}-{os.path.basename(target)}")
     try:
-        anim.save(tmp, writer=PillowWriter(fps=fps))
+        anim.save(tmp, writer=PillowWriter(fps=fps))  # type: ignore[arg-type]
         os.replace(tmp, target)
     finally:
         if os.path.exists(tmp):

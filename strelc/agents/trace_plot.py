@@ -48,7 +48,7 @@ def trace_figures(trace: Trace, monitor: Any, steps: Sequence[int] | None = None
         return plot_robustness(np.asarray(result.values, dtype=np.float64), team.labels,
                                np.asarray(result.team, dtype=np.float64),
                                title=f"{name} on the trace ({monitor.params.semantics})")
-    held = int(np.sum(team.verdict))
+    held = int(np.sum(team.verdict))  # type: ignore[arg-type]
     title = f"{name}: satisfied by {held} of {len(team.labels)} agents at k = 0"
     return plot_snapshots(team.positions, team.labels, team.connection, steps=steps, goals=team.goals,
                           verdict=team.verdict, title=title)
@@ -57,6 +57,6 @@ def trace_figures(trace: Trace, monitor: Any, steps: Sequence[int] | None = None
 def trace_animation(trace: Trace, monitor: Any, xy: tuple[str, str] = ("x", "y")) -> Any:
     """The trace as an animation, one frame per step, agents coloured by their verdict at t = 0."""
     team, _ = trace_team(trace, monitor, xy)
-    return animate_snapshots(team, f"{monitor.spec.name}: {int(np.sum(team.verdict))} of {len(team.labels)} "
+    return animate_snapshots(team, f"{monitor.spec.name}: {int(np.sum(team.verdict))} of {len(team.labels)} "  # type: ignore[arg-type]
                                    "agents satisfy it at k = 0")
 

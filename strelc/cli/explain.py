@@ -73,7 +73,7 @@ def plot_route(report: Any, trace: Any, path: str) -> None:
     fig = plot_snapshots(pos, [lab.split(",")[0] for lab in report.labels] or ["agent"] * pos.shape[1],
                          np.asarray(trace.adjacency, bool), steps=[node.t])
     ax = fig.axes[0]
-    draw_route(ax, pos[node.t], node.route)
+    draw_route(ax, pos[node.t], node.route)  # type: ignore[arg-type]
     ax.set_title(f"{source_text(node.formula, report.source, 40)} = {fmt_value(node.value)}\n"
                  f"at k = {node.t}, agent {agent_name(node.agent, report.labels)}", fontsize=8)
     save_figure(fig, path)

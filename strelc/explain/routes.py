@@ -39,7 +39,7 @@ def reach_route(adj: np.ndarray, w: np.ndarray | None, bound: Bound, start: int,
         cap = int(kmax) if math.isfinite(kmax) else kmin
         key: Callable[[int, float], tuple[int, float]] = lambda j, d: (j, min(d, cap))  # noqa: E731
     else:
-        cap = math.inf
+        cap = math.inf  # type: ignore[assignment]
         key = lambda j, d: (j, 0.0)  # noqa: E731
     best: dict[tuple[int, float], float] = {key(start, 0.0): 0.0}
     parent: dict[tuple[int, float], tuple[int, float] | None] = {key(start, 0.0): None}

@@ -62,7 +62,7 @@ class _Evaluator:
         if f not in self._cache:
             from strelc.lower.monitor import compile_monitor
 
-            m = compile_monitor(CheckedSpec("explained", f, 0.0, 0.0, getattr(f, "span", None)), backend="numpy",
+            m = compile_monitor(CheckedSpec("explained", f, 0.0, 0.0, getattr(f, "span", None)), backend="numpy",  # type: ignore[arg-type]
                                 semantics="robust", empty="definition")
             tr = self.trace
             self._cache[f] = np.asarray(m.robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges).values,
@@ -88,7 +88,7 @@ class _Evaluator:
         if isinstance(f, ast.BoolConst):
             return node("constant")
         if isinstance(f, ast.AttrTest):
-            label = str(np.asarray(self.trace.attributes[f.attribute])[l])
+            label = str(np.asarray(self.trace.attributes[f.attribute])[l])  # type: ignore[index]
             return node(f"the agent's {f.attribute} is {label}")
         if isinstance(f, ast.Compare):
             from strelc.syntax.printer import format_term
@@ -223,7 +223,7 @@ class _Evaluator:
 def offsets(future: bool, iv: ast.Interval, t: int, T: int) -> range:
     """The offsets k in [a, b] a window reads at t (``b = inf``: up to the trace's end, at least a)."""
     lo, hi = int(iv.lo), iv.hi
-    if math.isinf(hi):
+    if math.isinf(hi):  # type: ignore[arg-type]
         hi = max((T - 1 - t) if future else t, lo)
     return range(lo, int(hi) + 1)
 
@@ -246,7 +246,7 @@ def describe(b: ast.DistBound) -> str:
 def flatten(f: ast.Formula, cls: type) -> list[ast.Formula]:
     """The operands of a chain of ``cls`` (And / Or), left to right, as the lowering flattens them."""
     if isinstance(f, cls):
-        return [*flatten(f.left, cls), *flatten(f.right, cls)]  # type: ignore[attr-defined]
+        return [*flatten(f.left, cls), *flatten(f.right, cls)]  # type: ignore[arg-type, attr-defined, union-attr]
     return [f]
 
 

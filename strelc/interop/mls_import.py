@@ -95,7 +95,7 @@ class _Importer:
                 raise self.error(params[0].span, f"formula '{n}' has parameters; strelc formulas have none "
                                  "(write one formula per parameter value)")
             bodies.append((self.name(n, span), self.formula(body), span))
-        for n, body, span in bodies:
+        for n, body, span in bodies:  # type: ignore[assignment]
             cls = ast.LetDecl if n in self.referenced else ast.SpecDecl
             decls.append(cls(n, body, span=span))
         return ast.Program(tuple(decls))
@@ -120,7 +120,7 @@ class _Importer:
             return ast.Not(self.formula(m.args[0]), sp)
         if k == "bin" and m.text in ("&", "|", "->"):
             cls = {"&": ast.And, "|": ast.Or, "->": ast.Implies}[m.text]
-            return cls(self.formula(m.args[0]), self.formula(m.args[1]), sp)
+            return cls(self.formula(m.args[0]), self.formula(m.args[1]), sp)  # type: ignore[return-value]
         if k == "rel":
             return self.compare(m)
         if k in _TEMPORAL:

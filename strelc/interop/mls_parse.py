@@ -106,7 +106,7 @@ def tokenize(source: Source) -> list[Tok]:
         if kind not in ("ws", "comment"):
             word = m.group()
             k = word if (kind == "punct" or (kind == "id" and word in KEYWORDS)) else kind
-            out.append(Tok(k, word, m.start(), m.end()))
+            out.append(Tok(k, word, m.start(), m.end()))  # type: ignore[arg-type]
         pos = m.end()
     out.append(Tok("end", "", len(text), len(text)))
     return out
