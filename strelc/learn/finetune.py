@@ -54,7 +54,7 @@ def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalize
     for k in range(scenario.horizon):
         parts = [((q - mean) / std).reshape(len(q), -1), torch.full((len(q), 1), k / norm.horizon, dtype=q0.dtype)]
         if norm.controlled is not None and norm.d_mean is not None and norm.d_std is not None:
-            d = pair_distances(q, pairs)
+            d = pair_distances(q, pairs)  # type: ignore[arg-type]
             d_mean, d_std = (torch.as_tensor(a, dtype=q0.dtype) for a in (norm.d_mean, norm.d_std))
             parts.append((d - d_mean) / d_std)
         z = torch.cat(parts, dim=1)
