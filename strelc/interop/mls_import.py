@@ -97,7 +97,7 @@ class _Importer:
             bodies.append((self.name(n, span), self.formula(body), span))
         for n, body, span in bodies:  # type: ignore[assignment]
             cls = ast.LetDecl if n in self.referenced else ast.SpecDecl
-            decls.append(cls(n, body, span=span))
+            decls.append(cls(n, body, span=span))  # type: ignore[arg-type]
         return ast.Program(tuple(decls))
 
     # -- formulas -----------------------------------------------------------------------
