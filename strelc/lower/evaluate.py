@@ -396,8 +396,16 @@ def arith(B: Any, op: str, args: list[Any], zero: Array) -> Array:
     if op == "sqrt":
         pos = xs[0] > 0
         return B.where(pos, B.sqrt(B.where(pos, xs[0], zero + 1.0)), zero)
-    if op in ("exp", "log", "sin", "cos"):  # the library's own (log: nan below 0, reported by strelc.finite)
-        return getattr(B, op)(xs[0])
+    # the library's own (log: nan below 0, reported by strelc.finite); each named, so that the
+    # generated module's copy of the backend keeps the method (strelc.codegen.shake reads attributes)
+    if op == "exp":
+        return B.exp(xs[0])
+    if op == "log":
+        return B.log(xs[0])
+    if op == "sin":
+        return B.sin(xs[0])
+    if op == "cos":
+        return B.cos(xs[0])
     out = xs[0]
     for x in xs[1:]:
         out = B.maximum(out, x) if op == "max" else B.minimum(out, x)

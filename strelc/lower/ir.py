@@ -103,8 +103,8 @@ class Temporal:
     """Windowed max (F, O) or min (G, H) over t+[lo,hi] (future) or t-[lo,hi] (past)."""
 
     reduce: Literal["max", "min"]
-    lo: int
-    hi: float  # a whole number of steps, or math.inf (to the end of the trace)
+    lo: float  # a whole number of steps, or a time in the trace's units (strelc.lower.sampled)
+    hi: float  # the same, or math.inf (to the end of the trace)
     past: bool
     x: int
 
@@ -113,8 +113,8 @@ class Temporal:
 class Until:
     """x1 U[lo,hi] x2 (``past=False``) or x1 S[lo,hi] x2 (``past=True``)."""
 
-    lo: int
-    hi: float  # a whole number of steps, or math.inf
+    lo: float  # as Temporal's
+    hi: float
     past: bool
     x1: int
     x2: int

@@ -211,12 +211,18 @@ _FOLD: dict[str, Callable[..., float]] = {
 }
 
 
-def _steps(iv: ast.Interval) -> tuple[int, float]:
-    """A checked interval's ends: an int and an int or math.inf (the checker resolves names)."""
+def _steps(iv: ast.Interval) -> tuple[float, float]:
+    """A checked interval's ends, numbers (the checker resolves names): whole numbers of steps, or
+    times in the trace's units (strelc.lower.sampled), and hi may be math.inf."""
     lo, hi = iv.lo, iv.hi
     if isinstance(lo, str) or isinstance(hi, str):
         raise AssertionError(f"unresolved interval end in [{lo}, {hi}] reached the lowering")
-    return int(lo), hi if math.isinf(hi) else int(hi)
+    return _whole(lo), _whole(hi)
+
+
+def _whole(v: float) -> float:
+    """A whole number as an int (steps read, and generated code prints, as 3, not 3.0)."""
+    return int(v) if not math.isinf(v) and float(v).is_integer() else float(v)
 
 
 def _fn(b: ast.DistBound) -> str | None:

@@ -91,8 +91,8 @@ def _reads(n: ir.Node) -> int:
     """The earliest step a node reads relative to the step it settles (0: the same step)."""
     if isinstance(n, ir.Temporal | ir.Until):
         if not n.past:
-            return n.lo if isinstance(n, ir.Temporal) else 0
-        return -n.lo if _unbounded(n.hi) else -int(n.hi)
+            return int(n.lo) if isinstance(n, ir.Temporal) else 0
+        return -int(n.lo) if _unbounded(n.hi) else -int(n.hi)
     return 0
 
 
@@ -229,13 +229,13 @@ class OnlineMonitor:
         if isinstance(n, ir.Temporal | ir.Until) and _unbounded(n.hi):
             return self._accumulate(i, n, s, last)
         if isinstance(n, ir.Temporal):
-            lo, hi = offsets_definition(last + 1 if not n.past else max(last + 1, int(n.hi) + 1), n.lo, n.hi)
+            lo, hi = offsets_definition(last + 1 if not n.past else max(last + 1, int(n.hi) + 1), int(n.lo), n.hi)
             steps = [s - k if n.past else s + k for k in range(lo, hi + 1)]
             win = self._window(n.x, steps, last)
             red = smax(B, win, -2, beta) if n.reduce == "max" else smin(B, win, -2, beta)
             return B.expand_dims(red, -2)
         if isinstance(n, ir.Until):
-            lo, hi = offsets_definition(last + 1 if not n.past else max(last + 1, int(n.hi) + 1), n.lo, n.hi)
+            lo, hi = offsets_definition(last + 1 if not n.past else max(last + 1, int(n.hi) + 1), int(n.lo), n.hi)
             steps = list(range(s - hi, s + 1)) if n.past else list(range(s, s + hi + 1))
             x1, x2 = self._window(n.x1, steps, last), self._window(n.x2, steps, last)
             out = kernels.until(B, x1, x2, lo, hi, past=n.past, beta=beta)
@@ -271,7 +271,7 @@ class OnlineMonitor:
         self._acc[i] = (v, acc)
         if isinstance(n, ir.Temporal) or n.lo == 0:
             return acc
-        prefix = self._window(n.x1, list(range(s - n.lo + 1, s + 1)), last)
+        prefix = self._window(n.x1, list(range(s - int(n.lo) + 1, s + 1)), last)
         return B.minimum(B.expand_dims(B.min(prefix, -2), -2), acc)
 
     def _prepare(self, signals: Mapping[str, Array], adjacency: Array, edges: Mapping[str, Array]) -> Inputs:
