@@ -6,6 +6,7 @@ A backend is a small set of array primitives; every piece of STREL meaning lives
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from contextlib import AbstractContextManager, nullcontext
 from typing import Any
@@ -147,6 +148,10 @@ class NumpyBackend:
         return self.xp.expand_dims(x, axis)
 
     def broadcast_to(self, x: Array, shape: tuple[int, ...]) -> Array:
+        """``x`` seen with ``shape``: a read-only view, or ``x`` itself when it has that shape already
+        (the kernels never write into either)."""
+        if getattr(x, "shape", None) == shape:
+            return x
         return self.xp.broadcast_to(x, shape)
 
     def swapaxes(self, x: Array, a: int, b: int) -> Array:
@@ -211,7 +216,7 @@ class NumpyBackend:
 
     def tiny(self, x: Array) -> float:
         """Smallest positive normal number of ``x``'s floating dtype."""
-        return float(np.finfo(np.dtype(str(x.dtype))).tiny)
+        return _tiny(x.dtype)
 
     def linearized(self, value: Callable[..., Array], lin: Callable[..., Array], *args: Array) -> Array:
         """``value(*args)``, differentiated as ``lin(*args)`` (same value, dearer, carries the gradient).
@@ -237,3 +242,8 @@ class NumpyBackend:
         """A context inside which float64 data stays float64 (jax: ``jax_enable_x64`` on inside it
         only); for strelc's own entry points that need float64, never entered at import."""
         return nullcontext()
+
+@functools.lru_cache(maxsize=16)
+def _tiny(dtype: Any) -> float:
+    """:meth:`NumpyBackend.tiny` per dtype (NumPy, torch and jax dtypes all hash)."""
+    return float(np.finfo(np.dtype(str(dtype))).tiny)

@@ -31,6 +31,8 @@ class Bound:
         ok = self.admits_lower(d)
         if self.finite:
             ok = ok & ((d < self.hi) if self.hi_open else (d <= self.hi))
+            if self.hi < HALF:
+                return ok  # d <= hi < HALF: "no route" is already refused
         return ok & (d < HALF)
 
     def admits_lower(self, d: Array) -> Array:

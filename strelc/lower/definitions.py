@@ -59,16 +59,17 @@ def empty_value(B: Any, params: Params, axis: int, *operands: Array | None) -> A
     """The value of a spatial max over no admissible route, per step, with ``axis`` (the agent axis
     of the operands) kept as size 1.
 
-    ``definition``: :data:`EMPTY_SET`.  ``finite``: E = min(-rho_max, every operand value at that
-    step), negative (a violation) and never above a value a route of the same step could give; its
-    (sub)gradient flows to the lowest operand value (docs/semantics.md, "Empty sets").
+    ``definition``: :data:`EMPTY_SET`, a constant (no operand is read: the caller's ``where``
+    broadcasts it).  ``finite``: E = min(-rho_max, every operand value at that step), negative (a
+    violation) and never above a value a route of the same step could give; its (sub)gradient flows
+    to the lowest operand value (docs/semantics.md, "Empty sets").
     """
+    if default_empty(params) == "definition":
+        return EMPTY_SET
     lows = [B.expand_dims(B.min(x, axis), axis) for x in operands if x is not None]
     e = lows[0]
     for x in lows[1:]:
         e = B.minimum(e, x)
-    if default_empty(params) == "definition":
-        return B.stop_gradient(e) * 0.0 + EMPTY_SET
     return B.minimum(e, e * 0.0 - params.rho_max)
 
 
@@ -96,6 +97,27 @@ def leave(B: Any, params: Params, v: Array) -> Array:
         return v
     inf = B.full_like(v, math.inf)
     return B.where(v >= HALF, inf, B.where(v <= -HALF, -inf, v))
+
+
+def sentinel_free(B: Any, params: Params, *operands: Array | None) -> bool:
+    """Can :func:`enter` and :func:`leave` be skipped?  They change nothing when every operand lies
+    strictly inside (-HALF, HALF): ``enter``'s clip is then the identity and no value reaches +-HALF
+    (a spatial value is an operand value, a smooth max of them, or the empty-set value, which
+    ``leave`` keeps).  Asked only of concrete data (two reductions per operand); a traced operand
+    (jax under ``jit``) may hold anything, so there the answer is no."""
+    if default_empty(params) != "definition":
+        return True  # enter and leave are the identity
+    for x in operands:
+        if x is None:
+            continue
+        if not B.concrete(x):
+            return False
+        flat = B.reshape(x, (-1,))
+        if B.shape(flat)[0] == 0:
+            continue
+        if not (bool(B.max(flat, 0) < HALF) and bool(B.min(flat, 0) > -HALF)):  # NaN: not free
+            return False
+    return True
 
 
 # ------------------------------------------------------------------------------ definitions

@@ -7,6 +7,7 @@ one line of straight-line code, so both make the same calls and give bit-identic
 
 from __future__ import annotations
 
+import functools
 import operator
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -161,6 +162,7 @@ def _host_backend() -> Any:
     return NumpyBackend()
 
 
+@functools.lru_cache(maxsize=64)
 def kernel_params(params: Params) -> Params:
     """Params the kernels see: boolean semantics runs the exact robust kernels on +-1 atoms."""
     empty = default_empty(params)

@@ -95,9 +95,11 @@ def masked_smax(B: Any, x: Array, mask: Array, axis: int, beta: float | None, em
     """
     filled = B.where(mask, x, -BIG)
     top = B.max(filled, axis)
+    if beta is None and empty is None:
+        return top
     anyok = B.any(mask, axis)
     if beta is None:
-        return top if empty is None else B.where(anyok, top, empty)
+        return B.where(anyok, top, empty)
     m = B.expand_dims(B.stop_gradient(top), axis)
     terms = B.where(mask, B.exp((filled - m) * beta), filled * 0.0)
     total = B.sum(terms, axis)
@@ -122,9 +124,11 @@ def masked_smax_smin2(B: Any, a: Array, b: Array, mask: Array, beta: float | Non
     lo = B.minimum(a, b)
     filled = B.where(mask, lo, -BIG)
     top = B.max(filled, axis)
+    if beta is None and empty is None:
+        return top
     anyok = B.any(mask, axis)
     if beta is None:
-        return top if empty is None else B.where(anyok, top, empty)
+        return B.where(anyok, top, empty)
     finite = B.abs(a) < HALF
     gap = B.where(finite, B.abs(a - B.where(finite, b, a)), a * 0.0 + BIG)
     m = B.expand_dims(B.stop_gradient(top), axis)

@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 
 from strelc.lower.bound import Bound
 from strelc.lower.config import Params
-from strelc.lower.definitions import check_reach, empty_value, enter, leave
+from strelc.lower.definitions import check_reach, empty_value, enter, leave, sentinel_free
 from strelc.lower.forms import Form, always, select
 from strelc.lower.layout import from_agents, from_batch, to_agents, to_batch
 from strelc.lower.reach_dense import ReachHint, const_plan_of, dense_reach_nf
@@ -111,7 +111,9 @@ def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Ar
     ``force_form``: the name of a form of ``REACH_FORMS`` to use (tests).
     """
     check_reach(bound, weights is None)
-    rho1, rho2 = enter(B, params, rho1), enter(B, params, rho2)
+    mapped = not sentinel_free(B, params, rho1, rho2)
+    if mapped:
+        rho1, rho2 = enter(B, params, rho1), enter(B, params, rho2)
     n = B.shape(adjacency)[0 if agents_first else -1]
     problem = ReachProblem(n, rho1 is None, weights is None, bound, params, hint, B.concrete(rho2), B.tiny(rho2))
     form = select(REACH_FORMS, problem, B, force_form)
@@ -136,7 +138,8 @@ def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Ar
     empty = empty_value(B, params, axis, args.rho1, args.r2)
     val = _finish(B, parts, empty, params, bound.reach_scale(), sigma_dist_le,
                   _layout(B, counts, "batch", form.layout))
-    return leave(B, params, _to_caller(B, val, form.layout, here, full[:-3]))
+    val = _to_caller(B, val, form.layout, here, full[:-3])
+    return leave(B, params, val) if mapped else val
 
 
 def _move(B: Any, x: Array | None, have: str, want: str, pair: bool) -> Array | None:
@@ -208,12 +211,13 @@ def _counting(params: Params) -> bool:
     return params.semantics == "counting"
 
 
-def _with_diagonal(B: Any, Bt: Array, D: Array, bound: Bound) -> tuple[Array, Array]:
-    """+BIG on Bt's diagonal when the empty route is admissible; d_S's diagonal 0."""
+def _with_diagonal(B: Any, Bt: Array, D: Array, bound: Bound, counting: bool) -> tuple[Array, Array]:
+    """+BIG on Bt's diagonal when the empty route is admissible; d_S's diagonal 0 (counting only:
+    nothing else reads d_S)."""
     eye = _eye(B, B.shape(D)[-1], D)
     if bound.zero_ok:
         Bt = B.where(eye, Bt * 0.0 + BIG, Bt)
-    return Bt, B.where(eye, D * 0.0, D)
+    return Bt, (B.where(eye, D * 0.0, D) if counting else D)
 
 
 def _reach_walks(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
@@ -235,14 +239,14 @@ def _reach_closure(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
     """somewhere (no rho1): admissible iff the shortest route is; Bt = +BIG there."""
     D = closure(B, a.D0)
     Bt = B.where(p.bound.admits(D), D * 0.0 + BIG, D * 0.0 - BIG)
-    Bt, D = _with_diagonal(B, Bt, D, p.bound)
+    Bt, D = _with_diagonal(B, Bt, D, p.bound, _counting(p.params))
     return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale())
 
 
 def _reach_blocks(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
     """The sorted-pivot sweep on padded sparse blocks (concrete data, e.g. eager torch)."""
     Bt, D = _reach_sorted_sweep(B, a.r1, a.D0, p.bound, "generic")
-    Bt, D = _with_diagonal(B, Bt, D, p.bound)
+    Bt, D = _with_diagonal(B, Bt, D, p.bound, _counting(p.params))
     return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale())
 
 
@@ -328,7 +332,9 @@ def escape(B: Any, rho: Array, adjacency: Array, weights: Array | None, bound: B
     if agents_first:
         return from_batch(B, escape(B, to_batch(B, rho, False), to_batch(B, adjacency, True),
                                     to_batch(B, weights, True), bound, params, force_form=force_form))
-    rho = enter(B, params, rho)
+    mapped = not sentinel_free(B, params, rho)
+    if mapped:
+        rho = enter(B, params, rho)
     full = _full_shape(B, rho, adjacency)
     n = full[-1]
     undirected = np_symmetric(adjacency) if B.host_arrays and n > BLOCK_MIN_N else None
@@ -339,8 +345,8 @@ def escape(B: Any, rho: Array, adjacency: Array, weights: Array | None, bound: B
     counts = None
     if _counting(params) and params.route_count == "simple":
         counts = parts.r_plus, parts.r_minus
-    return leave(B, params, _finish(B, parts, empty_value(B, params, -1, rho), params, bound.lo, sigma_dist_gt,
-                                    counts))
+    val = _finish(B, parts, empty_value(B, params, -1, rho), params, bound.lo, sigma_dist_gt, counts)
+    return leave(B, params, val) if mapped else val
 
 
 def _escape_spanning(B: Any, a: EscapeArgs, p: EscapeProblem) -> Parts:
@@ -432,11 +438,10 @@ def _simple_reach_counts(B: Any, agents_first: bool, rho1: Array | None, rho2: A
 
 
 def _lengths(B: Any, adjacency: Array, weights: Array | None, like: Array, full: tuple[int, ...]) -> Array:
-    """Direct-edge lengths D0 (full batch shape), BIG where there is no edge."""
-    a = B.asarray(adjacency, like=like)
-    w = a if weights is None else weights
-    big = a * 0.0 + BIG
-    return B.broadcast_to(B.where(adjacency, w, big), full)
+    """Direct-edge lengths D0 (full batch shape), BIG where there is no edge (a scalar in the
+    ``where``: it takes the lengths' dtype, one pass over the pairs instead of three)."""
+    w = B.asarray(adjacency, like=like) if weights is None else weights
+    return B.broadcast_to(B.where(adjacency, w, BIG), full)
 
 
 def _full_shape(B: Any, node: Array, adjacency: Array) -> tuple[int, ...]:
