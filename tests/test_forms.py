@@ -30,7 +30,8 @@ BACKENDS = [b for b in ("numpy", "torch", "jax") if b == "numpy" or importlib.ut
 # (bound, hops): distance bounds on real weights, hop bounds on none
 REACH_BOUNDS = [(Bound(0, 0.45), False), (Bound(0, 0.45, lo_open=True, hi_open=True), False), (Bound(0, INF), False),
                 (Bound(0, 2), True), (Bound(1, 2), True), (Bound(2, INF, lo_open=True), True)]
-ESCAPE_BOUNDS = [(Bound(0.3, INF, lo_open=True), False), (Bound(0.2, 0.6), False), (Bound(1, INF, lo_open=True), True)]
+ESCAPE_BOUNDS = [(Bound(0.3, INF, lo_open=True), False), (Bound(0.3, INF), False), (Bound(0, INF), False),
+                 (Bound(0.2, 0.6), False), (Bound(1, INF, lo_open=True), True)]
 PARAMS = [Params(), Params(beta=6.0), Params(semantics="counting"), Params(semantics="counting", beta=6.0)]
 GRAD_PARAMS = {Params(beta=6.0), Params(semantics="counting", beta=6.0)}  # smooth: gradients without ties
 
@@ -260,7 +261,7 @@ def test_every_form_follows_the_definitions_empty_set_value(backend: str, monkey
     assert (d[..., 0] == -7.25).all()
     expected = {f.name for f in REACH_FORMS + ESCAPE_FORMS} - {"closure"}  # closure: somewhere (rho1 None)
     if backend != "numpy":
-        expected -= {"np_capped", "np_spanning", "sorted_np_blocks"}
+        expected -= {"np_capped", "np_chain", "np_spanning", "sorted_np_blocks"}
     if backend == "jax":
         expected -= {"blocks", "sorted_blocks"}
 

@@ -21,6 +21,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
+import numpy as np
+
 from strelc.lower.bound import Bound
 from strelc.lower.config import Params
 from strelc.lower.definitions import check_reach, empty_value, enter, leave, sentinel_free
@@ -41,6 +43,8 @@ from strelc.lower.smooth import (
 )
 from strelc.lower.spatial_sparse import (
     np_capped_closure,
+    np_chain,
+    np_escape_far,
     np_reach_capped,
     np_shortest,
     np_sweep_blocks,
@@ -366,6 +370,22 @@ def _escape_spanning(B: Any, a: EscapeArgs, p: EscapeProblem) -> Parts:
     return _escape_parts(B, W, mask, D, a, p)
 
 
+def _escape_chain(B: Any, a: EscapeArgs, p: EscapeProblem) -> Parts:
+    """NumPy, undirected graphs, exact, no upper end: the spanning-forest chain and a short scan
+    from each node for its first target outside the lower end (:func:`np_escape_far`); no pair
+    matrix W.  d_S is needed only up to the lower end (the capped sweep), to find the near pairs."""
+    bound = p.bound
+    c = np_chain(a.r, a.adjacency)
+    n = p.n
+    if bound.admits_lower(0.0):
+        near = np.zeros(0, dtype=np.intp)
+    else:
+        D = np_capped_closure(a.D0, bound.cap, zero_diag=True)
+        near = np.flatnonzero(np.logical_not(bound.admits_lower(D)))  # D > cap is admitted (cap = lo)
+    value, ok = np_escape_far(c, near, bool(bound.admits_lower(0.0)))
+    return Parts(value.reshape(*c.head, n), ok.reshape(*c.head, n))
+
+
 def _escape_sorted(blocks: str) -> Any:
     def run(B: Any, a: EscapeArgs, p: EscapeProblem) -> Parts:
         """Exact (robust, beta unset): pivots in decreasing rho on boolean connectivity, d_S only up
@@ -413,6 +433,8 @@ def _exact(p: EscapeProblem) -> bool:
 
 #: The escape forms, first match wins.
 ESCAPE_FORMS: tuple[Form, ...] = (
+    Form("np_chain", lambda p, B: B.host_arrays and p.n > BLOCK_MIN_N and bool(p.undirected) and _exact(p)
+         and not p.bound.finite, _escape_chain),
     Form("np_spanning", lambda p, B: B.host_arrays and p.n > BLOCK_MIN_N and bool(p.undirected), _escape_spanning),
     Form("sorted_np_blocks", lambda p, B: _exact(p) and B.host_arrays and p.n > BLOCK_MIN_N, _escape_sorted("np")),
     Form("sorted_blocks", lambda p, B: _exact(p) and p.concrete and p.n > BLOCK_MIN_N, _escape_sorted("generic")),

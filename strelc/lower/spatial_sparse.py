@@ -20,7 +20,7 @@ backend); tests/test_forms.py compares them with the definition.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -121,11 +121,32 @@ def np_symmetric(adjacency: np.ndarray) -> bool:
     return bool(np.array_equal(a, np.swapaxes(a, -1, -2)))
 
 
-def np_widest(r: np.ndarray, adjacency: np.ndarray) -> np.ndarray:
-    """W[..., l, l'] = max over walks l -> l' of the min of r along it (ends included); -BIG if none.
+class Chain(NamedTuple):
+    """Every step's nodes in one sequence whose junctions give the widest-path values: W between the
+    nodes at positions i < j is min(junction[i+1..j]) (-BIG across components), W[l, l] = r(l).
 
-    ``adjacency`` must be symmetric (see :func:`np_symmetric`); ``r`` is (..., N), broadcast
-    against the adjacency's batch shape.
+    ``pos`` (M, N): the node at each position; ``inv``: the position of each node; ``junction``
+    (M, N): the value between positions j - 1 and j (+BIG at j = 0); ``linked`` (M, N): positions
+    j - 1 and j are in one component (told apart from the values, which may be -inf); ``r`` (M, N):
+    the node values; ``head``: the batch shape the M steps flatten.
+    """
+
+    pos: np.ndarray
+    inv: np.ndarray
+    junction: np.ndarray
+    linked: np.ndarray
+    r: np.ndarray
+    head: tuple[int, ...]
+
+
+def np_chain(r: np.ndarray, adjacency: np.ndarray) -> Chain:
+    """The :class:`Chain` of an undirected graph (see :func:`np_symmetric`) by a maximum spanning
+    forest (SciPy, one call for all steps) and Kruskal merging of its edges, vectorised over steps.
+
+    The bottleneck of a maximum spanning tree's path is the max-min over all routes, and Kruskal
+    merging that appends one component's node list to the other's, with the merge value on the
+    junction, orders the nodes so that W between two of them is the least junction between their
+    positions (a Cartesian tree).  ``r`` is (..., N), broadcast against the adjacency's batch shape.
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import minimum_spanning_tree
@@ -135,42 +156,46 @@ def np_widest(r: np.ndarray, adjacency: np.ndarray) -> np.ndarray:
     M = int(np.prod(head, dtype=np.int64))
     rf = np.broadcast_to(r, (*head, n)).reshape(M, n)
     af = np.broadcast_to(adjacency, (*head, n, n)).reshape(M, n, n)
-    W = np.full((M, n, n), -BIG)
-    W.reshape(M, n * n)[:, :: n + 1] = rf
-    t, i, j = np.nonzero(np.triu(af, 1))
-    if len(t) == 0:
-        return W.reshape(*head, n, n)
-    _, rank = np.unique(rf, return_inverse=True)
-    rank = rank.reshape(M, n)
-    erank = np.minimum(rank[t, i], rank[t, j])
-    # A maximum spanning forest of the edge values min(r_i, r_j), via integer ranks (no rounding, > 0).
-    key = (int(rank.max()) + 1 - erank).astype(np.float64)
-    g = coo_matrix((key, (t * n + i, t * n + j)), shape=(M * n, M * n)).tocsr()
-    tree = minimum_spanning_tree(g).tocoo()
-    u, v = tree.row.astype(np.intp), tree.col.astype(np.intp)
-    tt, u, v = u // n, u % n, v % n
-    val = np.minimum(rf[tt, u], rf[tt, v])
-    srt = np.lexsort((-val, tt))  # by step, then value decreasing
-    tt, u, v, val = tt[srt], u[srt], v[srt], val[srt]
-    cnt = np.bincount(tt, minlength=M)
-    kth = np.arange(len(tt)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    # Kruskal on the forest edges, keeping each component as a linked list of its nodes: appending
-    # B's list to A's with the merge value on the junction orders the nodes so that W between the
-    # nodes at positions i < j is the min of the junction values between them (a Cartesian tree).
+    ar = np.arange(M)
+    t, i, j = np.nonzero(af)
+    up = i < j  # each undirected edge once
+    t, i, j = t[up], i[up], j[up]
     lab = np.broadcast_to(np.arange(n), (M, n)).copy()
     headc, tailc = lab.copy(), lab.copy()
     nxt = np.full((M, n), -1)
     hj = np.full((M, n), -BIG)
-    for k in range(int(cnt.max())):
-        sel = kth == k
-        ts, vk = tt[sel], val[sel]
-        la, lb = lab[ts, u[sel]], lab[ts, v[sel]]
-        ta = tailc[ts, la]
-        nxt[ts, ta] = headc[ts, lb]
-        hj[ts, ta] = vk
-        tailc[ts, la] = tailc[ts, lb]
-        L = lab[ts]
-        lab[ts] = np.where(L == lb[:, None], la[:, None], L)
+    merged = np.zeros((M, n), dtype=bool)
+    if len(t):
+        _, rank = np.unique(rf, return_inverse=True)
+        rank = rank.reshape(M, n)
+        erank = np.minimum(rank[t, i], rank[t, j])
+        # A maximum spanning forest of the edge values min(r_i, r_j), via integer ranks (no rounding, > 0).
+        key = (int(rank.max()) + 1 - erank).astype(np.float64)
+        g = coo_matrix((key, (t * n + i, t * n + j)), shape=(M * n, M * n)).tocsr()
+        tree = minimum_spanning_tree(g).tocoo()
+        u, v = tree.row.astype(np.intp), tree.col.astype(np.intp)
+        tt, u, v = u // n, u % n, v % n
+        val = np.minimum(rf[tt, u], rf[tt, v])
+        srt = np.lexsort((-val, tt))  # by step, then value decreasing
+        tt, u, v, val = tt[srt], u[srt], v[srt], val[srt]
+        cnt = np.bincount(tt, minlength=M)
+        kth = np.arange(len(tt)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        rnd = np.argsort(kth, kind="stable")  # round k merges the k-th edge of every step: one slice each
+        tt, u, v, val = tt[rnd], u[rnd], v[rnd], val[rnd]
+        ends = np.cumsum(np.bincount(kth))
+        # Kruskal on the forest edges, each component a linked list of its nodes: B's list is appended
+        # to A's with the merge value on the junction.
+        for k in range(len(ends)):
+            sel = slice(ends[k - 1] if k else 0, ends[k])
+            ts, vk = tt[sel], val[sel]
+            la, lb = lab[ts, u[sel]], lab[ts, v[sel]]
+            ta = tailc[ts, la]
+            nxt[ts, ta] = headc[ts, lb]
+            hj[ts, ta] = vk
+            merged[ts, ta] = True
+            tailc[ts, la] = tailc[ts, lb]
+            L = lab[ts]
+            lab[ts] = np.where(L == lb[:, None], la[:, None], L)
     # Chain the components of each step (junction -BIG: not connected).
     rt, rc = np.nonzero(lab == np.arange(n))
     same_t = rt[1:] == rt[:-1]
@@ -179,21 +204,82 @@ def np_widest(r: np.ndarray, adjacency: np.ndarray) -> np.ndarray:
     first = np.ones(len(rt), dtype=bool)
     first[1:] = ~same_t
     pos = np.empty((M, n), dtype=np.intp)
-    ar = np.arange(M)
     pos[rt[first], 0] = headc[rt[first], rc[first]]
     for k in range(1, n):
         pos[:, k] = nxt[ar, pos[:, k - 1]]
     hseq = hj[ar[:, None], pos]  # junction after position k
-    hs = np.concatenate([np.full((M, 1), BIG), hseq[:, :-1]], 1)  # hs[t, j] = junction before position j
-    tri = np.arange(n)[None, :] > np.arange(n)[:, None]
-    Ws = np.minimum.accumulate(np.where(tri, hs[:, None, :], BIG), axis=-1)  # i < j: min of hs[i+1..j]
-    Ws = np.ascontiguousarray(np.minimum(Ws, np.swapaxes(Ws, -1, -2)))
-    Ws.reshape(M, n * n)[:, :: n + 1] = rf[ar[:, None], pos]
+    junction = np.concatenate([np.full((M, 1), BIG), hseq[:, :-1]], 1)
+    linked = np.concatenate([np.zeros((M, 1), dtype=bool), merged[ar[:, None], pos][:, :-1]], 1)
     inv = np.empty_like(pos)
     inv[ar[:, None], pos] = np.arange(n)
-    idx = (ar[:, None, None] * n + inv[:, :, None]) * n + inv[:, None, :]
+    return Chain(pos, inv, junction, linked, rf, tuple(head))
+
+
+def np_widest(r: np.ndarray, adjacency: np.ndarray) -> np.ndarray:
+    """W[..., l, l'] = max over walks l -> l' of the min of r along it (ends included); -BIG if none.
+
+    ``adjacency`` must be symmetric (see :func:`np_symmetric`); ``r`` is (..., N), broadcast
+    against the adjacency's batch shape.  Read off the :class:`Chain`: W only ever holds values of
+    r, so it equals the Floyd-Warshall closure exactly.
+    """
+    c = np_chain(r, adjacency)
+    M, n = c.pos.shape
+    ar = np.arange(M)
+    tri = np.arange(n)[None, :] > np.arange(n)[:, None]
+    Ws = np.minimum.accumulate(np.where(tri, c.junction[:, None, :], BIG), axis=-1)  # i < j: min of junction[i+1..j]
+    Ws = np.ascontiguousarray(np.minimum(Ws, np.swapaxes(Ws, -1, -2)))
+    Ws.reshape(M, n * n)[:, :: n + 1] = c.r[ar[:, None], c.pos]
+    idx = (ar[:, None, None] * n + c.inv[:, :, None]) * n + c.inv[:, None, :]
     W = Ws.reshape(-1)[idx]
-    return W.reshape(*head, n, n)
+    return W.reshape(*c.head, n, n)
+
+
+def np_escape_far(c: Chain, near: np.ndarray, zero_admitted: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Exact escape with no upper end, from the :class:`Chain`, without the pair matrix W: (value,
+    admissible flag) per (step, node), (M, N).
+
+    The admissible targets of l are the nodes of its component outside its *near set* (the nodes
+    the bound's lower end refuses), and l itself where ``zero_admitted``.  Along the chain, W(l, .)
+    only falls moving away from l's position, so the best admissible target on each side is the
+    first one met: a scan of at most |near set| + 1 positions each way (the near sets of sparse
+    graphs are small).  ``near``: sorted flat indices (t * N + l) * N + x of the near pairs.
+    """
+    M, n = c.pos.shape
+    if zero_admitted:  # W(l, l) = r(l) is the largest value of the row
+        return c.r.copy(), np.ones((M, n), dtype=bool)
+    pos = c.pos.ravel()
+    junction = c.junction.ravel()
+    linked = c.linked.ravel()
+    row = np.arange(M * n) // n * n  # the flat index of each position's step start
+    best = np.full(M * n, -np.inf)  # read only where found
+    found = np.zeros(M * n, dtype=bool)
+    for step in (1, -1):
+        at = np.arange(M * n)  # the live scans, by their start position (flat), compacted as they end
+        src = pos * n + row * n  # (t * N + l) * N: the start's row in the flat pair index
+        w = np.full(M * n, BIG)
+        j = at % n
+        while len(at):
+            j = j + step
+            inside = (j >= 0) & (j < n)
+            at, j, src, w = at[inside], j[inside], src[inside], w[inside]
+            # the junction crossed between positions j - step and j
+            crossed = row[at] + (j if step > 0 else j + 1)
+            w = np.minimum(w, junction[crossed])
+            conn = linked[crossed]
+            at, j, src, w = at[conn], j[conn], src[conn], w[conn]
+            key = src + pos[row[at] + j]
+            k = np.minimum(np.searchsorted(near, key), max(len(near) - 1, 0))
+            is_near = near[k] == key if len(near) else np.zeros(len(key), dtype=bool)
+            hit = ~is_near
+            best[at[hit]] = np.maximum(best[at[hit]], w[hit])
+            found[at[hit]] = True
+            at, j, src, w = at[is_near], j[is_near], src[is_near], w[is_near]
+    value = np.empty((M, n))
+    ok = np.empty((M, n), dtype=bool)
+    rows = np.arange(M)[:, None]
+    value[rows, c.pos] = best.reshape(M, n)
+    ok[rows, c.pos] = found.reshape(M, n)
+    return value, ok
 
 
 def np_shortest(D0: np.ndarray) -> np.ndarray:
