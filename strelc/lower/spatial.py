@@ -42,11 +42,15 @@ from strelc.lower.smooth import (
     smin2,
 )
 from strelc.lower.spatial_sparse import (
+    np_ball,
+    np_ball_diagonal,
+    np_ball_rows,
     np_capped_closure,
     np_chain,
     np_escape_far,
     np_reach_capped,
     np_shortest,
+    np_sweep_ball,
     np_sweep_blocks,
     np_symmetric,
     np_widest,
@@ -239,6 +243,40 @@ def _reach_np_capped(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
     return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale())
 
 
+def _reach_np_ball(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
+    """NumPy, exact, finite upper end, symmetric lengths: the capped sweep on the pairs within the cap
+    only (:func:`np_sweep_ball`) and the max per row over those pairs; no (N, N) pass after the
+    lengths.  Directed lengths take :func:`_reach_np_capped` (the same values)."""
+    bound = p.bound
+    cap = max(float(bound.hi), 0.0)
+    ball = np_ball(a.D0, cap)
+    if ball is None:
+        return _reach_np_capped(B, a, p)
+    M, n = ball.M, ball.N
+    head = B.shape(a.D0)[:-2]
+    keys = ball.keys
+    t, rest = np.divmod(keys, n * n)
+    i, j = np.divmod(rest, n)
+    D0v = a.D0.reshape(-1)[keys]
+    if a.rho1 is None:
+        order = np.broadcast_to(np.arange(n), (M, n))
+        _, Dv = np_sweep_ball(ball, D0v, order, order, order, None, None, cap)
+        Btv = np.where(bound.admits(Dv), BIG, -BIG)
+    else:
+        r1 = np.broadcast_to(a.r1, (*head, n)).reshape(M, n)
+        order = np.argsort(-r1, axis=-1, kind="stable")  # = NumpyBackend.argsort(descending=True)
+        vals = np.take_along_axis(r1, order, -1)
+        Bt0 = np.where(bound.admits(D0v), r1[t, i], -BIG)
+        Btv, Dv = np_sweep_ball(ball, D0v, order, vals, r1, Bt0, bound.admits, cap)
+        assert Btv is not None
+    if bound.zero_ok:
+        Btv = np.where(np_ball_diagonal(ball), BIG, Btv)
+    r2 = np.broadcast_to(a.r2, (*head, n)).reshape(M, n)
+    mask = Btv > -HALF
+    value, anyok = np_ball_rows(ball, np.minimum(Btv, r2[t, j]), mask)
+    return Parts(value.reshape(*head, n), anyok.reshape(*head, n))
+
+
 def _reach_closure(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
     """somewhere (no rho1): admissible iff the shortest route is; Bt = +BIG there."""
     D = closure(B, a.D0)
@@ -285,6 +323,10 @@ def _routes(p: ReachProblem) -> bool:
     return not p.bound.needs_walks(p.hops)
 
 
+def _exact_reach(p: ReachProblem) -> bool:
+    return p.params.beta is None and not _counting(p.params)
+
+
 def _sparse(p: ReachProblem) -> bool:
     return _routes(p) and p.bound.finite and p.n > BLOCK_MIN_N
 
@@ -293,6 +335,7 @@ def _sparse(p: ReachProblem) -> bool:
 #: (``hint``) are static arguments of the call, not data.
 REACH_FORMS: tuple[Form, ...] = (
     Form("walks", lambda p, B: p.bound.needs_walks(p.hops), _reach_walks),
+    Form("np_ball", lambda p, B: B.host_arrays and _sparse(p) and _exact_reach(p), _reach_np_ball),
     Form("np_capped", lambda p, B: B.host_arrays and _sparse(p), _reach_np_capped),
     Form("closure", lambda p, B: _routes(p) and p.somewhere, _reach_closure),
     Form("blocks", lambda p, B: p.concrete and _sparse(p) and not p.somewhere, _reach_blocks),
@@ -380,10 +423,24 @@ def _escape_chain(B: Any, a: EscapeArgs, p: EscapeProblem) -> Parts:
     if bound.admits_lower(0.0):
         near = np.zeros(0, dtype=np.intp)
     else:
-        D = np_capped_closure(a.D0, bound.cap, zero_diag=True)
-        near = np.flatnonzero(np.logical_not(bound.admits_lower(D)))  # D > cap is admitted (cap = lo)
+        near = _near_pairs(a.D0, bound)
     value, ok = np_escape_far(c, near, bool(bound.admits_lower(0.0)))
     return Parts(value.reshape(*c.head, n), ok.reshape(*c.head, n))
+
+
+def _near_pairs(D0: Array, bound: Bound) -> Array:
+    """Sorted flat keys of the pairs whose d_S the bound's lower end refuses (d_S exact up to cap = lo,
+    the capped sweep in index order from a zero diagonal; on the ball pairs where the lengths are
+    symmetric)."""
+    n = D0.shape[-1]
+    ball = np_ball(D0, bound.cap)
+    if ball is None:
+        D = np_capped_closure(D0, bound.cap, zero_diag=True)
+        return np.flatnonzero(np.logical_not(bound.admits_lower(D)))  # D > cap is admitted (cap = lo)
+    D0v = np.where(np_ball_diagonal(ball), 0.0, D0.reshape(-1)[ball.keys])
+    order = np.broadcast_to(np.arange(n), (ball.M, n))
+    _, Dv = np_sweep_ball(ball, D0v, order, order, order, None, None, bound.cap)
+    return ball.keys[np.logical_not(bound.admits_lower(Dv))]
 
 
 def _escape_sorted(blocks: str) -> Any:

@@ -339,3 +339,133 @@ def np_reach_capped(r1: np.ndarray | None, D0: np.ndarray, bound: Any) -> tuple[
         Bt.reshape(-1, n * n)[:, :: n + 1] = BIG
     D.reshape(-1, n * n)[:, :: n + 1] = 0.0
     return Bt, D
+
+
+# ----------------------------------------------------------------------------------------------
+# the capped sweep on the pairs within the cap only (no (N, N) work per pivot)
+
+
+class Ball(NamedTuple):
+    """The pairs (t, i, j) with d_S(i, j) <= cap (a superset: a margin of 1e-9 relative covers any
+    summation order), diagonal included, as sorted flat keys (t * N + i) * N + j; ``start``: the first
+    key of each row (t, i), M * N + 1 entries (every row holds at least its diagonal); ``mirror``: the
+    index of (t, j, i) for each key; ``at``: the index of each flat pair among the keys (-1 if none),
+    int32, the one (M, N, N) array (a quarter of the lengths' bytes); ``M``, ``N``."""
+
+    keys: np.ndarray
+    start: np.ndarray
+    mirror: np.ndarray
+    at: np.ndarray
+    M: int
+    N: int
+
+
+def np_ball(D0: np.ndarray, cap: float) -> Ball | None:
+    """The :class:`Ball` of symmetric edge lengths ``D0`` (..., N, N) (BIG: no edge) by SciPy's
+    Dijkstra with a distance limit, one call per step; None where the lengths are not symmetric."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    n = D0.shape[-1]
+    flat = D0.reshape(-1, n, n)
+    M = flat.shape[0]
+    t, i, j = np.nonzero(flat < BIG / 2)
+    w = flat[t, i, j]
+    mk = (t * n + j) * n + i
+    order = np.argsort(mk, kind="stable")
+    if not np.array_equal(mk[order], (t * n + i) * n + j) or not np.array_equal(w[order], w):
+        return None  # directed (or asymmetric weights): the dense sweep handles it
+    limit = cap * (1.0 + 1e-9) + 1e-290  # also past a few zero-length edges (1e-300 each, below)
+    ends = np.searchsorted(t, np.arange(M + 1))
+    keys = []
+    for s in range(M):
+        a, b = ends[s], ends[s + 1]
+        g = csr_matrix((w[a:b], (i[a:b], j[a:b])), shape=(n, n))
+        g.data[g.data == 0.0] = 1e-300  # an explicit zero-length edge stays an edge
+        d = dijkstra(g, directed=True, limit=limit)
+        keys.append(np.flatnonzero(d <= limit) + s * n * n)
+    k = np.concatenate(keys)
+    start = np.searchsorted(k, np.arange(M * n + 1) * n)
+    tt, rest = np.divmod(k, n * n)
+    ii, jj = np.divmod(rest, n)
+    at = np.full(M * n * n, -1, dtype=np.int32 if len(k) < 2**31 else np.int64)
+    at[k] = np.arange(len(k))
+    mirror = at[(tt * n + jj) * n + ii].astype(np.intp)
+    return Ball(k, start, mirror, at, M, n)
+
+
+def _segments(start: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(index of every entry of the given rows, the position of its row in ``rows``): a segmented arange."""
+    a, b = start[rows], start[rows + 1]
+    cnt = b - a
+    owner = np.repeat(np.arange(len(rows)), cnt)
+    idx = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt) + a[owner]
+    return idx, owner
+
+
+def np_sweep_ball(ball: Ball, D0v: np.ndarray, order: np.ndarray, vals: np.ndarray, r1: np.ndarray,
+                  Bt0: np.ndarray | None, admits: Any, cap: float) -> tuple[np.ndarray | None, np.ndarray]:
+    """:func:`np_sweep_blocks` (symmetric lengths) on the ball pairs only: (Bt, D) per key of ``ball``.
+
+    A pair whose length is <= cap at some pivot is in the ball, so each pivot reads only its own
+    ball row (instead of a full row of every step) and writes only ball pairs: the same additions
+    in the same order, the same bits as the dense sweep on every pair it holds.
+    ``D0v``, ``Bt0``: the starting lengths and bottlenecks per key (None: lengths only); ``order``,
+    ``vals``, ``r1`` (M, N).
+    """
+    keys, start, mirror, at, M, n = ball
+    Dv = np.array(D0v, dtype=np.float64)
+    Bv = None if Bt0 is None else np.array(Bt0, dtype=np.float64)
+    row_t = np.arange(M)
+    r1v = np.broadcast_to(r1, (M, n)).reshape(-1)
+    vals_f = np.broadcast_to(vals, (M, n))
+    order_f = np.broadcast_to(order, (M, n))
+    for m in range(n):
+        p = order_f[:, m]
+        idx, owner = _segments(start, row_t * n + p)
+        near = Dv[idx] <= cap
+        idx, owner = idx[near], owner[near]
+        if len(idx) == 0:
+            continue
+        jcol = keys[idx] % n
+        # pairs (a, b), a <= b, of the pivot's near entries in one step
+        c = np.bincount(owner, minlength=M)
+        first = np.cumsum(c) - c
+        q = np.arange(len(idx)) - first[owner]
+        reps = c[owner] - q
+        xa = np.repeat(np.arange(len(idx)), reps)
+        xb = xa + (np.arange(int(reps.sum())) - np.repeat(np.cumsum(reps) - reps, reps))
+        cand = Dv[idx[xa]] + Dv[idx[xb]]
+        keep = cand <= cap
+        xa, xb, cand = xa[keep], xb[keep], cand[keep]
+        ts = owner[xa]
+        ia, jb = jcol[xa], jcol[xb]
+        pos = at[(ts * n + ia) * n + jb]  # >= 0: a pair this short is in the ball
+        better = cand < Dv[pos]
+        if not better.any():
+            continue
+        pos, sub, ts, ia, jb = pos[better], cand[better], ts[better], ia[better], jb[better]
+        pos2 = np.concatenate([pos, mirror[pos]])
+        sub2 = np.concatenate([sub, sub])
+        src = np.concatenate([ia, jb])
+        ts2 = np.concatenate([ts, ts])
+        Dv[pos2] = sub2
+        if Bv is not None:
+            bott = np.minimum(r1v[ts2 * n + src], vals_f[ts2, m])
+            oldb = Bv[pos2]
+            Bv[pos2] = np.maximum(oldb, np.where(admits(sub2), bott, oldb))
+    return Bv, Dv
+
+
+def np_ball_diagonal(ball: Ball) -> np.ndarray:
+    """Which keys of ``ball`` are (t, i, i)."""
+    rest = ball.keys % (ball.N * ball.N)
+    return rest // ball.N == rest % ball.N
+
+
+def np_ball_rows(ball: Ball, x: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row (t, i): (max of ``x`` over its keys where ``mask``, -BIG where none; whether any), (M, N)."""
+    filled = np.where(mask, x, -BIG)
+    top = np.maximum.reduceat(filled, ball.start[:-1])
+    anyok = np.logical_or.reduceat(mask, ball.start[:-1])
+    return top.reshape(ball.M, ball.N), anyok.reshape(ball.M, ball.N)
