@@ -261,7 +261,7 @@ def test_every_form_follows_the_definitions_empty_set_value(backend: str, monkey
     assert (d[..., 0] == -7.25).all()
     expected = {f.name for f in REACH_FORMS + ESCAPE_FORMS} - {"closure"}  # closure: somewhere (rho1 None)
     if backend != "numpy":
-        expected -= {"np_ball", "np_capped", "np_chain", "np_spanning", "sorted_np_blocks"}
+        expected -= {"np_ball", "np_capped", "np_chain", "np_chain_ball", "np_spanning", "sorted_np_blocks"}
     if backend == "jax":
         expected -= {"blocks", "sorted_blocks"}
 

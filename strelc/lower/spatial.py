@@ -62,6 +62,11 @@ Array = Any
 #: eager torch's padded ones); up to it the dense sweep is as fast (benchmarks/monitor_kernels.py,
 #: NumPy, geometric graphs: the two cross near 8 agents).
 BLOCK_MIN_N = 8
+#: From this many agents on, NumPy's exact reach and escape sweep only the pairs within the cap
+#: (``np_ball``, ``np_chain_ball``): below it, the per-step Dijkstra that finds those pairs costs more
+#: than the dense sweep saves (benchmarks/monitor.py at 100 agents: reach 50 -> 88 ms; at 300
+#: agents the ball form is ahead, and at 1000 the dense (T, N, N) arrays no longer fit comfortably).
+BALL_MIN_N = 200
 
 
 class Parts(NamedTuple):
@@ -335,8 +340,9 @@ def _sparse(p: ReachProblem) -> bool:
 #: (``hint``) are static arguments of the call, not data.
 REACH_FORMS: tuple[Form, ...] = (
     Form("walks", lambda p, B: p.bound.needs_walks(p.hops), _reach_walks),
+    Form("np_capped", lambda p, B: B.host_arrays and _sparse(p) and (p.n < BALL_MIN_N or not _exact_reach(p)),
+         _reach_np_capped),
     Form("np_ball", lambda p, B: B.host_arrays and _sparse(p) and _exact_reach(p), _reach_np_ball),
-    Form("np_capped", lambda p, B: B.host_arrays and _sparse(p), _reach_np_capped),
     Form("closure", lambda p, B: _routes(p) and p.somewhere, _reach_closure),
     Form("blocks", lambda p, B: p.concrete and _sparse(p) and not p.somewhere, _reach_blocks),
     Form("dense_const", lambda p, B: _routes(p) and _const_ok(p, B), _dense("const"), "agents"),
@@ -413,27 +419,29 @@ def _escape_spanning(B: Any, a: EscapeArgs, p: EscapeProblem) -> Parts:
     return _escape_parts(B, W, mask, D, a, p)
 
 
-def _escape_chain(B: Any, a: EscapeArgs, p: EscapeProblem) -> Parts:
-    """NumPy, undirected graphs, exact, no upper end: the spanning-forest chain and a short scan
-    from each node for its first target outside the lower end (:func:`np_escape_far`); no pair
-    matrix W.  d_S is needed only up to the lower end (the capped sweep), to find the near pairs."""
-    bound = p.bound
-    c = np_chain(a.r, a.adjacency)
-    n = p.n
-    if bound.admits_lower(0.0):
-        near = np.zeros(0, dtype=np.intp)
-    else:
-        near = _near_pairs(a.D0, bound)
-    value, ok = np_escape_far(c, near, bool(bound.admits_lower(0.0)))
-    return Parts(value.reshape(*c.head, n), ok.reshape(*c.head, n))
+def _escape_chain(ball: bool) -> Any:
+    def run(B: Any, a: EscapeArgs, p: EscapeProblem) -> Parts:
+        """NumPy, undirected graphs, exact, no upper end: the spanning-forest chain and a short scan
+        from each node for its first target outside the lower end (:func:`np_escape_far`); no pair
+        matrix W.  d_S is needed only up to the lower end (the capped sweep, on every pair or on the
+        ball pairs only), to find the near pairs."""
+        bound = p.bound
+        c = np_chain(a.r, a.adjacency)
+        zero = bool(bound.admits_lower(0.0))
+        near = np.zeros(0, dtype=np.intp) if zero else _near_pairs(a.D0, bound, ball)
+        value, ok = np_escape_far(c, near, zero)
+        return Parts(value.reshape(*c.head, p.n), ok.reshape(*c.head, p.n))
+
+    run.__name__ = f"_escape_chain{'_ball' if ball else ''}"
+    return run
 
 
-def _near_pairs(D0: Array, bound: Bound) -> Array:
+def _near_pairs(D0: Array, bound: Bound, on_ball: bool) -> Array:
     """Sorted flat keys of the pairs whose d_S the bound's lower end refuses (d_S exact up to cap = lo,
     the capped sweep in index order from a zero diagonal; on the ball pairs where the lengths are
     symmetric)."""
     n = D0.shape[-1]
-    ball = np_ball(D0, bound.cap)
+    ball = np_ball(D0, bound.cap) if on_ball else None
     if ball is None:
         D = np_capped_closure(D0, bound.cap, zero_diag=True)
         return np.flatnonzero(np.logical_not(bound.admits_lower(D)))  # D > cap is admitted (cap = lo)
@@ -488,10 +496,14 @@ def _exact(p: EscapeProblem) -> bool:
     return p.params.beta is None and not _counting(p.params)
 
 
+def _chain_ok(p: EscapeProblem, B: Any) -> bool:
+    return B.host_arrays and p.n > BLOCK_MIN_N and bool(p.undirected) and _exact(p) and not p.bound.finite
+
+
 #: The escape forms, first match wins.
 ESCAPE_FORMS: tuple[Form, ...] = (
-    Form("np_chain", lambda p, B: B.host_arrays and p.n > BLOCK_MIN_N and bool(p.undirected) and _exact(p)
-         and not p.bound.finite, _escape_chain),
+    Form("np_chain", lambda p, B: _chain_ok(p, B) and p.n < BALL_MIN_N, _escape_chain(False)),
+    Form("np_chain_ball", _chain_ok, _escape_chain(True)),
     Form("np_spanning", lambda p, B: B.host_arrays and p.n > BLOCK_MIN_N and bool(p.undirected), _escape_spanning),
     Form("sorted_np_blocks", lambda p, B: _exact(p) and B.host_arrays and p.n > BLOCK_MIN_N, _escape_sorted("np")),
     Form("sorted_blocks", lambda p, B: _exact(p) and p.concrete and p.n > BLOCK_MIN_N, _escape_sorted("generic")),
