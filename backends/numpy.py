@@ -243,6 +243,7 @@ class NumpyBackend:
         only); for strelc's own entry points that need float64, never entered at import."""
         return nullcontext()
 
+
 @functools.lru_cache(maxsize=16)
 def _tiny(dtype: Any) -> float:
     """:meth:`NumpyBackend.tiny` per dtype (NumPy, torch and jax dtypes all hash)."""
