@@ -272,8 +272,9 @@ def _reach_np_ball(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
         order = np.argsort(-r1, axis=-1, kind="stable")  # = NumpyBackend.argsort(descending=True)
         vals = np.take_along_axis(r1, order, -1)
         Bt0 = np.where(bound.admits(D0v), r1[t, i], -BIG)
-        Btv, Dv = np_sweep_ball(ball, D0v, order, vals, r1, Bt0, bound.admits, cap)
-        assert Btv is not None
+        swept, Dv = np_sweep_ball(ball, D0v, order, vals, r1, Bt0, bound.admits, cap)
+        assert swept is not None
+        Btv = swept
     if bound.zero_ok:
         Btv = np.where(np_ball_diagonal(ball), BIG, Btv)
     r2 = np.broadcast_to(a.r2, (*head, n)).reshape(M, n)
