@@ -161,7 +161,9 @@ def test_module_holds_only_what_it_calls(tmp_path: Path, backend: str) -> None:
     simple = tmp_path / "f.strel"
     simple.write_text("signal x; spec phi = F[0,2] x > 0;")
     sizes = {}
-    for spec, limit in ((SPEC, 1400), (simple, 380)):
+    # regression guards, not the targets (docs/lowering.md): the NumPy case study also carries the
+    # ball forms that teams of BALL_MIN_N agents and more take, since the team size is known at run time
+    for spec, limit in ((SPEC, 1600), (simple, 380)):
         out = tmp_path / f"{spec.stem}_{backend}.py"
         assert main(["compile", str(spec), "--backend", backend, "-o", str(out)]) == 0
         text = out.read_text()
