@@ -140,8 +140,10 @@ def _folded(ctl: Controller, q0: np.ndarray, ctrl: list[int],
     const = b0 - (norm.mean.reshape(-1) * inv) @ w0[:n2]
     nd = norm.n_distances
     rows_d = slice(n2 + 1, n2 + 1 + nd)  # the distance features (none for a model without them)
-    wd = w0[rows_d] / norm.d_std[:, None] if nd and norm.d_std is not None else w0[rows_d]
-    if nd and norm.d_mean is not None and norm.d_std is not None:
+    wd = w0[rows_d]
+    if nd:
+        assert norm.d_mean is not None and norm.d_std is not None
+        wd = wd / norm.d_std[:, None]
         const = const - (norm.d_mean / norm.d_std) @ w0[rows_d]
     cols = np.array([2 * i + c for i in ctrl for c in (0, 1)])
     fixed = np.setdiff1d(np.arange(n2), cols)

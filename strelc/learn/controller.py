@@ -143,8 +143,8 @@ def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], se
             start: str | os.PathLike[str], restart: bool, callback: Any) -> dict[str, Any]:
     """Fine-tune a stored model again (its imitation kept) and store the result as ``out``."""
     data = load_dataset(dataset_dir)
-    base = load_controller(start)  # one-line errors for a missing or foreign file
-    d = torch.load(start, weights_only=True)
+    d = _read_model(start)  # one-line errors for a missing or foreign file
+    base = _controller(d)
     if d["scenario"] != data.manifest["scenario"]:
         raise TrainError(f"{start} was trained for scenario '{d['scenario'].get('name')}', not for the dataset "
                          f"{dataset_dir} ('{data.manifest['scenario'].get('name')}')")
@@ -192,6 +192,11 @@ class Controller:
 
 def load_controller(path: str | os.PathLike[str]) -> Controller:
     """Read ``MODEL.pt`` (one-line errors for a missing or foreign file)."""
+    return _controller(_read_model(path))
+
+
+def _read_model(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The stored dict of ``MODEL.pt``, checked to be a strelc controller."""
     try:
         d = torch.load(path, weights_only=True)
     except FileNotFoundError as e:
@@ -200,9 +205,13 @@ def load_controller(path: str | os.PathLike[str]) -> Controller:
         raise TrainError(f"{path}: cannot read the model ({type(e).__name__})") from e
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise TrainError(f"{path}: not a strelc controller (made by strelc train)")
+    return d
+
+
+def _controller(d: dict[str, Any]) -> Controller:
     model = build_model(d["model"])
     model.load_state_dict(d["state_dict"])
     model.eval()
     assert isinstance(model, LSTMController)
-    info = {k: d[k] for k in ("dataset", "train", "history") if k in d}
+    info: dict[str, Any] = {k: d[k] for k in ("dataset", "train", "history") if k in d}
     return Controller(NumpyLSTM(model), Normalizer.from_dict(d["normalizer"]), d["scenario"], info, model)

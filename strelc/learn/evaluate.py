@@ -54,7 +54,7 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
                                      **sc}
     opt_positions = None
     if compare:
-        summary["compare"], opt = _compare(scenario_path, out / "pso+sqp", seeds, executor, progress, pushes)
+        summary["compare"], opt = _compare(scenario, scenario_path, out / "pso+sqp", seeds, executor, progress, pushes)
         opt_positions = opt.pop("positions")
         arrays |= {f"pso_sqp_{k}": v for k, v in opt.items()} | {"pso_sqp_positions": opt_positions}
         won = np.nan_to_num(opt["exact_robustness"], nan=-1.0) > 0  # the states PSO+SQP solves
@@ -88,7 +88,7 @@ def _disturbances(scenario: Any, seeds: np.ndarray, noise: float) -> np.ndarray 
     return np.stack([disturbance(int(s), noise, scenario.horizon, scenario.n_controlled) for s in seeds])
 
 
-def _compare(scenario_path: Any, folder: Path, seeds: np.ndarray, executor: Any,
+def _compare(scenario: Any, scenario_path: Any, folder: Path, seeds: np.ndarray, executor: Any,
              progress: bool, pushes: np.ndarray | None = None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """PSO+SQP from the same initial states (a resumable dataset in ``folder``); with ``pushes``,
     each plan is then run blind under its start's disturbance and scored on what happened."""
@@ -107,10 +107,8 @@ def _compare(scenario_path: Any, folder: Path, seeds: np.ndarray, executor: Any,
               "satisfied": np.array([r["satisfied"] for r in recs]),
               "positions": np.stack([r.get("positions", nan) for r in recs])}
     if pushes is not None and ok:
-        from strelc.agents.scenario import load_scenario
         from strelc.synth.mpc import apply_open_loop
 
-        scenario = load_scenario(Path(scenario_path))
         rows = [i for i, r in enumerate(recs) if r["status"] == "ok"]
         blind = np.stack([apply_open_loop(scenario, recs[i]["initial"], recs[i]["controls"], pushes[i]) for i in rows])
         sc = score(scenario, blind)

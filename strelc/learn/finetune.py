@@ -50,13 +50,14 @@ def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalize
     std = torch.as_tensor(norm.std, dtype=q0.dtype)
     scale = torch.as_tensor(norm.u_scale, dtype=q0.dtype)
     q, state, qs, us = q0, None, [q0], []
-    pairs = norm.pairs if norm.controlled is not None else None
+    reads_distances = norm.controlled is not None and norm.d_mean is not None and norm.d_std is not None
+    if reads_distances:  # the distance features' pairs and scaling, made once
+        pairs = norm.pairs
+        d_mean, d_std = (torch.as_tensor(a, dtype=q0.dtype) for a in (norm.d_mean, norm.d_std))
     for k in range(scenario.horizon):
         parts = [((q - mean) / std).reshape(len(q), -1), torch.full((len(q), 1), k / norm.horizon, dtype=q0.dtype)]
-        if norm.controlled is not None and norm.d_mean is not None and norm.d_std is not None:
-            d = pair_distances(q, pairs)  # type: ignore[arg-type]
-            d_mean, d_std = (torch.as_tensor(a, dtype=q0.dtype) for a in (norm.d_mean, norm.d_std))
-            parts.append((d - d_mean) / d_std)
+        if reads_distances:
+            parts.append((pair_distances(q, pairs) - d_mean) / d_std)
         z = torch.cat(parts, dim=1)
         y, state = model(z[:, None].float(), state)
         u = scenario.dynamics.admissible(B, y[:, 0].double().reshape(len(q), nc, 2) * scale)

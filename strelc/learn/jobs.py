@@ -144,17 +144,15 @@ def _mpc_job(s: Scenario, seed: int, noise: float = 0.0) -> Record:
     """One closed-loop receding-horizon run from seed ``seed``'s initial state, under the disturbance
     ``strelc.synth.mpc.disturbance(seed, noise, ...)``; the step-0 plan run blind under the same
     disturbance is kept beside it (``open_loop_*``)."""
-    from strelc.agents.rollout import trace_of
     from strelc.synth import EPS_MIN
     from strelc.synth.mpc import RecedingHorizon
-    from strelc.synth.result import team_values
 
     t0 = time.perf_counter()
     run = _CONTROLLERS.setdefault(id(s), RecedingHorizon()).run(s, seed=seed, noise=noise)
     seconds = time.perf_counter() - t0
-    smooth, exact, verdict = team_values(s, trace_of(s, run.positions))
-    assert run.open_loop_positions is not None
-    blind_smooth, blind_exact, blind_verdict = team_values(s, trace_of(s, run.open_loop_positions))
+    smooth, exact, verdict = run.robustness, run.exact_robustness, run.satisfied
+    blind = run.open_loop_robustness, run.open_loop_exact_robustness, run.open_loop_satisfied
+    assert run.open_loop_positions is not None and None not in blind
     if not np.isfinite(smooth) or np.isnan(exact):
         return failed(seed, "non-finite robustness", seconds)
     return {"seed": seed, "status": "ok", "error": "", "method": MPC,
@@ -165,8 +163,8 @@ def _mpc_job(s: Scenario, seed: int, noise: float = 0.0) -> Record:
             "kept": bool(smooth >= EPS_MIN), "cost": float(s.cost(run.controls)), "seconds": seconds,
             "compile_seconds": 0.0, "first_seconds": float(run.first_seconds),
             "replan_seconds": float(np.mean(run.step_seconds)) if run.step_seconds else 0.0,
-            "open_loop_robustness": float(blind_smooth), "open_loop_exact_robustness": float(blind_exact),
-            "open_loop_satisfied": bool(blind_verdict),
+            "open_loop_robustness": float(blind[0]), "open_loop_exact_robustness": float(blind[1]),
+            "open_loop_satisfied": bool(blind[2]),
             "open_loop_positions": np.asarray(run.open_loop_positions, dtype=np.float64)}
 
 

@@ -176,7 +176,7 @@ def read_shard(path: Path) -> Record:
     for k in FLAGS:
         rec[k] = bool(rec[k])
     for k, v in rec.items():
-        if isinstance(v, np.ndarray) and v.ndim == 0 and k not in ("seed",):
+        if isinstance(v, np.ndarray) and v.ndim == 0:
             rec[k] = v.item()
     return rec
 

@@ -102,6 +102,9 @@ class MPCRun:
     open_loop_controls: np.ndarray | None = None  # the step-0 plan
     open_loop_positions: np.ndarray | None = None  # the step-0 plan applied blindly, same disturbances
     open_loop_satisfied: bool | None = None
+    robustness: float = float("nan")  # the smooth team value of the realised trajectory
+    open_loop_robustness: float | None = None  # smooth and exact values of the blind run
+    open_loop_exact_robustness: float | None = None
 
 
 @dataclass
@@ -138,15 +141,14 @@ class RecedingHorizon:
                 step_seconds.append(time.perf_counter() - t0)
             applied[k] = np.clip(u_plan[k], lo3[k], hi3[k])
             _advance(scenario, past, k, applied[k], push[k])
-        exact, verdict = _verdict(scenario, past)
-        out = MPCRun(past, applied, exact, verdict, first_seconds, step_seconds)
+        smooth, exact, verdict = _values(scenario, past)
+        out = MPCRun(past, applied, exact, verdict, first_seconds, step_seconds, robustness=smooth)
         if open_loop:
             blind = apply_open_loop(scenario, problem.initial, np.asarray(plan.controls), push)
             out.open_loop_controls = np.asarray(plan.controls)
             out.open_loop_positions = blind
-            out.open_loop_satisfied = _verdict(scenario, blind)[1]
+            out.open_loop_robustness, out.open_loop_exact_robustness, out.open_loop_satisfied = _values(scenario, blind)
         return out
-
 
     def config(self) -> dict[str, Any]:
         """The two optimisers' parameters (what a dataset manifest records)."""
@@ -173,11 +175,11 @@ def apply_open_loop(scenario: Scenario, initial: np.ndarray, controls: np.ndarra
     return positions
 
 
-def _verdict(scenario: Scenario, positions: np.ndarray) -> tuple[float, bool]:
+def _values(scenario: Scenario, positions: np.ndarray) -> tuple[float, float, bool]:
+    """Smooth and exact team robustness and the verdict of a realised trajectory."""
     from strelc.agents.rollout import trace_of
 
-    _, exact, verdict = team_values(scenario, trace_of(scenario, positions))
-    return exact, verdict
+    return team_values(scenario, trace_of(scenario, positions))
 
 
 def _advance(scenario: Scenario, positions: np.ndarray, k: int, u: np.ndarray, disturbance: np.ndarray) -> None:
