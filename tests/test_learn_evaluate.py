@@ -12,41 +12,20 @@ import pytest
 
 pytest.importorskip("torch")
 
+from tiny_learning import ROOT, SCENARIO, straight_line_dataset
+
 from strelc.agents import load_scenario
 from strelc.cli import main
-from strelc.learn import JobSpec, open_dataset
 from strelc.learn.closed_loop import closed_loop, initial_states
 from strelc.learn.controller import TrainSettings, load_controller, train_controller
 from strelc.learn.evaluate import evaluate
-
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = ROOT / "examples" / "manet" / "scenario.toml"
-
-
-def straight_lines(scenario, q0: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
-    """Controls that take the endDevices in straight lines to either side of the goal by step 12."""
-    targets = np.array([[-0.15, 0.15], [0.15, -0.15]])
-    q = q0[list(scenario.controlled)].copy()
-    u = np.zeros((scenario.horizon, len(q), 2))
-    for k in range(scenario.horizon):
-        u[k] = np.clip((targets - q) / max(12 - k, 1), -0.2, 0.2)
-        q = q + u[k]
-    return u
 
 
 @pytest.fixture(scope="module")
 def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A small controller trained (briefly) on a hand-made dataset of straight-line runs."""
     root = tmp_path_factory.mktemp("learn")
-    s = load_scenario(SCENARIO)
-    data = open_dataset(root / "ds", JobSpec.from_file(SCENARIO), range(16))
-    for seed in range(16):
-        q0 = s.sample_initial(1, seed=seed)[0]
-        u = straight_lines(s, q0)
-        r = s.rollout(u, initial=q0)
-        data.write({"seed": seed, "status": "ok", "initial": q0, "positions": r.positions, "controls": u,
-                    "robustness": 0.01, "exact_robustness": 0.01, "satisfied": True, "kept": True, "cost": 0.0,
-                    "seconds": 0.0, "compile_seconds": 0.0})
+    straight_line_dataset(root / "ds")
     out = train_controller(root / "ds", root / "m.pt", TrainSettings(epochs=40, hidden=16, layers=2, lr=1e-2,
                                                                      finetune_steps=2))
     assert (root / "m.loss.png").exists() and not (root / "m.pt.ckpt").exists()

@@ -35,6 +35,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="cap on each team's robustness in the fine-tuning objective (0.05)")
     p.add_argument("--start", metavar="MODEL.pt",
                    help="reuse this model's imitation (trained on the same dataset): only fine-tune it")
+    g = p.add_argument_group("DAgger rounds (docs/learning.md, \"DAgger\")")
+    g.add_argument("--dagger", type=int, default=0, metavar="ROUNDS",
+                   help="then ROUNDS rounds of relabelling the controller's own runs by SQP and retraining "
+                        "(default 0: off); MODEL.pt is the round that validates best, MODEL.pt.dagger/ holds each")
+    g.add_argument("--dagger-starts", type=int, default=2000, metavar="M",
+                   help="fresh starts relabelled per round (2000)")
+    g.add_argument("--dagger-epochs", type=int, default=100, metavar="E", help="imitation epochs per round (100)")
+    g.add_argument("--dagger-lr", type=float, default=1e-3, help="Adam learning rate of a round's imitation (1e-3)")
+    g.add_argument("--dagger-copies", type=int, default=2, metavar="C",
+                   help="noisy tracking runs learnt per relabelled start (2)")
+    g.add_argument("--dagger-noise", type=float, default=0.03, metavar="SIGMA",
+                   help="std of the noise on each step of those runs (0.03)")
+    g.add_argument("--workers", type=int, default=None, metavar="K", help="relabelling processes (default: all cores)")
+    g.add_argument("--executor", default="local", choices=("local", "dask", "serial"),
+                   help="where the relabelling jobs run: local processes (default), a Dask cluster, this process")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler (with --executor dask)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1: fastest for this small net)")
     p.add_argument("--restart", action="store_true", help="ignore a checkpoint of an earlier run")
     p.add_argument("--quiet", action="store_true", help="no progress output")
@@ -47,12 +63,22 @@ def run(args: argparse.Namespace) -> int:
             or not args.finetune_margin > 0:
         raise StrelError("strelc train: --finetune and --finetune-validate must be >= 0, --finetune-batch >= 1, "
                          "--finetune-lr and --finetune-margin > 0")
-    if args.start is not None and not args.finetune:
-        raise StrelError("strelc train: --start reuses a model's imitation to fine-tune it; give --finetune STEPS")
+    if args.start is not None and not (args.finetune or args.dagger):
+        raise StrelError("strelc train: --start reuses a model's imitation to fine-tune it; give --finetune STEPS "
+                         "or --dagger ROUNDS")
     if args.epochs < 1 or args.hidden < 1 or args.layers < 1 or args.batch_size < 1 or not args.lr > 0:
         raise StrelError("strelc train: --epochs, --hidden, --layers, --batch-size must be >= 1 and --lr > 0")
     if not 0 <= args.val_fraction < 1:
         raise StrelError(f"strelc train: --val-fraction must be in [0, 1), got {args.val_fraction}")
+    if args.dagger < 0 or args.dagger_starts < 1 or args.dagger_epochs < 1 or args.dagger_copies < 0 \
+            or not args.dagger_lr > 0 or args.dagger_noise < 0:
+        raise StrelError("strelc train: --dagger and --dagger-copies must be >= 0, --dagger-starts and "
+                         "--dagger-epochs >= 1, --dagger-lr > 0 and --dagger-noise >= 0")
+    if args.dagger == 0 and (args.executor != "local" or args.workers is not None or args.scheduler):
+        raise StrelError("strelc train: --workers, --executor and --scheduler run the DAgger relabelling; "
+                         "give --dagger")
+    if args.scheduler and args.executor != "dask":
+        raise StrelError("strelc train: --scheduler needs --executor dask")
     if not args.out.endswith(".pt"):
         raise StrelError(f"strelc train: --out must name a .pt file, got '{args.out}'")
     from strelc.learn.controller import TrainSettings, train_controller
@@ -88,8 +114,19 @@ def run(args: argparse.Namespace) -> int:
         tune.refresh()
 
     try:
-        out = train_controller(args.dataset, args.out, settings, callbacks=(progress,), restart=args.restart,
-                               finetune_callback=tuning, start=args.start)
+        if args.dagger:
+            from strelc.learn.dagger import DaggerSettings, dagger
+            from strelc.learn.executors import make_executor
+
+            rounds = DaggerSettings(rounds=args.dagger, starts=args.dagger_starts, epochs=args.dagger_epochs,
+                                    lr=args.dagger_lr, copies=args.dagger_copies, noise=args.dagger_noise)
+            bar.total = args.epochs if args.start is None else args.dagger_epochs
+            out = dagger(args.dataset, args.out, settings, rounds, start=args.start, progress=not args.quiet,
+                         executor=make_executor(args.executor, args.workers, args.scheduler),
+                         callbacks=(progress,), finetune_callback=tuning, restart=args.restart)
+        else:
+            out = train_controller(args.dataset, args.out, settings, callbacks=(progress,), restart=args.restart,
+                                   finetune_callback=tuning, start=args.start)
     finally:
         bar.close()
         tune.close()

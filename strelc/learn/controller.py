@@ -125,18 +125,24 @@ def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike
 def _tune(data: Any, model: LSTMController, norm: Normalizer, settings: TrainSettings, out: Path, restart: bool,
           callback: Any, meta: dict[str, Any]) -> dict[str, Any]:
     """The fine-tuning stage, checkpointed to ``out``.tune.ckpt."""
+    if restart:
+        out.with_name(out.name + ".tune.ckpt").unlink(missing_ok=True)
+    with _threads(settings.threads):
+        return _tune_model(data.scenario(), model, norm, settings, out, callback, meta,
+                           np.asarray(sorted(data.manifest["seeds"])))
+
+
+def _tune_model(scenario: Any, model: LSTMController, norm: Normalizer, settings: TrainSettings, out: Path,
+                callback: Any, meta: dict[str, Any], seeds: np.ndarray | None = None) -> dict[str, Any]:
+    """:func:`strelc.learn.finetune.finetune` with ``settings``' fine-tuning values, checkpointed to
+    ``out``.tune.ckpt (``seeds``: the dataset's starts, for ``finetune_starts="dataset"``)."""
     from strelc.learn.finetune import TuneSettings, finetune
 
     tune = TuneSettings(steps=settings.finetune_steps, batch=settings.finetune_batch, lr=settings.finetune_lr,
                         margin=settings.finetune_margin, starts=settings.finetune_starts,
                         validate=settings.finetune_validate, seed=settings.seed)
-    ckpt = out.with_name(out.name + ".tune.ckpt")
-    if restart:
-        ckpt.unlink(missing_ok=True)
-    with _threads(settings.threads):
-        history = finetune(data.scenario(), model, norm, np.asarray(sorted(data.manifest["seeds"])), tune,
-                           callback=callback, checkpoint=ckpt, meta=meta)
-    return history
+    return finetune(scenario, model, norm, seeds, tune, callback=callback,
+                    checkpoint=out.with_name(out.name + ".tune.ckpt"), meta=meta)
 
 
 def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], settings: TrainSettings,
@@ -144,7 +150,7 @@ def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], se
     """Fine-tune a stored model again (its imitation kept) and store the result as ``out``."""
     data = load_dataset(dataset_dir)
     d = _read_model(start)  # one-line errors for a missing or foreign file
-    base = _controller(d)
+    base = controller_from_dict(d)
     if d["scenario"] != data.manifest["scenario"]:
         raise TrainError(f"{start} was trained for scenario '{d['scenario'].get('name')}', not for the dataset "
                          f"{dataset_dir} ('{data.manifest['scenario'].get('name')}')")
@@ -192,7 +198,7 @@ class Controller:
 
 def load_controller(path: str | os.PathLike[str]) -> Controller:
     """Read ``MODEL.pt`` (one-line errors for a missing or foreign file)."""
-    return _controller(_read_model(path))
+    return controller_from_dict(_read_model(path))
 
 
 def _read_model(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -208,7 +214,8 @@ def _read_model(path: str | os.PathLike[str]) -> dict[str, Any]:
     return d
 
 
-def _controller(d: dict[str, Any]) -> Controller:
+def controller_from_dict(d: dict[str, Any]) -> Controller:
+    """The controller of a MODEL.pt dict (as :func:`torch.load` reads it)."""
     model = build_model(d["model"])
     model.load_state_dict(d["state_dict"])
     model.eval()

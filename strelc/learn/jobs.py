@@ -42,6 +42,7 @@ class JobSpec:
     options: tuple[tuple[str, Any], ...] = ()  # keyword options of the method (e.g. PSO iterations)
     threads: int | None = 1  # pin BLAS/XLA to this many threads per worker process (None: leave alone)
     optimizer: Any = field(default=None, compare=False)  # an Optimizer object instead of `method` (API only)
+    policy: bytes = field(default=b"", compare=False, repr=False)  # method relabel: the MODEL.pt it relabels
 
     @classmethod
     def from_file(cls, path: str | Path, **kw: Any) -> JobSpec:
@@ -107,11 +108,13 @@ def failed(seed: int, error: str, seconds: float = 0.0) -> Record:
 
 
 MPC = "mpc"  # the receding-horizon controller as a job: ``options`` may hold ("noise", sigma)
+RELABEL = "relabel"  # DAgger's relabelling of a controller's run (strelc.learn.dagger); ``policy`` holds it
 
 
 def run_job(spec: JobSpec, seed: int) -> Record:
     """Solve from ``sample_initial(1, seed=seed)[0]`` with ``spec.method`` seeded by ``seed``
-    (``mpc``: run the receding-horizon controller in closed loop from there, see :func:`_mpc_job`)."""
+    (``mpc``: run the receding-horizon controller in closed loop from there, see :func:`_mpc_job`;
+    ``relabel``: SQP from the closed loop of ``spec.policy``, see :func:`strelc.learn.dagger.relabel_job`)."""
     pin_threads(spec.threads, torch=spec.backend == "torch")
     t0 = time.perf_counter()
     try:
@@ -120,6 +123,10 @@ def run_job(spec: JobSpec, seed: int) -> Record:
         s = scenario_of(spec)
         if spec.method == MPC and spec.optimizer is None:
             return _mpc_job(s, seed, **dict(spec.options))
+        if spec.method == RELABEL and spec.optimizer is None:
+            from strelc.learn.dagger import relabel_job
+
+            return relabel_job(s, seed, spec.policy, **dict(spec.options))
         problem = Problem.from_scenario(s, seed=seed, backend=spec.backend)
         method = spec.optimizer if spec.optimizer is not None else spec.method
         r = solve(problem, method, seed=seed, **dict(spec.options))

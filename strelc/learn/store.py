@@ -10,6 +10,7 @@ settings different from the manifest's is refused (:func:`open_dataset`).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Iterable, Mapping
@@ -45,20 +46,25 @@ def settings_of(spec: JobSpec) -> dict[str, Any]:
             "semantics": data["semantics"], "method": spec.method if spec.optimizer is None else
             getattr(spec.optimizer, "name", type(spec.optimizer).__name__), "backend": spec.backend,
             "options": {k: v for k, v in spec.options}, "method_config": method_config(spec),
-            "strelc_version": __version__, "eps_min": EPS_MIN}
+            "strelc_version": __version__, "eps_min": EPS_MIN,
+            **({"policy_sha256": hashlib.sha256(spec.policy).hexdigest()} if spec.policy else {})}
 
 
 def method_config(spec: JobSpec) -> Any:
     """The optimiser's effective parameters (defaults included, so a change of defaults is a change)."""
     import dataclasses
 
-    from strelc.learn.jobs import MPC
+    from strelc.learn.jobs import MPC, RELABEL
     from strelc.synth import get_method
 
     if spec.method == MPC and spec.optimizer is None:
         from strelc.synth.mpc import RecedingHorizon
 
         return RecedingHorizon().config()
+    if spec.method == RELABEL and spec.optimizer is None:
+        from strelc.learn.dagger import relabel_config
+
+        return relabel_config(dict(spec.options))
     opt = spec.optimizer if spec.optimizer is not None else get_method(spec.method, **dict(spec.options))
     if dataclasses.is_dataclass(opt) and not isinstance(opt, type):
         return json.loads(json.dumps(dataclasses.asdict(opt), default=str))

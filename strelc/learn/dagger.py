@@ -1,0 +1,319 @@
+"""DAgger for the learned controller: relabel its own runs with the optimiser, retrain, repeat.
+
+Imitating PSO+SQP plans leaves the closed loop well below the teacher.  Plans from nearby starts
+often take different routes (the teacher's modes), and the network learns their average, which
+may match none of them.  Its small errors also add up over the horizon, to states that no plan
+visits.  Each round here works on both (docs/learning.md, "DAgger"):
+
+1. **relabel**: from ``starts`` fresh initial states (seeds ``FIRST_SEED + (r - 1) * starts ..``),
+   run the current controller in closed loop.  Then solve the synthesis problem by SQP, started
+   at the controller's own controls: the result satisfies the spec and stays close to what the
+   network does, on the same route.  Where SQP fails from there, the dataset's own method
+   (``fallback``, PSO+SQP) solves from scratch.  These are dataset jobs (method ``relabel``), so
+   a round is resumable and runs on local processes or Dask like ``strelc dataset``.
+2. **teach correction**: the network learns each plan (q*, u*) and, from the same start, two kinds
+   of runs labelled with the tracking target
+
+       u_k = admissible((q*_{k+1} - q_k) / dt)        (the step back onto the plan)
+
+   one the controller's own run (the states it really visits), and ``copies`` runs of that
+   target with Gaussian noise ``noise`` added to each executed step (DART).
+3. **train**: imitation from the current weights on the sequences of every round so far
+   (``epochs``, Adam ``lr``, cosine-annealed), then the fine-tuning stage of
+   :mod:`strelc.learn.finetune` when ``finetune_steps`` > 0.
+
+Round r's model is ``OUT.dagger/r{r}.pt`` (round 0: plain ``strelc train``, or ``--start``).  A
+rerun skips the rounds whose model exists.  ``OUT`` is the round with the best strict success on
+the validation starts (seeds 900000..; the evaluation's 1000000.. stay unseen).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import io
+import os
+import shutil
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from strelc.learn.jobs import RELABEL, JobSpec, Record
+
+if TYPE_CHECKING:
+    from strelc.agents.scenario import Scenario
+    from strelc.learn.controller import Controller, TrainSettings
+    from strelc.learn.executors import Executor
+    from strelc.learn.model import LSTMController
+
+FIRST_SEED = 2_000_000  # relabelling starts: seeds 2000000.. (fine-tuning draws below 900000)
+
+
+@dataclass(frozen=True)
+class DaggerSettings:
+    """The rounds' parameters (see the module doc)."""
+
+    rounds: int = 3
+    starts: int = 2000  # fresh starts relabelled per round
+    epochs: int = 100  # imitation epochs per round, from the current weights
+    lr: float = 1e-3
+    copies: int = 2  # noisy tracking runs per relabelled start
+    noise: float = 0.03  # std of the noise added to each executed step of those runs
+    iterations: int = 100  # SQP iterations of the relabelling
+    fallback: str = "pso+sqp"  # where SQP from the controller fails ("none": drop the start)
+
+
+# ------------------------------------------------------------------ step 1: the relabel job
+_POLICIES: dict[str, Controller] = {}
+
+
+def policy_of(data: bytes) -> Controller:
+    """The controller stored in ``data`` (a MODEL.pt's bytes), loaded once per worker process."""
+    from strelc.learn.controller import controller_from_dict
+
+    key = hashlib.sha256(data).hexdigest()
+    if key not in _POLICIES:
+        import torch
+
+        _POLICIES[key] = controller_from_dict(torch.load(io.BytesIO(data), weights_only=True))
+    return _POLICIES[key]
+
+
+def relabel_job(s: Scenario, seed: int, policy: bytes, iterations: int = 100, fallback: str = "pso+sqp") -> Record:
+    """Seed ``seed``'s start: the controller's closed loop, then SQP from its controls (step 1)."""
+    from strelc.learn.closed_loop import closed_loop, score
+    from strelc.synth import EPS_MIN, Problem, solve
+
+    t0 = time.perf_counter()
+    ctl = policy_of(policy)
+    problem = Problem.from_scenario(s, seed=seed)
+    own, u = closed_loop(s, ctl, problem.initial[None])
+    verdict = score(s, own)
+    r = solve(problem, "sqp", x0=u[0].ravel(), iterations=iterations)
+    if not r.satisfied and fallback != "none":
+        other = solve(Problem.from_scenario(s, seed=seed), fallback, seed=seed)
+        r = other if other.robustness > r.robustness else r
+    return {"seed": seed, "status": "ok", "error": "", "method": r.method,
+            "initial": np.asarray(problem.initial, dtype=np.float64),
+            "positions": np.asarray(r.trace.positions, dtype=np.float64),
+            "controls": np.asarray(r.controls, dtype=np.float64),
+            "robustness": float(r.robustness), "exact_robustness": float(r.exact_robustness),
+            "satisfied": bool(r.satisfied), "kept": bool(r.robustness >= EPS_MIN), "cost": float(r.cost),
+            "seconds": time.perf_counter() - t0, "compile_seconds": float(r.compile_seconds),
+            "policy_positions": np.asarray(own[0], dtype=np.float64),
+            "policy_exact_robustness": float(verdict["exact_robustness"][0]),
+            "policy_satisfied": bool(verdict["satisfied"][0])}
+
+
+def relabel_config(options: dict[str, Any]) -> dict[str, Any]:
+    """The relabelling's effective settings, for the dataset manifest."""
+    from strelc.synth.sqp import SQP
+
+    return {"sqp": asdict(SQP(iterations=int(options.get("iterations", 100)))),
+            "fallback": str(options.get("fallback", "pso+sqp"))}
+
+
+# ------------------------------------------------------------------ step 2: what the network learns
+def tracking_runs(scenario: Scenario, plans: np.ndarray, own: np.ndarray, copies: int, noise: float,
+                  seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (M (1 + copies), T, N, 2) and tracking targets (M (1 + copies), H, nc, 2) of step 2:
+    the controller's own runs ``own`` and ``copies`` noisy runs per plan, each labelled with the
+    admissible step back onto its plan ``plans`` (M, T, N, 2)."""
+    from strelc.backends import get_backend
+    from strelc.learn.trainer import TrainError
+
+    dyn = scenario.dynamics
+    if dyn.model != "single_integrator":
+        raise TrainError(f"DAgger's tracking targets need the single integrator, not {dyn.model} dynamics")
+    B = get_backend("numpy")
+    ctrl = list(scenario.controlled)
+    goal = plans[:, 1:, ctrl]  # (M, H, nc, 2)
+
+    def back(q: np.ndarray, k: int) -> np.ndarray:
+        return np.asarray(dyn.admissible(B, (goal[:, k] - q[:, k, ctrl]) / dyn.dt))
+
+    out_q, out_u = [own], [np.stack([back(own, k) for k in range(scenario.horizon)], axis=1)]
+    rng = np.random.default_rng([seed, 0xDA66E])
+    for _ in range(copies):
+        q = plans.copy()
+        u = np.empty_like(out_u[0])
+        for k in range(scenario.horizon):
+            u[:, k] = back(q, k)
+            step = np.asarray(dyn.admissible(B, u[:, k] + rng.normal(0.0, noise, u[:, k].shape)))
+            q[:, k + 1] = q[:, k]
+            q[:, k + 1, ctrl] = q[:, k, ctrl] + dyn.dt * step
+        out_q.append(q)
+        out_u.append(u)
+    return np.concatenate(out_q), np.concatenate(out_u)
+
+
+def round_sequences(scenario: Scenario, folders: list[Path], settings: DaggerSettings,
+                    seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions, control targets and row ids of every relabelled start in ``folders`` (the rounds
+    so far): the plans, the controller's runs and the noisy runs, all labelled (step 2)."""
+    from strelc.learn.store import load_dataset
+
+    qs, us, ids = [], [], []
+    for i, folder in enumerate(folders):
+        rows = [r for r in load_dataset(folder).records() if r["status"] == "ok" and r["satisfied"]]
+        if not rows:
+            continue
+        plans = np.stack([r["positions"] for r in rows])
+        own = np.stack([r["policy_positions"] for r in rows])
+        tq, tu = tracking_runs(scenario, plans, own, settings.copies, settings.noise, seed + i)
+        qs += [plans, tq]
+        us += [np.stack([r["controls"] for r in rows]), tu]
+        seeds = np.array([r["seed"] for r in rows], dtype=np.int64)
+        ids += [seeds] * (2 + settings.copies)
+    if not qs:
+        raise _error("no relabelled start satisfied the spec; nothing to learn from")
+    return np.concatenate(qs), np.concatenate(us), np.concatenate(ids)
+
+
+def _error(message: str) -> Exception:
+    from strelc.learn.trainer import TrainError
+
+    return TrainError(f"DAgger: {message}")
+
+
+# ------------------------------------------------------------------ the rounds
+def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], settings: TrainSettings,
+           rounds: DaggerSettings = DaggerSettings(), start: str | os.PathLike[str] | None = None,
+           executor: Executor | None = None, progress: bool = True, callbacks: tuple[Any, ...] = (),
+           finetune_callback: Any = None, restart: bool = False) -> dict[str, Any]:
+    """Run the rounds (see the module doc); ``out`` gets the best round's model."""
+    import torch
+
+    from strelc.learn.controller import _read_model, train_controller
+    from strelc.learn.generate import generate
+    from strelc.learn.store import load_dataset
+    from strelc.traces import atomic_write
+
+    out = Path(out)
+    work = out.with_name(out.name + ".dagger")
+    if restart and work.exists():
+        shutil.rmtree(work)
+    work.mkdir(parents=True, exist_ok=True)
+    data = load_dataset(dataset_dir)
+    scenario = data.scenario()
+    first = work / "r0.pt"
+    if not first.exists():
+        if start is not None:
+            shutil.copyfile(start, first)
+        else:
+            train_controller(dataset_dir, first, settings, callbacks=callbacks, finetune_callback=finetune_callback)
+    src = data.manifest["sources"]
+    log: list[dict[str, Any]] = []
+    for r in range(1, rounds.rounds + 1):
+        model_path = work / f"r{r}.pt"
+        if model_path.exists():
+            log.append(dict(_read_model(model_path)["history"]["dagger_round"]))
+            continue
+        previous = (work / f"r{r - 1}.pt").read_bytes()
+        spec = JobSpec(src["scenario_name"], src["scenario_text"], src["spec_text"], method=RELABEL,
+                       options=(("fallback", rounds.fallback), ("iterations", rounds.iterations)),
+                       policy=previous)
+        seeds = range(FIRST_SEED + (r - 1) * rounds.starts, FIRST_SEED + r * rounds.starts)
+        t0 = time.perf_counter()
+        generate(spec, work / f"relabel-r{r}", seeds, executor, progress=progress, desc=f"relabel {r}")
+        relabelled = time.perf_counter() - t0
+        entry = _train_round(scenario, work, r, previous, settings, rounds, callbacks, finetune_callback)
+        recs = load_dataset(work / f"relabel-r{r}").records()
+        entry |= {"relabel_seconds": relabelled, "starts": len(recs),
+                  "policy_success": float(np.mean([x.get("policy_satisfied", False) for x in recs])),
+                  "label_success": float(np.mean([x["status"] == "ok" and x["satisfied"] for x in recs]))}
+        d = torch.load(io.BytesIO(previous), weights_only=True)
+        d["history"] = {**d.get("history", {}), "dagger_round": entry}
+        d["state_dict"] = entry.pop("_state_dict")
+        d["dagger"] = asdict(rounds)
+        atomic_write(model_path, functools.partial(_save, d))
+        log.append(entry)
+    return _choose(work, out, log, scenario, settings)
+
+
+def _train_round(scenario: Scenario, work: Path, r: int, previous: bytes, settings: TrainSettings,
+                 rounds: DaggerSettings, callbacks: tuple[Any, ...], finetune_callback: Any) -> dict[str, Any]:
+    """Step 3 of round r: imitation from the previous weights on every round's sequences, then fine-tuning."""
+    import torch
+
+    from strelc.learn.controller import _threads, _tune_model, controller_from_dict
+    from strelc.learn.finetune import validation_success
+    from strelc.learn.trainer import SequenceData, TrainConfig, Trainer, adam, cosine
+
+    base = controller_from_dict(torch.load(io.BytesIO(previous), weights_only=True))
+    model, norm = _lstm(base), base.normalizer
+    q, u, ids = round_sequences(scenario, [work / f"relabel-r{i}" for i in range(1, r + 1)], rounds, settings.seed + r)
+    cfg = TrainConfig(**{f.name: getattr(settings, f.name) for f in fields(TrainConfig)})
+    cfg = TrainConfig(**{**asdict(cfg), "epochs": rounds.epochs, "seed": settings.seed + r, "keep_best": False})
+    trainer = Trainer(lambda: model, optimizer=adam(rounds.lr), schedule=cosine, callbacks=callbacks, config=cfg)
+    meta = {"dagger": asdict(rounds), "round": r, "previous": hashlib.sha256(previous).hexdigest()}
+    t0 = time.perf_counter()
+    history = trainer.fit(SequenceData(norm.sequence(q), norm.targets(u), ids),
+                          checkpoint=work / f"r{r}.pt.ckpt", meta=meta)
+    imitation = time.perf_counter() - t0
+    val = validation_starts(scenario, settings)
+    entry: dict[str, Any] = {"round": r, "sequences": len(q), "imitation_seconds": imitation,
+                             "train_loss": history["train"][-1]}
+    if val is not None:
+        entry["val_success_imitation"] = validation_success(scenario, model, norm, val)
+    t0 = time.perf_counter()
+    if settings.finetune_steps:
+        with _threads(settings.threads):
+            tuned = _tune_model(scenario, model, norm, settings, work / f"r{r}.pt", finetune_callback, meta)
+        entry["finetune_best_step"] = tuned["best_step"]
+    entry["finetune_seconds"] = time.perf_counter() - t0
+    if val is not None:
+        entry["val_success"] = validation_success(scenario, model, norm, val)
+    (work / f"r{r}.pt.ckpt").unlink(missing_ok=True)
+    (work / f"r{r}.pt.tune.ckpt").unlink(missing_ok=True)
+    entry["_state_dict"] = model.state_dict()
+    return entry
+
+
+def _save(d: dict[str, Any], f: Any) -> None:
+    import torch
+
+    torch.save(d, f)
+
+
+def _lstm(c: Controller) -> LSTMController:
+    from strelc.learn.model import LSTMController
+
+    assert isinstance(c.torch_model, LSTMController)
+    return c.torch_model
+
+
+def validation_starts(scenario: Scenario, settings: TrainSettings) -> np.ndarray | None:
+    from strelc.learn.closed_loop import initial_states
+    from strelc.learn.finetune import VAL_FIRST_SEED
+
+    n = settings.finetune_validate
+    return initial_states(scenario, np.arange(VAL_FIRST_SEED, VAL_FIRST_SEED + n)) if n else None
+
+
+def _choose(work: Path, out: Path, log: list[dict[str, Any]], scenario: Scenario,
+            settings: TrainSettings) -> dict[str, Any]:
+    """Copy the round with the best validation success (the last without validation) to ``out``."""
+
+    from strelc.learn.controller import _read_model, controller_from_dict
+    from strelc.learn.finetune import validation_success
+    from strelc.traces import atomic_write
+
+    val = validation_starts(scenario, settings)
+    base = controller_from_dict(_read_model(work / "r0.pt"))
+    rates = [validation_success(scenario, _lstm(base), base.normalizer, val) if val is not None else 0.0]
+    rates += [float(e.get("val_success", 0.0)) for e in log]
+    best = int(np.argmax(rates)) if val is not None else len(log)
+    d = _read_model(work / f"r{best}.pt")
+    d["history"] = {**d.get("history", {}), "dagger": [{k: v for k, v in e.items() if not k.startswith("_")}
+                                                       for e in log]}
+    d["history"]["dagger_val_success"] = rates
+    d["history"]["dagger_best_round"] = best
+    atomic_write(out, functools.partial(_save, d))
+    return {"rounds": len(log), "best_round": best, "val_success": rates,
+            "policy_success": [e.get("policy_success") for e in log],
+            "seconds": sum(e.get("relabel_seconds", 0.0) + e.get("imitation_seconds", 0.0)
+                           + e.get("finetune_seconds", 0.0) for e in log)}

@@ -1,0 +1,86 @@
+"""DAgger rounds: the tracking targets, the relabel job, resuming, the CLI's checks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from tiny_learning import SCENARIO, straight_line_dataset, straight_lines
+
+from strelc.agents import load_scenario
+from strelc.cli import main
+from strelc.learn.closed_loop import closed_loop, score
+from strelc.learn.controller import TrainSettings, load_controller
+from strelc.learn.dagger import FIRST_SEED, DaggerSettings, dagger, tracking_runs
+from strelc.learn.store import load_dataset
+
+
+def plans_of(s, seeds: range) -> np.ndarray:  # type: ignore[no-untyped-def]
+    return np.stack([s.rollout(straight_lines(s, q0), initial=q0).positions
+                     for q0 in s.sample_initial(len(seeds), seed=0)])
+
+
+def test_tracking_targets_step_back_onto_the_plan() -> None:
+    s = load_scenario(SCENARIO)
+    plans = plans_of(s, range(3))
+    ctrl = list(s.controlled)
+    own = plans.copy()
+    own[:, 1:, ctrl] += 0.05  # a controller that ran 0.05 off the plan in x and y after its first step
+    q, u = tracking_runs(s, plans, own, copies=2, noise=0.0, seed=0)
+    assert q.shape == (9, 14, 7, 2) and u.shape == (9, 13, 2, 2)
+    want = np.clip(plans[:, 1:, ctrl] - own[:, :-1, ctrl], -0.2, 0.2)  # dt = 1, the box [-0.2, 0.2]
+    np.testing.assert_allclose(u[:3], want)
+    assert np.abs(u[:3, 0] - np.diff(plans[:, :2, ctrl], axis=1)[:, 0]).max() < 1e-12  # step 0: still on the plan
+    assert np.abs(u[:3, 1:] - np.diff(plans[:, 1:, ctrl], axis=1)).max() > 0.01  # then it steers back
+    # without noise, tracking a plan from its own start is the plan: its controls, its positions
+    controls = np.diff(plans[:, :, ctrl], axis=1)
+    for c in (1, 2):
+        np.testing.assert_allclose(u[3 * c: 3 * c + 3], controls, atol=1e-12)
+        np.testing.assert_allclose(q[3 * c: 3 * c + 3], plans, atol=1e-12)
+    noisy_q, noisy_u = tracking_runs(s, plans, own, copies=1, noise=0.02, seed=5)
+    again_q, _ = tracking_runs(s, plans, own, copies=1, noise=0.02, seed=5)
+    np.testing.assert_array_equal(noisy_q, again_q)  # seeded
+    steps = np.diff(noisy_q[3:, :, ctrl], axis=1)
+    assert 0 < np.abs(steps - noisy_u[3:]).max() < 0.2 and np.all(np.abs(steps) <= 0.2 + 1e-12)
+
+
+def test_a_round_relabels_the_controllers_runs_and_resumes(tmp_path: Path) -> None:
+    ds = straight_line_dataset(tmp_path / "ds")
+    settings = TrainSettings(epochs=10, hidden=16, layers=2, lr=1e-2, finetune_validate=8)
+    rounds = DaggerSettings(rounds=1, starts=3, epochs=3, copies=1, iterations=15, fallback="none")
+    out = dagger(ds, tmp_path / "m.pt", settings, rounds, progress=False)
+    work = tmp_path / "m.pt.dagger"
+    assert out["rounds"] == 1 and out["best_round"] in (0, 1) and len(out["val_success"]) == 2
+    s = load_scenario(SCENARIO)
+    relabel = load_dataset(work / "relabel-r1")
+    assert relabel.manifest["settings"]["method"] == "relabel"
+    assert len(relabel.manifest["settings"]["policy_sha256"]) == 64
+    recs = relabel.records()
+    assert [r["seed"] for r in recs] == [FIRST_SEED, FIRST_SEED + 1, FIRST_SEED + 2]
+    first = load_controller(work / "r0.pt")
+    for r in recs:  # the policy run is round 0's closed loop from the seed's start; the label is re-checked
+        own, _ = closed_loop(s, first, s.sample_initial(1, seed=r["seed"]))
+        np.testing.assert_allclose(r["policy_positions"], own[0], atol=1e-6)
+        assert r["policy_satisfied"] == bool(score(s, own)["satisfied"][0])
+        assert r["satisfied"] == bool(score(s, r["positions"][None])["satisfied"][0])
+        assert r["method"] == "sqp"
+    before = (work / "r1.pt").read_bytes()
+    again = dagger(ds, tmp_path / "m.pt", settings, rounds, progress=False)  # a rerun: nothing redone
+    assert (work / "r1.pt").read_bytes() == before and again["val_success"] == out["val_success"]
+    best = load_controller(tmp_path / "m.pt")
+    assert best.info["history"]["dagger_best_round"] == out["best_round"]
+    assert best.info["history"]["dagger"][0]["starts"] == 3
+
+
+def test_dagger_cli_checks_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ds = straight_line_dataset(tmp_path / "ds", n=2)
+    for argv, match in ((["--dagger", "-1"], "--dagger and --dagger-copies must be >= 0"),
+                        (["--workers", "2"], "run the DAgger relabelling; give --dagger"),
+                        (["--dagger", "1", "--scheduler", "tcp://x:1"], "--scheduler needs --executor dask")):
+        assert main(["train", str(ds), "--out", str(tmp_path / "m.pt"), *argv]) == 1
+        err = capsys.readouterr().err.strip()
+        assert "\n" not in err and match in err, err
