@@ -74,6 +74,7 @@ def test_a_round_relabels_the_controllers_runs_and_resumes(tmp_path: Path) -> No
     best = load_controller(tmp_path / "m.pt")
     assert best.info["history"]["dagger_best_round"] == out["best_round"]
     assert best.info["history"]["dagger"][0]["starts"] == 3
+    assert (tmp_path / "m.dagger.png").stat().st_size > 1000
 
 
 def test_dagger_cli_checks_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -313,7 +313,40 @@ def _choose(work: Path, out: Path, log: list[dict[str, Any]], scenario: Scenario
     d["history"]["dagger_val_success"] = rates
     d["history"]["dagger_best_round"] = best
     atomic_write(out, functools.partial(_save, d))
+    plot_rounds(d["history"], out.with_suffix(".dagger.png"))
     return {"rounds": len(log), "best_round": best, "val_success": rates,
             "policy_success": [e.get("policy_success") for e in log],
             "seconds": sum(e.get("relabel_seconds", 0.0) + e.get("imitation_seconds", 0.0)
                            + e.get("finetune_seconds", 0.0) for e in log)}
+
+
+def plot_rounds(history: dict[str, Any], path: str | os.PathLike[str]) -> None:
+    """Strict success per round: the controller on the round's fresh starts (before the round), the
+    relabelled plans, and the validation starts after the round's imitation and fine-tuning."""
+    from strelc.agents.plot import _pyplot, save_figure
+
+    plt = _pyplot()
+    log, val = history.get("dagger", []), history.get("dagger_val_success", [])
+    fig, ax = plt.subplots(figsize=(6, 4))
+    rounds = np.arange(1, len(log) + 1)
+    if val:
+        ax.plot(np.arange(len(val)), val, "o-", color="tab:green", label="validation (after the round)", gid="val")
+    ax.plot(rounds, [e.get("policy_success", np.nan) for e in log], "s--", color="tab:blue", gid="policy",
+            label="controller on the round's starts (before it)")
+    ax.plot(rounds, [e.get("val_success_imitation", np.nan) for e in log], "^:", color="tab:orange",
+            gid="imitation", label="validation after the imitation only")
+    ax.plot(rounds, [e.get("label_success", np.nan) for e in log], "x", color="grey", gid="labels",
+            label="relabelled plans (SQP from the controller)")
+    if history.get("dagger_best_round") is not None:
+        ax.axvline(history["dagger_best_round"], color="grey", ls=":", gid="best",
+                   label=f"kept (round {history['dagger_best_round']})")
+    ax.set_xlabel("DAgger round (0: the starting controller)")
+    ax.set_ylabel("strict success")
+    ax.set_ylim(0, 1.02)
+    ax.set_xticks(np.arange(len(log) + 1))
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title("DAgger rounds")
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
