@@ -15,7 +15,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backend", default="numpy", metavar="NAME",
                    help="numpy (default), torch, jax or a registered backend (docs/backends.md)")
     add_semantics_arguments(p)
+    p.add_argument("--max-agents", type=_positive, default=None, metavar="N",
+                   help="teams of at most N agents: leave out the forms only larger teams take "
+                        "(a smaller module; default: any team size)")
     p.add_argument("-o", "--output", metavar="FILE.py", default="-", help="output file (default: standard output)")
+
+
+def _positive(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive number of agents, got {text!r}")
+    return n
 
 
 def run(args: argparse.Namespace) -> int:
@@ -34,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     params = Params(**semantics_kwargs(args))
     # the backend's class is copied from its module (an unknown name or an uninstalled library: one line)
     text = generate_module(lower_spec(spec, program.decls, program.lets), params, args.backend, spec.name,
-                           spec_document(program, spec.name))
+                           spec_document(program, spec.name), args.max_agents)
     if args.output == "-":
         sys.stdout.write(text)
     else:

@@ -44,18 +44,25 @@ _ENTRY_MODULE = "strelc.lower.evaluate"
 _SUPPORT_ERRORS = ("StrelError", "UnsupportedError", "TraceError")
 
 
-def generate(monitor: Any) -> str:
+def generate(monitor: Any, max_agents: int | None = None) -> str:
     """The module text for a :class:`strelc.lower.monitor.Monitor`."""
     program = getattr(monitor, "program", None)
     doc = spec_document(program, monitor.spec.name) if program is not None else ""
     return generate_module(monitor.ir, monitor.params, monitor.backend, monitor.spec.name,
-                           doc or f"spec {monitor.spec.name} = {spec_text(monitor.spec.formula)};")
+                           doc or f"spec {monitor.spec.name} = {spec_text(monitor.spec.formula)};", max_agents)
 
 
 def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: str = "phi",
-                    document: str = "") -> str:
-    """The module text: ``document`` (the spec as written) heads its docstring."""
+                    document: str = "", max_agents: int | None = None) -> str:
+    """The module text: ``document`` (the spec as written) heads its docstring.
+
+    ``max_agents``: the module takes teams of at most that many agents and carries only the forms
+    those sizes pick (None: any size, every form the spec may pick)."""
     from strelc.backends import backend_class
+
+    if max_agents is not None and (isinstance(max_agents, bool) or not isinstance(max_agents, int)
+                                   or max_agents < 1):
+        raise StrelError(f"max_agents must be a positive integer, not {max_agents!r}")
 
     for n in graph:  # a generated module reads intervals in steps: time units need the embedding
         if isinstance(n, ir.Temporal | ir.Until) and any(v != int(v) for v in (n.lo, n.hi) if not math.isinf(v)):
@@ -76,10 +83,10 @@ def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: st
     names = _names(graph)
     hints = _hints_code(graph, boolean, kp)
     tail = "\n\n".join([_formula_code(graph, kp, boolean, names, bool(B.agents_first)), hints,
-                        _entry_code(graph, params, cls.__name__, bool(B.agents_first), "HB" in hints)])
+                        _entry_code(graph, params, cls.__name__, bool(B.agents_first), "HB" in hints, max_agents)])
     packages = tuple(dict.fromkeys(["strelc", *(c.__module__.split(".")[0] for c in chain)]))
     pool = shake.build_pool([*(c.__module__ for c in chain), _ENTRY_MODULE], packages)
-    _filter_forms(pool, graph, B, kp, boolean)
+    _filter_forms(pool, graph, B, kp, boolean, forms.team_sizes(max_agents))
     instances = {c.__name__: [k.__name__ for k in c.__mro__ if k is not object]
                  for c in ([cls, host] if "HB = " in tail else [cls])}
     kept, used, attrs = _specialise(pool, kp, ast.parse(tail), instances)
@@ -88,7 +95,7 @@ def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: st
         where = "; ".join(f"{k} in {', '.join(u.module for u in us)}" for k, us in clash.items())
         raise AssertionError(f"codegen: copied modules define the same name differently: {where}")
     imports, bodies = _copied(pool, kept, attrs, instances)
-    parts = [_docstring(graph, params, backend, spec_name, document), "from __future__ import annotations",
+    parts = [_docstring(graph, params, backend, spec_name, document, max_agents), "from __future__ import annotations",
              "\n".join(["import math", *(i for i in imports if i != "import math")]),
              _support(used), *bodies, tail]
     return "\n\n\n".join(p.strip("\n") for p in parts if p.strip()) + "\n"
@@ -113,16 +120,17 @@ def _form_tables(pool: shake.Pool) -> dict[int, tuple[shake.Unit, tuple[Form, ..
     return out
 
 
-def _filter_forms(pool: shake.Pool, graph: ir.Graph, B: Any, kp: Params, boolean: bool) -> None:
+def _filter_forms(pool: shake.Pool, graph: ir.Graph, B: Any, kp: Params, boolean: bool,
+                  agents: Sequence[int]) -> None:
     """Drop from each form table the forms no node of the spec can pick (on B, or on the host
     backend for the host-side hint arithmetic)."""
     triples = hinted_reaches(graph)
     calls = node_calls(graph, graph.live(), boolean)
     hints = {i: (not _steady(graph, x1), x2 is not None) for i, x1, x2 in triples}
-    possible = forms.tables_for(calls, B, kp, hints)
+    possible = forms.tables_for(calls, B, kp, hints, agents)
     if triples:
         host_calls = node_calls(graph, host_closure(graph, hint_operands(triples)), boolean)
-        for k, v in forms.tables_for(host_calls, _host_class()(), kp, {}).items():
+        for k, v in forms.tables_for(host_calls, _host_class()(), kp, {}, agents).items():
             possible.setdefault(k, set()).update(v)
     for u, table in _form_tables(pool).values():
         if id(table) not in possible:
@@ -201,7 +209,7 @@ def _copied(pool: shake.Pool, kept: set[int], attrs: set[str],
             if key in seen:
                 continue
             seen.add(key)
-            texts.append(text.strip("\n"))
+            texts.append(shake.short_docstrings(text.strip("\n")))
         if texts:
             path = module.replace(".", "/") + ".py"
             blocks.append(f"# {'-' * 20} from {path}\n\n" + "\n\n\n".join(texts))
@@ -340,20 +348,26 @@ def _params_repr(p: Params) -> str:
     return f"Params({args})"
 
 
-def _entry_code(graph: ir.Graph, params: Params, cls_name: str, agents_first: bool, uses_host: bool) -> str:
+def _entry_code(graph: ir.Graph, params: Params, cls_name: str, agents_first: bool, uses_host: bool,
+                max_agents: int | None) -> str:
     hinted = bool(hinted_reaches(graph))
     verdict = "values > 0, team > 0" if params.semantics == "boolean" else "values, team"
     host = "HB = NumpyBackend()  # host-side label arithmetic (_hints)\n" if uses_host else ""
     hints = "_hints(attributes, shape[-3], shape[-1])" if hinted else "()"
     restore = ("    values, team = restore(B, values, team, shape[:-3])  # back from the agents-first layout\n"
                if agents_first else "")  # (the backend's layout, strelc/lower/layout.py)
+    team_check = ("    if shape[-1] > MAX_AGENTS:  # the forms of larger teams were left out\n"
+                  "        raise TraceError(f\"compiled for teams of at most {MAX_AGENTS} agents (strelc compile \"\n"
+                  "                         f\"--max-agents); the arrays have {shape[-1]}\")\n"
+                  if max_agents is not None else "")
+    limit = f"MAX_AGENTS = {max_agents}\n" if max_agents is not None else ""
     return f'''# {'-' * 20} entry point
 
 B = {cls_name}()
 {host}SIGNALS = {graph.signals()!r}
 EDGES = {graph.edge_functions()!r}
 ATTRIBUTES = {graph.attributes()!r}
-
+{limit}
 
 def _core(signals, signs, adjacency, edges, zero, hints=()):
     values = _formula(signals, signs, adjacency, edges, zero, hints)
@@ -371,7 +385,7 @@ def robustness(signals, attributes, adjacency, edges=None):
     """
     edges = edges or {{}}
     shape = input_shape(B, signals, adjacency, edges, SIGNALS, EDGES)
-    inp = prepare(B, shape, signal_names=SIGNALS, edge_names=EDGES, attribute_keys=ATTRIBUTES, signals=signals,
+{team_check}    inp = prepare(B, shape, signal_names=SIGNALS, edge_names=EDGES, attribute_keys=ATTRIBUTES, signals=signals,
                   attributes=attributes, adjacency=adjacency, edges=edges, agents_first={agents_first!r})
     values, team = _run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero,
                         hints={hints})
@@ -410,8 +424,10 @@ def _mentions(text: str, name: str) -> bool:
     return re.search(rf"\b{re.escape(name)}\b", text) is not None
 
 
-def _docstring(graph: ir.Graph, params: Params, backend: str, name: str, document: str) -> str:
+def _docstring(graph: ir.Graph, params: Params, backend: str, name: str, document: str,
+               max_agents: int | None) -> str:
     p = ", ".join(f"{f.name}={getattr(params, f.name)!r}" for f in dataclasses.fields(Params))
+    team = f"\nteams: at most {max_agents} agents (strelc compile --max-agents)" if max_agents is not None else ""
     doc = "\n".join(textwrap.fill(line, 96, subsequent_indent="    ", break_on_hyphens=False)
                     for line in (document or f"spec {name}").splitlines())
     return f'''"""{doc}
@@ -421,7 +437,7 @@ STREL monitor of spec {name}, generated by strelc ({backend} backend); regenerat
 semantics: {params.semantics}
 parameters: {p}
 inputs: signals {', '.join(graph.signals()) or '-'}; edge attributes {', '.join(graph.edge_functions()) or '-'};
-        attributes {', '.join(sorted({a for a, _ in graph.attributes()})) or '-'}
+        attributes {', '.join(sorted({a for a, _ in graph.attributes()})) or '-'}{team}
 
 Call ``robustness(signals, attributes, adjacency, edges)`` -> (values (*batch, T, N), team (*batch, T)).
 ``_formula`` computes the spec, one line per node of its lowered formula; above it is what that

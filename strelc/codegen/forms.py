@@ -109,11 +109,18 @@ def _concrete(B: Any) -> Any:
 AGENTS = (*range(1, 65), 100, 128, 256, 512, 1000, 4096, 10**6)
 
 
-def tables_for(calls: Iterable[tuple[int, Any]], B: Any, kp: Any, hints: dict[int, tuple[bool, bool]]
-               ) -> dict[int, set[str]]:
+def team_sizes(max_agents: int | None) -> tuple[int, ...]:
+    """The team sizes tried for a module built for teams of at most ``max_agents`` (None: any size)."""
+    if max_agents is None:
+        return AGENTS
+    return tuple(sorted({n for n in AGENTS if n <= max_agents} | {max_agents}))
+
+
+def tables_for(calls: Iterable[tuple[int, Any]], B: Any, kp: Any, hints: dict[int, tuple[bool, bool]],
+               agents: Sequence[int] = AGENTS) -> dict[int, set[str]]:
     """For each form table (by ``id``) the calls in ``calls`` use, the forms they may pick on ``B``
-    with kernel parameters ``kp``; ``hints[i]``: (whether reach node ``i`` may get no hint, whether
-    its hint may hold rho2)."""
+    with kernel parameters ``kp`` and ``agents`` in a team; ``hints[i]``: (whether reach node ``i``
+    may get no hint, whether its hint may hold rho2)."""
     out: dict[int, set[str]] = {}
 
     def add(table: Sequence[Form], names: set[str]) -> None:
@@ -127,7 +134,7 @@ def tables_for(calls: Iterable[tuple[int, Any]], B: Any, kp: Any, hints: dict[in
             known = {"somewhere": e.args[1] is None, "hops": e.args[4] is None, "bound": e.args[5],
                      "params": kp, "concrete": _concrete(B)}
             problems = []
-            for n in AGENTS:
+            for n in agents:
                 h = (UNKNOWN,) * n
                 options = ([None] if none_ok else []) + ([(h, h)] if with_rho2 else [(h, None)])
                 if i not in hints:
@@ -137,7 +144,7 @@ def tables_for(calls: Iterable[tuple[int, Any]], B: Any, kp: Any, hints: dict[in
         elif e.fn == "escape":
             known = {"bound": e.args[4], "params": kp, "concrete": _concrete(B)}
             add(spatial.ESCAPE_FORMS, possible(spatial.ESCAPE_FORMS, _problems(spatial.EscapeProblem, known,
-                                                                                {"n": AGENTS}), B))
+                                                                                {"n": agents}), B))
         elif e.fn == "temporal":
             known = {"beta": kp.beta}
             add(temporal.TEMPORAL_FORMS, possible(temporal.TEMPORAL_FORMS,

@@ -350,3 +350,58 @@ def conflicts(pool: Pool, kept: set[int]) -> Mapping[str, list[Unit]]:
 
 def u_imports(us: list[Unit]) -> bool:
     return all(isinstance(u.node, ast.Import | ast.ImportFrom) for u in us)
+
+
+# ------------------------------------------------------------------------------ docstrings
+
+#: The width a shortened docstring is wrapped to (the project's line length, less some indent).
+DOC_WIDTH = 116
+
+
+def short_docstrings(text: str) -> str:
+    """``text`` (top-level statements) with every docstring of several lines cut to its first sentence.
+
+    The module is a document of one spec: the runtime's longer explanations (its other forms, its
+    measurements) stay in strelc's source; a docstring that holds a backslash or quotes is kept."""
+    tree = ast.parse(text)
+    lines = text.split("\n")
+    spans = []
+    for n in ast.walk(tree):
+        if not isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef) or not n.body:
+            continue
+        d = n.body[0]
+        if not (isinstance(d, ast.Expr) and isinstance(d.value, ast.Constant) and isinstance(d.value.value, str)):
+            continue
+        if d.end_lineno is None or d.end_lineno == d.lineno:
+            continue
+        raw = "\n".join(lines[d.lineno - 1:d.end_lineno])
+        if "\\" in raw or '"""' not in raw or raw.count('"""') != 2:
+            continue
+        spans.append((d.lineno - 1, d.end_lineno, d.col_offset, _first_sentence(d.value.value)))
+    for first, last, col, summary in sorted(spans, reverse=True):
+        doc = _wrap_doc(summary, col)
+        lines[first:last] = doc
+    return "\n".join(lines)
+
+
+def _first_sentence(doc: str) -> str:
+    """The first sentence of a docstring's first paragraph, on one line."""
+    import inspect
+    import re
+
+    para = " ".join(inspect.cleandoc(doc).split("\n\n")[0].split())
+    m = re.search(r"[.!?](?=\s+[A-Z(`*:])", para)
+    return para[: m.end()] if m else para
+
+
+def _wrap_doc(summary: str, col: int) -> list[str]:
+    import textwrap
+
+    pad = " " * col
+    width = max(DOC_WIDTH - col, 40)
+    one = f'{pad}"""{summary}"""'
+    if len(one) <= DOC_WIDTH + 4:
+        return [one]
+    body = textwrap.wrap(summary, width, break_on_hyphens=False, break_long_words=False)
+    return [f'{pad}"""{body[0]}', *(f"{pad}{line}" for line in body[1:-1]), f'{pad}{body[-1]}"""'] \
+        if len(body) > 1 else [one]
