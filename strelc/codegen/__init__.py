@@ -156,19 +156,21 @@ def _steady(graph: ir.Graph, i: int) -> bool:
 
 def _specialise(pool: shake.Pool, kp: Params, tail: ast.Module,
                 instances: Mapping[str, Sequence[str]]) -> tuple[set[int], set[str], set[str]]:
-    """Fold each top-level function on the module's fixed parameters (``PARAMS``) and on the
-    arguments every kept call gives it the same constant, until nothing changes; then what the
-    generated code reaches (:func:`strelc.codegen.shake.reachable`)."""
+    """Fold each top-level function on the module's fixed parameters (``PARAMS``), on the
+    arguments every kept call gives it the same constant and on the few constants others can
+    take (``variant``), until nothing changes; then what the generated code reaches
+    (:func:`strelc.codegen.shake.reachable`)."""
     units = {u.defines[0]: u for u in pool.units if isinstance(u.node, ast.FunctionDef)}
     original: dict[str, tuple[ast.FunctionDef, str]] = {
         k: (u.node, u.text) for k, u in units.items() if isinstance(u.node, ast.FunctionDef)}
     values = {f.name: getattr(kp, f.name) for f in dataclasses.fields(Params)}
     applied: dict[str, dict[str, Any]] = {}
+    choices: dict[str, dict[str, frozenset[Any]]] = {}
     kept, used, attrs = shake.reachable(pool, *shake.references(tail), instances)
-    while True:  # folding only removes calls: each pass folds what the previous one kept
+    for _ in range(50):  # folding only removes calls: each pass folds what the previous one kept
         live = [k for k, u in units.items() if id(u) in kept and k in original]
         nodes = {k: fold.substitute(original[k][0], applied[k]) if k in applied else original[k][0] for k in live}
-        folded = fold.fold_functions(nodes, values)
+        folded = fold.fold_functions(nodes, values, choices)
         for k in live:
             u, fn = units[k], folded.get(k, nodes[k])
             if fn is original[k][0]:
@@ -182,11 +184,13 @@ def _specialise(pool: shake.Pool, kp: Params, tail: ast.Module,
         kept, used, attrs = shake.reachable(pool, *shake.references(tail), instances)
         calls = {k: folded.get(k, nodes[k]) for k in live if id(units[k]) in kept}
         code: list[ast.AST] = [u.node for u in pool.units if id(u) in kept]
-        consts = fold.constant_arguments(calls, [*code, tail])
-        if all(applied.get(k) == v for k, v in consts.items()):
+        consts, sets = fold.split_choices(fold.argument_choices(calls, [*code, tail], choices))
+        grown = {k: applied.get(k, {}) | v for k, v in consts.items()}
+        if all(applied.get(k) == v for k, v in grown.items()) and sets == choices:
             return kept, used, attrs
-        for k, v in consts.items():
-            applied[k] = applied.get(k, {}) | v
+        applied.update(grown)
+        choices = sets
+    raise AssertionError("codegen: folding did not settle")
 
 
 def _copied(pool: shake.Pool, kept: set[int], attrs: set[str],

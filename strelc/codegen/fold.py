@@ -34,6 +34,14 @@ def constant(node: ast.AST) -> Any:
     return _NO_VALUE
 
 
+def _boolean(node: ast.AST) -> bool:
+    """Is its value a bool whenever it is evaluated (a comparison, a ``not``, an and/or of those)?  A
+    plain name counts too: the kernels' flags (``want_lengths``, ``track``) are bools."""
+    if isinstance(node, ast.BoolOp):
+        return all(_boolean(v) for v in node.values)
+    return isinstance(node, ast.Compare | ast.Name) or (isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not))
+
+
 def _pure(node: ast.AST) -> bool:
     """Reading it has no effect (names, attributes, constants, subscripts of those)."""
     return all(isinstance(n, ast.Name | ast.Attribute | ast.Constant | ast.Load | ast.Tuple | ast.Subscript)
@@ -41,9 +49,14 @@ def _pure(node: ast.AST) -> bool:
 
 
 class _Fold(ast.NodeTransformer):
-    def __init__(self, params: Mapping[str, Any], const_functions: Mapping[str, Any]) -> None:
+    """``choices``: names (parameters never rebound) -> the constants they can hold; a test an
+    ``if`` has passed, ``if name == c: return ...``, takes ``c`` out for the statements after it."""
+
+    def __init__(self, params: Mapping[str, Any], const_functions: Mapping[str, Any],
+                 choices: Mapping[str, frozenset[Any]] | None = None) -> None:
         self.params = params
         self.const_functions = const_functions
+        self.choices = dict(choices or {})
 
     def visit_Attribute(self, node: ast.Attribute) -> ast.AST:
         self.generic_visit(node)
@@ -66,10 +79,22 @@ class _Fold(ast.NodeTransformer):
         self.generic_visit(node)
         if len(node.ops) != 1:
             return node
+        op = _COMPARE[type(node.ops[0])]
         a, b = constant(node.left), constant(node.comparators[0])
-        if a is _NO_VALUE or b is _NO_VALUE:
+        if a is not _NO_VALUE and b is not _NO_VALUE:
+            return ast.copy_location(ast.Constant(op(a, b)), node)
+        left = self._choices(node.left)
+        right = self._choices(node.comparators[0])
+        if left is not None and b is not _NO_VALUE:
+            results = {op(v, b) for v in left}
+        elif right is not None and a is not _NO_VALUE:
+            results = {op(a, v) for v in right}
+        else:
             return node
-        return ast.copy_location(ast.Constant(_COMPARE[type(node.ops[0])](a, b)), node)
+        return ast.copy_location(ast.Constant(results.pop()), node) if len(results) == 1 else node
+
+    def _choices(self, node: ast.AST) -> frozenset[Any] | None:
+        return self.choices.get(node.id) if isinstance(node, ast.Name) else None
 
     def visit_UnaryOp(self, node: ast.UnaryOp) -> ast.AST:
         self.generic_visit(node)
@@ -81,12 +106,20 @@ class _Fold(ast.NodeTransformer):
     def visit_BoolOp(self, node: ast.BoolOp) -> ast.AST:
         self.generic_visit(node)
         is_and = isinstance(node.op, ast.And)
-        values = list(node.values)
-        while len(values) > 1 and constant(values[0]) is not _NO_VALUE:
-            v = constant(values[0])
-            if bool(v) != is_and:  # False and ... / True or ...: the first operand is the value
-                return values[0]
-            values.pop(0)
+        values: list[ast.expr] = []
+        for k, x in enumerate(node.values):
+            v = constant(x)
+            if v is _NO_VALUE:
+                values.append(x)
+            elif bool(v) != is_and:  # False in an and, True in an or: what follows never runs
+                if not values or all(_boolean(y) for y in values):
+                    return x if not values else ast.copy_location(ast.Constant(bool(v)), node)
+                values.append(x)
+                break
+            elif k == len(node.values) - 1 and values and not all(_boolean(y) for y in values):
+                values.append(x)  # ``a and True`` is True, not ``a``, where ``a`` is a truthy non-bool
+        if not values:
+            return node.values[-1]
         if len(values) == 1:
             return values[0]
         node.values = values
@@ -101,14 +134,30 @@ class _Fold(ast.NodeTransformer):
 
     def _block(self, stmts: list[ast.stmt]) -> list[ast.stmt]:
         out: list[ast.stmt] = []
-        for s in stmts:
-            new = self.visit(s)
-            items = new if isinstance(new, list) else [new] if new is not None else []
-            for item in items:
-                out.append(item)
-                if isinstance(item, ast.Return | ast.Raise):
-                    return out
-        return out
+        saved = dict(self.choices)
+        try:
+            for s in stmts:
+                new = self.visit(s)
+                items = new if isinstance(new, list) else [new] if new is not None else []
+                for item in items:
+                    out.append(item)
+                    if isinstance(item, ast.Return | ast.Raise):
+                        return out
+                    self._passed(item)
+            return out
+        finally:
+            self.choices = saved
+
+    def _passed(self, stmt: ast.stmt) -> None:
+        """After ``if name == c: ... return``, ``name`` is not ``c``."""
+        if not (isinstance(stmt, ast.If) and not stmt.orelse and isinstance(stmt.body[-1], ast.Return | ast.Raise)):
+            return
+        t = stmt.test
+        if (isinstance(t, ast.Compare) and len(t.ops) == 1 and isinstance(t.ops[0], ast.Eq)
+                and isinstance(t.left, ast.Name) and t.left.id in self.choices):
+            c = constant(t.comparators[0])
+            if c is not _NO_VALUE:
+                self.choices[t.left.id] = self.choices[t.left.id] - {c}
 
     def generic_visit(self, node: ast.AST) -> ast.AST:
         for name in ("body", "orelse", "finalbody"):
@@ -153,9 +202,15 @@ def _const_return(fn: ast.FunctionDef) -> Any:
     return _NO_VALUE
 
 
-def _foldable(fn: ast.FunctionDef, params: Mapping[str, Any], consts: Mapping[str, Any]) -> bool:
+def _foldable(fn: ast.FunctionDef, params: Mapping[str, Any], consts: Mapping[str, Any],
+              choices: Mapping[str, Any]) -> bool:
     """Could :class:`_Fold` change ``fn``?  (A cheap test: most functions read no parameter.)"""
+    if choices:
+        return True
     for n in ast.walk(fn):
+        if (isinstance(n, ast.Assign) and len(n.targets) == 1 and isinstance(n.targets[0], ast.Name)
+                and constant(n.value) is not _NO_VALUE):
+            return True
         if isinstance(n, ast.Attribute) and n.attr in params and (
                 (isinstance(n.value, ast.Name) and n.value.id == "params")
                 or (isinstance(n.value, ast.Attribute) and n.value.attr == "params")):
@@ -170,8 +225,11 @@ def _foldable(fn: ast.FunctionDef, params: Mapping[str, Any], consts: Mapping[st
     return False
 
 
-def fold_functions(functions: Mapping[str, ast.FunctionDef], params: Mapping[str, Any]) -> dict[str, ast.FunctionDef]:
-    """The functions of ``functions`` (top-level, by name) that folding changes, folded."""
+def fold_functions(functions: Mapping[str, ast.FunctionDef], params: Mapping[str, Any],
+                   choices: Mapping[str, Mapping[str, frozenset[Any]]] | None = None) -> dict[str, ast.FunctionDef]:
+    """The functions of ``functions`` (top-level, by name) that folding changes, folded; ``choices[f]``:
+    the constants each parameter of ``f`` can hold (see :class:`_Fold`)."""
+    choices = choices or {}
     current = dict(functions)
     changed: set[str] = set()
     consts: dict[str, Any] = {}
@@ -179,10 +237,11 @@ def fold_functions(functions: Mapping[str, ast.FunctionDef], params: Mapping[str
     while todo:
         for k in todo:
             f = current[k]
-            if not _foldable(f, params, consts):
+            sets = _unbound_choices(f, choices.get(k, {}))
+            if not _foldable(f, params, consts, sets):
                 continue
             before = ast.dump(f)
-            new = _Fold(params, consts).visit(copy.deepcopy(f))
+            new = _Fold(params, consts, sets).visit(_local_constants(copy.deepcopy(f)))
             assert isinstance(new, ast.FunctionDef)
             if not new.body:
                 new.body = [ast.Pass()]
@@ -193,6 +252,50 @@ def fold_functions(functions: Mapping[str, ast.FunctionDef], params: Mapping[str
         todo = set(current) if now != consts else set()  # a function became a constant: fold its callers
         consts = now
     return {k: current[k] for k in changed}
+
+
+def _stores(fn: ast.AST) -> dict[str, int]:
+    """How often each name is bound inside ``fn`` (its parameters, nested scopes' ones included)."""
+    out: dict[str, int] = {}
+    for n in ast.walk(fn):
+        names: list[str] = []
+        if isinstance(n, ast.arg):
+            names = [n.arg]
+        elif isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store | ast.Del):
+            names = [n.id]
+        elif isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef) and n is not fn:
+            names = [n.name]
+        elif isinstance(n, ast.Global | ast.Nonlocal):
+            names = [*n.names, *n.names]  # never folded
+        elif isinstance(n, ast.Import | ast.ImportFrom):
+            names = [(a.asname or a.name).split(".")[0] for a in n.names]
+        for name in names:
+            out[name] = out.get(name, 0) + 1
+    return out
+
+
+def _unbound_choices(fn: ast.FunctionDef, choices: Mapping[str, frozenset[Any]]) -> dict[str, frozenset[Any]]:
+    """The ``choices`` of parameters ``fn`` never rebinds."""
+    stores = _stores(fn)
+    return {k: v for k, v in choices.items() if stores.get(k, 0) == 1}
+
+
+def _local_constants(fn: ast.FunctionDef) -> ast.FunctionDef:
+    """``fn`` with each local bound once, by a statement of its body ``name = <constant>``, read as
+    that constant (and the assignment dropped)."""
+    stores = _stores(fn)
+    values: dict[str, Any] = {}
+    drop: list[ast.stmt] = []
+    for s in fn.body:
+        if isinstance(s, ast.Assign) and len(s.targets) == 1 and isinstance(s.targets[0], ast.Name):
+            name, v = s.targets[0].id, constant(s.value)
+            if v is not _NO_VALUE and stores.get(name) == 1:
+                values[name] = v
+                drop.append(s)
+    if not values:
+        return fn
+    fn.body = [_Substitute(values).visit(s) for s in fn.body if s not in drop] or [ast.Pass()]
+    return ast.fix_missing_locations(fn)
 
 
 # ------------------------------------------------------------------ constant arguments
@@ -210,50 +313,82 @@ def _params_of(fn: ast.FunctionDef) -> tuple[list[str], dict[str, Any], list[str
     return positional, defaults, kwonly
 
 
-def constant_arguments(functions: Mapping[str, ast.FunctionDef], code: list[ast.AST]) -> dict[str, dict[str, Any]]:
+def argument_choices(functions: Mapping[str, ast.FunctionDef], code: list[ast.AST],
+                     known: Mapping[str, Mapping[str, frozenset[Any]]] | None = None
+                     ) -> dict[str, dict[str, frozenset[Any]]]:
     """For each function of ``functions`` only called (never passed as a value) in ``code``: the
-    parameters that every call gives the same constant (or leaves at a constant default)."""
-    calls: dict[str, list[ast.Call]] = {k: [] for k in functions}
+    parameters that every call gives a constant (or leaves at a constant default), with the set of
+    those constants.  ``known[g][p]``: the constants parameter ``p`` of the top-level function ``g``
+    can hold; a call inside ``g`` that passes ``p`` on gives those (``_dense(variant)``'s ``run``)."""
+    known = known or {}
+    calls: dict[str, list[tuple[ast.Call, Mapping[str, frozenset[Any]]]]] = {k: [] for k in functions}
     as_value: set[str] = set()
     for tree in code:
+        inherited: Mapping[str, frozenset[Any]] = {}
+        if isinstance(tree, ast.FunctionDef) and tree.name in known:
+            inherited = _unbound_choices(tree, known[tree.name])
         called_names: set[int] = set()
         for n in ast.walk(tree):
             if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id in calls:
-                calls[n.func.id].append(n)
+                calls[n.func.id].append((n, inherited))
                 called_names.add(id(n.func))
         for n in ast.walk(tree):
             if isinstance(n, ast.Name) and n.id in calls and id(n) not in called_names and isinstance(n.ctx, ast.Load):
                 as_value.add(n.id)
-    out: dict[str, dict[str, Any]] = {}
+    out: dict[str, dict[str, frozenset[Any]]] = {}
     for name, fn in functions.items():
         if name in as_value or not calls[name] or fn.args.vararg or fn.args.kwarg:
             continue
         positional, defaults, kwonly = _params_of(fn)
-        values: dict[str, Any] = {}
+        values: dict[str, frozenset[Any]] = {}
         for param in [*positional, *kwonly]:
             seen: set[Any] = set()
-            for c in calls[name]:
+            for c, inherited in calls[name]:
                 if any(isinstance(a, ast.Starred) for a in c.args) or any(k.arg is None for k in c.keywords):
                     seen.add(_NO_VALUE)
                     break
                 given = [k.value for k in c.keywords if k.arg == param]
                 if param in positional and positional.index(param) < len(c.args):
                     given.append(c.args[positional.index(param)])
+                if given and isinstance(given[0], ast.Name) and given[0].id in inherited:
+                    seen |= inherited[given[0].id]
+                    continue
                 v = constant(given[0]) if given else defaults.get(param, _NO_VALUE)
                 try:
                     seen.add(v)
                 except TypeError:
                     seen.add(_NO_VALUE)
-            if len(seen) == 1 and _NO_VALUE not in seen:
-                values[param] = next(iter(seen))
+            if seen and _NO_VALUE not in seen:
+                values[param] = frozenset(seen)
         if values:
             out[name] = values
     return out
 
 
+def constant_arguments(functions: Mapping[str, ast.FunctionDef], code: list[ast.AST]) -> dict[str, dict[str, Any]]:
+    """For each function of ``functions`` only called (never passed as a value) in ``code``: the
+    parameters that every call gives the same constant (or leaves at a constant default)."""
+    return split_choices(argument_choices(functions, code))[0]
+
+
+def split_choices(found: Mapping[str, Mapping[str, frozenset[Any]]]
+                  ) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, frozenset[Any]]]]:
+    """(the parameters with one constant -> it, those with several -> the set) per function."""
+    consts = {k: {p: next(iter(v)) for p, v in ps.items() if len(v) == 1} for k, ps in found.items()}
+    sets = {k: {p: v for p, v in ps.items() if len(v) > 1} for k, ps in found.items()}
+    return {k: v for k, v in consts.items() if v}, {k: v for k, v in sets.items() if v}
+
+
 class _Substitute(ast.NodeTransformer):
     def __init__(self, values: Mapping[str, Any]) -> None:
         self.values = values
+
+    def visit_Call(self, node: ast.Call) -> ast.AST:
+        if isinstance(node.func, ast.Name):  # a callable stays a name (``admits(x)``, never ``None(x)``)
+            node.args = [self.visit(a) for a in node.args]
+            node.keywords = [self.visit(k) for k in node.keywords]
+            return node
+        return self.generic_visit(node)
 
     def visit_Name(self, node: ast.Name) -> ast.AST:
         if isinstance(node.ctx, ast.Load) and node.id in self.values:
