@@ -126,12 +126,12 @@ def _filter_forms(pool: shake.Pool, graph: ir.Graph, B: Any, kp: Params, boolean
     backend for the host-side hint arithmetic)."""
     triples = hinted_reaches(graph)
     calls = node_calls(graph, graph.live(), boolean)
-    hints = {i: (not _steady(graph, x1), x2 is not None) for i, x1, x2 in triples}
+    hints = {i: _reach_hints(graph, x1, x2, kp) for i, x1, x2 in triples}
     possible = forms.tables_for(calls, B, kp, hints, agents)
     if triples:
         host_calls = node_calls(graph, host_closure(graph, hint_operands(triples)), boolean)
         for k, v in forms.tables_for(host_calls, _host_class()(), kp, {}, agents).items():
-            possible.setdefault(k, set()).update(v)
+            forms.merge(possible, k, v)
     for u, table in _form_tables(pool).values():
         if id(table) not in possible:
             continue
@@ -139,12 +139,31 @@ def _filter_forms(pool: shake.Pool, graph: ir.Graph, B: Any, kp: Params, boolean
         value = u.node.value
         assert isinstance(value, ast.Tuple), f"codegen: form table {u.defines[0]} is not a tuple literal"
         keep = possible[id(table)]
-        drop = [(e.lineno - 1, e.end_lineno or e.lineno) for e, f in zip(value.elts, table, strict=True)
-                if f.name not in keep]
         if any(e.lineno == value.lineno for e in value.elts):
             raise AssertionError(f"codegen: write the forms of {u.defines[0]} one per line")
-        value.elts = [e for e, f in zip(value.elts, table, strict=True) if f.name in keep]
-        u.text = shake.drop_lines(u, drop, blank_after=False)
+        kept = [(e, f) for e, f in zip(value.elts, table, strict=True) if f.name in keep]
+        last, form = kept[-1]
+        if keep[form.name] and isinstance(last, ast.Call) and len(last.args) > 1:
+            last.args[1] = ast.Name("always", ast.Load())  # it applies wherever select asks it
+        lines = u.text.split("\n")
+        for e, f in reversed(list(zip(value.elts, table, strict=True))):
+            span = slice(e.lineno - 1 - u.start, (e.end_lineno or e.lineno) - u.start)
+            if f.name not in keep:
+                lines[span] = []
+            elif e is last and keep[f.name]:
+                lines[span] = [" " * e.col_offset + ast.unparse(e) + ","]
+        value.elts = [e for e, _ in kept]
+        u.text = "\n".join(lines)
+
+
+def _reach_hints(graph: ir.Graph, x1: int, x2: int | None, kp: Params) -> forms.ReachHints:
+    """What is known of a hinted reach's hint.  Under exact semantics an operand that is surely
+    steady (label tests, truth values, their negations, minima and maxima) takes only the values
+    +-rho_max: the host-table form's test (at most ``MAX_GROUPS`` values, all finite) then holds
+    for every team, and the forms after it are left out."""
+    steady = _steady(graph, x1) and (x2 is None or _steady(graph, x2))
+    values = (kp.rho_max, -kp.rho_max) if steady and kp.beta is None else None
+    return forms.ReachHints(not _steady(graph, x1), x2 is not None, values)
 
 
 def _steady(graph: ir.Graph, i: int) -> bool:
@@ -216,7 +235,7 @@ def _copied(pool: shake.Pool, kept: set[int], attrs: set[str],
             texts.append(shake.short_docstrings(text.strip("\n")))
         if texts:
             path = module.replace(".", "/") + ".py"
-            blocks.append(f"# {'-' * 20} from {path}\n\n" + "\n\n\n".join(texts))
+            blocks.append(f"# {'-' * 20} from {path}\n\n" + "\n\n".join(texts))  # one blank line: a compact copy
     return imports, blocks
 
 

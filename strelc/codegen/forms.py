@@ -15,11 +15,21 @@ from __future__ import annotations
 import dataclasses
 import itertools
 from collections.abc import Iterable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 from strelc.lower import spatial, temporal
 from strelc.lower.evaluate import Call
 from strelc.lower.forms import Form
+
+
+class ReachHints(NamedTuple):
+    """What is known at compile time of a reach node's hint (:func:`strelc.lower.evaluate.reach_hints`)."""
+
+    none_ok: bool = True  # the call may get no hint (rho1 is not surely the same at every step)
+    with_rho2: bool = False  # the hint may hold rho2
+    #: Every value the hint's operands can take (both surely steady, exact semantics: +-rho_max);
+    #: a form's verdict on a hint that holds each of them is its verdict on every hint.
+    values: tuple[float, ...] | None = None
 
 
 class Undecided(Exception):
@@ -74,18 +84,22 @@ def _verdict(form: Form, problem: Any, B: Any) -> bool | None:
         return None
 
 
-def possible(table: Sequence[Form], problems: Iterable[Any], B: Any) -> set[str]:
-    """The names of the forms of ``table`` that ``select`` may pick for some of ``problems``."""
-    out: set[str] = set()
+def possible(table: Sequence[Form], problems: Iterable[Any], B: Any) -> dict[str, bool]:
+    """The names of the forms of ``table`` that ``select`` may pick for some of ``problems`` -> whether
+    the form surely applied wherever ``select`` asked it (so it may stand without its test)."""
+    out: dict[str, bool] = {}
+    asked: set[str] = set()
     for problem in problems:
         for form in table:
             v = _verdict(form, problem, B)
+            if v is not True:
+                asked.add(form.name)
             if v is False:
                 continue
-            out.add(form.name)
+            out[form.name] = True
             if v is True:
                 break
-    return out
+    return {name: name not in asked for name in out}
 
 
 def _problems(cls: type, known: dict[str, Any], choices: dict[str, Sequence[Any]]) -> list[Any]:
@@ -104,6 +118,13 @@ def _concrete(B: Any) -> Any:
         return UNKNOWN
 
 
+def merge(out: dict[int, dict[str, bool]], key: int, names: dict[str, bool]) -> None:
+    """Add the forms ``names`` of one table: a form stands without its test only where every use says so."""
+    have = out.setdefault(key, {})
+    for name, sure in names.items():
+        have[name] = have.get(name, True) and sure
+
+
 #: The team sizes tried: the forms compare the number of agents with thresholds, so sizes on
 #: both sides of every threshold below a million are tried.
 AGENTS = (*range(1, 65), 100, 128, 256, 512, 1000, 4096, 10**6)
@@ -116,26 +137,26 @@ def team_sizes(max_agents: int | None) -> tuple[int, ...]:
     return tuple(sorted({n for n in AGENTS if n <= max_agents} | {max_agents}))
 
 
-def tables_for(calls: Iterable[tuple[int, Any]], B: Any, kp: Any, hints: dict[int, tuple[bool, bool]],
-               agents: Sequence[int] = AGENTS) -> dict[int, set[str]]:
+def tables_for(calls: Iterable[tuple[int, Any]], B: Any, kp: Any, hints: dict[int, ReachHints],
+               agents: Sequence[int] = AGENTS) -> dict[int, dict[str, bool]]:
     """For each form table (by ``id``) the calls in ``calls`` use, the forms they may pick on ``B``
-    with kernel parameters ``kp`` and ``agents`` in a team; ``hints[i]``: (whether reach node ``i``
-    may get no hint, whether its hint may hold rho2)."""
-    out: dict[int, set[str]] = {}
+    with kernel parameters ``kp`` and ``agents`` in a team; ``hints[i]``: what is known of the hint
+    of reach node ``i``; each table's forms as :func:`possible` gives them."""
+    out: dict[int, dict[str, bool]] = {}
 
-    def add(table: Sequence[Form], names: set[str]) -> None:
-        out.setdefault(id(table), set()).update(names)
+    def add(table: Sequence[Form], names: dict[str, bool]) -> None:
+        merge(out, id(table), names)
 
     for i, e in calls:
         if not isinstance(e, Call):
             continue
         if e.fn == "reach":
-            none_ok, with_rho2 = hints.get(i, (True, False))
+            none_ok, with_rho2, values = hints.get(i, ReachHints())
             known = {"somewhere": e.args[1] is None, "hops": e.args[4] is None, "bound": e.args[5],
                      "params": kp, "concrete": _concrete(B)}
             problems = []
             for n in agents:
-                h = (UNKNOWN,) * n
+                h = (UNKNOWN,) * n if values is None else tuple(values[k % len(values)] for k in range(n))
                 options = ([None] if none_ok else []) + ([(h, h)] if with_rho2 else [(h, None)])
                 if i not in hints:
                     options = [None]

@@ -335,6 +335,9 @@ def class_text(u: Unit, attrs: set[str], instances: Mapping[str, Sequence[str]] 
         while start > u.start and src_lines[start - 1].lstrip().startswith("#"):
             start -= 1
         spans.append((start, m.end_lineno or m.lineno))
+    for k, line in enumerate(src_lines[u.start:], u.start):  # the section rules of the full class
+        if line.lstrip().startswith("# --") and line.startswith(" "):
+            spans.append((k, k + 1))
     return drop_lines(u, spans)
 
 
@@ -354,12 +357,13 @@ def u_imports(us: list[Unit]) -> bool:
 
 # ------------------------------------------------------------------------------ docstrings
 
-#: The width a shortened docstring is wrapped to (the project's line length, less some indent).
-DOC_WIDTH = 116
+#: The project's line length: a shortened docstring or comment fits in it where it can.
+WIDTH = 120
 
 
 def short_docstrings(text: str) -> str:
-    """``text`` (top-level statements) with every docstring of several lines cut to its first sentence.
+    """``text`` (top-level statements) with every docstring of several lines, and the ``#:`` comment
+    block above a definition, cut to its first sentence (its first clause where that is too long).
 
     The module is a document of one spec: the runtime's longer explanations (its other forms, its
     measurements) stay in strelc's source; a docstring that holds a backslash or quotes is kept."""
@@ -375,33 +379,47 @@ def short_docstrings(text: str) -> str:
         if d.end_lineno is None or d.end_lineno == d.lineno:
             continue
         raw = "\n".join(lines[d.lineno - 1:d.end_lineno])
-        if "\\" in raw or '"""' not in raw or raw.count('"""') != 2:
+        if "\\" in raw or raw.count('"""') != 2:
             continue
-        spans.append((d.lineno - 1, d.end_lineno, d.col_offset, _first_sentence(d.value.value)))
-    for first, last, col, summary in sorted(spans, reverse=True):
-        doc = _wrap_doc(summary, col)
-        lines[first:last] = doc
+        pad = " " * d.col_offset
+        body = summary(d.value.value, WIDTH - d.col_offset - 6)
+        new = [f'{pad}"""{body[0]}', *(pad + b for b in body[1:])]
+        new[-1] += '"""'
+        end = d.end_lineno
+        if isinstance(n, ast.ClassDef) and len(n.body) > 1 and end < len(lines) and not lines[end].strip():
+            end += 1  # the blank line between a class's docstring and its fields
+        spans.append((d.lineno - 1, end, new))
+    lead = 0
+    while lead < len(lines) and lines[lead].startswith("#:"):
+        lead += 1
+    if lead > 1:
+        spans.append((0, lead, [f"#: {b}" for b in summary(" ".join(x[2:] for x in lines[:lead]), WIDTH - 3)]))
+    for first, last, new in sorted(spans, reverse=True):
+        lines[first:last] = new
     return "\n".join(lines)
 
 
-def _first_sentence(doc: str) -> str:
-    """The first sentence of a docstring's first paragraph, on one line."""
+def summary(doc: str, width: int) -> list[str]:
+    """The first sentence of ``doc``'s first paragraph on one line of at most ``width`` characters,
+    cut at a clause (``;`` or ``:`` outside brackets) to fit; wrapped where no clause fits."""
     import inspect
     import re
+    import textwrap
 
     para = " ".join(inspect.cleandoc(doc).split("\n\n")[0].split())
     m = re.search(r"[.!?](?=\s+[A-Z(`*:])", para)
-    return para[: m.end()] if m else para
-
-
-def _wrap_doc(summary: str, col: int) -> list[str]:
-    import textwrap
-
-    pad = " " * col
-    width = max(DOC_WIDTH - col, 40)
-    one = f'{pad}"""{summary}"""'
-    if len(one) <= DOC_WIDTH + 4:
-        return [one]
-    body = textwrap.wrap(summary, width, break_on_hyphens=False, break_long_words=False)
-    return [f'{pad}"""{body[0]}', *(f"{pad}{line}" for line in body[1:-1]), f'{pad}{body[-1]}"""'] \
-        if len(body) > 1 else [one]
+    text = para[: m.end()] if m else para
+    if len(text) <= width:
+        return [text]
+    depth, cuts = 0, {";": 0, ":": 0}
+    for k, ch in enumerate(text):
+        depth += ch in "([{"
+        depth -= ch in ")]}"
+        if k + 1 >= width:
+            break
+        if depth == 0 and ch in cuts and text[k + 1:k + 2] == " " and k > 20:
+            cuts[ch] = k
+    cut = cuts[";"] or cuts[":"]  # the last clause that fits; a list after a colon only where no ";" is
+    if cut:
+        return [text[:cut] + "."]
+    return textwrap.wrap(text, width, break_on_hyphens=False, break_long_words=False) or [text]

@@ -50,17 +50,23 @@ def pivot_groups(h1: tuple[float, ...]) -> tuple[list[int], list[bool]]:
     return order, [m == n - 1 or h1[order[m + 1]] != h1[order[m]] for m in range(n)]
 
 
+def groups_fit(h1: tuple[float, ...], h2: tuple[float, ...]) -> bool:
+    """At most ``MAX_GROUPS`` distinct rho1 values (the sweep's groups) and every value finite: the
+    tables' first condition, which under exact semantics is the only one."""
+    return len(set(h1)) <= MAX_GROUPS and bool(np.all(np.isfinite(h1)) and np.all(np.isfinite(h2)))
+
+
 def const_plan(h1: tuple[float, ...], h2: tuple[float, ...], beta: float | None, zero_ok: bool,
                tiny: float) -> ConstPlan | None:
     """The tables, or None where the host form cannot give the general kernel's value (too many
     groups, or a term that would underflow: beta times the spread of a row above ln(1/tiny))."""
+    if not groups_fit(h1, h2):
+        return None
     n = len(h1)
     r1 = np.asarray(h1, dtype=np.float64)
     r2 = np.asarray(h2, dtype=np.float64)
     order, last = pivot_groups(h1)
     group_vals = [h1[order[m]] for m in range(n) if last[m]]
-    if len(group_vals) > MAX_GROUPS or not (np.all(np.isfinite(r1)) and np.all(np.isfinite(r2))):
-        return None
     ends, g = [], 0
     for m in range(n):
         ends.append(g if last[m] else -1)

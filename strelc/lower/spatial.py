@@ -28,6 +28,7 @@ from strelc.lower.config import Params
 from strelc.lower.definitions import check_reach, empty_value, enter, leave, sentinel_free
 from strelc.lower.forms import Form, always, select
 from strelc.lower.layout import from_agents, from_batch, to_agents, to_batch
+from strelc.lower.reach_const import groups_fit
 from strelc.lower.reach_dense import ReachHint, const_plan_of, dense_reach_nf
 from strelc.lower.smooth import (
     BIG,
@@ -321,7 +322,8 @@ def _hinted(p: ReachProblem) -> bool:
 
 def _const_ok(p: ReachProblem, B: Any) -> bool:
     return (_hinted(p) and not p.somewhere and p.hint[1] is not None and len(p.hint[1]) == p.n  # type: ignore[index]
-            and const_plan_of(p.hint, p.params.beta, p.bound.zero_ok, p.tiny) is not None)
+            and groups_fit(*p.hint)  # type: ignore[arg-type]
+            and (p.params.beta is None or const_plan_of(p.hint, p.params.beta, p.bound.zero_ok, p.tiny) is not None))
 
 
 def _routes(p: ReachProblem) -> bool:
