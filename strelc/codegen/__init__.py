@@ -42,6 +42,7 @@ from strelc.lower.forms import Form
 #: What the input preparation and the entry point call (the formula's own calls come from the IR).
 _ENTRY_MODULE = "strelc.lower.evaluate"
 _SUPPORT_ERRORS = ("StrelError", "UnsupportedError", "TraceError")
+_SUPPORT_IMPORTS = ("from dataclasses import dataclass", "from typing import Any")
 
 
 def generate(monitor: Any, max_agents: int | None = None) -> str:
@@ -96,9 +97,9 @@ def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: st
         raise AssertionError(f"codegen: copied modules define the same name differently: {where}")
     imports, bodies = _copied(pool, kept, attrs, instances)
     parts = [_docstring(graph, params, backend, spec_name, document, max_agents), "from __future__ import annotations",
-             "\n".join(["import math", *(i for i in imports if i != "import math")]),
+             "\n".join(dict.fromkeys(["import math", *imports, *_SUPPORT_IMPORTS])),
              _support(used), *bodies, tail]
-    return "\n\n\n".join(p.strip("\n") for p in parts if p.strip()) + "\n"
+    return "\n\n".join(p.strip("\n") for p in parts if p.strip()) + "\n"  # one blank line: a compact document
 
 
 def _host_class() -> type:
@@ -177,18 +178,22 @@ def _specialise(pool: shake.Pool, kp: Params, tail: ast.Module,
                 instances: Mapping[str, Sequence[str]]) -> tuple[set[int], set[str], set[str]]:
     """Fold each top-level function on the module's fixed parameters (``PARAMS``), on the
     arguments every kept call gives it the same constant and on the few constants others can
-    take (``variant``), until nothing changes; then what the generated code reaches
-    (:func:`strelc.codegen.shake.reachable`)."""
+    take (``variant``), without the parameters it no longer reads, until nothing changes; then
+    what the generated code reaches (:func:`strelc.codegen.shake.reachable`)."""
     units = {u.defines[0]: u for u in pool.units if isinstance(u.node, ast.FunctionDef)}
     original: dict[str, tuple[ast.FunctionDef, str]] = {
         k: (u.node, u.text) for k, u in units.items() if isinstance(u.node, ast.FunctionDef)}
     values = {f.name: getattr(kp, f.name) for f in dataclasses.fields(Params)}
     applied: dict[str, dict[str, Any]] = {}
     choices: dict[str, dict[str, frozenset[Any]]] = {}
+    dead: dict[str, set[str]] = {}
+    written = {k: v[0] for k, v in original.items()}
     kept, used, attrs = shake.reachable(pool, *shake.references(tail), instances)
+    first = set(kept)  # what the code reaches before folding: each pass folds all of it again
     for _ in range(50):  # folding only removes calls: each pass folds what the previous one kept
-        live = [k for k, u in units.items() if id(u) in kept and k in original]
+        live = [k for k, u in units.items() if id(u) in first and k in original]
         nodes = {k: fold.substitute(original[k][0], applied[k]) if k in applied else original[k][0] for k in live}
+        nodes = {k: fold.drop_parameters(fn, dead, written) for k, fn in nodes.items()}
         folded = fold.fold_functions(nodes, values, choices)
         for k in live:
             u, fn = units[k], folded.get(k, nodes[k])
@@ -205,10 +210,13 @@ def _specialise(pool: shake.Pool, kp: Params, tail: ast.Module,
         code: list[ast.AST] = [u.node for u in pool.units if id(u) in kept]
         consts, sets = fold.split_choices(fold.argument_choices(calls, [*code, tail], choices))
         grown = {k: applied.get(k, {}) | v for k, v in consts.items()}
-        if all(applied.get(k) == v for k, v in grown.items()) and sets == choices:
+        unread = {k: dead.get(k, set()) | v for k, v in fold.dead_parameters(calls, [*code, tail]).items()}
+        if (all(applied.get(k) == v for k, v in grown.items()) and sets == choices
+                and all(dead.get(k) == v for k, v in unread.items())):
             return kept, used, attrs
         applied.update(grown)
         choices = sets
+        dead.update(unread)
     raise AssertionError("codegen: folding did not settle")
 
 
@@ -242,14 +250,14 @@ def _copied(pool: shake.Pool, kept: set[int], attrs: set[str],
 def _support(used: set[str]) -> str:
     """Params (fields only, no validation) and the error classes kept code raises."""
     fields = "\n".join(f"    {f.name}: Any = {f.default!r}" for f in dataclasses.fields(Params))
-    parts = [f"# {'-' * 20} support\n\nfrom dataclasses import dataclass as _dataclass\nfrom typing import Any"]
+    parts = [f"# {'-' * 20} support"]
     errors = [e for e in _SUPPORT_ERRORS if e in used]
     if errors:
         parts.append('class StrelError(Exception):\n    """A user error (the spec or the arrays)."""')
         parts += [f"class {e}(StrelError):\n    pass" for e in errors if e != "StrelError"]
-    parts.append('@_dataclass(frozen=True)\nclass Params:\n    """Semantics parameters (see the module docstring)."""'
-                 f"\n\n{fields}")
-    return "\n\n\n".join(parts)
+    parts.append('@dataclass(frozen=True)\nclass Params:\n    """Semantics parameters (see the module docstring)."""'
+                 f"\n{fields}")
+    return "\n\n".join(parts)
 
 
 # ---------------------------------------------------------------- generated code

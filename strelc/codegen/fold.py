@@ -405,3 +405,62 @@ def substitute(fn: ast.FunctionDef, values: Mapping[str, Any]) -> ast.FunctionDe
     new = copy.deepcopy(fn)
     new.body = [_Substitute(usable).visit(s) for s in new.body]
     return ast.fix_missing_locations(new)
+
+
+# ------------------------------------------------------------------ dead parameters
+
+def dead_parameters(functions: Mapping[str, ast.FunctionDef], code: list[ast.AST]) -> dict[str, set[str]]:
+    """For each function of ``functions`` that only the bodies of ``functions`` call (never passed as a
+    value, never called from other code of ``code``): the parameters its body never reads."""
+    own = {id(f) for f in functions.values()}
+    ok = dict.fromkeys(functions, True)
+    for tree in code:
+        inside = id(tree) in own
+        called: set[int] = set()
+        for n in ast.walk(tree):
+            if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id in ok:
+                called.add(id(n.func))
+                if not inside or any(isinstance(a, ast.Starred) for a in n.args) or any(
+                        k.arg is None for k in n.keywords):
+                    ok[n.func.id] = False
+        for n in ast.walk(tree):
+            if isinstance(n, ast.Name) and n.id in ok and isinstance(n.ctx, ast.Load) and id(n) not in called:
+                ok[n.id] = False
+    out: dict[str, set[str]] = {}
+    for k, f in functions.items():
+        if not ok[k] or f.args.vararg or f.args.kwarg or f.decorator_list:
+            continue
+        read = {n.id for n in ast.walk(f) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
+        dead = {a.arg for a in (*f.args.posonlyargs, *f.args.args, *f.args.kwonlyargs)} - read
+        if dead:
+            out[k] = dead
+    return out
+
+
+def drop_parameters(fn: ast.FunctionDef, dead: Mapping[str, set[str]],
+                    signatures: Mapping[str, ast.FunctionDef]) -> ast.FunctionDef:
+    """``fn`` without its own parameters ``dead[fn.name]`` and without the arguments its calls give
+    the dead parameters of others (``signatures``: the callees' definitions as written)."""
+    mine = dead.get(fn.name, set())
+    calls = [n for n in ast.walk(fn) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)
+             and n.func.id in dead and n.func.id in signatures]
+    if not mine and not calls:
+        return fn
+    new = copy.deepcopy(fn)
+    for n in ast.walk(new):
+        if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id in dead and n.func.id in signatures:
+            gone = dead[n.func.id]
+            positional = [a.arg for a in (*signatures[n.func.id].args.posonlyargs, *signatures[n.func.id].args.args)]
+            n.args = [a for i, a in enumerate(n.args) if i >= len(positional) or positional[i] not in gone]
+            n.keywords = [k for k in n.keywords if k.arg not in gone]
+    a = new.args
+    if mine:
+        both = [*a.posonlyargs, *a.args]
+        defaults = dict(zip([x.arg for x in both[len(both) - len(a.defaults):]], a.defaults, strict=True))
+        a.posonlyargs = [x for x in a.posonlyargs if x.arg not in mine]
+        a.args = [x for x in a.args if x.arg not in mine]
+        kept = [*a.posonlyargs, *a.args]
+        a.defaults = [defaults[x.arg] for x in kept if x.arg in defaults]
+        kw = [(x, d) for x, d in zip(a.kwonlyargs, a.kw_defaults, strict=True) if x.arg not in mine]
+        a.kwonlyargs, a.kw_defaults = [x for x, _ in kw], [d for _, d in kw]
+    return ast.fix_missing_locations(new)
