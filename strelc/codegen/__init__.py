@@ -87,10 +87,10 @@ def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: st
                         _entry_code(graph, params, cls.__name__, bool(B.agents_first), "HB" in hints, max_agents)])
     packages = tuple(dict.fromkeys(["strelc", *(c.__module__.split(".")[0] for c in chain)]))
     pool = shake.build_pool([*(c.__module__ for c in chain), _ENTRY_MODULE], packages)
-    _filter_forms(pool, graph, B, kp, boolean, forms.team_sizes(max_agents))
+    single = _filter_forms(pool, graph, B, kp, boolean, forms.team_sizes(max_agents))
     instances = {c.__name__: [k.__name__ for k in c.__mro__ if k is not object]
                  for c in ([cls, host] if "HB = " in tail else [cls])}
-    kept, used, attrs = _specialise(pool, kp, ast.parse(tail), instances)
+    kept, used, attrs = _specialise(pool, kp, ast.parse(tail), instances, single)
     clash = shake.conflicts(pool, kept)
     if clash:
         where = "; ".join(f"{k} in {', '.join(u.module for u in us)}" for k, us in clash.items())
@@ -122,9 +122,11 @@ def _form_tables(pool: shake.Pool) -> dict[int, tuple[shake.Unit, tuple[Form, ..
 
 
 def _filter_forms(pool: shake.Pool, graph: ir.Graph, B: Any, kp: Params, boolean: bool,
-                  agents: Sequence[int]) -> None:
+                  agents: Sequence[int]) -> dict[str, dict[str, Any]]:
     """Drop from each form table the forms no node of the spec can pick (on B, or on the host
-    backend for the host-side hint arithmetic)."""
+    backend for the host-side hint arithmetic); the tables left with one form that always applies
+    -> its fields (``select`` on them is decided at compile time)."""
+    single: dict[str, dict[str, Any]] = {}
     triples = hinted_reaches(graph)
     calls = node_calls(graph, graph.live(), boolean)
     hints = {i: _reach_hints(graph, x1, x2, kp) for i, x1, x2 in triples}
@@ -155,6 +157,9 @@ def _filter_forms(pool: shake.Pool, graph: ir.Graph, B: Any, kp: Params, boolean
                 lines[span] = [" " * e.col_offset + ast.unparse(e) + ","]
         value.elts = [e for e, _ in kept]
         u.text = "\n".join(lines)
+        if len(kept) == 1 and keep[form.name]:
+            single[u.defines[0]] = {"name": form.name, "layout": form.layout}
+    return single
 
 
 def _reach_hints(graph: ir.Graph, x1: int, x2: int | None, kp: Params) -> forms.ReachHints:
@@ -174,8 +179,8 @@ def _steady(graph: ir.Graph, i: int) -> bool:
                for j in host_closure(graph, [i]))
 
 
-def _specialise(pool: shake.Pool, kp: Params, tail: ast.Module,
-                instances: Mapping[str, Sequence[str]]) -> tuple[set[int], set[str], set[str]]:
+def _specialise(pool: shake.Pool, kp: Params, tail: ast.Module, instances: Mapping[str, Sequence[str]],
+                single: Mapping[str, Mapping[str, Any]]) -> tuple[set[int], set[str], set[str]]:
     """Fold each top-level function on the module's fixed parameters (``PARAMS``), on the
     arguments every kept call gives it the same constant and on the few constants others can
     take (``variant``), without the parameters it no longer reads, until nothing changes; then
@@ -194,7 +199,7 @@ def _specialise(pool: shake.Pool, kp: Params, tail: ast.Module,
         live = [k for k, u in units.items() if id(u) in first and k in original]
         nodes = {k: fold.substitute(original[k][0], applied[k]) if k in applied else original[k][0] for k in live}
         nodes = {k: fold.drop_parameters(fn, dead, written) for k, fn in nodes.items()}
-        folded = fold.fold_functions(nodes, values, choices)
+        folded = fold.fold_functions(nodes, values, choices, single)
         for k in live:
             u, fn = units[k], folded.get(k, nodes[k])
             if fn is original[k][0]:

@@ -226,10 +226,13 @@ def _foldable(fn: ast.FunctionDef, params: Mapping[str, Any], consts: Mapping[st
 
 
 def fold_functions(functions: Mapping[str, ast.FunctionDef], params: Mapping[str, Any],
-                   choices: Mapping[str, Mapping[str, frozenset[Any]]] | None = None) -> dict[str, ast.FunctionDef]:
+                   choices: Mapping[str, Mapping[str, frozenset[Any]]] | None = None,
+                   forms: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, ast.FunctionDef]:
     """The functions of ``functions`` (top-level, by name) that folding changes, folded; ``choices[f]``:
-    the constants each parameter of ``f`` can hold (see :class:`_Fold`)."""
+    the constants each parameter of ``f`` can hold (see :class:`_Fold`); ``forms[table]``: the fields
+    (``name``, ``layout``) of the one form ``select(table, ...)`` can return."""
     choices = choices or {}
+    forms = forms or {}
     current = dict(functions)
     changed: set[str] = set()
     consts: dict[str, Any] = {}
@@ -238,10 +241,10 @@ def fold_functions(functions: Mapping[str, ast.FunctionDef], params: Mapping[str
         for k in todo:
             f = current[k]
             sets = _unbound_choices(f, choices.get(k, {}))
-            if not _foldable(f, params, consts, sets):
+            if not _foldable(f, params, consts, sets) and not _selects(f, forms):
                 continue
             before = ast.dump(f)
-            new = _Fold(params, consts, sets).visit(_local_constants(copy.deepcopy(f)))
+            new = _Fold(params, consts, sets).visit(_local_constants(_known_form(copy.deepcopy(f), forms)))
             assert isinstance(new, ast.FunctionDef)
             if not new.body:
                 new.body = [ast.Pass()]
@@ -278,6 +281,38 @@ def _unbound_choices(fn: ast.FunctionDef, choices: Mapping[str, frozenset[Any]])
     """The ``choices`` of parameters ``fn`` never rebinds."""
     stores = _stores(fn)
     return {k: v for k, v in choices.items() if stores.get(k, 0) == 1}
+
+
+def _selects(fn: ast.FunctionDef, forms: Mapping[str, Any]) -> bool:
+    return bool(forms) and any(isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "select"
+                               and n.args and isinstance(n.args[0], ast.Name) and n.args[0].id in forms
+                               for n in ast.walk(fn))
+
+
+def _known_form(fn: ast.FunctionDef, forms: Mapping[str, Mapping[str, Any]]) -> ast.FunctionDef:
+    """``fn`` with the fields of ``form = select(TABLE, ...)`` read as constants where ``TABLE``
+    holds one form that always applies (``forms``: the table name -> its fields)."""
+    stores = _stores(fn)
+    fields: dict[str, Mapping[str, Any]] = {}
+    for s in fn.body:
+        if (isinstance(s, ast.Assign) and len(s.targets) == 1 and isinstance(s.targets[0], ast.Name)
+                and stores.get(s.targets[0].id) == 1 and isinstance(s.value, ast.Call)
+                and isinstance(s.value.func, ast.Name) and s.value.func.id == "select" and s.value.args
+                and isinstance(s.value.args[0], ast.Name) and s.value.args[0].id in forms):
+            fields[s.targets[0].id] = forms[s.value.args[0].id]
+    if not fields:
+        return fn
+
+    class Read(ast.NodeTransformer):
+        def visit_Attribute(self, node: ast.Attribute) -> ast.AST:
+            self.generic_visit(node)
+            if (isinstance(node.value, ast.Name) and node.value.id in fields and isinstance(node.ctx, ast.Load)
+                    and node.attr in fields[node.value.id]):
+                return ast.copy_location(ast.Constant(fields[node.value.id][node.attr]), node)
+            return node
+
+    fn.body = [Read().visit(s) for s in fn.body]
+    return ast.fix_missing_locations(fn)
 
 
 def _local_constants(fn: ast.FunctionDef) -> ast.FunctionDef:
