@@ -213,7 +213,10 @@ def _specialise(pool: shake.Pool, kp: Params, tail: ast.Module, instances: Mappi
         kept, used, attrs = shake.reachable(pool, *shake.references(tail), instances)
         calls = {k: folded.get(k, nodes[k]) for k in live if id(units[k]) in kept}
         code: list[ast.AST] = [u.node for u in pool.units if id(u) in kept]
-        consts, sets = fold.split_choices(fold.argument_choices(calls, [*code, tail], choices))
+        runs = {e.args[2].id for u in pool.units if id(u) in kept and isinstance(u.node, ast.Assign | ast.AnnAssign)
+                for e in ast.walk(u.node) if isinstance(e, ast.Call) and isinstance(e.func, ast.Name)
+                and e.func.id == "Form" and len(e.args) > 2 and isinstance(e.args[2], ast.Name)}
+        consts, sets = fold.split_choices(fold.argument_choices(calls, [*code, tail], choices, runs))
         grown = {k: applied.get(k, {}) | v for k, v in consts.items()}
         unread = {k: dead.get(k, set()) | v for k, v in fold.dead_parameters(calls, [*code, tail]).items()}
         if (all(applied.get(k) == v for k, v in grown.items()) and sets == choices
@@ -248,7 +251,7 @@ def _copied(pool: shake.Pool, kept: set[int], attrs: set[str],
             texts.append(shake.short_docstrings(text.strip("\n")))
         if texts:
             path = module.replace(".", "/") + ".py"
-            blocks.append(f"# {'-' * 20} from {path}\n\n" + "\n\n".join(texts))  # one blank line: a compact copy
+            blocks.append(f"# {'-' * 20} from {path}\n" + "\n\n".join(texts))  # one blank line: a compact copy
     return imports, blocks
 
 
@@ -262,7 +265,7 @@ def _support(used: set[str]) -> str:
         parts += [f"class {e}(StrelError):\n    pass" for e in errors if e != "StrelError"]
     parts.append('@dataclass(frozen=True)\nclass Params:\n    """Semantics parameters (see the module docstring)."""'
                  f"\n{fields}")
-    return "\n\n".join(parts)
+    return parts[0] + "\n" + "\n\n".join(parts[1:])
 
 
 # ---------------------------------------------------------------- generated code
@@ -351,7 +354,7 @@ def _formula_code(graph: ir.Graph, kp: Params, boolean: bool, names: Mapping[int
             lines.append(f"# {note}")
         lines.append(f"{names[i]} = {render(e, names, {'BETA': repr(kp.beta), 'AGENTS_FIRST': repr(agents_first)})}")
     body = "\n".join(f"    {ln}" for ln in lines)
-    return (f"# {'-' * 20} the formula, one line per IR node\n\n"
+    return (f"# {'-' * 20} the formula, one line per IR node\n"
             f"PARAMS = {_params_repr(kp)}\nRHO = PARAMS.rho_max\n\n\n"
             "def _formula(signals, signs, adjacency, edges, zero, hints=()):\n"
             f"    \"\"\"The spec's value (*batch, T, N).\"\"\"\n{body}\n    return {names[graph.root]}")
@@ -398,7 +401,6 @@ def _entry_code(graph: ir.Graph, params: Params, cls_name: str, agents_first: bo
                   if max_agents is not None else "")
     limit = f"MAX_AGENTS = {max_agents}\n" if max_agents is not None else ""
     return f'''# {'-' * 20} entry point
-
 B = {cls_name}()
 {host}SIGNALS = {graph.signals()!r}
 EDGES = {graph.edge_functions()!r}

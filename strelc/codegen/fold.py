@@ -13,7 +13,7 @@ from __future__ import annotations
 import ast
 import copy
 import operator
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 _COMPARE: dict[type[ast.cmpop], Callable[[Any, Any], bool]] = {
@@ -349,13 +349,16 @@ def _params_of(fn: ast.FunctionDef) -> tuple[list[str], dict[str, Any], list[str
 
 
 def argument_choices(functions: Mapping[str, ast.FunctionDef], code: list[ast.AST],
-                     known: Mapping[str, Mapping[str, frozenset[Any]]] | None = None
-                     ) -> dict[str, dict[str, frozenset[Any]]]:
+                     known: Mapping[str, Mapping[str, frozenset[Any]]] | None = None,
+                     runs: Iterable[str] = ()) -> dict[str, dict[str, frozenset[Any]]]:
     """For each function of ``functions`` only called (never passed as a value) in ``code``: the
     parameters that every call gives a constant (or leaves at a constant default), with the set of
     those constants.  ``known[g][p]``: the constants parameter ``p`` of the top-level function ``g``
-    can hold; a call inside ``g`` that passes ``p`` on gives those (``_dense(variant)``'s ``run``)."""
+    can hold; a call inside ``g`` that passes ``p`` on gives those (``_dense(variant)``'s ``run``).
+    ``runs``: functions that are also the ``run`` of a form (``Form(name, applies, run)``): every
+    ``x.run(...)`` call that fits their signature counts as a call of each."""
     known = known or {}
+    runs = set(runs) & set(functions)
     calls: dict[str, list[tuple[ast.Call, Mapping[str, frozenset[Any]]]]] = {k: [] for k in functions}
     as_value: set[str] = set()
     for tree in code:
@@ -367,6 +370,13 @@ def argument_choices(functions: Mapping[str, ast.FunctionDef], code: list[ast.AS
             if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id in calls:
                 calls[n.func.id].append((n, inherited))
                 called_names.add(id(n.func))
+            elif isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute) and n.func.attr == "run":
+                for r in runs:
+                    if _binds(functions[r], n):
+                        calls[r].append((n, inherited))
+            if (isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "Form"
+                    and len(n.args) > 2 and isinstance(n.args[2], ast.Name) and n.args[2].id in runs):
+                called_names.add(id(n.args[2]))  # a form's run: its calls are the ``.run(...)`` above
         for n in ast.walk(tree):
             if isinstance(n, ast.Name) and n.id in calls and id(n) not in called_names and isinstance(n.ctx, ast.Load):
                 as_value.add(n.id)
@@ -398,6 +408,22 @@ def argument_choices(functions: Mapping[str, ast.FunctionDef], code: list[ast.AS
         if values:
             out[name] = values
     return out
+
+
+def _binds(fn: ast.FunctionDef, call: ast.Call) -> bool:
+    """Can ``call``'s arguments bind to ``fn``'s parameters (plain positional and keyword ones)?"""
+    a = fn.args
+    if a.vararg or a.kwarg or any(isinstance(x, ast.Starred) for x in call.args) or any(
+            k.arg is None for k in call.keywords):
+        return False
+    positional = [x.arg for x in (*a.posonlyargs, *a.args)]
+    if len(call.args) > len(positional):
+        return False
+    given = set(positional[:len(call.args)]) | {k.arg for k in call.keywords}
+    names = set(positional) | {x.arg for x in a.kwonlyargs}
+    required = set(positional[:len(positional) - len(a.defaults)]) | {
+        x.arg for x, d in zip(a.kwonlyargs, a.kw_defaults, strict=True) if d is None}
+    return given <= names and required <= given
 
 
 def constant_arguments(functions: Mapping[str, ast.FunctionDef], code: list[ast.AST]) -> dict[str, dict[str, Any]]:
