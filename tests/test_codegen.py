@@ -152,6 +152,12 @@ def defs_unreachable(text: str, root: str = "robustness") -> set[str]:
     return {k.lstrip(".") for k in defs} - {k.lstrip(".") for k in seen}
 
 
+#: Line limits of the case study's module for a team of any size.  jax meets the 800 target; NumPy
+#: and torch also carry the forms of teams above 8 agents (NumPy's exact-size blocks and, from 200
+#: agents, the ball sweep; torch's padded blocks), which ``--max-agents 8`` leaves out (below 800).
+ANY_TEAM = {"numpy": 1100, "numpy32": 1100, "torch": 950, "jax": 800}
+
+
 @pytest.mark.parametrize("backend", ["numpy", "torch", "jax", "numpy32"])
 def test_module_holds_only_what_it_calls(tmp_path: Path, backend: str) -> None:
     """Every def of the module is reachable from robustness; the case study and a one-operator spec
@@ -161,19 +167,60 @@ def test_module_holds_only_what_it_calls(tmp_path: Path, backend: str) -> None:
     simple = tmp_path / "f.strel"
     simple.write_text("signal x; spec phi = F[0,2] x > 0;")
     sizes = {}
-    # regression guards, not the targets (docs/lowering.md): the NumPy case study also carries the
-    # ball forms that teams of BALL_MIN_N agents and more take, since the team size is known at run time
-    for spec, limit in ((SPEC, 1600), (simple, 380)):
-        out = tmp_path / f"{spec.stem}_{backend}.py"
-        assert main(["compile", str(spec), "--backend", backend, "-o", str(out)]) == 0
+    for spec, flags, limit in ((SPEC, [], ANY_TEAM[backend]), (SPEC, ["--max-agents", "8"], 800), (simple, [], 300)):
+        out = tmp_path / f"{spec.stem}_{backend}_{len(flags)}.py"
+        assert main(["compile", str(spec), "--backend", backend, *flags, "-o", str(out)]) == 0
         text = out.read_text()
         assert defs_unreachable(text) == set(), spec
-        sizes[spec.stem] = len(text.splitlines())
-        assert sizes[spec.stem] < limit, (spec, sizes)
+        sizes[spec.stem, len(flags)] = len(text.splitlines())
+        assert sizes[spec.stem, len(flags)] < limit, (spec, flags, sizes)
         for absent in ("def escape(", "def until(", "def _simple_reach_counts(", "def _count_reach("):
             assert absent not in text, (spec, absent)
-    simple_text = (tmp_path / f"f_{backend}.py").read_text()
+    simple_text = (tmp_path / f"f_{backend}_0.py").read_text()
     assert "def reach(" not in simple_text and "class Bound" not in simple_text
+    small = (tmp_path / f"manet_{backend}_2.py").read_text()
+    for large in ("def np_ball(", "def np_sweep_blocks(", "def _sweep_blocks(", "def _static_sweep(",
+                  "def _sorted_sweep("):
+        assert large not in small, large
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch"])
+def test_module_for_a_team_size_equals_embedding_and_refuses_larger_teams(tmp_path: Path, backend: str) -> None:
+    """``--max-agents 7`` keeps only the forms teams of up to 7 agents take: the case study's values
+    are the embedding's bit for bit, and a larger team is a one-line error, not a wrong value."""
+    pytest.importorskip(backend)
+    out = tmp_path / f"manet7_{backend}.py"
+    assert main(["compile", str(SPEC), "--backend", backend, "--max-agents", "7", "-o", str(out)]) == 0
+    mod = load_module(out)
+    assert "teams: at most 7 agents" in mod.__doc__
+    m = compile_monitor(str(SPEC), backend=backend)
+    tr = load_npz(TRACE)
+    B = m._B
+    sig = {k: B.asarray(v) for k, v in tr.signals.items()}
+    edg = {k: B.asarray(v) for k, v in tr.edges.items()}
+    adj = B.asbool(tr.adjacency)
+    want = m.robustness(sig, tr.attributes, adj, edg)
+    values, team = mod.robustness(sig, tr.attributes, adj, edg)
+    np.testing.assert_array_equal(as_np(values), as_np(want.values))
+    np.testing.assert_array_equal(as_np(team), as_np(want.team))
+    big = random_trace(seed=1, T=3, N=9)
+    labels = {"role": np.array(["router", "endDevice", "coordinator"] * 3)}
+    signals = {"x": big.signals["x"], "y": big.signals["y"], "nearest": big.signals["x"]}
+    with pytest.raises(mod.TraceError, match=r"at most 7 agents \(strelc compile --max-agents\); the arrays have 9"):
+        mod.robustness({k: B.asarray(v) for k, v in signals.items()}, labels, B.asbool(big.adjacency),
+                       {"dist": B.asarray(big.edges["dist"])})
+    assert issubclass(mod.TraceError, mod.StrelError)
+
+
+def test_max_agents_must_be_positive(capsys: pytest.CaptureFixture[str]) -> None:
+    from strelc.codegen import generate
+    from strelc.diagnostics import StrelError
+
+    assert main(["compile", str(SPEC), "--max-agents", "0"]) == 2
+    assert "expected a positive number of agents, got '0'" in capsys.readouterr().err
+
+    with pytest.raises(StrelError, match="max_agents must be a positive integer"):
+        generate(compile_monitor(str(SPEC)), max_agents=0)
 
 
 def test_registered_backend_module_equals_embedding(tmp_path: Path) -> None:

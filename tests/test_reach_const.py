@@ -52,6 +52,7 @@ def general(monkeypatch: pytest.MonkeyPatch) -> Any:
     def run(fn: Any) -> Any:
         with monkeypatch.context() as mp:
             mp.setattr(spatial, "const_plan_of", lambda *a, **k: None)  # dense_const never applies
+            mp.setattr(spatial, "groups_fit", lambda *a, **k: False)  # (its test under exact semantics)
             return fn()
 
     return run

@@ -423,8 +423,9 @@ def robustness(signals, attributes, adjacency, edges=None):
     """
     edges = edges or {{}}
     shape = input_shape(B, signals, adjacency, edges, SIGNALS, EDGES)
-{team_check}    inp = prepare(B, shape, signal_names=SIGNALS, edge_names=EDGES, attribute_keys=ATTRIBUTES, signals=signals,
-                  attributes=attributes, adjacency=adjacency, edges=edges, agents_first={agents_first!r})
+{team_check}    inp = prepare(B, shape, signal_names=SIGNALS, edge_names=EDGES, attribute_keys=ATTRIBUTES,
+                  signals=signals, attributes=attributes, adjacency=adjacency, edges=edges,
+                  agents_first={agents_first!r})
     values, team = _run(dict(inp.signals), dict(inp.signs), inp.adjacency, dict(inp.edges), inp.zero,
                         hints={hints})
 {restore}    return {verdict}'''

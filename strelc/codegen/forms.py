@@ -157,7 +157,7 @@ def tables_for(calls: Iterable[tuple[int, Any]], B: Any, kp: Any, hints: dict[in
             problems = []
             for n in agents:
                 h = (UNKNOWN,) * n if values is None else tuple(values[k % len(values)] for k in range(n))
-                options = ([None] if none_ok else []) + ([(h, h)] if with_rho2 else [(h, None)])
+                options: list[Any] = ([None] if none_ok else []) + ([(h, h)] if with_rho2 else [(h, None)])
                 if i not in hints:
                     options = [None]
                 problems += _problems(spatial.ReachProblem, known | {"n": n}, {"hint": options})

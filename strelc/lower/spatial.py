@@ -322,7 +322,7 @@ def _hinted(p: ReachProblem) -> bool:
 
 def _const_ok(p: ReachProblem, B: Any) -> bool:
     return (_hinted(p) and not p.somewhere and p.hint[1] is not None and len(p.hint[1]) == p.n  # type: ignore[index]
-            and groups_fit(*p.hint)  # type: ignore[arg-type]
+            and groups_fit(p.hint[0], p.hint[1])  # type: ignore[index]
             and (p.params.beta is None or const_plan_of(p.hint, p.params.beta, p.bound.zero_ok, p.tiny) is not None))
 
 
