@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -84,6 +85,16 @@ def test_module_on_twelve_agents_equals_embedding(tmp_path: Path, semantics: str
     np.testing.assert_array_equal(team, want.team)
 
 
+def on_case_study(mod: Any, m: Any) -> tuple[Any, Any]:
+    """(the module's (values, team), the embedding's result) on the case-study trace, in the backend's arrays."""
+    tr = load_npz(TRACE)
+    B = m._B
+    sig = {k: B.asarray(v) for k, v in tr.signals.items()}
+    edg = {k: B.asarray(v) for k, v in tr.edges.items()}
+    adj = B.asbool(tr.adjacency)
+    return mod.robustness(sig, tr.attributes, adj, edg), m.robustness(sig, tr.attributes, adj, edg)
+
+
 @pytest.mark.parametrize("backend", ["torch", "jax"])
 def test_torch_and_jax_modules_equal_embedding(tmp_path: Path, backend: str) -> None:
     pytest.importorskip(backend)
@@ -93,13 +104,8 @@ def test_torch_and_jax_modules_equal_embedding(tmp_path: Path, backend: str) -> 
     assert top_imports(out.read_text()) <= ALLOWED
     mod = load_module(out)
     m = compile_monitor(str(SPEC), backend=backend, semantics="counting", beta=10.0)
+    (values, team), want = on_case_study(mod, m)
     tr = load_npz(TRACE)
-    B = m._B
-    sig = {k: B.asarray(v) for k, v in tr.signals.items()}
-    edg = {k: B.asarray(v) for k, v in tr.edges.items()}
-    adj = B.asbool(tr.adjacency)
-    want = m.robustness(sig, tr.attributes, adj, edg)
-    values, team = mod.robustness(sig, tr.attributes, adj, edg)
     np.testing.assert_allclose(as_np(values), as_np(want.values), rtol=0, atol=1e-12)
     np.testing.assert_allclose(as_np(team), as_np(want.team), rtol=0, atol=1e-12)
     ref = compile_monitor(str(SPEC), semantics="counting", beta=10.0)(tr)
@@ -194,13 +200,8 @@ def test_module_for_a_team_size_equals_embedding_and_refuses_larger_teams(tmp_pa
     mod = load_module(out)
     assert "teams: at most 7 agents" in mod.__doc__
     m = compile_monitor(str(SPEC), backend=backend)
-    tr = load_npz(TRACE)
     B = m._B
-    sig = {k: B.asarray(v) for k, v in tr.signals.items()}
-    edg = {k: B.asarray(v) for k, v in tr.edges.items()}
-    adj = B.asbool(tr.adjacency)
-    want = m.robustness(sig, tr.attributes, adj, edg)
-    values, team = mod.robustness(sig, tr.attributes, adj, edg)
+    (values, team), want = on_case_study(mod, m)
     np.testing.assert_array_equal(as_np(values), as_np(want.values))
     np.testing.assert_array_equal(as_np(team), as_np(want.team))
     big = random_trace(seed=1, T=3, N=9)
