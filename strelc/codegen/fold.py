@@ -245,6 +245,8 @@ def fold_functions(functions: Mapping[str, ast.FunctionDef], params: Mapping[str
                 continue
             before = ast.dump(f)
             new = _Fold(params, consts, sets).visit(_local_constants(_known_form(copy.deepcopy(f), forms)))
+            while _bound_constants(new):  # folding bound a local to a constant (``mapped = False``)
+                new = _Fold(params, consts, sets).visit(_local_constants(new))
             assert isinstance(new, ast.FunctionDef)
             if not new.body:
                 new.body = [ast.Pass()]
@@ -315,18 +317,22 @@ def _known_form(fn: ast.FunctionDef, forms: Mapping[str, Mapping[str, Any]]) -> 
     return ast.fix_missing_locations(fn)
 
 
+def _bound_constants(fn: ast.AST) -> dict[str, ast.stmt]:
+    """The statements of ``fn``'s body ``name = <constant>`` whose name it binds nowhere else."""
+    if not isinstance(fn, ast.FunctionDef):
+        return {}
+    stores = _stores(fn)
+    return {s.targets[0].id: s for s in fn.body
+            if isinstance(s, ast.Assign) and len(s.targets) == 1 and isinstance(s.targets[0], ast.Name)
+            and constant(s.value) is not _NO_VALUE and stores.get(s.targets[0].id) == 1}
+
+
 def _local_constants(fn: ast.FunctionDef) -> ast.FunctionDef:
     """``fn`` with each local bound once, by a statement of its body ``name = <constant>``, read as
     that constant (and the assignment dropped)."""
-    stores = _stores(fn)
-    values: dict[str, Any] = {}
-    drop: list[ast.stmt] = []
-    for s in fn.body:
-        if isinstance(s, ast.Assign) and len(s.targets) == 1 and isinstance(s.targets[0], ast.Name):
-            name, v = s.targets[0].id, constant(s.value)
-            if v is not _NO_VALUE and stores.get(name) == 1:
-                values[name] = v
-                drop.append(s)
+    found = _bound_constants(fn)
+    values = {name: constant(s.value) for name, s in found.items() if isinstance(s, ast.Assign)}
+    drop = list(found.values())
     if not values:
         return fn
     fn.body = [_Substitute(values).visit(s) for s in fn.body if s not in drop] or [ast.Pass()]
