@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from strelc.learn.jobs import RELABEL, JobSpec, Record
+from strelc.learn.jobs import RELABEL, JobSpec, Record, solved_record
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
@@ -85,7 +85,7 @@ def policy_of(data: bytes) -> Controller:
 def relabel_job(s: Scenario, seed: int, policy: bytes, iterations: int = 100, fallback: str = "pso+sqp") -> Record:
     """Seed ``seed``'s start: the controller's closed loop, then SQP from its controls (step 1)."""
     from strelc.learn.closed_loop import closed_loop, score
-    from strelc.synth import EPS_MIN, Problem, solve
+    from strelc.synth import Problem, solve
 
     t0 = time.perf_counter()
     ctl = policy_of(policy)
@@ -96,16 +96,12 @@ def relabel_job(s: Scenario, seed: int, policy: bytes, iterations: int = 100, fa
     if not r.satisfied and fallback != "none":
         other = solve(Problem.from_scenario(s, seed=seed), fallback, seed=seed)
         r = other if other.robustness > r.robustness else r
-    return {"seed": seed, "status": "ok", "error": "", "method": r.method,
-            "initial": np.asarray(problem.initial, dtype=np.float64),
-            "positions": np.asarray(r.trace.positions, dtype=np.float64),
-            "controls": np.asarray(r.controls, dtype=np.float64),
-            "robustness": float(r.robustness), "exact_robustness": float(r.exact_robustness),
-            "satisfied": bool(r.satisfied), "kept": bool(r.robustness >= EPS_MIN), "cost": float(r.cost),
-            "seconds": time.perf_counter() - t0, "compile_seconds": float(r.compile_seconds),
-            "policy_positions": np.asarray(own[0], dtype=np.float64),
-            "policy_exact_robustness": float(verdict["exact_robustness"][0]),
-            "policy_satisfied": bool(verdict["satisfied"][0])}
+    rec = solved_record(seed, problem, r, t0)
+    if rec["status"] == "ok":  # the whole job's time, the controller's run beside the plan
+        rec |= {"seconds": time.perf_counter() - t0, "policy_positions": np.asarray(own[0], dtype=np.float64),
+                "policy_exact_robustness": float(verdict["exact_robustness"][0]),
+                "policy_satisfied": bool(verdict["satisfied"][0])}
+    return rec
 
 
 def relabel_config(options: dict[str, Any]) -> dict[str, Any]:

@@ -118,7 +118,7 @@ def run_job(spec: JobSpec, seed: int) -> Record:
     pin_threads(spec.threads, torch=spec.backend == "torch")
     t0 = time.perf_counter()
     try:
-        from strelc.synth import EPS_MIN, Problem, solve
+        from strelc.synth import Problem, solve
 
         s = scenario_of(spec)
         if spec.method == MPC and spec.optimizer is None:
@@ -130,21 +130,28 @@ def run_job(spec: JobSpec, seed: int) -> Record:
         problem = Problem.from_scenario(s, seed=seed, backend=spec.backend)
         method = spec.optimizer if spec.optimizer is not None else spec.method
         r = solve(problem, method, seed=seed, **dict(spec.options))
-        values = {"robustness": r.robustness, "exact_robustness": r.exact_robustness, "cost": r.cost}
-        # the exact robustness may be infinite (an empty set under the definition's semantics); NaN is a failure
-        bad = [k for k, v in values.items() if (np.isnan(v) if k == "exact_robustness" else not np.isfinite(v))]
-        if bad or not np.all(np.isfinite(r.controls)):
-            what = ", ".join(bad) if bad else "controls"
-            return failed(seed, f"non-finite {what}", time.perf_counter() - t0)
-        return {"seed": seed, "status": "ok", "error": "", "method": r.method,
-                "initial": np.asarray(problem.initial, dtype=np.float64),
-                "positions": np.asarray(r.trace.positions, dtype=np.float64),
-                "controls": np.asarray(r.controls, dtype=np.float64),
-                "robustness": float(r.robustness), "exact_robustness": float(r.exact_robustness),
-                "satisfied": bool(r.satisfied), "kept": bool(r.robustness >= EPS_MIN), "cost": float(r.cost),
-                "seconds": float(r.seconds), "compile_seconds": float(r.compile_seconds)}
+        return solved_record(seed, problem, r, t0)
     except Exception as e:  # a failed job is data, not a crash of the run
         return _failure(seed, e, time.perf_counter() - t0)
+
+
+def solved_record(seed: int, problem: Any, r: Any, t0: float) -> Record:
+    """The record of an optimiser's Result ``r`` for ``problem`` (a failure when a value is not finite)."""
+    from strelc.synth import EPS_MIN
+
+    values = {"robustness": r.robustness, "exact_robustness": r.exact_robustness, "cost": r.cost}
+    # the exact robustness may be infinite (an empty set under the definition's semantics); NaN is a failure
+    bad = [k for k, v in values.items() if (np.isnan(v) if k == "exact_robustness" else not np.isfinite(v))]
+    if bad or not np.all(np.isfinite(r.controls)):
+        what = ", ".join(bad) if bad else "controls"
+        return failed(seed, f"non-finite {what}", time.perf_counter() - t0)
+    return {"seed": seed, "status": "ok", "error": "", "method": r.method,
+            "initial": np.asarray(problem.initial, dtype=np.float64),
+            "positions": np.asarray(r.trace.positions, dtype=np.float64),
+            "controls": np.asarray(r.controls, dtype=np.float64),
+            "robustness": float(r.robustness), "exact_robustness": float(r.exact_robustness),
+            "satisfied": bool(r.satisfied), "kept": bool(r.robustness >= EPS_MIN), "cost": float(r.cost),
+            "seconds": float(r.seconds), "compile_seconds": float(r.compile_seconds)}
 
 
 def _mpc_job(s: Scenario, seed: int, noise: float = 0.0) -> Record:
