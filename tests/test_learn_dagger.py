@@ -85,3 +85,8 @@ def test_dagger_cli_checks_are_one_line(tmp_path: Path, capsys: pytest.CaptureFi
         assert main(["train", str(ds), "--out", str(tmp_path / "m.pt"), *argv]) == 1
         err = capsys.readouterr().err.strip()
         assert "\n" not in err and match in err, err
+    assert main(["train", str(ds), "--out", str(tmp_path / "m.pt"), "--dagger", "1", "--start",
+                 str(tmp_path / "missing.pt")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "no such model file" in err, err
+    assert not (tmp_path / "m.pt.dagger").exists()  # nothing made for a run that cannot start

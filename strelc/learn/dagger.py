@@ -190,12 +190,17 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
 
     out = Path(out)
     work = out.with_name(out.name + ".dagger")
-    if restart and work.exists():
-        shutil.rmtree(work)
-    work.mkdir(parents=True, exist_ok=True)
     data = load_dataset(dataset_dir)
     scenario = data.scenario()
     first = work / "r0.pt"
+    if start is not None:  # one-line errors for a missing or foreign model, as strelc train --start gives
+        d0 = _read_model(start)
+        if d0["scenario"] != data.manifest["scenario"]:
+            raise _error(f"{start} was trained for scenario '{d0['scenario'].get('name')}', not for the dataset "
+                         f"{dataset_dir} ('{data.manifest['scenario'].get('name')}')")
+    if restart and work.exists():
+        shutil.rmtree(work)
+    work.mkdir(parents=True, exist_ok=True)
     if not first.exists():
         if start is not None:
             shutil.copyfile(start, first)
