@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 HELP = "train an LSTM controller (state history -> next control) on a dataset made by strelc dataset"
 
@@ -84,7 +85,11 @@ def run(args: argparse.Namespace) -> int:
     from strelc.learn.controller import TrainSettings, train_controller
     from strelc.learn.store import load_dataset
 
-    load_dataset(args.dataset)  # one-line error before torch is imported
+    data = load_dataset(args.dataset)  # one-line error before torch is imported
+    if args.start is not None:  # and for a missing or mismatched model, before any progress bar
+        from strelc.learn.controller import start_model
+
+        start_model(args.start, data)
     from tqdm import tqdm
 
     settings = TrainSettings(epochs=args.epochs, seed=args.seed, hidden=args.hidden, layers=args.layers, lr=args.lr,
@@ -92,10 +97,12 @@ def run(args: argparse.Namespace) -> int:
                              threads=args.threads, finetune_steps=args.finetune, finetune_lr=args.finetune_lr,
                              finetune_starts=args.finetune_starts, finetune_validate=args.finetune_validate,
                              finetune_batch=args.finetune_batch, finetune_margin=args.finetune_margin)
-    bar = tqdm(total=args.epochs, disable=args.quiet or args.start is not None, unit="epoch", desc="train",
-               dynamic_ncols=True)
+    # imitation runs unless --start reuses a model's; every DAgger round imitates again
+    bar = tqdm(total=args.epochs, disable=args.quiet or (args.start is not None and not args.dagger), unit="epoch",
+               desc="train", dynamic_ncols=True)
 
-    def progress(trainer: object, epoch: int, logs: dict[str, float]) -> None:
+    def progress(trainer: Any, epoch: int, logs: dict[str, float]) -> None:
+        bar.total = trainer.config.epochs  # the first training's, then each round's
         bar.n = epoch
         bar.set_postfix(train=f"{logs['train']:.4g}", val=f"{logs.get('val', float('nan')):.4g}", refresh=False)
         bar.refresh()
@@ -120,7 +127,6 @@ def run(args: argparse.Namespace) -> int:
 
             rounds = DaggerSettings(rounds=args.dagger, starts=args.dagger_starts, epochs=args.dagger_epochs,
                                     lr=args.dagger_lr, copies=args.dagger_copies, noise=args.dagger_noise)
-            bar.total = args.epochs if args.start is None else args.dagger_epochs
             out = dagger(args.dataset, args.out, settings, rounds, start=args.start, progress=not args.quiet,
                          executor=make_executor(args.executor, args.workers, args.scheduler),
                          callbacks=(progress,), finetune_callback=tuning, restart=args.restart)

@@ -149,11 +149,8 @@ def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], se
             start: str | os.PathLike[str], restart: bool, callback: Any) -> dict[str, Any]:
     """Fine-tune a stored model again (its imitation kept) and store the result as ``out``."""
     data = load_dataset(dataset_dir)
-    d = _read_model(start)  # one-line errors for a missing or foreign file
+    d = start_model(start, data)
     base = controller_from_dict(d)
-    if d["scenario"] != data.manifest["scenario"]:
-        raise TrainError(f"{start} was trained for scenario '{d['scenario'].get('name')}', not for the dataset "
-                         f"{dataset_dir} ('{data.manifest['scenario'].get('name')}')")
     model = base.torch_model
     assert isinstance(model, LSTMController)
     out = Path(out)
@@ -172,6 +169,16 @@ def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], se
     return {"start": str(start), "finetune_steps": settings.finetune_steps,
             **({"finetune_objective": tuned["objective"][-1], "best_step": tuned["best_step"],
                 "val_success": max(tuned["val_success"], default=None)} if tuned else {})}
+
+
+def start_model(start: str | os.PathLike[str], data: Any) -> dict[str, Any]:
+    """The stored dict of the model ``--start`` names, checked to be made for ``data``'s scenario
+    (one-line errors for a missing, foreign or mismatched file)."""
+    d = _read_model(start)
+    if d["scenario"] != data.manifest["scenario"]:
+        raise TrainError(f"{start} was trained for scenario '{d['scenario'].get('name')}', not for the dataset "
+                         f"{data.root} ('{data.manifest['scenario'].get('name')}')")
+    return d
 
 
 @contextmanager

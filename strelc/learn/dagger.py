@@ -35,7 +35,7 @@ import io
 import os
 import shutil
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -151,6 +151,7 @@ def round_sequences(scenario: Scenario, folders: list[Path], settings: DaggerSet
     """Positions, control targets and row ids of every relabelled start in ``folders`` (the rounds
     so far): the plans, the controller's runs and the noisy runs, all labelled (step 2)."""
     from strelc.learn.store import load_dataset
+    from strelc.learn.trainer import TrainError
 
     qs, us, ids = [], [], []
     for i, folder in enumerate(folders):
@@ -165,14 +166,8 @@ def round_sequences(scenario: Scenario, folders: list[Path], settings: DaggerSet
         seeds = np.array([r["seed"] for r in rows], dtype=np.int64)
         ids += [seeds] * (2 + settings.copies)
     if not qs:
-        raise _error("no relabelled start satisfied the spec; nothing to learn from")
+        raise TrainError("DAgger: no relabelled start satisfied the spec; nothing to learn from")
     return np.concatenate(qs), np.concatenate(us), np.concatenate(ids)
-
-
-def _error(message: str) -> Exception:
-    from strelc.learn.trainer import TrainError
-
-    return TrainError(f"DAgger: {message}")
 
 
 # ------------------------------------------------------------------ the rounds
@@ -183,7 +178,7 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
     """Run the rounds (see the module doc); ``out`` gets the best round's model."""
     import torch
 
-    from strelc.learn.controller import _read_model, train_controller
+    from strelc.learn.controller import _read_model, start_model, train_controller
     from strelc.learn.generate import generate
     from strelc.learn.store import load_dataset
     from strelc.traces import atomic_write
@@ -193,11 +188,8 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
     data = load_dataset(dataset_dir)
     scenario = data.scenario()
     first = work / "r0.pt"
-    if start is not None:  # one-line errors for a missing or foreign model, as strelc train --start gives
-        d0 = _read_model(start)
-        if d0["scenario"] != data.manifest["scenario"]:
-            raise _error(f"{start} was trained for scenario '{d0['scenario'].get('name')}', not for the dataset "
-                         f"{dataset_dir} ('{data.manifest['scenario'].get('name')}')")
+    if start is not None:  # checked before anything is made
+        start_model(start, data)
     if restart and work.exists():
         shutil.rmtree(work)
     work.mkdir(parents=True, exist_ok=True)
@@ -221,12 +213,13 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
         t0 = time.perf_counter()
         generate(spec, work / f"relabel-r{r}", seeds, executor, progress=progress, desc=f"relabel {r}")
         relabelled = time.perf_counter() - t0
-        entry = _train_round(scenario, work, r, previous, settings, rounds, callbacks, finetune_callback)
+        d = torch.load(io.BytesIO(previous), weights_only=True)
+        entry = _train_round(scenario, work, r, d, hashlib.sha256(previous).hexdigest(), settings, rounds,
+                             callbacks, finetune_callback)
         recs = load_dataset(work / f"relabel-r{r}").records()
         entry |= {"relabel_seconds": relabelled, "starts": len(recs),
                   "policy_success": float(np.mean([x.get("policy_satisfied", False) for x in recs])),
                   "label_success": float(np.mean([x["status"] == "ok" and x["satisfied"] for x in recs]))}
-        d = torch.load(io.BytesIO(previous), weights_only=True)
         d["history"] = {**d.get("history", {}), "dagger_round": entry}
         d["state_dict"] = entry.pop("_state_dict")
         d["dagger"] = asdict(rounds)
@@ -235,22 +228,22 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
     return _choose(work, out, log, scenario, settings)
 
 
-def _train_round(scenario: Scenario, work: Path, r: int, previous: bytes, settings: TrainSettings,
-                 rounds: DaggerSettings, callbacks: tuple[Any, ...], finetune_callback: Any) -> dict[str, Any]:
-    """Step 3 of round r: imitation from the previous weights on every round's sequences, then fine-tuning."""
-    import torch
-
+def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any], previous_sha256: str,
+                 settings: TrainSettings, rounds: DaggerSettings, callbacks: tuple[Any, ...],
+                 finetune_callback: Any) -> dict[str, Any]:
+    """Step 3 of round r: imitation from the previous round's weights (its stored dict) on every round's
+    sequences, then fine-tuning."""
     from strelc.learn.controller import _threads, _tune_model, controller_from_dict
     from strelc.learn.finetune import validation_success
     from strelc.learn.trainer import SequenceData, TrainConfig, Trainer, adam, cosine
 
-    base = controller_from_dict(torch.load(io.BytesIO(previous), weights_only=True))
+    base = controller_from_dict(previous)
     model, norm = _lstm(base), base.normalizer
     q, u, ids = round_sequences(scenario, [work / f"relabel-r{i}" for i in range(1, r + 1)], rounds, settings.seed + r)
-    cfg = TrainConfig(**{f.name: getattr(settings, f.name) for f in fields(TrainConfig)})
-    cfg = TrainConfig(**{**asdict(cfg), "epochs": rounds.epochs, "seed": settings.seed + r, "keep_best": False})
+    cfg = replace(TrainConfig(**{f.name: getattr(settings, f.name) for f in fields(TrainConfig)}),
+                  epochs=rounds.epochs, seed=settings.seed + r, keep_best=False)
     trainer = Trainer(lambda: model, optimizer=adam(rounds.lr), schedule=cosine, callbacks=callbacks, config=cfg)
-    meta = {"dagger": asdict(rounds), "round": r, "previous": hashlib.sha256(previous).hexdigest()}
+    meta = {"dagger": asdict(rounds), "round": r, "previous": previous_sha256}
     t0 = time.perf_counter()
     history = trainer.fit(SequenceData(norm.sequence(q), norm.targets(u), ids),
                           checkpoint=work / f"r{r}.pt.ckpt", meta=meta)
