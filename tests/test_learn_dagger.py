@@ -15,7 +15,7 @@ from strelc.agents import load_scenario
 from strelc.cli import main
 from strelc.learn.closed_loop import closed_loop, score
 from strelc.learn.controller import TrainSettings, load_controller
-from strelc.learn.dagger import FIRST_SEED, DaggerSettings, dagger, tracking_runs
+from strelc.learn.dagger import FIRST_SEED, DaggerSettings, dagger, learnt_folders, tracking_runs
 from strelc.learn.store import load_dataset
 
 
@@ -46,6 +46,13 @@ def test_tracking_targets_step_back_onto_the_plan() -> None:
     np.testing.assert_array_equal(noisy_q, again_q)  # seeded
     steps = np.diff(noisy_q[3:, :, ctrl], axis=1)
     assert 0 < np.abs(steps - noisy_u[3:]).max() < 0.2 and np.all(np.abs(steps) <= 0.2 + 1e-12)
+
+
+def test_the_window_keeps_the_last_rounds_relabel_sets(tmp_path: Path) -> None:
+    names = {w: [p.name for p in learnt_folders(tmp_path, 5, w)] for w in (0, 1, 3, 9)}
+    assert names[0] == names[9] == [f"relabel-r{i}" for i in range(1, 6)]
+    assert names[1] == ["relabel-r5"] and names[3] == ["relabel-r3", "relabel-r4", "relabel-r5"]
+    assert [p.name for p in learnt_folders(tmp_path, 2, 3)] == ["relabel-r1", "relabel-r2"]
 
 
 def test_a_round_relabels_the_controllers_runs_and_resumes(tmp_path: Path) -> None:
@@ -81,6 +88,7 @@ def test_dagger_cli_checks_are_one_line(tmp_path: Path, capsys: pytest.CaptureFi
     ds = straight_line_dataset(tmp_path / "ds", n=2)
     for argv, match in ((["--dagger", "-1"], "--dagger and --dagger-copies must be >= 0"),
                         (["--workers", "2"], "run the DAgger relabelling; give --dagger"),
+                        (["--dagger", "1", "--dagger-window", "-1"], "--dagger-noise and --dagger-window >= 0"),
                         (["--dagger", "1", "--scheduler", "tcp://x:1"], "--scheduler needs --executor dask")):
         assert main(["train", str(ds), "--out", str(tmp_path / "m.pt"), *argv]) == 1
         err = capsys.readouterr().err.strip()

@@ -48,6 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="noisy tracking runs learnt per relabelled start (2)")
     g.add_argument("--dagger-noise", type=float, default=0.03, metavar="SIGMA",
                    help="std of the noise on each step of those runs (0.03)")
+    g.add_argument("--dagger-window", type=int, default=0, metavar="W",
+                   help="each round's imitation learns the last W rounds' relabelled starts (default 0: all so far); "
+                        "caps a round's cost as the rounds add up")
     g.add_argument("--workers", type=int, default=None, metavar="K", help="relabelling processes (default: all cores)")
     g.add_argument("--executor", default="local", choices=("local", "dask", "serial"),
                    help="where the relabelling jobs run: local processes (default), a Dask cluster, this process")
@@ -72,9 +75,9 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.val_fraction < 1:
         raise StrelError(f"strelc train: --val-fraction must be in [0, 1), got {args.val_fraction}")
     if args.dagger < 0 or args.dagger_starts < 1 or args.dagger_epochs < 1 or args.dagger_copies < 0 \
-            or not args.dagger_lr > 0 or args.dagger_noise < 0:
+            or not args.dagger_lr > 0 or args.dagger_noise < 0 or args.dagger_window < 0:
         raise StrelError("strelc train: --dagger and --dagger-copies must be >= 0, --dagger-starts and "
-                         "--dagger-epochs >= 1, --dagger-lr > 0 and --dagger-noise >= 0")
+                         "--dagger-epochs >= 1, --dagger-lr > 0, --dagger-noise and --dagger-window >= 0")
     if args.dagger == 0 and (args.executor != "local" or args.workers is not None or args.scheduler):
         raise StrelError("strelc train: --workers, --executor and --scheduler run the DAgger relabelling; "
                          "give --dagger")
@@ -126,7 +129,8 @@ def run(args: argparse.Namespace) -> int:
             from strelc.learn.executors import make_executor
 
             rounds = DaggerSettings(rounds=args.dagger, starts=args.dagger_starts, epochs=args.dagger_epochs,
-                                    lr=args.dagger_lr, copies=args.dagger_copies, noise=args.dagger_noise)
+                                    lr=args.dagger_lr, copies=args.dagger_copies, noise=args.dagger_noise,
+                                    window=args.dagger_window)
             out = dagger(args.dataset, args.out, settings, rounds, start=args.start, progress=not args.quiet,
                          executor=make_executor(args.executor, args.workers, args.scheduler),
                          callbacks=(progress,), finetune_callback=tuning, restart=args.restart)

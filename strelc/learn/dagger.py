@@ -18,8 +18,8 @@ visits.  Each round here works on both (docs/learning.md, "DAgger"):
 
    one the controller's own run (the states it really visits), and ``copies`` runs of that
    target with Gaussian noise ``noise`` added to each executed step (DART).
-3. **train**: imitation from the current weights on the sequences of every round so far
-   (``epochs``, Adam ``lr``, cosine-annealed), then the fine-tuning stage of
+3. **train**: imitation from the current weights on the sequences of every round so far, or of
+   the last ``window`` rounds (``epochs``, Adam ``lr``, cosine-annealed), then the fine-tuning stage of
    :mod:`strelc.learn.finetune` when ``finetune_steps`` > 0.
 
 Round r's model is ``OUT.dagger/r{r}.pt`` (round 0: plain ``strelc train``, or ``--start``).  A
@@ -64,6 +64,7 @@ class DaggerSettings:
     noise: float = 0.03  # std of the noise added to each executed step of those runs
     iterations: int = 100  # SQP iterations of the relabelling
     fallback: str = "pso+sqp"  # where SQP from the controller fails ("none": drop the start)
+    window: int = 0  # imitation learns the last ``window`` rounds' relabelled starts (0: every round so far)
 
 
 # ------------------------------------------------------------------ step 1: the relabel job
@@ -239,7 +240,7 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
 
     base = controller_from_dict(previous)
     model, norm = _lstm(base), base.normalizer
-    q, u, ids = round_sequences(scenario, [work / f"relabel-r{i}" for i in range(1, r + 1)], rounds, settings.seed + r)
+    q, u, ids = round_sequences(scenario, learnt_folders(work, r, rounds.window), rounds, settings.seed + r)
     cfg = replace(TrainConfig(**{f.name: getattr(settings, f.name) for f in fields(TrainConfig)}),
                   epochs=rounds.epochs, seed=settings.seed + r, keep_best=False)
     trainer = Trainer(lambda: model, optimizer=adam(rounds.lr), schedule=cosine, callbacks=callbacks, config=cfg)
@@ -265,6 +266,12 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
     (work / f"r{r}.pt.tune.ckpt").unlink(missing_ok=True)
     entry["_state_dict"] = model.state_dict()
     return entry
+
+
+def learnt_folders(work: Path, r: int, window: int = 0) -> list[Path]:
+    """The relabel sets round r learns: every round's so far, or the last ``window`` rounds'."""
+    first = max(1, r - window + 1) if window else 1
+    return [work / f"relabel-r{i}" for i in range(first, r + 1)]
 
 
 def _save(d: dict[str, Any], f: Any) -> None:
