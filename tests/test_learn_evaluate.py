@@ -52,6 +52,12 @@ def test_closed_loop_is_reproducible_and_batched_equals_single(model: Path, tmp_
     alone = np.concatenate([closed_loop(s, ctl, q[None])[0] for q in q0])
     # float32 steps: one team takes BLAS's vector product, a batch the matrix one (another summation order)
     np.testing.assert_allclose(together, alone, atol=1e-6)
+    # the folded network and its steppers are made once per controller: a later run starts from a zero
+    # state and gives what a freshly loaded controller gives
+    assert ctl.cache
+    np.testing.assert_array_equal(closed_loop(s, ctl, q0[:1])[0], alone[:1])
+    np.testing.assert_array_equal(closed_loop(s, ctl, q0)[0], together)
+    np.testing.assert_array_equal(closed_loop(s, load_controller(model), q0[3:4])[0], alone[3:4])
     import torch
 
     from strelc.learn.finetune import torch_closed_loop

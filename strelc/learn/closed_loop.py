@@ -5,11 +5,14 @@ step k the network reads z[k] (the team's positions at k, normalised, and k / H)
 LSTM state holding z[0..k-1], outputs u[k], the bounds clip it and the dynamics apply it.
 The connection graph at step k is a function of the positions at k only, so it is computed
 for all steps after the loop, vectorised (the same graphs a step-by-step recomputation
-gives); the monitors then score the whole trajectory.
+gives); the monitors then score the whole trajectory.  The network, with the input scaling and
+the fixed agents folded into it, and its stepper are made once per controller and kept on it,
+so a trajectory costs its steps only.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -69,26 +72,27 @@ def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
     if disturbance is not None and (not simple or np.shape(disturbance) != (B, H, nc, 2)):
         raise StrelError(f"a disturbance needs single_integrator dynamics and shape {(B, H, nc, 2)}, "
                          f"not {dyn.model} and {np.shape(disturbance)}")
-    lo, hi = (None, None) if dyn.bounds is None else (np.asarray(dyn.bounds.lo), np.asarray(dyn.bounds.hi))
-    first, biases, head = _folded(ctl, q, ctrl, H)
-    step = ctl.net.stepper(B, first, head)
+    lo, hi = (np.asarray(-np.inf), np.asarray(np.inf)) if dyn.bounds is None else \
+        (np.asarray(dyn.bounds.lo), np.asarray(dyn.bounds.hi))
+    prep = _prepared(ctl, ctrl, H)
+    biases = prep.biases(q)
+    step = prep.stepper(B)
     qc = q[:, ctrl]
     moving = np.empty((B, H + 1, nc, 2))
     controls = np.empty((B, H, nc, 2))
     moving[:, 0] = qc
-    norm = ctl.normalizer
-    pairs = _pair_offsets(q, ctrl, norm.pairs) if norm.controlled is not None else None
-    x = np.empty((B, 2 * nc + norm.n_distances))  # what the folded first layer reads
-    clip = lo is not None and hi is not None and dyn.bounds is not None and dyn.bounds.mode == "clip"
+    pairs = None if prep.pair_matrix is None else (prep.pair_matrix, prep.pair_offsets(q))
+    x = np.empty((B, 2 * nc + ctl.normalizer.n_distances))  # what the folded first layer reads
+    clip = dyn.bounds is not None and dyn.bounds.mode == "clip"
     for k in range(H):
         x[:, : 2 * nc] = qc.reshape(B, 2 * nc)
         if pairs is not None:  # pair_distances of the team now, as one small product on the moving agents
             diff = np.matmul(pairs[0], qc)
             diff += pairs[1]
             np.hypot(diff[..., 0], diff[..., 1], out=x[:, 2 * nc:])
-        y = step(x, biases[k]).reshape(B, nc, 2)
-        if clip:  # the usual case, in as few calls as the step allows
-            np.clip(y, lo, hi, out=controls[:, k])
+        y = step(x, biases[:, k]).reshape(B, nc, 2)
+        if clip:  # the usual case, in as few calls as the step allows (two ufuncs: np.clip's wrapper costs more)
+            np.minimum(np.maximum(y, lo, out=controls[:, k]), hi, out=controls[:, k])
         else:
             controls[:, k] = y if dyn.bounds is None else _admissible(dyn, y.astype(np.float64))
         if simple:
@@ -103,55 +107,78 @@ def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
     return positions, controls
 
 
-def _pair_offsets(q0: np.ndarray, ctrl: list[int],
-                  pairs: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """The differences q[src] - q[dst] of :func:`strelc.learn.features.pair_distances` as A @ q_c + offset:
-    A (P, nc) has +1 / -1 where src / dst is a moving agent, the offset (B, P, 2) holds the fixed agents'
-    positions (they never move in closed loop)."""
-    src, dst = pairs
-    where = {a: i for i, a in enumerate(ctrl)}
-    A = np.zeros((len(src), len(ctrl)))
-    offset = np.zeros((len(q0), len(src), 2))
-    for p, (a, b) in enumerate(zip(src, dst, strict=True)):
-        for agent, sign in ((a, 1.0), (b, -1.0)):
-            if agent in where:
-                A[p, where[agent]] += sign
-            else:
-                offset[:, p] += sign * q0[:, agent]
-    return A, offset
-
-
-def _folded(ctl: Controller, q0: np.ndarray, ctrl: list[int],
-            H: int) -> tuple[tuple[np.ndarray, np.ndarray], list[np.ndarray], Any]:
-    """The network with its input and output scaling folded into the weights (the same function).
+class _Prepared:
+    """A controller's network with its input and output scaling folded into the weights (the same
+    function), for one set of moving agents and horizon; made once per controller (and thread).
 
     The first layer reads z = ((q - mean) / std, k / H); the agents that do not move and the
-    clock enter it only through its bias, so per team and step it becomes a bias, and the layer
-    reads the controlled agents' raw positions only.  The head absorbs the control scale.
-    The distance features' scaling is folded the same way; the layer then reads
-    [controlled positions, raw distances].
-    Returns ((first-layer weights, its unfolded bias), one folded bias (B, 4h) per step, (head weights, head bias)).
+    clock enter it only through its bias, so per team and step it becomes a bias
+    (:meth:`biases`), and the layer reads the controlled agents' raw positions only.  The head
+    absorbs the control scale.  The distance features' scaling is folded the same way; the
+    layer then reads [controlled positions, raw distances], and the pair differences
+    q[src] - q[dst] of :func:`strelc.learn.features.pair_distances` are ``pair_matrix @ q_c``
+    plus the fixed agents' part (:meth:`pair_offsets`).
     """
-    net, norm = ctl.net, ctl.normalizer
-    w0, b0 = net.layers[0]
-    n2 = norm.mean.size
-    inv = 1.0 / norm.std.reshape(-1)
-    wq = w0[:n2] * inv[:, None]
-    const = b0 - (norm.mean.reshape(-1) * inv) @ w0[:n2]
-    nd = norm.n_distances
-    rows_d = slice(n2 + 1, n2 + 1 + nd)  # the distance features (none for a model without them)
-    wd = w0[rows_d]
-    if nd:
-        assert norm.d_mean is not None and norm.d_std is not None
-        wd = wd / norm.d_std[:, None]
-        const = const - (norm.d_mean / norm.d_std) @ w0[rows_d]
-    cols = np.array([2 * i + c for i in ctrl for c in (0, 1)])
-    fixed = np.setdiff1d(np.arange(n2), cols)
-    team = const + q0.reshape(len(q0), n2)[:, fixed] @ wq[fixed]
-    biases = [team + (k / norm.horizon) * w0[n2] for k in range(H)]
-    scale = np.tile(norm.u_scale, len(ctrl))
-    first = np.concatenate([wq[cols], wd, w0[n2 + 1 + nd:]])
-    return (first, const), biases, (net.head_w * scale, net.head_b * scale)
+
+    def __init__(self, ctl: Controller, ctrl: list[int], H: int) -> None:
+        net, norm = ctl.net, ctl.normalizer
+        w0, b0 = net.layers[0]
+        n2 = norm.mean.size
+        inv = 1.0 / norm.std.reshape(-1)
+        wq = w0[:n2] * inv[:, None]
+        const = b0 - (norm.mean.reshape(-1) * inv) @ w0[:n2]
+        nd = norm.n_distances
+        rows_d = slice(n2 + 1, n2 + 1 + nd)  # the distance features (none for a model without them)
+        wd = w0[rows_d]
+        if nd:
+            assert norm.d_mean is not None and norm.d_std is not None
+            wd = wd / norm.d_std[:, None]
+            const = const - (norm.d_mean / norm.d_std) @ w0[rows_d]
+        cols = np.array([2 * i + c for i in ctrl for c in (0, 1)])
+        self.fixed = np.setdiff1d(np.arange(n2), cols)
+        self.w_fixed, self.const, self.n2 = wq[self.fixed], const, n2
+        self.clock = (np.arange(H) / norm.horizon)[:, None] * w0[n2]  # (H, 4h)
+        scale = np.tile(norm.u_scale, len(ctrl))
+        self.first = (np.concatenate([wq[cols], wd, w0[n2 + 1 + nd:]]), const)
+        self.head = (net.head_w * scale, net.head_b * scale)
+        self.net = net
+        self._steppers: dict[int, Any] = {}
+        self.pair_matrix: np.ndarray | None = None
+        if norm.controlled is not None:
+            src, dst = norm.pairs
+            where = {a: i for i, a in enumerate(ctrl)}
+            self.pair_matrix = np.zeros((len(src), len(ctrl)))
+            self.fixed_signs = np.zeros((len(src), norm.n_agents))
+            for p, (a, b) in enumerate(zip(src, dst, strict=True)):
+                for agent, sign in ((a, 1.0), (b, -1.0)):
+                    if agent in where:
+                        self.pair_matrix[p, where[agent]] += sign
+                    else:
+                        self.fixed_signs[p, agent] += sign
+
+    def biases(self, q0: np.ndarray) -> np.ndarray:
+        """The first layer's bias (B, H, 4h) per team and step: the fixed agents and the clock."""
+        team = self.const + q0.reshape(len(q0), self.n2)[:, self.fixed] @ self.w_fixed
+        return team[:, None] + self.clock
+
+    def pair_offsets(self, q0: np.ndarray) -> np.ndarray:
+        """The fixed agents' part (B, P, 2) of the pair differences (they never move in closed loop)."""
+        return np.matmul(self.fixed_signs, q0)
+
+    def stepper(self, batch: int) -> Any:
+        """The stepper for ``batch`` teams, its state zeroed (made once per batch size)."""
+        if batch not in self._steppers:
+            self._steppers[batch] = self.net.stepper(batch, self.first, self.head)
+        step = self._steppers[batch]
+        step.reset()
+        return step
+
+
+def _prepared(ctl: Controller, ctrl: list[int], H: int) -> _Prepared:
+    key = (tuple(ctrl), H, threading.get_ident())  # a stepper's buffers are its own: one per thread
+    if key not in ctl.cache:
+        ctl.cache[key] = _Prepared(ctl, ctrl, H)
+    return ctl.cache[key]
 
 
 def _admissible(dyn: Any, u: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -201,6 +201,7 @@ class Controller:
     scenario: dict[str, Any]
     info: dict[str, Any]
     torch_model: torch.nn.Module
+    cache: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)  # closed loop's folded network
 
 
 def load_controller(path: str | os.PathLike[str]) -> Controller:

@@ -115,6 +115,12 @@ class LSTMStepper:
         self.y = np.empty((*lead, self.head_w.shape[1]), dtype=self.dtype)
         self.single = batch == 1
 
+    def reset(self) -> None:
+        """Zero the LSTM state, for a new run."""
+        self.buffer[...] = 0
+        for c in self.c:
+            c[...] = 0
+
     def __call__(self, x: np.ndarray, bias0: np.ndarray | None = None) -> np.ndarray:
         np.copyto(self.x, x[0] if self.single and np.ndim(x) == 2 else x, casting="same_kind")
         for i, (w, inp, z, c, tmp, h) in enumerate(zip(self.weights, self.inputs, self.z, self.c, self.tmp, self.h,
