@@ -81,6 +81,10 @@ def test_a_round_relabels_the_controllers_runs_and_resumes(tmp_path: Path) -> No
     best = load_controller(tmp_path / "m.pt")
     assert best.info["history"]["dagger_best_round"] == out["best_round"]
     assert best.info["history"]["dagger"][0]["starts"] == 3
+    import torch
+
+    stored = torch.load(work / "r1.pt", weights_only=True)  # the round keeps what it ran
+    assert stored["dagger"]["epochs"] == 3 and stored["train"]["finetune_validate"] == 8
     assert (tmp_path / "m.dagger.png").stat().st_size > 1000
 
 

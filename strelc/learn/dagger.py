@@ -83,7 +83,8 @@ def policy_of(data: bytes) -> Controller:
     return _POLICIES[key]
 
 
-def relabel_job(s: Scenario, seed: int, policy: bytes, iterations: int = 100, fallback: str = "pso+sqp") -> Record:
+def relabel_job(s: Scenario, seed: int, policy: bytes, iterations: int = DaggerSettings.iterations,
+                fallback: str = DaggerSettings.fallback) -> Record:
     """Seed ``seed``'s start: the controller's closed loop, then SQP from its controls (step 1)."""
     from strelc.learn.closed_loop import closed_loop, score
     from strelc.synth import Problem, solve
@@ -109,8 +110,8 @@ def relabel_config(options: dict[str, Any]) -> dict[str, Any]:
     """The relabelling's effective settings, for the dataset manifest."""
     from strelc.synth.sqp import SQP
 
-    return {"sqp": asdict(SQP(iterations=int(options.get("iterations", 100)))),
-            "fallback": str(options.get("fallback", "pso+sqp"))}
+    return {"sqp": asdict(SQP(iterations=int(options.get("iterations", DaggerSettings.iterations)))),
+            "fallback": str(options.get("fallback", DaggerSettings.fallback))}
 
 
 # ------------------------------------------------------------------ step 2: what the network learns
@@ -223,7 +224,8 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
                   "label_success": float(np.mean([x["status"] == "ok" and x["satisfied"] for x in recs]))}
         d["history"] = {**d.get("history", {}), "dagger_round": entry}
         d["state_dict"] = entry.pop("_state_dict")
-        d["dagger"] = asdict(rounds)
+        d["dagger"] = asdict(rounds)  # what this round ran (the settings may change between runs)
+        d["train"] = {**d.get("train", {}), **{k: v for k, v in asdict(settings).items() if k.startswith("finetune")}}
         atomic_write(model_path, functools.partial(_save, d))
         log.append(entry)
     return _choose(work, out, log, scenario, settings)
@@ -262,6 +264,7 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
     entry["finetune_seconds"] = time.perf_counter() - t0
     if val is not None:
         entry["val_success"] = validation_success(scenario, model, norm, val)
+        entry["val_starts"] = len(val)
     (work / f"r{r}.pt.ckpt").unlink(missing_ok=True)
     (work / f"r{r}.pt.tune.ckpt").unlink(missing_ok=True)
     entry["_state_dict"] = model.state_dict()
@@ -297,16 +300,24 @@ def validation_starts(scenario: Scenario, settings: TrainSettings) -> np.ndarray
 
 def _choose(work: Path, out: Path, log: list[dict[str, Any]], scenario: Scenario,
             settings: TrainSettings) -> dict[str, Any]:
-    """Copy the round with the best validation success (the last without validation) to ``out``."""
+    """Copy the round with the best validation success (the last without validation) to ``out``; a round
+    validated on another number of starts (an earlier run's ``--finetune-validate``) is scored again."""
 
     from strelc.learn.controller import _read_model, controller_from_dict
     from strelc.learn.finetune import validation_success
     from strelc.traces import atomic_write
 
     val = validation_starts(scenario, settings)
-    base = controller_from_dict(_read_model(work / "r0.pt"))
-    rates = [validation_success(scenario, _lstm(base), base.normalizer, val) if val is not None else 0.0]
-    rates += [float(e.get("val_success", 0.0)) for e in log]
+
+    def rate(r: int) -> float:  # the round's own score where it used these starts, else scored again
+        if val is None:
+            return 0.0
+        if r and log[r - 1].get("val_starts") == len(val):
+            return float(log[r - 1]["val_success"])
+        c = controller_from_dict(_read_model(work / f"r{r}.pt"))
+        return validation_success(scenario, _lstm(c), c.normalizer, val)
+
+    rates = [rate(r) for r in range(len(log) + 1)]
     best = int(np.argmax(rates)) if val is not None else len(log)
     d = _read_model(work / f"r{best}.pt")
     d["history"] = {**d.get("history", {}), "dagger": [{k: v for k, v in e.items() if not k.startswith("_")}
