@@ -105,6 +105,8 @@ def run(args: argparse.Namespace) -> int:
                desc="train", dynamic_ncols=True)
 
     def progress(trainer: Any, epoch: int, logs: dict[str, float]) -> None:
+        if epoch < bar.n:  # a DAgger round's imitation begins: its own elapsed time and rate
+            bar.reset()
         bar.total = trainer.config.epochs  # the first training's, then each round's
         bar.n = epoch
         bar.set_postfix(train=f"{logs['train']:.4g}", val=f"{logs.get('val', float('nan')):.4g}", refresh=False)
@@ -116,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
     last: dict[str, str] = {}  # the latest validation, shown until the next
 
     def tuning(step: int, logs: dict[str, float]) -> None:
+        if step < tune.n:  # a DAgger round's fine-tuning begins
+            tune.reset()
         tune.n = step
         if "val_success" in logs:
             last["val_strict"] = f"{logs['val_success']:.3f}"
