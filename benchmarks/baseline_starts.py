@@ -41,6 +41,7 @@ def main() -> None:
            "mean_robustness": float(smooth.mean()), "mean_exact_robustness": float(exact.mean())}
     print(json.dumps(out, indent=1))
     path = Path(__file__).parent / "results" / f"baseline_starts-{Path(args.scenario).stem}-{args.seed}-{args.n}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=1) + "\n")
 
 
