@@ -5,7 +5,8 @@
 
 Straight lines to the goal disc, arriving at step 12 (``table1.baseline``), from the starts that
 ``strelc evaluate`` uses (seeds S..S+N-1, ``strelc.learn.closed_loop.initial_states``): the row a
-results table of the learned controller carries beside it.  Prints the rates and writes
+results table of the learned controller carries beside it, rated as ``strelc evaluate`` rates
+its runs (``strelc.learn.closed_loop.rates``).  Prints the rates and writes
 benchmarks/results/baseline_starts-SCENARIO-SEED-N.json.
 """
 
@@ -22,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from table1 import baseline
 
 from strelc.agents import load_scenario
-from strelc.learn.closed_loop import initial_states
+from strelc.learn.closed_loop import initial_states, rates
 
 
 def main() -> None:
@@ -33,12 +34,9 @@ def main() -> None:
     args = ap.parse_args()
     s = load_scenario(args.scenario)
     rows = [baseline(s, q0) for q0 in initial_states(s, range(args.seed, args.seed + args.n))]
-    smooth = np.array([r["robustness"] for r in rows])
-    exact = np.array([r["exact_robustness"] for r in rows])
+    values = {k: np.array([r[k] for r in rows]) for k in ("robustness", "exact_robustness", "satisfied")}
     out = {"scenario": args.scenario, "n": args.n, "seeds": [args.seed, args.seed + args.n - 1],
-           "success_rate": float(np.mean([r["satisfied"] for r in rows])),
-           "success_rate_smooth": float(np.mean(smooth >= 0.001)),
-           "mean_robustness": float(smooth.mean()), "mean_exact_robustness": float(exact.mean())}
+           **rates(values["robustness"], values["exact_robustness"], values["satisfied"])}
     print(json.dumps(out, indent=1))
     path = Path(__file__).parent / "results" / f"baseline_starts-{Path(args.scenario).stem}-{args.seed}-{args.n}.json"
     path.parent.mkdir(parents=True, exist_ok=True)

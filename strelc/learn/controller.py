@@ -160,8 +160,7 @@ def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], se
     if settings.finetune_steps:
         tuned = history["finetune"] = _tune(data, model, base.normalizer, settings, out, restart, callback, meta)
     file = {**d, "state_dict": model.state_dict(), "history": history,
-            "train": {**d.get("train", {}), **{k: v for k, v in asdict(settings).items() if k.startswith("finetune")}},
-            "start": str(start)}
+            "train": tuned_train_settings(d, settings), "start": str(start)}
     atomic_write(out, lambda f: torch.save(file, f))
     if history.get("train"):
         plot_history(history, out.with_suffix(".loss.png"))
@@ -169,6 +168,12 @@ def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], se
     return {"start": str(start), "finetune_steps": settings.finetune_steps,
             **({"finetune_objective": tuned["objective"][-1], "best_step": tuned["best_step"],
                 "val_success": max(tuned["val_success"], default=None)} if tuned else {})}
+
+
+def tuned_train_settings(d: dict[str, Any], settings: TrainSettings) -> dict[str, Any]:
+    """A stored model's ``train`` settings with the fine-tuning ones of ``settings``: what a model
+    fine-tuned again (``--start``, or a DAgger round) was last trained with."""
+    return {**d.get("train", {}), **{k: v for k, v in asdict(settings).items() if k.startswith("finetune")}}
 
 
 def start_model(start: str | os.PathLike[str], data: Any) -> dict[str, Any]:

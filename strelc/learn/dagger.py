@@ -151,7 +151,8 @@ def tracking_runs(scenario: Scenario, plans: np.ndarray, own: np.ndarray, copies
 def round_sequences(scenario: Scenario, folders: list[Path], settings: DaggerSettings,
                     seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Positions, control targets and row ids of every relabelled start in ``folders`` (the rounds
-    so far): the plans, the controller's runs and the noisy runs, all labelled (step 2)."""
+    learnt, :func:`learnt_folders`): the plans, the controller's runs and the noisy runs, all
+    labelled (step 2)."""
     from strelc.learn.store import load_dataset
     from strelc.learn.trainer import TrainError
 
@@ -180,7 +181,7 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
     """Run the rounds (see the module doc); ``out`` gets the best round's model."""
     import torch
 
-    from strelc.learn.controller import _read_model, start_model, train_controller
+    from strelc.learn.controller import _read_model, start_model, train_controller, tuned_train_settings
     from strelc.learn.generate import generate
     from strelc.learn.store import load_dataset
     from strelc.traces import atomic_write
@@ -225,7 +226,7 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
         d["history"] = {**d.get("history", {}), "dagger_round": entry}
         d["state_dict"] = entry.pop("_state_dict")
         d["dagger"] = asdict(rounds)  # what this round ran (the settings may change between runs)
-        d["train"] = {**d.get("train", {}), **{k: v for k, v in asdict(settings).items() if k.startswith("finetune")}}
+        d["train"] = tuned_train_settings(d, settings)
         atomic_write(model_path, functools.partial(_save, d))
         log.append(entry)
     return _choose(work, out, log, scenario, settings)
