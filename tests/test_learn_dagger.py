@@ -15,7 +15,7 @@ from strelc.agents import load_scenario
 from strelc.cli import main
 from strelc.learn.closed_loop import closed_loop, score
 from strelc.learn.controller import TrainSettings, load_controller
-from strelc.learn.dagger import FIRST_SEED, DaggerSettings, dagger, learnt_folders, tracking_runs
+from strelc.learn.dagger import FIRST_SEED, DaggerSettings, dagger, learnt_folders, round_sequences, tracking_runs
 from strelc.learn.store import load_dataset
 
 
@@ -53,6 +53,30 @@ def test_the_window_keeps_the_last_rounds_relabel_sets(tmp_path: Path) -> None:
     assert names[0] == names[9] == [f"relabel-r{i}" for i in range(1, 6)]
     assert names[1] == ["relabel-r5"] and names[3] == ["relabel-r3", "relabel-r4", "relabel-r5"]
     assert [p.name for p in learnt_folders(tmp_path, 2, 3)] == ["relabel-r1", "relabel-r2"]
+
+
+def test_focus_learns_the_failed_starts_more_often(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    s = load_scenario(SCENARIO)
+    plans = plans_of(s, range(3))
+    ctrl = list(s.controlled)
+    records = [{"seed": 10 + i, "status": "ok", "satisfied": i != 2, "positions": plans[i],
+                "controls": np.diff(plans[i][:, ctrl], axis=0), "policy_positions": plans[i],
+                "policy_satisfied": i != 1} for i in range(3)]  # start 1: the controller failed; 2: no label
+
+    class Folder:
+        def records(self) -> list[dict[str, object]]:
+            return records
+
+    import strelc.learn.store
+
+    monkeypatch.setattr(strelc.learn.store, "load_dataset", lambda folder: Folder())
+    per_start = 2 + 2  # the plan, the controller's run, two noisy runs
+    for focus, want in ((1, {10: per_start, 11: per_start}), (3, {10: per_start, 11: 3 * per_start})):
+        q, u, ids = round_sequences(s, [tmp_path], DaggerSettings(copies=2, focus=focus), seed=0)
+        assert dict(zip(*np.unique(ids, return_counts=True))) == want and len(q) == len(u) == len(ids)
+    q, _, ids = round_sequences(s, [tmp_path], DaggerSettings(copies=2, noise=0.03, focus=3), seed=0)
+    noisy = q[ids == 11][-6:]  # the failed start's six noisy runs differ from each other
+    assert len({np.round(x, 9).tobytes() for x in noisy}) == 6
 
 
 def test_a_round_relabels_the_controllers_runs_and_resumes(tmp_path: Path) -> None:
@@ -93,6 +117,7 @@ def test_dagger_cli_checks_are_one_line(tmp_path: Path, capsys: pytest.CaptureFi
     for argv, match in ((["--dagger", "-1"], "--dagger and --dagger-copies must be >= 0"),
                         (["--workers", "2"], "run the DAgger relabelling; give --dagger"),
                         (["--dagger", "1", "--dagger-window", "-1"], "--dagger-noise and --dagger-window >= 0"),
+                        (["--dagger", "1", "--dagger-focus", "0"], "--dagger-epochs and --dagger-focus >= 1"),
                         (["--dagger", "1", "--scheduler", "tcp://x:1"], "--scheduler needs --executor dask")):
         assert main(["train", str(ds), "--out", str(tmp_path / "m.pt"), *argv]) == 1
         err = capsys.readouterr().err.strip()

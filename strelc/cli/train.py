@@ -51,6 +51,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--dagger-window", type=int, default=0, metavar="W",
                    help="each round's imitation learns the last W rounds' relabelled starts (default 0: all so far); "
                         "caps a round's cost as the rounds add up")
+    g.add_argument("--dagger-focus", type=int, default=1, metavar="K",
+                   help="learn each relabelled start where the controller failed K times, with fresh noisy runs "
+                        "(default 1)")
     g.add_argument("--workers", type=int, default=None, metavar="K", help="relabelling processes (default: all cores)")
     g.add_argument("--executor", default="local", choices=("local", "dask", "serial"),
                    help="where the relabelling jobs run: local processes (default), a Dask cluster, this process")
@@ -75,9 +78,10 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.val_fraction < 1:
         raise StrelError(f"strelc train: --val-fraction must be in [0, 1), got {args.val_fraction}")
     if args.dagger < 0 or args.dagger_starts < 1 or args.dagger_epochs < 1 or args.dagger_copies < 0 \
-            or not args.dagger_lr > 0 or args.dagger_noise < 0 or args.dagger_window < 0:
-        raise StrelError("strelc train: --dagger and --dagger-copies must be >= 0, --dagger-starts and "
-                         "--dagger-epochs >= 1, --dagger-lr > 0, --dagger-noise and --dagger-window >= 0")
+            or not args.dagger_lr > 0 or args.dagger_noise < 0 or args.dagger_window < 0 \
+            or args.dagger_focus < 1:
+        raise StrelError("strelc train: --dagger and --dagger-copies must be >= 0, --dagger-starts, --dagger-epochs "
+                         "and --dagger-focus >= 1, --dagger-lr > 0, --dagger-noise and --dagger-window >= 0")
     if args.dagger == 0 and (args.executor != "local" or args.workers is not None or args.scheduler):
         raise StrelError("strelc train: --workers, --executor and --scheduler run the DAgger relabelling; "
                          "give --dagger")
@@ -102,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
                              finetune_batch=args.finetune_batch, finetune_margin=args.finetune_margin)
     # imitation runs unless --start reuses a model's; every DAgger round imitates again
     bar = tqdm(total=args.epochs, disable=args.quiet or (args.start is not None and not args.dagger), unit="epoch",
-               desc="train", dynamic_ncols=True)
+               desc="train", dynamic_ncols=True, delay=1e-3)  # delay: no bar for a stage that never runs
 
     def progress(trainer: Any, epoch: int, logs: dict[str, float]) -> None:
         if epoch < bar.n:  # a DAgger round's imitation begins: its own elapsed time and rate
@@ -113,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         bar.refresh()
 
     tune = tqdm(total=args.finetune, disable=args.quiet or not args.finetune, unit="step", desc="finetune",
-                dynamic_ncols=True)
+                dynamic_ncols=True, delay=1e-3)
 
     last: dict[str, str] = {}  # the latest validation, shown until the next
 
@@ -134,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
 
             rounds = DaggerSettings(rounds=args.dagger, starts=args.dagger_starts, epochs=args.dagger_epochs,
                                     lr=args.dagger_lr, copies=args.dagger_copies, noise=args.dagger_noise,
-                                    window=args.dagger_window)
+                                    window=args.dagger_window, focus=args.dagger_focus)
             out = dagger(args.dataset, args.out, settings, rounds, start=args.start, progress=not args.quiet,
                          executor=make_executor(args.executor, args.workers, args.scheduler),
                          callbacks=(progress,), finetune_callback=tuning, restart=args.restart)

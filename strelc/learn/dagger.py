@@ -17,7 +17,9 @@ visits.  Each round here works on both (docs/learning.md, "DAgger"):
        u_k = admissible((q*_{k+1} - q_k) / dt)        (the step back onto the plan)
 
    one the controller's own run (the states it really visits), and ``copies`` runs of that
-   target with Gaussian noise ``noise`` added to each executed step (DART).
+   target with Gaussian noise ``noise`` added to each executed step (DART).  A start where the
+   controller failed the spec is learnt ``focus`` times (with fresh noise each time), so the few
+   states that still go wrong weigh more than the many it already handles.
 3. **train**: imitation from the current weights on the sequences of every round so far, or of
    the last ``window`` rounds (``epochs``, Adam ``lr``, cosine-annealed), then the fine-tuning stage of
    :mod:`strelc.learn.finetune` when ``finetune_steps`` > 0.
@@ -65,6 +67,7 @@ class DaggerSettings:
     iterations: int = 100  # SQP iterations of the relabelling
     fallback: str = "pso+sqp"  # where SQP from the controller fails ("none": drop the start)
     window: int = 0  # imitation learns the last ``window`` rounds' relabelled starts (0: every round so far)
+    focus: int = 1  # a start the controller failed is learnt ``focus`` times, each with its own noisy runs
 
 
 # ------------------------------------------------------------------ step 1: the relabel job
@@ -152,13 +155,14 @@ def round_sequences(scenario: Scenario, folders: list[Path], settings: DaggerSet
                     seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Positions, control targets and row ids of every relabelled start in ``folders`` (the rounds
     learnt, :func:`learnt_folders`): the plans, the controller's runs and the noisy runs, all
-    labelled (step 2)."""
+    labelled (step 2); a start the controller failed ``settings.focus`` times."""
     from strelc.learn.store import load_dataset
     from strelc.learn.trainer import TrainError
 
     qs, us, ids = [], [], []
     for i, folder in enumerate(folders):
         rows = [r for r in load_dataset(folder).records() if r["status"] == "ok" and r["satisfied"]]
+        rows = [r for r in rows for _ in range(1 if r.get("policy_satisfied", True) else settings.focus)]
         if not rows:
             continue
         plans = np.stack([r["positions"] for r in rows])
