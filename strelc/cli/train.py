@@ -108,12 +108,16 @@ def run(args: argparse.Namespace) -> int:
     bar = tqdm(total=args.epochs, disable=args.quiet or (args.start is not None and not args.dagger), unit="epoch",
                desc="train", dynamic_ncols=True, delay=1e-3)  # delay: no bar for a stage that never runs
 
+    begun: set[str] = set()  # the stages whose first report came: a bar's clock starts there, not at launch
+
     def progress(trainer: Any, epoch: int, logs: dict[str, float]) -> None:
-        if epoch < bar.n:  # a DAgger round's imitation begins: its own elapsed time and rate
+        if epoch < bar.n or "train" not in begun:  # an imitation begins (each DAgger round's): its own time and rate
+            begun.add("train")
             bar.reset()
         bar.total = trainer.config.epochs  # the first training's, then each round's
         bar.n = epoch
-        bar.set_postfix(train=f"{logs['train']:.4g}", val=f"{logs.get('val', float('nan')):.4g}", refresh=False)
+        shown = {k: f"{logs[k]:.4g}" for k in ("train", "val") if k in logs}  # a DAgger round has no val split
+        bar.set_postfix(shown, refresh=False)
         bar.refresh()
 
     tune = tqdm(total=args.finetune, disable=args.quiet or not args.finetune, unit="step", desc="finetune",
@@ -122,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
     last: dict[str, str] = {}  # the latest validation, shown until the next
 
     def tuning(step: int, logs: dict[str, float]) -> None:
-        if step < tune.n:  # a DAgger round's fine-tuning begins
+        if step < tune.n or "tune" not in begun:  # a fine-tuning begins
+            begun.add("tune")
             tune.reset()
         tune.n = step
         if "val_success" in logs:
