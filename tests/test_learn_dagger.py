@@ -73,7 +73,7 @@ def test_focus_learns_the_failed_starts_more_often(tmp_path: Path, monkeypatch: 
     per_start = 2 + 2  # the plan, the controller's run, two noisy runs
     for focus, want in ((1, {10: per_start, 11: per_start}), (3, {10: per_start, 11: 3 * per_start})):
         q, u, ids = round_sequences(s, [tmp_path], DaggerSettings(copies=2, focus=focus), seed=0)
-        assert dict(zip(*np.unique(ids, return_counts=True))) == want and len(q) == len(u) == len(ids)
+        assert dict(zip(*np.unique(ids, return_counts=True), strict=True)) == want and len(q) == len(u) == len(ids)
     q, _, ids = round_sequences(s, [tmp_path], DaggerSettings(copies=2, noise=0.03, focus=3), seed=0)
     noisy = q[ids == 11][-6:]  # the failed start's six noisy runs differ from each other
     assert len({np.round(x, 9).tobytes() for x in noisy}) == 6

@@ -164,6 +164,57 @@ def test_finetuning_resumes_to_the_same_weights_and_keeps_the_best_validated(mod
                  checkpoint=tmp_path / "b.ckpt")
 
 
+def test_the_score_function_estimate_is_the_gradient_of_the_expected_reward() -> None:
+    """A reward flat in the control (a step at 0.5) has no pathwise gradient; the estimate of
+    d/dtheta E[1(theta + noise > 0.5)] for noise N(0, 0.1^2) at theta = 0.4 is phi(-1) / 0.1 = 2.42."""
+    import torch
+
+    from strelc.learn.finetune import score_function_objective
+
+    gen = torch.Generator().manual_seed(0)
+    theta = torch.tensor(0.4, dtype=torch.float64, requires_grad=True)
+    sigma, S, K = 0.1, 4000, 4
+    noise = torch.randn(S, K, 1, generator=gen, dtype=torch.float64) * sigma
+    rewards = ((theta.detach() + noise[..., 0]) > 0.5).double()
+    def mean() -> torch.Tensor:
+        return theta * torch.ones(S, K, 1, dtype=torch.float64)
+
+    (grad,) = torch.autograd.grad(score_function_objective(rewards, noise, mean(), sigma), theta)
+    want = float(np.exp(-0.5) / np.sqrt(2 * np.pi) / sigma)
+    assert abs(float(grad) - want) < 0.1, (float(grad), want)  # seeds 0-4 give 2.37-2.45
+    same = torch.ones(S, K, dtype=torch.float64)  # every run of a start scores the same: no gradient
+    (zero,) = torch.autograd.grad(score_function_objective(same, noise, mean(), sigma), theta)
+    assert float(zero) == 0.0
+    with pytest.raises(ValueError, match="at least two runs"):
+        score_function_objective(rewards[:, :1], noise[:, :1], mean()[:, :1], sigma)
+
+
+def test_exploration_changes_the_fine_tuning_reproducibly(model: Path, tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    import copy
+
+    import torch
+
+    from strelc.learn.finetune import TuneSettings, finetune
+
+    s, ctl = load_scenario(SCENARIO), load_controller(model)
+
+    def tuned(explore: float) -> list[torch.Tensor]:
+        m = copy.deepcopy(ctl.torch_model)
+        cfg = TuneSettings(steps=3, batch=4, lr=3e-3, validate=0, seed=1, explore=explore, explore_starts=3,
+                           explore_runs=2, explore_weight=1.0)
+        finetune(s, m, ctl.normalizer, settings=cfg)
+        return list(m.state_dict().values())
+
+    plain, a, b = tuned(0.0), tuned(0.05), tuned(0.05)
+    assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))  # seeded: the same noise again
+    assert max(float((x - y).abs().max()) for x, y in zip(plain, a, strict=True)) > 1e-6
+    assert main(["train", str(model.parent / "ds"), "--out", str(tmp_path / "t.pt"), "--start", str(model),
+                 "--finetune", "2", "--finetune-explore", "-0.1"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--finetune-explore" in err, err
+
+
 def test_train_start_fine_tunes_a_stored_model(model: Path, tmp_path: Path) -> None:
     assert main(["train", str(model.parent / "ds"), "--out", str(tmp_path / "t.pt"), "--start", str(model),
                  "--finetune", "2", "--finetune-validate", "8", "--quiet"]) == 0

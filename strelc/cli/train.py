@@ -34,6 +34,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--finetune-batch", type=int, default=64, metavar="B", help="teams per fine-tuning step (64)")
     p.add_argument("--finetune-margin", type=float, default=0.05, metavar="M",
                    help="cap on each team's robustness in the fine-tuning objective (0.05)")
+    p.add_argument("--finetune-explore", type=float, default=0.0, metavar="SIGMA",
+                   help="add a score-function term from noisy runs (noise std SIGMA on each control) that gives a "
+                        "gradient where the robustness is flat in the positions (default 0: off; 0.03 on the hard "
+                        "layout)")
+    p.add_argument("--finetune-explore-weight", type=float, default=0.3, metavar="W",
+                   help="that term's weight in the objective (0.3)")
     p.add_argument("--start", metavar="MODEL.pt",
                    help="reuse this model's imitation (trained on the same dataset): only fine-tune it")
     g = p.add_argument_group("DAgger rounds (docs/learning.md, \"DAgger\")")
@@ -67,9 +73,10 @@ def run(args: argparse.Namespace) -> int:
     from strelc.diagnostics import StrelError
 
     if args.finetune < 0 or not args.finetune_lr > 0 or args.finetune_validate < 0 or args.finetune_batch < 1 \
-            or not args.finetune_margin > 0:
-        raise StrelError("strelc train: --finetune and --finetune-validate must be >= 0, --finetune-batch >= 1, "
-                         "--finetune-lr and --finetune-margin > 0")
+            or not args.finetune_margin > 0 or not args.finetune_explore >= 0 or not args.finetune_explore_weight >= 0:
+        raise StrelError("strelc train: --finetune, --finetune-validate, --finetune-explore and "
+                         "--finetune-explore-weight must be >= 0, --finetune-batch >= 1, --finetune-lr and "
+                         "--finetune-margin > 0")
     if args.start is not None and not (args.finetune or args.dagger):
         raise StrelError("strelc train: --start reuses a model's imitation to fine-tune it; give --finetune STEPS "
                          "or --dagger ROUNDS")
@@ -103,7 +110,9 @@ def run(args: argparse.Namespace) -> int:
                              batch_size=args.batch_size, val_fraction=args.val_fraction, keep=args.keep,
                              threads=args.threads, finetune_steps=args.finetune, finetune_lr=args.finetune_lr,
                              finetune_starts=args.finetune_starts, finetune_validate=args.finetune_validate,
-                             finetune_batch=args.finetune_batch, finetune_margin=args.finetune_margin)
+                             finetune_batch=args.finetune_batch, finetune_margin=args.finetune_margin,
+                             finetune_explore=args.finetune_explore,
+                             finetune_explore_weight=args.finetune_explore_weight)
     # imitation runs unless --start reuses a model's; every DAgger round imitates again
     bar = tqdm(total=args.epochs, disable=args.quiet or (args.start is not None and not args.dagger), unit="epoch",
                desc="train", dynamic_ncols=True, delay=1e-3)  # delay: no bar for a stage that never runs

@@ -45,6 +45,8 @@ class TrainSettings(TrainConfig):
     finetune_validate: int = 256  # validation starts; the fine-tuned weights with the best strict success are kept
     finetune_batch: int = 64  # teams rolled out per fine-tuning step
     finetune_margin: float = 0.05  # cap on each team's robustness in the fine-tuning objective
+    finetune_explore: float = 0.0  # > 0: std of the fine-tuning's exploration noise (the score-function term)
+    finetune_explore_weight: float = 0.3  # that term's weight
 
 
 def sequences(dataset_dir: str | os.PathLike[str], keep: str = "smooth") -> tuple[Any, dict[str, np.ndarray]]:
@@ -140,7 +142,8 @@ def _tune_model(scenario: Any, model: LSTMController, norm: Normalizer, settings
 
     tune = TuneSettings(steps=settings.finetune_steps, batch=settings.finetune_batch, lr=settings.finetune_lr,
                         margin=settings.finetune_margin, starts=settings.finetune_starts,
-                        validate=settings.finetune_validate, seed=settings.seed)
+                        validate=settings.finetune_validate, seed=settings.seed, explore=settings.finetune_explore,
+                        explore_weight=settings.finetune_explore_weight)
     return finetune(scenario, model, norm, seeds, tune, callback=callback,
                     checkpoint=out.with_name(out.name + ".tune.ckpt"), meta=meta)
 

@@ -7,6 +7,9 @@ the scenario's smooth monitor, and the weights moved to raise
     mean over teams of  min(rho~(team), margin) - gamma * sum ||u||^2
 
 (the cap ``margin`` stops teams that already satisfy the spec with room from dominating).
+With ``explore`` > 0 a score-function term is added (:func:`exploration_objective`): the gradient
+through the positions is zero wherever the robustness is set by which routes exist rather than
+by their lengths (a lost router link on the hard layout), and noisy runs give one there.
 Initial states are fresh draws from the scenario's sampler at every step (seeds below
 TRAIN_SEEDS), or the dataset's own; the held-out evaluation states (seeds 1000000..) stay
 unseen.  The weights kept are those with the highest strict success on a fixed validation
@@ -21,7 +24,7 @@ import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import torch
@@ -34,11 +37,29 @@ if TYPE_CHECKING:
     from strelc.learn.model import LSTMController
 
 
+class Loop(NamedTuple):
+    """A torch closed loop: positions (B, T, N, 2), admissible controls (B, H, nc, 2), the network's
+    inputs (B, H, F) and the exploration noise added to its controls (B, H, nc, 2; zeros without)."""
+
+    positions: torch.Tensor
+    controls: torch.Tensor
+    inputs: torch.Tensor
+    noise: torch.Tensor
+
+
 def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalizer,
                       q0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Positions (B, T, N, 2) and admissible controls (B, H, nc, 2) of the closed loop, differentiable
     (single-integrator steps q += dt u; the network reads the normalised z[k] of
     :mod:`strelc.learn.features`, unfolded)."""
+    loop = run_loop(scenario, model, norm, q0)
+    return loop.positions, loop.controls
+
+
+def run_loop(scenario: Scenario, model: LSTMController, norm: Normalizer, q0: torch.Tensor, sigma: float = 0.0,
+             generator: torch.Generator | None = None) -> Loop:
+    """The closed loop of :func:`torch_closed_loop`; with ``sigma`` > 0, N(0, sigma^2) noise is added to
+    each control before the bounds apply (the exploration of :func:`exploration_objective`)."""
     from strelc.backends import get_backend
 
     B = get_backend("torch")
@@ -49,7 +70,7 @@ def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalize
     mean = torch.as_tensor(norm.mean, dtype=q0.dtype)
     std = torch.as_tensor(norm.std, dtype=q0.dtype)
     scale = torch.as_tensor(norm.u_scale, dtype=q0.dtype)
-    q, state, qs, us = q0, None, [q0], []
+    q, state, qs, us, zs, es = q0, None, [q0], [], [], []
     reads_distances = norm.controlled is not None and norm.d_mean is not None and norm.d_std is not None
     if reads_distances:  # the distance features' pairs and scaling, made once
         pairs = norm.pairs
@@ -60,11 +81,54 @@ def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalize
             parts.append((pair_distances(q, pairs) - d_mean) / d_std)
         z = torch.cat(parts, dim=1)
         y, state = model(z[:, None].float(), state)
-        u = scenario.dynamics.admissible(B, y[:, 0].double().reshape(len(q), nc, 2) * scale)
+        eps = torch.zeros(len(q), nc, 2, dtype=q0.dtype)
+        if sigma > 0:
+            eps = torch.randn(len(q), nc, 2, generator=generator, dtype=q0.dtype) * sigma
+        u = scenario.dynamics.admissible(B, y[:, 0].double().reshape(len(q), nc, 2) * scale + eps)
         q = q + scenario.dynamics.dt * torch.einsum("nc,bcd->bnd", place, u)
         qs.append(q)
         us.append(u)
-    return torch.stack(qs, dim=1), torch.stack(us, dim=1)
+        zs.append(z)
+        es.append(eps)
+    return Loop(torch.stack(qs, dim=1), torch.stack(us, dim=1), torch.stack(zs, dim=1), torch.stack(es, dim=1))
+
+
+def score_function_objective(rewards: torch.Tensor, noise: torch.Tensor, mean: torch.Tensor,
+                             sigma: float) -> torch.Tensor:
+    """A surrogate whose gradient is the score-function (REINFORCE) estimate of the gradient of the
+    expected reward, for controls drawn as N(mean, sigma^2) around the network's (Williams, 1992).
+
+    ``rewards`` (S, K): K noisy runs from each of S starts; ``noise`` (S, K, ...) the draws and
+    ``mean`` (S, K, ...) the network's controls (with gradient) on those runs.  Each run's baseline
+    is the mean reward of the other K - 1 runs from its start, so a start whose runs all score
+    the same adds nothing.  The gradient of log N(mean_old + noise; mean, sigma^2) at mean =
+    mean_old is noise / sigma^2, hence the product below."""
+    S, K = rewards.shape
+    if K < 2:
+        raise ValueError("the leave-one-out baseline needs at least two runs per start")
+    advantage = (rewards - (rewards.sum(1, keepdim=True) - rewards) / (K - 1)).detach()
+    inner = (noise.detach() * mean).reshape(S, K, -1).sum(-1) / sigma ** 2
+    return (advantage * inner).mean()
+
+
+def exploration_objective(scenario: Scenario, model: LSTMController, norm: Normalizer, monitor: Any,
+                          q0: torch.Tensor, cfg: TuneSettings, generator: torch.Generator) -> torch.Tensor:
+    """The exploration term of the fine-tuning objective: ``cfg.explore_runs`` noisy closed loops from
+    each start of ``q0`` (std ``cfg.explore``), each rewarded with its capped smooth robustness, and
+    :func:`score_function_objective` of them.  Where the robustness is flat in the positions (a
+    route that is missing, not short) the pathwise gradient is zero; this one is not."""
+    from strelc.agents.rollout import trace_of
+
+    runs = cfg.explore_runs
+    with torch.no_grad():
+        loop = run_loop(scenario, model, norm, q0.repeat_interleave(runs, 0), cfg.explore, generator)
+        rob = monitor(trace_of(scenario, loop.positions, "torch")).team[..., 0]
+        rewards = torch.clamp(rob, max=cfg.margin).reshape(len(q0), runs)
+    y, _ = model(loop.inputs.float())  # the same inputs, now with gradient
+    scale = torch.as_tensor(norm.u_scale, dtype=torch.float64)
+    mean = y.double().reshape(loop.noise.shape) * scale
+    shape = (len(q0), runs, *loop.noise.shape[1:])
+    return score_function_objective(rewards, loop.noise.reshape(shape), mean.reshape(shape), cfg.explore)
 
 
 TRAIN_SEEDS = 900_000  # fresh fine-tuning starts are drawn from seeds [0, TRAIN_SEEDS)
@@ -83,6 +147,10 @@ class TuneSettings:
     validate: int = 256  # starts scored (strict, exact > 0) every ``every`` steps; the best weights are kept
     every: int = 25  # validation and checkpoint period, in steps
     seed: int = 0
+    explore: float = 0.0  # > 0: std of the exploration noise on the controls (the score-function term)
+    explore_weight: float = 0.3  # its weight in the objective
+    explore_starts: int = 128  # fresh starts per step for it ...
+    explore_runs: int = 4  # ... and noisy runs from each
 
 
 def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds: np.ndarray | None = None,
@@ -101,6 +169,8 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
     cfg = settings
     if scenario.dynamics.model != "single_integrator":
         raise TrainError(f"fine-tuning steps the single integrator only, not {scenario.dynamics.model} dynamics")
+    if cfg.explore < 0 or (cfg.explore > 0 and (cfg.explore_runs < 2 or cfg.explore_starts < 1)):
+        raise TrainError("fine-tuning exploration needs a std >= 0, at least 2 runs per start and 1 start")
     if cfg.starts not in ("fresh", "dataset") or (cfg.starts == "dataset" and seeds is None):
         raise TrainError(f"fine-tuning starts must be 'fresh' or 'dataset' (with the dataset's seeds), "
                          f"not {cfg.starts!r}")
@@ -132,18 +202,24 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
     if begin == 0:
         validate(0)  # the imitation weights are a candidate too
     model.train()
+    def draw(rng: np.random.Generator, m: int) -> torch.Tensor:
+        if pool is None:
+            return torch.as_tensor(initial_states(scenario, rng.integers(0, TRAIN_SEEDS, m)), dtype=torch.float64)
+        return pool[torch.as_tensor(rng.choice(len(pool), size=min(m, len(pool)), replace=False))]
+
     for step in range(begin, cfg.steps):
         rng = np.random.default_rng([cfg.seed, step])
-        if pool is None:
-            q0 = torch.as_tensor(initial_states(scenario, rng.integers(0, TRAIN_SEEDS, cfg.batch)), dtype=torch.float64)
-        else:
-            q0 = pool[torch.as_tensor(rng.choice(len(pool), size=min(cfg.batch, len(pool)), replace=False))]
-        positions, u = torch_closed_loop(scenario, model, norm, q0)
+        positions, u = torch_closed_loop(scenario, model, norm, draw(rng, cfg.batch))
         rob = monitor(trace_of(scenario, positions, "torch")).team[..., 0]
         cost = scenario.cost(u, backend="torch")
         objective = (torch.clamp(rob, max=cfg.margin) - cost).mean()
+        total = objective
+        if cfg.explore > 0:
+            noise = torch.Generator().manual_seed(int(rng.integers(2 ** 62)))
+            total = total + cfg.explore_weight * exploration_objective(
+                scenario, model, norm, monitor, draw(rng, cfg.explore_starts), cfg, noise)
         opt.zero_grad()
-        (-objective).backward()
+        (-total).backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
         sched.step()
