@@ -81,16 +81,18 @@ def run_loop(scenario: Scenario, model: LSTMController, norm: Normalizer, q0: to
             parts.append((pair_distances(q, pairs) - d_mean) / d_std)
         z = torch.cat(parts, dim=1)
         y, state = model(z[:, None].float(), state)
-        eps = torch.zeros(len(q), nc, 2, dtype=q0.dtype)
-        if sigma > 0:
-            eps = torch.randn(len(q), nc, 2, generator=generator, dtype=q0.dtype) * sigma
-        u = scenario.dynamics.admissible(B, y[:, 0].double().reshape(len(q), nc, 2) * scale + eps)
+        wanted = y[:, 0].double().reshape(len(q), nc, 2) * scale
+        if sigma > 0:  # only then: the plain loop (fine-tuning's and validation's) adds nothing
+            es.append(torch.randn(len(q), nc, 2, generator=generator, dtype=q0.dtype) * sigma)
+            wanted = wanted + es[-1]
+        u = scenario.dynamics.admissible(B, wanted)
         q = q + scenario.dynamics.dt * torch.einsum("nc,bcd->bnd", place, u)
         qs.append(q)
         us.append(u)
         zs.append(z)
-        es.append(eps)
-    return Loop(torch.stack(qs, dim=1), torch.stack(us, dim=1), torch.stack(zs, dim=1), torch.stack(es, dim=1))
+    controls = torch.stack(us, dim=1)
+    noise = torch.stack(es, dim=1) if es else torch.zeros_like(controls)
+    return Loop(torch.stack(qs, dim=1), controls, torch.stack(zs, dim=1), noise)
 
 
 def score_function_objective(rewards: torch.Tensor, noise: torch.Tensor, mean: torch.Tensor,
@@ -202,6 +204,7 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
     if begin == 0:
         validate(0)  # the imitation weights are a candidate too
     model.train()
+
     def draw(rng: np.random.Generator, m: int) -> torch.Tensor:
         if pool is None:
             return torch.as_tensor(initial_states(scenario, rng.integers(0, TRAIN_SEEDS, m)), dtype=torch.float64)
