@@ -6,7 +6,7 @@ trace (with positions) that any compiled monitor reads; see docs/agents.md.
 
 from __future__ import annotations
 
-from strelc.agents.dynamics import Bounds, Dynamics, team_positions
+from strelc.agents.dynamics import Bounds, Dynamics, Model, get_model, known_models, register_dynamics, team_positions
 from strelc.agents.graphs import AllOf, Delaunay, Proximity, Rule, Voronoi, distances, edge_attributes
 from strelc.agents.rollout import Rollout, heading_controls, rollout, trace_from_positions, trace_of
 from strelc.agents.scenario import Sampler, Scenario, load_scenario, scenario_from_dict
@@ -17,6 +17,7 @@ __all__ = [
     "Bounds",
     "Delaunay",
     "Dynamics",
+    "Model",
     "Proximity",
     "Rollout",
     "Rule",
@@ -27,9 +28,12 @@ __all__ = [
     "distance_to",
     "distances",
     "edge_attributes",
+    "get_model",
     "heading_controls",
+    "known_models",
     "load_scenario",
     "nearest",
+    "register_dynamics",
     "rollout",
     "scenario_from_dict",
     "team_positions",

@@ -9,7 +9,7 @@ static, so it unrolls under ``jax.jit``); agents and batch are array dimensions.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -18,9 +18,8 @@ import numpy as np
 from strelc.diagnostics import StrelError
 
 Array = Any
-Model = Literal["single_integrator", "double_integrator", "unicycle"]
+ModelName = str  # a registered model's name (the built-in ones: MODELS)
 BoundMode = Literal["clip", "tanh"]
-MODELS: tuple[str, ...] = ("single_integrator", "double_integrator", "unicycle")
 BOUND_MODES: tuple[str, ...] = ("clip", "tanh")
 
 
@@ -59,63 +58,221 @@ class Bounds:
         return mid + half * B.tanh((u - mid) / half)
 
 
-@dataclass(frozen=True)
-class Dynamics:
-    """A dynamics model for the controlled agents.
+StepFn = Callable[[Any, Array, Array, float], Array]
 
-    * ``single_integrator``: q[k+1] = q[k] + dt u[k] (the paper's, with dt = 1);
-    * ``double_integrator``: q[k+1] = q[k] + dt v[k], v[k+1] = v[k] + dt u[k], v[0] = 0
-      (u is an acceleration; positions lag the control by one step);
-    * ``unicycle``: u = (speed, turn rate); x += dt v cos(theta), y += dt v sin(theta),
-      theta += dt omega, with initial headings ``headings`` (radians, default 0).
+
+@dataclass(frozen=True)
+class Model:
+    """A dynamics model: what one controlled agent's state holds and how one step moves it.
+
+    The state of the controlled agents is one array (*batch, n, state_size) whose first two
+    components are the position (x, y); the rest is what the model carries (the velocity of the
+    double integrator, the heading of the unicycle).  ``step(B, state, u, dt) -> state`` is
+    written once against a backend ``B`` (NumPy, torch, jax: use ``B``'s operations, not
+    ``np.``, so that gradients flow) for admissible controls ``u`` (*batch, n, 2).
+    ``features(B, state)`` is what a learned controller observes beyond the positions
+    (*batch, n, F), by default ``state[..., 2:]``; ``admissible(B, u, bounds)`` replaces the
+    scenario's control box when given (e.g. a speed that is never negative); ``bounds`` is the
+    box a scenario that names none gets.
     """
 
-    model: Model = "single_integrator"
+    name: str
+    state_size: int
+    step: StepFn
+    features: Callable[[Any, Array], Array] | None = None
+    admissible: Callable[[Any, Array, Bounds | None], Array] | None = None
+    bounds: Bounds | None = Bounds()
+    doc: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.state_size, int) or self.state_size < 2:
+            raise StrelError(f"dynamics model '{self.name}': state_size must be an integer >= 2 (x, y first), "
+                             f"got {self.state_size!r}")
+        if not callable(self.step):
+            raise StrelError(f"dynamics model '{self.name}': step must be a function (B, state, u, dt) -> state")
+
+    @property
+    def n_features(self) -> int:
+        """How many numbers per agent :meth:`observe` adds to the positions (0 for the single integrator)."""
+        if self.features is None:
+            return self.state_size - 2
+        from strelc.backends import get_backend
+
+        return int(np.shape(self.features(get_backend("numpy"), np.zeros((1, self.state_size))))[-1])
+
+    def observe(self, B: Any, state: Array) -> Array | None:
+        """The extra observation (*batch, n, F) of ``state``, or None when the state is the position."""
+        if self.features is not None:
+            return self.features(B, state)
+        return None if self.state_size == 2 else state[..., 2:]
+
+
+def _single(B: Any, state: Array, u: Array, dt: float) -> Array:
+    return state + dt * u
+
+
+def _double(B: Any, state: Array, u: Array, dt: float) -> Array:
+    q, v = state[..., :2], state[..., 2:]
+    return B.concat([q + dt * v, v + dt * u], axis=-1)
+
+
+def _unicycle(B: Any, state: Array, u: Array, dt: float) -> Array:
+    q, theta = state[..., :2], state[..., 2]
+    speed, omega = u[..., 0], u[..., 1]
+    q = q + dt * B.stack([speed * B.cos(theta), speed * B.sin(theta)], axis=-1)
+    return B.concat([q, B.expand_dims(theta + dt * omega, -1)], axis=-1)
+
+
+def _heading_features(B: Any, state: Array) -> Array:
+    """cos and sin of the heading: continuous where the angle wraps."""
+    return B.stack([B.cos(state[..., 2]), B.sin(state[..., 2])], axis=-1)
+
+
+_REGISTRY: dict[str, Model] = {}
+
+
+def register_dynamics(model: Model, replace: bool = False) -> Model:
+    """Make ``model`` known by its name to scenarios (``[dynamics] model = "NAME"``), synthesis, the
+    receding horizon, datasets, training, evaluation and plots (docs/agents.md, "Dynamics of your
+    own").  Worker processes import the scenario's model anew: name it ``"module:NAME"`` in the
+    scenario file, where importing ``module`` registers it, and every process finds it."""
+    if not isinstance(model, Model):
+        raise StrelError(f"register_dynamics takes a strelc.agents.dynamics.Model, not {type(model).__name__}")
+    if model.name in _REGISTRY and not replace and _REGISTRY[model.name] is not model:
+        raise StrelError(f"a dynamics model named '{model.name}' is registered already (pass replace=True)")
+    _REGISTRY[model.name] = model
+    return model
+
+
+def unregister_dynamics(name: str) -> None:
+    """Forget a model registered with :func:`register_dynamics` (the built-in ones stay)."""
+    if name in BUILTIN:
+        raise StrelError(f"'{name}' is a built-in dynamics model")
+    _REGISTRY.pop(name, None)
+
+
+def get_model(name: str) -> Model:
+    """The registered model ``name``; ``"module:NAME"`` imports ``module`` first (which registers NAME)."""
+    if name not in _REGISTRY and ":" in name:
+        import importlib
+
+        module, short = name.split(":", 1)
+        try:
+            importlib.import_module(module)
+        except ImportError as e:
+            raise StrelError(f"dynamics '{name}': cannot import module '{module}' ({e})") from e
+        if short in _REGISTRY:
+            return _REGISTRY[short]
+    if name not in _REGISTRY:
+        raise StrelError(f"unknown dynamics '{name}' (expected one of: {', '.join(_REGISTRY)}, "
+                         "or a model registered with strelc.agents.register_dynamics)")
+    return _REGISTRY[name]
+
+
+def known_models() -> tuple[str, ...]:
+    """The names of the registered dynamics models, built-in first."""
+    return tuple(_REGISTRY)
+
+
+BUILTIN: tuple[Model, ...] = (
+    Model("single_integrator", 2, _single, doc="q[k+1] = q[k] + dt u[k] (the paper's, with dt = 1)"),
+    Model("double_integrator", 4, _double,
+          doc="q[k+1] = q[k] + dt v[k], v[k+1] = v[k] + dt u[k]; state (x, y, vx, vy)"),
+    Model("unicycle", 3, _unicycle, features=_heading_features,
+          doc="u = (speed, turn rate); x += dt v cos(theta), y += dt v sin(theta), theta += dt omega; "
+              "state (x, y, theta)"),
+)
+for _m in BUILTIN:
+    register_dynamics(_m)
+MODELS: tuple[str, ...] = tuple(m.name for m in BUILTIN)  # the built-in models (known_models() adds the user's)
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """A scenario's dynamics: a registered :class:`Model`, the control bounds and the time step.
+
+    * ``single_integrator``: q[k+1] = q[k] + dt u[k] (the paper's, with dt = 1); state (x, y);
+    * ``double_integrator``: q[k+1] = q[k] + dt v[k], v[k+1] = v[k] + dt u[k], v[0] = 0
+      (u is an acceleration; positions lag the control by one step); state (x, y, vx, vy);
+    * ``unicycle``: u = (speed, turn rate); x += dt v cos(theta), y += dt v sin(theta),
+      theta += dt omega, with initial headings (radians, default 0); state (x, y, theta);
+    * any model registered with :func:`register_dynamics`.
+    """
+
+    model: ModelName = "single_integrator"
     bounds: Bounds | None = Bounds()
     dt: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.model not in MODELS:
-            raise StrelError(f"unknown dynamics '{self.model}' (expected one of: {', '.join(MODELS)})")
+        get_model(self.model)  # one line for an unknown name
         if not self.dt > 0:
             raise StrelError(f"dt must be positive, got {self.dt!r}")
 
+    @property
+    def spec(self) -> Model:
+        """The registered :class:`Model` this names."""
+        return get_model(self.model)
+
+    @property
+    def state_size(self) -> int:
+        return self.spec.state_size
+
     def admissible(self, B: Any, u: Array) -> Array:
         """Controls after the bounds (what the agents actually apply)."""
+        own = self.spec.admissible
+        if own is not None:
+            return own(B, u, self.bounds)
         return u if self.bounds is None else self.bounds.apply(B, u)
 
-    def integrate(self, B: Any, q0: Array, u: Array, headings: Array | None = None) -> Array:
-        """Positions (*batch, H+1, n, 2) of agents starting at q0 (*batch, n, 2) under u (*batch, H, n, 2)."""
+    def initial_state(self, B: Any, q0: Array, rest: Array | None = None) -> Array:
+        """The state (*batch, n, S) of agents at positions ``q0`` (*batch, n, 2); ``rest`` (n, S - 2) or
+        (*batch, n, S - 2) is the rest of the state (the unicycle's headings as (n, 1)); zeros without."""
+        S = self.state_size
+        if S == 2:
+            return q0
+        if rest is None:
+            return B.concat([q0, B.concat([0.0 * q0[..., :1]] * (S - 2), axis=-1)], axis=-1)
+        if B.shape(rest)[-1] != S - 2:
+            raise StrelError(f"dynamics '{self.model}': the rest of the initial state must have shape (*batch, n, "
+                             f"{S - 2}), got {tuple(B.shape(rest))}")
+        return B.concat([q0, rest + 0.0 * q0[..., :1]], axis=-1)
+
+    def step(self, B: Any, state: Array, u: Array) -> Array:
+        """The state after one step of the admissible controls ``u`` (*batch, n, 2) from ``state`` (*batch, n, S)."""
+        new = self.spec.step(B, state, u, self.dt)
+        if tuple(B.shape(new)) != tuple(B.shape(state)):
+            raise StrelError(f"dynamics '{self.model}': step returned shape {tuple(B.shape(new))} for a state of "
+                             f"shape {tuple(B.shape(state))} (it must return the same shape, (*batch, n, "
+                             f"{self.state_size}))")
+        return new
+
+    def positions(self, state: Array) -> Array:
+        """The positions (*batch, n, 2) of a state."""
+        return state if self.state_size == 2 else state[..., :2]
+
+    def states(self, B: Any, s0: Array, u: Array) -> Array:
+        """States (*batch, H+1, n, S) from ``s0`` (*batch, n, S) under raw controls u (*batch, H, n, 2)."""
         u = self.admissible(B, u)
         H = B.shape(u)[-3]
-        q = q0 + 0.0 * u[..., 0, :, :]  # broadcast q0 to the batch of u
-        out = [q]
-        if self.model == "single_integrator":
-            for k in range(H):
-                q = q + self.dt * u[..., k, :, :]
-                out.append(q)
-        elif self.model == "double_integrator":
-            v = 0.0 * q
-            for k in range(H):
-                q = q + self.dt * v
-                v = v + self.dt * u[..., k, :, :]
-                out.append(q)
-        else:
-            theta = 0.0 * q[..., 0] if headings is None else headings + 0.0 * q[..., 0]
-            for k in range(H):
-                speed, omega = u[..., k, :, 0], u[..., k, :, 1]
-                step = B.stack([speed * B.cos(theta), speed * B.sin(theta)], axis=-1)
-                q = q + self.dt * step
-                theta = theta + self.dt * omega
-                out.append(q)
+        s = s0 + 0.0 * (u[..., 0, :, :] if self.state_size == 2 else u[..., 0, :, :1])  # s0 to u's batch
+        out = [s]
+        for k in range(H):
+            s = self.step(B, s, u[..., k, :, :])
+            out.append(s)
         return B.stack(out, axis=-3)
+
+    def integrate(self, B: Any, q0: Array, u: Array, rest: Array | None = None) -> Array:
+        """Positions (*batch, H+1, n, 2) of agents starting at q0 (*batch, n, 2) under u (*batch, H, n, 2);
+        ``rest``: the rest of their initial state (:meth:`initial_state`)."""
+        return self.positions(self.states(B, self.initial_state(B, q0, rest), u))
 
 
 def team_positions(B: Any, dynamics: Dynamics, q0: Array, controls: Array, controlled: Sequence[int],
-                   headings: Array | None = None) -> Array:
+                   rest: Array | None = None) -> Array:
     """Positions (*batch, H+1, N, 2) of the whole team; agents not in ``controlled`` (0-based) stay put.
 
-    ``controls`` is (*batch, H, len(controlled), 2); ``q0`` is (N, 2) or (*batch, N, 2).
+    ``controls`` is (*batch, H, len(controlled), 2); ``q0`` is (N, 2) or (*batch, N, 2); ``rest``
+    the rest of the controlled agents' initial state (:meth:`Dynamics.initial_state`).
     The controlled agents are picked and put back with a one-hot selection matrix (plain
     products and sums: exact, differentiable, and no scatter primitive needed).
     """
@@ -129,6 +286,6 @@ def team_positions(B: Any, dynamics: Dynamics, q0: Array, controls: Array, contr
     free = B.asarray(np.asarray([[0.0 if i in ctrl else 1.0] for i in range(n)]), like=q0)  # (N, 1)
     St = B.expand_dims(B.swapaxes(S, 0, 1), -1)  # (nc, N, 1)
     q0c = B.sum(B.expand_dims(q0, -3) * St, axis=-2)  # (*qb, nc, 2)
-    moving = dynamics.integrate(B, q0c, controls, headings)  # (*batch, T, nc, 2)
+    moving = dynamics.integrate(B, q0c, controls, rest)  # (*batch, T, nc, 2)
     placed = B.sum(B.expand_dims(moving, -3) * B.expand_dims(S, -1), axis=-2)  # (*batch, T, N, 2)
     return placed + B.expand_dims(q0 * free, -3)

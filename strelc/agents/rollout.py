@@ -80,8 +80,8 @@ def rollout(scenario: Scenario, controls: Array, backend: Any = "numpy", initial
             raise StrelError(f"initial positions must have shape (*batch, {scenario.n_agents}, 2), "
                              f"got {q0n.shape}")
         q0 = B.asarray(q0n, like=controls)
-    headings = None if scenario.headings is None else B.asarray(scenario.headings, like=controls)
-    positions = team_positions(B, scenario.dynamics, q0, controls, scenario.controlled, headings)
+    rest = None if scenario.initial_rest is None else B.asarray(scenario.initial_rest, like=controls)
+    positions = team_positions(B, scenario.dynamics, q0, controls, scenario.controlled, rest)
     return trace_of(scenario, positions, B, controls=scenario.dynamics.admissible(B, controls))
 
 

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from strelc.agents.dynamics import BOUND_MODES, MODELS, Bounds, Dynamics
+from strelc.agents.dynamics import BOUND_MODES, Bounds, Dynamics, get_model
 from strelc.agents.graphs import EDGE_ATTRIBUTES, AllOf, Delaunay, Proximity, Rule, Voronoi
 from strelc.agents.signals import BUILTIN_SIGNALS, SignalSpec
 from strelc.diagnostics import Diagnostic, ScenarioError, StrelError
@@ -124,6 +124,20 @@ class Scenario:
         if self.sampler is None:
             raise file_error(self._where(), "the scenario has no [initial.random] sampler")
         return self.sampler.sample(self.initial, n, seed)
+
+    @property
+    def initial_rest(self) -> np.ndarray | None:
+        """The rest of the controlled agents' initial state beyond their positions (nc, S - 2), None for
+        zeros (:meth:`strelc.agents.dynamics.Dynamics.initial_state`): the unicycle's headings."""
+        if self.headings is not None and self.dynamics.model == "unicycle":
+            return np.asarray(self.headings, dtype=np.float64)[:, None]
+        return None
+
+    def initial_state(self, B: Any, initial: Array) -> Array:
+        """The controlled agents' state (*batch, nc, S) for team positions ``initial`` (*batch, N, 2)."""
+        q0c = initial[..., list(self.controlled), :]
+        rest = self.initial_rest
+        return self.dynamics.initial_state(B, q0c, None if rest is None else B.asarray(rest, like=q0c))
 
     def rollout(self, controls: Array, backend: Any = "numpy", initial: Array | None = None) -> Any:
         """The :class:`strelc.agents.rollout.Rollout` (a Trace with positions) of ``controls``."""
@@ -380,12 +394,21 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
 
     # dynamics
     dyn = r.table(data, "dynamics", ("model", "bounds", "bound_mode", "dt", "headings"))
-    model = r.string(dyn, "model", "dynamics.model", default="single_integrator", choices=MODELS)
+    model = r.string(dyn, "model", "dynamics.model", default="single_integrator")
+    try:
+        model_spec = get_model(model)
+    except StrelError as e:
+        raise r.at("dynamics.model", e.message) from e
     mode = r.string(dyn, "bound_mode", "dynamics.bound_mode", default="clip", choices=BOUND_MODES)
-    bounds_obj = _bounds(r, dyn.get("bounds", [-0.2, 0.2]), mode)
+    if "bounds" in dyn:
+        bounds_obj = _bounds(r, dyn["bounds"], mode)
+    else:
+        bounds_obj = None if model_spec.bounds is None else Bounds(model_spec.bounds.lo, model_spec.bounds.hi, mode)  # type: ignore[arg-type]
     dt = r.number(dyn, "dt", "dynamics.dt", default=1.0, positive=True)
     headings = None
     if "headings" in dyn:
+        if model != "unicycle":
+            raise r.fail("dynamics.headings", "no headings: only the unicycle has one", dyn["headings"])
         h = dyn["headings"]
         if not isinstance(h, list) or len(h) != len(controlled) or not all(
                 isinstance(x, int | float) and not isinstance(x, bool) for x in h):

@@ -194,7 +194,7 @@ def _integrate(scenario: Scenario, initial: np.ndarray, u: np.ndarray) -> np.nda
 
     B = get_backend("numpy")
     return np.asarray(team_positions(B, scenario.dynamics, np.asarray(initial, dtype=np.float64), u,
-                                     scenario.controlled, scenario.headings))[:, -1]
+                                     scenario.controlled, scenario.initial_rest))[:, -1]
 
 
 def initial_states(scenario: Scenario, seeds: Any) -> np.ndarray:
