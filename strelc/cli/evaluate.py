@@ -21,7 +21,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="add N(0, SIGMA^2) to each controlled position at every step, the same draw for every "
                         "controller from a start (default 0)")
     p.add_argument("-n", type=int, default=275, metavar="N", help="initial states (default 275, the paper's)")
-    p.add_argument("--seed", type=int, default=1_000_000, metavar="S",
+    from strelc.seeds import HELD_OUT
+
+    p.add_argument("--seed", type=int, default=HELD_OUT.first, metavar="S",
                    help="initial states of seeds S..S+N-1 (default 1000000, far from the dataset's 0..)")
     p.add_argument("--compare", action="store_true",
                    help="also solve PSO+SQP from the same initial states (with --noise: its plan run blind)")

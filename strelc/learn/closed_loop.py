@@ -20,6 +20,7 @@ import numpy as np
 
 from strelc.diagnostics import StrelError
 from strelc.learn.store import fingerprint
+from strelc.threads import blas_threads
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
@@ -43,22 +44,8 @@ def closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
     ``disturbance`` (B, H, nc, 2), single integrator only, is added to the controlled agents'
     positions after each step (``strelc.synth.mpc.disturbance`` draws the one a start meets).
     BLAS runs on one thread: the products are small, and threads only add contention."""
-    with _one_thread():
+    with blas_threads(1):
         return _closed_loop(scenario, ctl, initial, disturbance)
-
-
-_LIMITER: Any = None
-
-
-def _one_thread() -> Any:
-    """BLAS limited to one thread; the library scan that threadpoolctl does is made once per process
-    (it costs about a millisecond, as much as a whole trajectory)."""
-    global _LIMITER
-    if _LIMITER is None:
-        from threadpoolctl import ThreadpoolController
-
-        _LIMITER = ThreadpoolController()
-    return _LIMITER.limit(limits=1)
 
 
 def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,

@@ -9,8 +9,6 @@ seeds), ``train`` (the training settings) and ``history``.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -22,6 +20,7 @@ from strelc.learn.features import Normalizer
 from strelc.learn.model import LSTMController, NumpyLSTM, build_model, lstm_factory
 from strelc.learn.store import DatasetError, load_dataset
 from strelc.learn.trainer import SequenceData, TrainConfig, Trainer, TrainError, adam, cosine, plot_history
+from strelc.threads import torch_threads
 from strelc.traces import atomic_write
 
 FORMAT = "strelc-controller"
@@ -129,7 +128,7 @@ def _tune(data: Any, model: LSTMController, norm: Normalizer, settings: TrainSet
     """The fine-tuning stage, checkpointed to ``out``.tune.ckpt."""
     if restart:
         out.with_name(out.name + ".tune.ckpt").unlink(missing_ok=True)
-    with _threads(settings.threads):
+    with torch_threads(settings.threads):
         return _tune_model(data.scenario(), model, norm, settings, out, callback, meta,
                            np.asarray(sorted(data.manifest["seeds"])))
 
@@ -187,17 +186,6 @@ def start_model(start: str | os.PathLike[str], data: Any) -> dict[str, Any]:
         raise TrainError(f"{start} was trained for scenario '{d['scenario'].get('name')}', not for the dataset "
                          f"{data.root} ('{data.manifest['scenario'].get('name')}')")
     return d
-
-
-@contextmanager
-def _threads(n: int | None) -> Iterator[None]:
-    before = torch.get_num_threads()
-    if n:
-        torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ often take different routes (the teacher's modes), and the network learns their 
 may match none of them.  Its small errors also add up over the horizon, to states that no plan
 visits.  Each round here works on both (docs/learning.md, "DAgger"):
 
-1. **relabel**: from ``starts`` fresh initial states (seeds ``FIRST_SEED + (r - 1) * starts ..``),
+1. **relabel**: from ``starts`` fresh initial states (round r's block of relabel seeds, 2000000..),
    run the current controller in closed loop.  Then solve the synthesis problem by SQP, started
    at the controller's own controls: the result satisfies the spec and stays close to what the
    network does, on the same route.  Where SQP fails from there, the dataset's own method
@@ -26,7 +26,7 @@ visits.  Each round here works on both (docs/learning.md, "DAgger"):
 
 Round r's model is ``OUT.dagger/r{r}.pt`` (round 0: plain ``strelc train``, or ``--start``).  A
 rerun skips the rounds whose model exists.  ``OUT`` is the round with the best strict success on
-the validation starts (seeds 900000..; the evaluation's 1000000.. stay unseen).
+the validation starts (:mod:`strelc.seeds`; the evaluation's held-out starts stay unseen).
 """
 
 from __future__ import annotations
@@ -43,7 +43,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from strelc import seeds as seeds_
 from strelc.learn.jobs import RELABEL, JobSpec, Record, solved_record
+from strelc.threads import torch_threads
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
@@ -51,7 +53,7 @@ if TYPE_CHECKING:
     from strelc.learn.executors import Executor
     from strelc.learn.model import LSTMController
 
-FIRST_SEED = 2_000_000  # relabelling starts: seeds 2000000.. (fine-tuning draws below 900000)
+FIRST_SEED = seeds_.RELABEL.first  # relabelling starts: seeds 2000000.. (strelc.seeds)
 
 
 @dataclass(frozen=True)
@@ -137,7 +139,7 @@ def tracking_runs(scenario: Scenario, plans: np.ndarray, own: np.ndarray, copies
         return np.asarray(dyn.admissible(B, (goal[:, k] - q[:, k, ctrl]) / dyn.dt))
 
     out_q, out_u = [own], [np.stack([back(own, k) for k in range(scenario.horizon)], axis=1)]
-    rng = np.random.default_rng([seed, 0xDA66E])
+    rng = seeds_.tracking_rng(seed)
     for _ in range(copies):
         q = plans.copy()
         u = np.empty_like(out_u[0])
@@ -216,7 +218,7 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
         spec = JobSpec(src["scenario_name"], src["scenario_text"], src["spec_text"], method=RELABEL,
                        options=(("fallback", rounds.fallback), ("iterations", rounds.iterations)),
                        policy=previous)
-        seeds = range(FIRST_SEED + (r - 1) * rounds.starts, FIRST_SEED + r * rounds.starts)
+        seeds = seeds_.relabel_starts(r, rounds.starts)
         t0 = time.perf_counter()
         generate(spec, work / f"relabel-r{r}", seeds, executor, progress=progress, desc=f"relabel {r}")
         relabelled = time.perf_counter() - t0
@@ -241,7 +243,7 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
                  finetune_callback: Any) -> dict[str, Any]:
     """Step 3 of round r: imitation from the previous round's weights (its stored dict) on every round's
     sequences, then fine-tuning."""
-    from strelc.learn.controller import _threads, _tune_model, controller_from_dict
+    from strelc.learn.controller import _tune_model, controller_from_dict
     from strelc.learn.finetune import validation_success
     from strelc.learn.trainer import SequenceData, TrainConfig, Trainer, adam, cosine
 
@@ -263,7 +265,7 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
         entry["val_success_imitation"] = validation_success(scenario, model, norm, val)
     t0 = time.perf_counter()
     if settings.finetune_steps:
-        with _threads(settings.threads):
+        with torch_threads(settings.threads):
             tuned = _tune_model(scenario, model, norm, settings, work / f"r{r}.pt", finetune_callback, meta)
         entry["finetune_best_step"] = tuned["best_step"]
     entry["finetune_seconds"] = time.perf_counter() - t0
@@ -297,10 +299,9 @@ def _lstm(c: Controller) -> LSTMController:
 
 def validation_starts(scenario: Scenario, settings: TrainSettings) -> np.ndarray | None:
     from strelc.learn.closed_loop import initial_states
-    from strelc.learn.finetune import VAL_FIRST_SEED
 
     n = settings.finetune_validate
-    return initial_states(scenario, np.arange(VAL_FIRST_SEED, VAL_FIRST_SEED + n)) if n else None
+    return initial_states(scenario, seeds_.validation_starts(n)) if n else None
 
 
 def _choose(work: Path, out: Path, log: list[dict[str, Any]], scenario: Scenario,

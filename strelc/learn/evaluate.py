@@ -10,9 +10,10 @@ from typing import Any
 import numpy as np
 
 from strelc.learn.closed_loop import check_fits, closed_loop, initial_states, rates, score, time_batched, time_single
+from strelc.seeds import HELD_OUT
 from strelc.traces import atomic_write
 
-EVAL_FIRST_SEED = 1_000_000  # far from the dataset's seeds 0..n-1: held-out initial states
+EVAL_FIRST_SEED = HELD_OUT.first  # held-out initial states, never learnt from (strelc.seeds)
 
 
 def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str], out: str | os.PathLike[str],

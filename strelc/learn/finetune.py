@@ -10,10 +10,10 @@ the scenario's smooth monitor, and the weights moved to raise
 With ``explore`` > 0 a score-function term is added (:func:`exploration_objective`): the gradient
 through the positions is zero wherever the robustness is set by which routes exist rather than
 by their lengths (a lost router link on the hard layout), and noisy runs give one there.
-Initial states are fresh draws from the scenario's sampler at every step (seeds below
-TRAIN_SEEDS), or the dataset's own; the held-out evaluation states (seeds 1000000..) stay
-unseen.  The weights kept are those with the highest strict success on a fixed validation
-set of starts (seeds VAL_FIRST_SEED..), scored every few steps.
+Initial states are fresh draws from the scenario's sampler at every step (the training seeds
+of :mod:`strelc.seeds`), or the dataset's own; the held-out evaluation states stay unseen.  The
+weights kept are those with the highest strict success on a fixed set of validation starts,
+scored every few steps.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 import torch
 
+from strelc import seeds as seeds_
 from strelc.learn.features import Normalizer, pair_distances
 from strelc.traces import atomic_write
 
@@ -133,10 +134,6 @@ def exploration_objective(scenario: Scenario, model: LSTMController, norm: Norma
     return score_function_objective(rewards, loop.noise.reshape(shape), mean.reshape(shape), cfg.explore)
 
 
-TRAIN_SEEDS = 900_000  # fresh fine-tuning starts are drawn from seeds [0, TRAIN_SEEDS)
-VAL_FIRST_SEED = 900_000  # validation starts: seeds 900000.. (the evaluation's are 1000000..)
-
-
 @dataclass(frozen=True)
 class TuneSettings:
     """Fine-tuning's parameters (docs/learning.md, "Fine-tuning")."""
@@ -161,7 +158,7 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
     """Fine-tune ``model`` in place (see the module doc); the history of the objective and of the
     validation success.  ``seeds``: the dataset's starts (used when ``settings.starts == "dataset"``).
     Every ``settings.every`` steps the closed loop is scored on ``settings.validate`` fixed starts
-    (seeds VAL_FIRST_SEED..) and the weights with the highest strict success are the ones returned;
+    (the validation seeds 900000..) and the weights with the highest strict success are the ones returned;
     the state is saved to ``checkpoint`` then, so an interrupted run resumes where it was."""
     from strelc.agents.rollout import trace_of
     from strelc.learn.closed_loop import initial_states
@@ -178,7 +175,7 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
                          f"not {cfg.starts!r}")
     monitor = scenario.monitor("torch")
     pool = None if cfg.starts == "fresh" else torch.as_tensor(initial_states(scenario, seeds), dtype=torch.float64)
-    val = initial_states(scenario, np.arange(VAL_FIRST_SEED, VAL_FIRST_SEED + cfg.validate)) if cfg.validate else None
+    val = initial_states(scenario, seeds_.validation_starts(cfg.validate)) if cfg.validate else None
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.LambdaLR(opt,
         lambda i: 0.5 * (1 + math.cos(math.pi * min(i, cfg.steps) / cfg.steps)))
@@ -207,7 +204,8 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
 
     def draw(rng: np.random.Generator, m: int) -> torch.Tensor:
         if pool is None:
-            return torch.as_tensor(initial_states(scenario, rng.integers(0, TRAIN_SEEDS, m)), dtype=torch.float64)
+            fresh = rng.integers(seeds_.TRAINING.first, seeds_.TRAINING.stop, m)
+            return torch.as_tensor(initial_states(scenario, fresh), dtype=torch.float64)
         return pool[torch.as_tensor(rng.choice(len(pool), size=min(m, len(pool)), replace=False))]
 
     for step in range(begin, cfg.steps):

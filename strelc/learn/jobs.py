@@ -12,7 +12,6 @@ from __future__ import annotations
 import atexit
 import hashlib
 import json
-import os
 import shutil
 import tempfile
 import time
@@ -23,6 +22,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from strelc.threads import pin_process
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
@@ -64,26 +65,6 @@ class JobSpec:
 
 
 _SCENARIOS: dict[tuple[str, str], Scenario] = {}
-_PINNED = False
-
-
-def pin_threads(threads: int | None, torch: bool = False) -> None:
-    """Keep one job per core: XLA, BLAS (and torch) to ``threads`` threads, before jax is first imported."""
-    global _PINNED
-    if threads is None or _PINNED:
-        return
-    _PINNED = True
-    import sys
-
-    if "jax" not in sys.modules:
-        flags = os.environ.get("XLA_FLAGS", "")
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads={threads}"
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, str(threads))
-    if torch or "torch" in sys.modules:
-        import torch as _torch
-
-        _torch.set_num_threads(threads)
 
 
 def scenario_of(spec: JobSpec) -> Scenario:
@@ -115,7 +96,7 @@ def run_job(spec: JobSpec, seed: int) -> Record:
     """Solve from ``sample_initial(1, seed=seed)[0]`` with ``spec.method`` seeded by ``seed``
     (``mpc``: run the receding-horizon controller in closed loop from there, see :func:`_mpc_job`;
     ``relabel``: SQP from the closed loop of ``spec.policy``, see :func:`strelc.learn.dagger.relabel_job`)."""
-    pin_threads(spec.threads, torch=spec.backend == "torch")
+    pin_process(spec.threads, torch=spec.backend == "torch")  # one job per core
     t0 = time.perf_counter()
     try:
         from strelc.synth import Problem, solve

@@ -29,6 +29,7 @@ import torch
 from torch import nn
 
 from strelc.diagnostics import StrelError
+from strelc.threads import torch_threads
 from strelc.traces import atomic_write
 
 Loss = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
@@ -106,13 +107,8 @@ class Trainer:
             checkpoint: str | os.PathLike[str] | None = None, meta: dict[str, Any] | None = None) -> dict[str, Any]:
         if len(train) == 0:
             raise TrainError("no training sequences")
-        before = torch.get_num_threads()
-        if self.config.threads:
-            torch.set_num_threads(self.config.threads)
-        try:
+        with torch_threads(self.config.threads):
             return self._fit(train, val, checkpoint, meta)
-        finally:
-            torch.set_num_threads(before)
 
     def _fit(self, train: SequenceData, val: SequenceData | None, checkpoint: str | os.PathLike[str] | None,
              meta: dict[str, Any] | None) -> dict[str, Any]:

@@ -162,9 +162,11 @@ class RecedingHorizon:
 
 def disturbance(seed: int | None, noise: float, horizon: int, n_controlled: int) -> np.ndarray:
     """The position disturbance (H, n_controlled, 2) of the start ``seed``: N(0, noise^2) per component and
-    step, drawn from its own stream so that every controller run from that start meets the same one."""
-    rng = np.random.default_rng(None if seed is None else seed + 1_000_003)
-    return noise * rng.standard_normal((horizon, n_controlled, 2))
+    step, drawn from its own stream (:func:`strelc.seeds.disturbance_rng`) so that every controller run
+    from that start meets the same one."""
+    from strelc.seeds import disturbance_rng
+
+    return noise * disturbance_rng(seed).standard_normal((horizon, n_controlled, 2))
 
 
 def apply_open_loop(scenario: Scenario, initial: np.ndarray, controls: np.ndarray, push: np.ndarray) -> np.ndarray:

@@ -13,9 +13,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import Bounds, minimize
-from threadpoolctl import threadpool_limits
 
 from strelc.synth.optimizer import Callback, finite, report
+from strelc.threads import blas_threads
 
 if TYPE_CHECKING:
     from strelc.synth.problem import Problem
@@ -53,7 +53,7 @@ class SQP:
             history.append(-float(best["f"]))
             report(callback, name, count["it"], best["f"], problem)
 
-        with threadpool_limits(1, user_api="blas"):  # SLSQP's small LAPACK calls: threads only spin (20x slower)
+        with blas_threads(1, "blas"):  # SLSQP's small LAPACK calls: threads only spin (20x slower)
             minimize(fun, best["x"], jac=True, method="SLSQP", bounds=Bounds(lo, hi), callback=step,
                      options={"maxiter": self.iterations, "ftol": self.ftol})
         if not history:
