@@ -1,0 +1,202 @@
+"""The batched core of the environments: B teams of one scenario, stepped together in NumPy.
+
+No RL library is imported here; :mod:`strelc.env.gym` and :mod:`strelc.env.parallel` wrap
+this core in Gymnasium's and PettingZoo's interfaces.  One episode is one closed loop of the
+scenario's horizon H: reset draws the starts from the scenario's sampler, step k applies the
+controls u[k] (after the dynamics' bounds), and after H steps the spec's monitor scores the
+trajectory.  The observation is the LSTM controller's input (docs/learning.md, "Inputs and
+outputs"): the team's positions, the clock k / H and the distances from each controlled agent
+to every other, normalised by a trained model's statistics when one is given.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from strelc.diagnostics import StrelError
+
+if TYPE_CHECKING:
+    from strelc.agents.scenario import Scenario
+    from strelc.learn.features import Normalizer
+
+REWARDS: tuple[str, ...] = ("sparse", "dense")
+
+
+class EnvError(StrelError):
+    """A bad argument to an environment: wrong action shape, unknown reward mode, foreign model."""
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What one step returns for the B teams: observation (B, F) float32, reward (B,), and, after
+    the last step, the trajectory's scores (each (B,)); ``done`` is True after step H - 1."""
+
+    obs: np.ndarray
+    reward: np.ndarray
+    done: bool
+    scores: dict[str, np.ndarray] | None = None
+
+
+def load(scenario: Scenario | str | os.PathLike[str]) -> Scenario:
+    """A scenario object, or the scenario file it names."""
+    from strelc.agents.scenario import Scenario, load_scenario
+
+    return scenario if isinstance(scenario, Scenario) else load_scenario(Path(scenario))
+
+
+def encoder(scenario: Scenario, model: Any = None) -> Normalizer:
+    """The observation encoder: a model's input normalisation (``model``: a MODEL.pt path or a
+    loaded controller, checked against ``scenario``), or else the same features unnormalised
+    (mean 0 and std 1 for every position and distance)."""
+    from strelc.learn.features import Normalizer, control_scale, distance_pairs
+
+    if model is None:
+        n = scenario.n_agents
+        d = len(distance_pairs(n, scenario.controlled)[0])
+        return Normalizer(np.zeros((n, 2)), np.ones((n, 2)), control_scale(scenario), scenario.horizon,
+                          tuple(scenario.controlled), np.zeros(d), np.ones(d))
+    from strelc.learn.closed_loop import check_fits
+    from strelc.learn.controller import load_controller
+
+    ctl = model if hasattr(model, "normalizer") else load_controller(model)
+    try:
+        check_fits(scenario, ctl, str(model) if isinstance(model, str | os.PathLike) else "the model")
+    except StrelError as e:
+        raise EnvError(e.message) from None
+    return ctl.normalizer
+
+
+class Teams:
+    """B teams of ``scenario`` stepped together (the vectorised form every environment uses).
+
+    ``reward``: ``"sparse"`` gives, at the last step, the smooth team robustness rho~ of the whole
+    trajectory at t = 0 (the synthesis objective's robustness); ``"dense"`` gives at step k the
+    change Phi[k+1] - Phi[k] of the online monitor's value at t = 0 of the trajectory so far, as if
+    it ended there (the last sample held, docs/online.md), with Phi[0] that of the start alone, so
+    the rewards of an episode add up to rho~ - Phi[0] (Phi[0] depends on the start only).  Both
+    subtract the control cost gamma ||u[k]||^2 of each step, so a sparse episode's return is the
+    synthesis objective rho~ - gamma sum ||u||^2.
+    """
+
+    def __init__(self, scenario: Scenario | str | os.PathLike[str], n: int = 1, reward: str = "sparse",
+                 model: Any = None) -> None:
+        if reward not in REWARDS:
+            raise EnvError(f"unknown reward mode {reward!r} (expected one of: {', '.join(REWARDS)})")
+        if int(n) < 1:
+            raise EnvError(f"the number of teams must be at least 1, got {n}")
+        self.scenario = load(scenario)
+        if self.scenario.sampler is None:
+            raise EnvError(f"{self.scenario._where()}: an environment draws its starts from the scenario's "
+                           "[initial.random] sampler, and this scenario has none")
+        if not self.scenario.controlled:
+            raise EnvError(f"{self.scenario._where()}: the scenario controls no agent")
+        self.n, self.reward_mode = int(n), reward
+        self.encoder = encoder(self.scenario, model)
+        s = self.scenario
+        self.ctrl = list(s.controlled)
+        self.nc, self.H, self.N = len(self.ctrl), s.horizon, s.n_agents
+        self.n_obs = self.encoder.n_inputs
+        self.k = 0
+        self.positions = np.zeros((self.n, self.H + 1, self.N, 2))
+        self.controls = np.zeros((self.n, self.H, self.nc, 2))
+        self.seeds = np.zeros(self.n, dtype=np.int64)
+        self._phi = np.zeros(self.n)
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-component control bounds (2,) each; +-inf without bounds."""
+        b = self.scenario.dynamics.bounds
+        if b is None:
+            return np.full(2, -np.inf), np.full(2, np.inf)
+        return np.asarray(b.lo, dtype=np.float64), np.asarray(b.hi, dtype=np.float64)
+
+    def reset(self, seeds: np.ndarray) -> np.ndarray:
+        """Team j starts from ``scenario.sample_initial(1, seed=seeds[j])[0]`` (a dataset's job seeds[j],
+        ``strelc evaluate``'s team seeds[j] - S); returns the observations (B, F)."""
+        seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+        if seeds.shape != (self.n,):
+            raise EnvError(f"{len(seeds)} seeds for {self.n} teams")
+        from strelc.learn.closed_loop import initial_states
+
+        self.seeds = seeds
+        self.positions[:] = initial_states(self.scenario, seeds)[:, None]
+        self.controls[:] = 0.0
+        self.k = 0
+        if self.reward_mode == "dense":
+            self._phi = self.value(self.positions[:, :1])
+        return self.observe()
+
+    def observe(self) -> np.ndarray:
+        """The LSTM's input z[k] of every team, (B, F) float32."""
+        return self.encoder.inputs(self.positions[:, self.k], self.k).astype(np.float32)
+
+    def check_action(self, u: Any, batched: bool = True) -> np.ndarray:
+        """``u`` as a float64 array (B, nc, 2) (or (nc, 2) when not ``batched``, for one team), or a
+        one-line error naming the shape it should have."""
+        a = np.asarray(u, dtype=np.float64)
+        want = (self.n, self.nc, 2) if batched else (self.nc, 2)
+        if a.shape != want:
+            labels = ", ".join(str(c + 1) for c in self.ctrl)
+            raise EnvError(f"action has shape {a.shape}, expected {want}: the controls (x, y) of the controlled "
+                           f"agents {labels}" + (" for each team" if batched else ""))
+        if not np.all(np.isfinite(a)):
+            raise EnvError("action has non-finite entries (NaN or inf)")
+        return a if batched else a[None]
+
+    def step(self, u: Any, batched: bool = True) -> Outcome:
+        """Apply controls (B, nc, 2) (``batched``) or one team's (nc, 2) at step k, clipped or squashed by
+        the dynamics' bounds as in every strelc loop; after the horizon's last step the episode is over
+        and must be reset."""
+        if self.k >= self.H:
+            raise EnvError(f"the episode ended after {self.H} steps; call reset() first")
+        a = self.scenario.dynamics.admissible(_numpy(), self.check_action(u, batched))
+        k = self.k
+        self.controls[:, k] = a
+        self.positions[:, k + 1] = self._advance(k)
+        self.k = k + 1
+        cost = self.scenario.gamma * np.sum(a * a, axis=(-2, -1))
+        done = self.k == self.H
+        scores = None
+        if self.reward_mode == "dense":
+            phi = self.value(self.positions[:, : k + 2])
+            reward, self._phi = phi - self._phi, phi
+        else:
+            reward = np.zeros(self.n)
+        if done:
+            from strelc.learn.closed_loop import score
+
+            scores = score(self.scenario, self.positions)
+            if self.reward_mode == "sparse":
+                reward = scores["robustness"].copy()
+        return Outcome(self.observe(), reward - cost, done, scores)
+
+    def _advance(self, k: int) -> np.ndarray:
+        """Team positions (B, N, 2) at k + 1 from the controls u[0..k] (one step of the dynamics)."""
+        dyn, q = self.scenario.dynamics, self.positions[:, k].copy()
+        if dyn.model == "single_integrator":
+            q[:, self.ctrl] += dyn.dt * self.controls[:, k]
+            return q
+        from strelc.agents.dynamics import team_positions  # a state-carrying model: the prefix integrated again
+
+        u = self.controls[:, : k + 1]
+        return np.asarray(team_positions(_numpy(), dyn, self.positions[:, 0], u, self.scenario.controlled,
+                                         self.scenario.headings))[:, -1]
+
+    def value(self, positions: np.ndarray) -> np.ndarray:
+        """The smooth team robustness at t = 0 of the trajectories (B, T, N, 2) as they stand (T <= H + 1:
+        what the online monitor reports for step 0 when the trace ends after T samples)."""
+        from strelc.agents.rollout import trace_of
+
+        return np.asarray(self.scenario.monitor("numpy")(trace_of(self.scenario, positions)).team[..., 0],
+                          dtype=np.float64)
+
+
+def _numpy() -> Any:
+    from strelc.backends import get_backend
+
+    return get_backend("numpy")
