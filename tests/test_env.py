@@ -199,3 +199,20 @@ def test_a_model_for_another_scenario_is_refused(tmp_path: Path) -> None:
         strelc.env.make(other, model=tmp_path / "m.pt")
     assert "\n" not in str(e.value) and "trained for scenario 'manet'" in str(e.value) and "horizon 13 there, 10 here" \
         in str(e.value)
+
+
+@pytest.mark.parametrize("model", ["double_integrator", "unicycle"])
+def test_other_dynamics_step_as_the_rollout(model: str) -> None:
+    import tomllib
+
+    from strelc.agents import scenario_from_dict
+
+    data = tomllib.loads(HARD.read_text())
+    data["dynamics"]["model"] = model
+    s = scenario_from_dict(data, str(HARD), base=HARD.parent)
+    u = np.random.default_rng(5).uniform(-0.3, 0.3, size=(s.horizon, 2, 2))
+    env = strelc.env.make(s)
+    _, _, info = episode(env, 3, u)
+    tr = s.rollout(u, initial=s.sample_initial(1, seed=3)[0])
+    np.testing.assert_allclose(env.teams.positions[0], tr.positions, atol=1e-12)
+    assert info["robustness"] == pytest.approx(float(s.monitor("numpy")(tr).team[0]), abs=1e-12)

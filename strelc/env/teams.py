@@ -106,6 +106,7 @@ class Teams:
         self.controls = np.zeros((self.n, self.H, self.nc, 2))
         self.seeds = np.zeros(self.n, dtype=np.int64)
         self._phi = np.zeros(self.n)
+        self._state = np.zeros((self.n, self.nc, self.scenario.dynamics.state_size))
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -125,6 +126,7 @@ class Teams:
 
         self.seeds = seeds
         self.positions[:] = initial_states(self.scenario, seeds)[:, None]
+        self._state = self.scenario.initial_state(_numpy(), self.positions[:, 0])
         self.controls[:] = 0.0
         self.k = 0
         if self.reward_mode == "dense":
@@ -176,16 +178,12 @@ class Teams:
         return Outcome(self.observe(), reward - cost, done, scores)
 
     def _advance(self, k: int) -> np.ndarray:
-        """Team positions (B, N, 2) at k + 1 from the controls u[0..k] (one step of the dynamics)."""
-        dyn, q = self.scenario.dynamics, self.positions[:, k].copy()
-        if dyn.model == "single_integrator":
-            q[:, self.ctrl] += dyn.dt * self.controls[:, k]
-            return q
-        from strelc.agents.dynamics import team_positions  # a state-carrying model: the prefix integrated again
-
-        u = self.controls[:, : k + 1]
-        return np.asarray(team_positions(_numpy(), dyn, self.positions[:, 0], u, self.scenario.controlled,
-                                         self.scenario.headings))[:, -1]
+        """Team positions (B, N, 2) at k + 1: one step of the dynamics from the controlled agents' state."""
+        dyn = self.scenario.dynamics
+        self._state = dyn.step(_numpy(), self._state, self.controls[:, k])
+        q = self.positions[:, k].copy()
+        q[:, self.ctrl] = dyn.positions(self._state)
+        return q
 
     def value(self, positions: np.ndarray) -> np.ndarray:
         """The smooth team robustness at t = 0 of the trajectories (B, T, N, 2) as they stand (T <= H + 1:
