@@ -21,7 +21,7 @@ import numpy as np
 from strelc.agents.dynamics import BOUND_MODES, Bounds, Dynamics, get_model
 from strelc.agents.graphs import EDGE_ATTRIBUTES, AllOf, Delaunay, Proximity, Rule, Voronoi
 from strelc.agents.signals import BUILTIN_SIGNALS, SignalSpec
-from strelc.diagnostics import Diagnostic, ScenarioError, StrelError
+from strelc.diagnostics import Diagnostic, ScenarioError, StrelCheckError, StrelError
 from strelc.lower.config import SEMANTICS, Params
 from strelc.source import Source, Span
 
@@ -101,6 +101,7 @@ class Scenario:
     gamma: float = 0.0
     spec_file: Path | None = None
     spec_name: str | None = None
+    spec_params: Mapping[str, float] = field(default_factory=dict)  # a parametric spec's values ([spec.params])
     sampler: Sampler | None = None
     headings: np.ndarray | None = None
     path: Path | None = None
@@ -154,7 +155,8 @@ class Scenario:
             import strelc
 
             kwargs = self.semantics_kwargs() | overrides
-            self._monitors[key] = strelc.compile(str(self.spec_file), backend=backend, spec=self.spec_name, **kwargs)
+            self._monitors[key] = strelc.compile(str(self.spec_file), backend=backend, spec=self.spec_name,
+                                                 params=dict(self.spec_params), **kwargs)
         return self._monitors[key]
 
     def semantics_kwargs(self) -> dict[str, Any]:
@@ -442,7 +444,7 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
     nearest_beta = r.number(sig, "nearest_beta", "signals.nearest_beta", default=None, positive=True)
 
     # spec and semantics
-    spec = r.table(data, "spec", ("file", "name"))
+    spec = r.table(data, "spec", ("file", "name", "params"))
     spec_file = None
     if "file" in spec:
         f = r.string(spec, "file", "spec.file")
@@ -450,6 +452,12 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
         if not spec_file.is_file():
             raise r.fail("spec.file", "a path to a .strel file, relative to the scenario file", f)
     spec_name = r.string(spec, "name", "spec.name", default=None)
+    spec_params = spec.get("params", {})
+    if not isinstance(spec_params, dict):
+        raise r.fail("spec.params", "a table of parameter values (params = { LB = 0, UB = 2 })", spec_params)
+    for k, v in spec_params.items():
+        if not _num(v):
+            raise r.fail(f"spec.params.{k}", "a number (the value of the spec's parameter)", v)
     sem = r.table(data, "semantics", ("name", "beta", "rho_max", "k_d", "k_R", "k_ag", "route_count"))
     try:
         params = Params(
@@ -472,16 +480,18 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
 
     signals = SignalSpec(tuple(builtin), points, nearest_beta)
     if spec_file is not None:
-        _check_spec_inputs(r, spec_file, spec_name, signals, tuple(edges), attributes)
+        _check_spec_inputs(r, spec_file, spec_name, spec_params, signals, tuple(edges), attributes)
 
     return Scenario(name=name, n_agents=n, attributes=attributes, controlled=controlled, initial=fixed,
                     dynamics=Dynamics(model, bounds_obj, dt), graph=rule, edges=tuple(edges),
                     signals=signals, horizon=horizon, params=params,
-                    gamma=gamma, spec_file=spec_file, spec_name=spec_name, sampler=sampler, headings=headings,
+                    gamma=gamma, spec_file=spec_file, spec_name=spec_name, spec_params=spec_params, sampler=sampler,
+                    headings=headings,
                     path=path)
 
 
-def _check_spec_inputs(r: _Reader, spec_file: Path, spec_name: str | None, signals: SignalSpec,
+def _check_spec_inputs(r: _Reader, spec_file: Path, spec_name: str | None, spec_params: Mapping[str, float],
+                       signals: SignalSpec,
                        edges: tuple[str, ...], attributes: Mapping[str, tuple[str, ...]]) -> None:
     """The scenario computes every signal, edge attribute and attribute its spec reads.
 
@@ -495,8 +505,14 @@ def _check_spec_inputs(r: _Reader, spec_file: Path, spec_name: str | None, signa
     if spec_name is not None and spec_name not in {sp.name for sp in program.specs}:
         known = ", ".join(sp.name for sp in program.specs) or "none"
         raise r.fail("spec.name", f"a spec of {spec_file.name} (it has: {known})", spec_name)
-    graph = lower_spec(program.spec(spec_name), program.decls)
-    which = f"spec '{program.spec(spec_name).name}'"
+    try:
+        chosen = program.spec(spec_name, spec_params)
+    except StrelCheckError:
+        raise
+    except StrelError as e:  # a parameter missing, unknown or ill-typed: at the key
+        raise r.at("spec.params", str(e).split("error: ", 1)[-1], near=("spec.file",)) from None
+    graph = lower_spec(chosen, program.decls)
+    which = f"spec '{chosen.name}'"
     made = (*signals.builtin, *signals.points)
     for name in graph.signals():
         if name in made:

@@ -8,6 +8,7 @@ are normalised (see :mod:`strelc.syntax.ast`): ``let`` inlined, constants folded
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from strelc.checker.horizon import horizons
@@ -36,8 +37,8 @@ def check(program_or_text: ast.Program | str, name: str = "<string>", text: str 
         if isinstance(decl, ast.SpecDecl):
             body = r.spec_body(decl)
             if body is not None:
-                fut, past = horizons(body)
-                specs.append(CheckedSpec(decl.name, body, fut, past, decl.span))
+                fut, past = (math.nan, math.nan) if decl.params else horizons(body)
+                specs.append(CheckedSpec(decl.name, body, fut, past, decl.span, decl.params))
     if r.diags:
         diags = sorted(r.diags, key=lambda d: (d.line, d.column))
         raise StrelCheckError(render_all(diags), diags)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from strelc.diagnostics import StrelError
@@ -26,6 +26,11 @@ class CheckedSpec:
 
     ``horizon`` is hrz(phi), the number of future steps beyond t needed to evaluate phi
     at t; ``past_horizon`` is the number of past steps before t it reads.
+
+    A spec with parameters is listed by the checker unbound: ``params`` names them, its formula
+    is only its own check's (not for evaluation) and its horizons are NaN.  ``CheckedProgram.spec``
+    binds it (``args``: the values given; ``arrays``: the parameters left as array arguments of
+    the monitor, which stay :class:`ast.Name` terms in the formula).
     """
 
     name: str
@@ -33,6 +38,27 @@ class CheckedSpec:
     horizon: float  # a whole number of steps, or math.inf (an interval to inf)
     past_horizon: float
     span: Span
+    params: tuple[str, ...] = ()
+    args: tuple[tuple[str, float], ...] = ()
+    arrays: tuple[str, ...] = ()
+
+    @property
+    def unbound(self) -> bool:
+        """A parametric spec whose values are not given yet (its formula cannot be evaluated)."""
+        return bool(self.params) and not self.args and not self.arrays
+
+    @property
+    def shown(self) -> str:
+        """``phi``, ``phi(LB, UB)`` unbound, ``phi(LB=0, UB=2)`` bound (``th`` an array: ``th=[]``)."""
+        if not self.params:
+            return self.name
+        if self.unbound:
+            return f"{self.name}({', '.join(self.params)})"
+        from strelc.syntax.printer import format_number
+
+        vals = dict(self.args)
+        return f"{self.name}(" + ", ".join(f"{p}={format_number(vals[p])}" if p in vals else f"{p}=[]"
+                                           for p in self.params) + ")"
 
 
 @dataclass(frozen=True)
@@ -60,17 +86,22 @@ class CheckedProgram:
                     todo.append(bodies[ref])
         return tuple(let for let in self.lets if let.name.split("(")[0] in used)  # near(0.3): let 'near'
 
-    def spec(self, name: str | None = None) -> CheckedSpec:
-        """The spec called ``name``; with None, the only (or the last) spec of the file."""
+    def spec(self, name: str | None = None, params: Mapping[str, object] | None = None,
+             arrays: Sequence[str] = ()) -> CheckedSpec:
+        """The spec called ``name``; with None, the only (or the last) spec of the file.  A spec with
+        parameters is bound to ``params`` (name -> number), ``arrays`` naming the threshold parameters
+        left as array arguments of the monitor (:func:`strelc.checker.params.bind`)."""
         if not self.specs:
             raise StrelError(f"{self.source.name}: error: the file declares no spec")
-        if name is None:
-            return self.specs[-1]
-        for s in self.specs:
-            if s.name == name:
-                return s
-        known = ", ".join(s.name for s in self.specs)
-        raise StrelError(f"{self.source.name}: error: no spec named '{name}' (the file has: {known})")
+        found = self.specs[-1] if name is None else next((s for s in self.specs if s.name == name), None)
+        if found is None:
+            known = ", ".join(s.name for s in self.specs)
+            raise StrelError(f"{self.source.name}: error: no spec named '{name}' (the file has: {known})")
+        if found.params or params or arrays:
+            from strelc.checker.params import bind
+
+            return bind(self, found, params or {}, arrays)
+        return found
 
 
 def _names(f: object) -> set[str]:

@@ -17,9 +17,12 @@ from strelc.syntax import ast
 from strelc.syntax.parser import FUNCTIONS
 from strelc.syntax.printer import format_number
 
-#: The values of a let's parameters at one use; None where a value is not known (the let's own
-#: check, which runs its body once with every parameter unknown).
-Values = tuple[float | None, ...]
+#: The value of a parameter: a number; None where it is not known (the own check of a let or a
+#: parametric spec, which runs the body once with every parameter unknown); or a term over the
+#: array parameters of the spec being bound (a threshold given as an array when monitoring).
+Value = float | ast.Term | None
+#: The values of a let's parameters at one use.
+Values = tuple[Value, ...]
 
 BUILTIN_DISTANCE = "hops"
 #: The unbounded end of an interval or a distance range (``F[2, inf]``, ``hops in [5, inf]``).
@@ -65,9 +68,10 @@ class Resolver:
         self._let_done: dict[tuple[str, Values], ast.Formula | None] = {}
         self._let_bad: set[str] = set()  # lets whose own check failed (their uses say nothing more)
         self._let_stack: list[str] = []
-        self._scope: dict[str, float | None] = {}  # the parameters of the let body being resolved
+        self._scope: dict[str, Value] = {}  # the parameters of the let or spec body being resolved
         self._spec_done: dict[str, ast.Formula | None] = {}
         self._spec_now: str | None = None
+        self._arrays: frozenset[str] = frozenset()  # the array parameters of the spec being bound
         self._declare(program)
         self._parameters()
         self._constants(program)
@@ -157,17 +161,20 @@ class Resolver:
     def _parameters(self) -> None:
         """A let's parameter names: distinct, and none of them a declared or built-in name (a
         parameter would hide it inside the body)."""
-        for name, decl in self.lets.items():
-            if name in FUNCTIONS:  # 'abs(x)' in a term is the function
+        decls: list[tuple[str, ast.LetDecl | ast.SpecDecl]] = [*self.lets.items(), *self.spec_order.items()]
+        for name, decl in decls:
+            what_decl = "let" if isinstance(decl, ast.LetDecl) else "spec"
+            if name in FUNCTIONS and what_decl == "let":  # 'abs(x)' in a term is the function
                 self.error(self._name_span(decl.span, name), f"'{name}' is a built-in function and cannot name a let")
             for i, p in enumerate(decl.params):
                 span = self._name_span(decl.span, p, decl.params[:i].count(p) + (1 if p == name else 0))
                 if p in decl.params[:i]:
-                    self.error(span, f"parameter '{p}' is listed twice in let '{name}'")
+                    self.error(span, f"parameter '{p}' is listed twice in {what_decl} '{name}'")
                 elif p in self.kinds or p in self.label_owner or p in (INF, BUILTIN_DISTANCE):
                     kind = self.kinds.get(p, ("label", None))[0] if p not in (INF, BUILTIN_DISTANCE) else ""
                     what = f"{_KIND_WORDS[kind]} '{p}'" if kind else f"the built-in '{p}'"
-                    self.error(span, f"parameter '{p}' of let '{name}' has the name of {what}; give it another name")
+                    self.error(span, f"parameter '{p}' of {what_decl} '{name}' has the name of {what}; "
+                               "give it another name")
 
     def _constants(self, program: ast.Program) -> None:
         for d in program.decls:
@@ -206,7 +213,17 @@ class Resolver:
             match u:
                 case ast.Name(name=n) if n in self._scope:
                     value = self._scope[n]
-                    return u if value is None else ast.Num(value, span=u.span)  # None: the let's own check
+                    if value is None:  # the own check of a let or a parametric spec
+                        return u
+                    if not isinstance(value, float | int):  # an array parameter: stays a term
+                        if constant and not constant.startswith("argument"):
+                            ok = False
+                            self.error(u.span, f"{constant} must be a number known when compiling, but "
+                                       f"{self._array_what(n)} is an array argument of the monitor (only a "
+                                       "threshold in a comparison may be)")
+                            return ast.Num(0.0, span=u.span)
+                        return value
+                    return ast.Num(value, span=u.span)
                 case ast.Name(name=n):
                     kind = self.kinds.get(n, ("", None))[0]
                     if kind == "const":
@@ -293,18 +310,22 @@ class Resolver:
         (``near(0.3)``), with its normalised body, in the order they were first resolved."""
         out = []
         for (name, values), body in self._let_done.items():
-            if body is None or any(v is None for v in values):
+            if body is None or any(not isinstance(v, float | int) for v in values):
                 continue
-            shown = f"{name}({', '.join(format_number(v) for v in values if v is not None)})" if values else name
+            shown = f"{name}({', '.join(format_number(v) for v in values if isinstance(v, float | int))})" \
+                if values else name
             out.append((shown, body))
         return out
 
-    def spec_body(self, decl: ast.SpecDecl) -> ast.Formula | None:
-        """The normalised body of a spec; earlier specs it uses by name are inlined."""
+    def spec_body(self, decl: ast.SpecDecl, values: Values | None = None) -> ast.Formula | None:
+        """The normalised body of a spec; earlier specs it uses by name are inlined.  A parametric spec
+        takes ``values`` (None: its own check, every parameter unknown)."""
         self._spec_now = decl.name
+        self._scope = dict(zip(decl.params, values or (None,) * len(decl.params), strict=True))
+        self._arrays = frozenset(n for n, v in self._scope.items() if isinstance(v, ast.Name))
         n_before = len(self.diags)
         body = self.formula(decl.body)
-        self._spec_now = None
+        self._spec_now, self._scope, self._arrays = None, {}, frozenset()
         done = body if len(self.diags) == n_before else None
         if self.spec_order.get(decl.name) is decl:  # not a second spec of that name (an error already)
             self._spec_done[decl.name] = done
@@ -313,7 +334,10 @@ class Resolver:
     def _spec_ref(self, name: str, span: Span) -> ast.Formula:
         """A spec used by name: allowed in a later spec only (so no cycle can form)."""
         target = self.spec_order[name]
-        if self._let_stack:
+        if target.params:
+            self.error(span, f"spec '{name}' has parameters ({', '.join(target.params)}); another spec cannot use "
+                       "it by name: make it a let with parameters and use it with values")
+        elif self._let_stack:
             self.error(span, f"'{name}' is a spec; a let cannot use a spec (a later spec can); "
                        f"make the shared part a let")
         elif self._spec_now == name:
@@ -375,10 +399,20 @@ class Resolver:
         body = self._let(f.name, f.span, values) if len(self.diags) == n_before else None
         return body if body is not None else ast.BoolConst(True, span=f.span)
 
-    def _argument(self, let: str, i: int, t: ast.Term) -> float | None:
-        """The value of an argument (a constant term); None while it depends on an unknown parameter."""
+    def _argument(self, let: str, i: int, t: ast.Term) -> Value:
+        """The value of an argument (a constant term); None while it depends on an unknown parameter;
+        the term itself when it reads only array parameters of the spec being bound."""
         v = self.term(t, constant=f"argument {i + 1} of '{let}'")
-        return float(v.value) if isinstance(v, ast.Num) else None
+        if isinstance(v, ast.Num):
+            return float(v.value)
+        names = {n.name for n in _nodes(v) if isinstance(n, ast.Name)}
+        return v if names and names <= self._arrays else None
+
+    def _array_what(self, name: str) -> str:
+        """How an error names an array parameter: the spec's own, or a let's bound to one."""
+        if name in self._arrays and not self._let_stack:
+            return f"parameter '{name}' of spec '{self._spec_now}'"
+        return f"parameter '{name}' (bound to an array parameter of spec '{self._spec_now}')"
 
     def _test(self, f: ast.AttrTest) -> ast.Formula:
         attr = f.attribute
@@ -413,7 +447,12 @@ class Resolver:
             value = self._scope[v]
             kind = "parameter"
             if value is None:
-                return None  # the let's own check: known at each use
+                return None  # the own check of a let or parametric spec: known at each use
+            if not isinstance(value, float | int):
+                self.error(span, f"interval ends of '{op}' must be numbers known when compiling, but "
+                           f"{self._array_what(v)} is an array argument of the monitor (only a threshold in a "
+                           "comparison may be)")
+                return None
         elif kind != "const":
             what = f"'{v}' is {_KIND_WORDS[kind]}" if kind else f"unknown name '{v}'{self._hint(v, 'const')}"
             self.error(span, f"interval ends of '{op}' are numbers, constants or inf; {what}")

@@ -20,6 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def describe(spec: CheckedSpec) -> str:
     """``phi: horizon 13`` (plus ``, past horizon 4`` when the spec reads the past); an
     interval to ``inf`` makes a horizon ``unbounded`` (it reads to the end of the trace)."""
+    if spec.unbound:
+        return f"{spec.shown}: parametric (horizon once {', '.join(spec.params)} are given)"
     text = f"{spec.name}: horizon {_steps(spec.horizon)}"
     return f"{text}, past horizon {_steps(spec.past_horizon)}" if spec.past_horizon else text
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from strelc.cli._semantics import add_semantics_arguments, semantics_kwargs
+from strelc.cli._semantics import add_semantics_arguments, chosen_specs, semantics_kwargs
 
 HELP = "compile a spec to a standalone Python module (numpy, torch or jax) with a robustness() function"
 
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from strelc.traces import atomic_write
 
     program = load(args.spec)
-    spec = program.spec(args.spec_name)
+    spec = chosen_specs(program, args, every=False)[0]
     if args.spec_name is None and len(program.specs) > 1:  # one module holds one spec: say which
         names = ", ".join(s.name for s in program.specs)
         print(f"note: {program.source.name} has specs {names}; compiling '{spec.name}' (choose with --spec)",

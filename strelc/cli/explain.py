@@ -11,12 +11,14 @@ import json
 from typing import Any
 
 
-def chosen(program: Any, name: str | None) -> list[Any]:
+def chosen(program: Any, args: argparse.Namespace) -> list[Any]:
     """The specs to explain: ``--spec NAME`` (a spec or a let), else every spec of the file."""
+    from strelc.cli._semantics import chosen_specs
+
     lets = {let.name: let for let in program.lets}
-    if name in lets:
-        return [lets[name]]
-    return [program.spec(name)] if name or not program.specs else list(program.specs)
+    if args.spec_name in lets:
+        return [lets[args.spec_name]]
+    return chosen_specs(program, args)
 
 
 def explain_specs(program: Any, trace: Any, args: argparse.Namespace) -> int:
@@ -32,7 +34,7 @@ def explain_specs(program: Any, trace: Any, args: argparse.Namespace) -> int:
 
     note = exact_robust_note(Params(semantics=args.semantics, beta=args.beta))
     agent = None if args.agent is None else args.agent - 1
-    for n, spec in enumerate(chosen(program, args.spec_name)):
+    for n, spec in enumerate(chosen(program, args)):
         try:
             validate(trace, program.decls, _requirements(lower_spec(spec, program.decls), program.decls))
         except TraceError as e:

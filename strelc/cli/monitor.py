@@ -12,7 +12,7 @@ import math
 import sys
 from typing import Any
 
-from strelc.cli._semantics import add_semantics_arguments, semantics_kwargs
+from strelc.cli._semantics import add_semantics_arguments, chosen_specs, semantics_kwargs
 
 HELP = "evaluate the specs of a file on a recorded trace (.npz) and print per-agent and team values"
 
@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         from strelc.cli.explain import explain_specs
 
         return explain_specs(program, load_npz(args.trace), args)
-    specs = [program.spec(args.spec_name)] if args.spec_name or not program.specs else list(program.specs)
+    specs = chosen_specs(program, args)
     trace = load_npz(args.trace)
     arrays: dict[str, Any] = {}
     for n, spec in enumerate(specs):
@@ -103,10 +103,13 @@ def _evaluate(program: Any, spec: Any, trace: Any, args: argparse.Namespace) -> 
     from strelc.lower.monitor import compile_monitor
     from strelc.traces import trace_error, validate
 
-    target = program if spec in program.specs else spec  # a let is compiled from its checked body
+    is_spec = any(s.name == spec.name for s in program.specs)
+    target = program if is_spec else spec  # a let is compiled from its checked body
     kw = semantics_kwargs(args)
     if args.empty is not None:
         kw["empty"] = args.empty
+    if is_spec and spec.params:
+        kw["params"] = dict(spec.args)
     monitor = compile_monitor(target, backend=args.backend, spec=spec.name, **kw)  # an unknown name: one line
     try:
         validate(trace, program.decls, monitor.requirements)

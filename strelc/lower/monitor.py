@@ -11,7 +11,7 @@ NumPy (attribute labels are static strings: their +-1 arrays are built outside `
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -105,8 +105,10 @@ class Monitor:
 
         return generate(self)
 
-    def __call__(self, trace: Trace) -> MonitorResult:
-        return self.robustness(trace.signals, trace.attributes, trace.adjacency, trace.edges, trace.time)
+    def __call__(self, trace: Trace, params: Mapping[str, Array] | None = None) -> MonitorResult:
+        """The spec's values on ``trace``; ``params``: the values of its array parameters (see
+        :meth:`robustness`)."""
+        return self.robustness(trace.signals, trace.attributes, trace.adjacency, trace.edges, trace.time, params)
 
     def online(self, attributes: Mapping[str, Any] | None = None) -> OnlineMonitor:
         """This spec fed one time step at a time, in constant memory (:mod:`strelc.lower.online`)."""
@@ -130,9 +132,15 @@ class Monitor:
                        note=exact_robust_note(self.params))
 
     def robustness(self, signals: Mapping[str, Array], attributes: Mapping[str, Any], adjacency: Array,
-                   edges: Mapping[str, Array] | None = None, time: Any = None) -> MonitorResult:
+                   edges: Mapping[str, Array] | None = None, time: Any = None,
+                   params: Mapping[str, Array] | None = None) -> MonitorResult:
         """Values (*batch, T, N) and team value (*batch, T) of the spec on these arrays; with
-        ``time`` (T,) sampling times, intervals are read in its units (docs/semantics.md)."""
+        ``time`` (T,) sampling times, intervals are read in its units (docs/semantics.md).
+
+        ``params``: for a spec compiled with ``array_params``, each such parameter's values, a number
+        or an array of shape (*pbatch,) that broadcasts against the trace's batch (one compilation
+        serves a sweep; jax and torch differentiate through it)."""
+        signals = self._with_params(signals, adjacency, params)
         shape, inp = self._inputs(signals, attributes, adjacency, edges or {})
         hints = self._hints(attributes, shape[-3], shape[-1])
         windows = self._windows(time, shape[-3])
@@ -143,6 +151,37 @@ class Monitor:
         if self.params.semantics == "boolean":
             return MonitorResult(values > 0, team > 0)
         return MonitorResult(values, team)
+
+    def _with_params(self, signals: Mapping[str, Array], adjacency: Array,
+                     params: Mapping[str, Array] | None) -> Mapping[str, Array]:
+        """The signals and, for each array parameter, its values broadcast to (*pbatch, T, N): a
+        parameter is a signal constant over time and agents (its name cannot be a signal's)."""
+        arrays, given = self.spec.arrays, dict(params or {})
+        if not arrays and not given:
+            return signals
+        where = f"spec '{self.spec.shown}'"
+        for name in given:
+            if name not in arrays:
+                theirs = ", ".join(arrays) if arrays else "none"
+                raise TraceError(f"{where}: '{name}' is not an array parameter of this monitor (its array "
+                                 f"parameters: {theirs}; give the others when compiling, params={{...}})")
+        B = self._B
+        T, N = tuple(B.shape(adjacency))[-3], tuple(B.shape(adjacency))[-1]
+        out = dict(signals)
+        like = next(iter(signals.values()), None)
+        for name in arrays:
+            if name not in given:
+                raise TraceError(f"{where}: missing the values of array parameter '{name}' "
+                                 f"(params={{'{name}': a number or an array of shape (*batch,)}})")
+            v = given[name]
+            try:
+                x = B.asarray(v, like=like)
+            except (TypeError, ValueError) as e:
+                raise TraceError(f"{where}: array parameter '{name}' must be a number or an array of numbers "
+                                 f"({e})") from None
+            pshape = tuple(B.shape(x))
+            out[name] = B.broadcast_to(B.reshape(x, (*pshape, 1, 1)), (*pshape, T, N))
+        return out
 
     def _hints(self, attributes: Mapping[str, Any], T: int, N: int) -> Hints:
         """Host-known reach operands (pivot orders), computed before the call; cached per labels and T."""
@@ -160,8 +199,11 @@ class Monitor:
             if self._fractional is not None:
                 f = self._fractional
                 where = f" (line {f.span.line}, column {f.span.column})" if f.span.line else ""
-                raise TraceError(f"spec '{self.spec.name}': interval [{_end(f.interval.lo)}, {_end(f.interval.hi)}] "
-                                 f"of '{f.op}'{where} is not a whole number of steps, and the trace has no "
+                ends = {v for v in (f.interval.lo, f.interval.hi) if isinstance(v, float) and v != int(v)}
+                given = [f"parameter '{p}' = {_end(v)}" for p, v in self.spec.args if v in ends]
+                what = f" ({', '.join(given)})" if given else ""
+                raise TraceError(f"spec '{self.spec.shown}': interval [{_end(f.interval.lo)}, {_end(f.interval.hi)}] "
+                                 f"of '{f.op}'{where}{what} is not a whole number of steps, and the trace has no "
                                  "sampling times to read it in (Trace(time=...), or the .npz key 'time' or 'dt')")
             return ()
         t = check_time(time, T)
@@ -198,7 +240,8 @@ class Monitor:
                 edges: Mapping[str, Array]) -> tuple[tuple[int, ...], Inputs]:
         """The broadcast shape (*batch, T, N, N) and the prepared inputs (jax: agents-first layout)."""
         req, g = self.requirements, self.ir
-        shape = check_structure(self._B, signals, attributes, adjacency, edges, req.signals, req.attributes, req.edges)
+        shape = check_structure(self._B, signals, attributes, adjacency, edges, (*req.signals, *self.spec.arrays),
+                                req.attributes, req.edges)
         return shape, prepare(self._B, shape, g.signals(), g.edge_functions(), g.attributes(), signals, attributes,
                               adjacency, edges, self._agents_first)
 
@@ -210,35 +253,45 @@ def _end(v: ast.Step) -> str:
 
 
 def compile_monitor(source_or_spec: Any, backend: str = "numpy", semantics: str = "robust",
-                    beta: float | None = None, spec: str | None = None, **params: Any) -> Monitor:
+                    beta: float | None = None, spec: str | None = None, params: Mapping[str, float] | None = None,
+                    array_params: Sequence[str] = (), **options: Any) -> Monitor:
     """Compile STREL text, a ``.strel`` path, a CheckedProgram or a CheckedSpec into a Monitor.
 
-    ``params`` are further :class:`strelc.lower.config.Params` fields (rho_max, k_d, k_R, k_ag,
-    route_count).  Parsing, checking and lowering happen here, once.
+    ``params``: the values of a parametric spec's parameters (``spec phi(LB, UB) = ...``);
+    ``array_params``: the threshold parameters left as array arguments of the monitor instead
+    (``monitor(trace, params={"th": values})``).  ``options`` are further
+    :class:`strelc.lower.config.Params` fields (rho_max, k_d, k_R, k_ag, route_count).  Parsing,
+    checking and lowering happen here, once.
     """
-    p = Params(semantics=semantics, beta=beta, **params)  # type: ignore[arg-type]
-    checked_spec, program = _resolve(source_or_spec, spec)
+    p = Params(semantics=semantics, beta=beta, **options)  # type: ignore[arg-type]
+    checked_spec, program = _resolve(source_or_spec, spec, params, array_params)
     decls = None if program is None else program.decls
     graph = lower_spec(checked_spec, decls, () if program is None else program.lets)
-    return Monitor(checked_spec, p, backend, graph, _requirements(graph, decls), decls, program)
+    req = _requirements(graph, decls)
+    req = Requirements(tuple(s for s in req.signals if s not in checked_spec.arrays), req.attributes, req.edges)
+    return Monitor(checked_spec, p, backend, graph, req, decls, program)
 
 
-def _resolve(obj: Any, name: str | None) -> tuple[CheckedSpec, CheckedProgram | None]:
+def _resolve(obj: Any, name: str | None, params: Mapping[str, float] | None = None,
+             arrays: Sequence[str] = ()) -> tuple[CheckedSpec, CheckedProgram | None]:
     if isinstance(obj, CheckedSpec):
+        if params or arrays or obj.unbound:
+            raise StrelError(f"spec '{obj.shown}': a spec with parameters is bound by its program; compile the "
+                             "CheckedProgram (or the text or file) with params={...}")
         return obj, None
     if isinstance(obj, CheckedProgram):
-        return obj.spec(name), obj
+        return obj.spec(name, params, arrays), obj
     if isinstance(obj, os.PathLike) or (isinstance(obj, str) and obj.endswith(".strel") and "\n" not in obj
                                          and ";" not in obj):
         from strelc.checker import load
 
         prog = load(os.fspath(obj))
-        return prog.spec(name), prog
+        return prog.spec(name, params, arrays), prog
     if isinstance(obj, str):
         from strelc.checker import check
 
         prog = check(obj)
-        return prog.spec(name), prog
+        return prog.spec(name, params, arrays), prog
     raise StrelError(f"cannot compile a {type(obj).__name__}; pass STREL text, a .strel path, "
                      "a CheckedProgram or a CheckedSpec")
 

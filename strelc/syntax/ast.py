@@ -330,10 +330,15 @@ class LetDecl:
 
 @dataclass(frozen=True, slots=True)
 class SpecDecl:
-    """``spec name = formula;``"""
+    """``spec name = formula;`` or, with parameters, ``spec phi(lo, d) = G[lo, 5] (x < d);``.
+
+    A spec's parameter stands for a constant, as a let's does, but its value is given when the spec
+    is compiled or monitored (or, for a threshold, as an array argument of the compiled monitor).
+    """
 
     name: str
     body: Formula
+    params: tuple[str, ...] = ()
     span: Span = field(default=NOSPAN, compare=False, repr=False)
 
 

@@ -132,7 +132,8 @@ class _Build(Transformer):  # type: ignore[type-arg]
         return ast.LetDecl(self._decl_name(ch[0]), self.formula(ch[-1]), params, span=_span(meta))
 
     def spec_decl(self, meta: Any, ch: list[Any]) -> ast.SpecDecl:
-        return ast.SpecDecl(self._decl_name(ch[0]), self.formula(ch[1]), span=_span(meta))
+        params = ch[1] if len(ch) == 3 else ()
+        return ast.SpecDecl(self._decl_name(ch[0]), self.formula(ch[-1]), params, span=_span(meta))
 
     # -- boolean -----------------------------------------------------------------
     def _bin(self, cls: type, meta: Any, ch: list[Any]) -> Any:

@@ -163,8 +163,10 @@ def format_decl(d: ast.Decl) -> str:
             return f"let {name} = {format_formula(b)};"
         case ast.LetDecl(name=name, body=b, params=params):
             return f"let {name}({', '.join(params)}) = {format_formula(b)};"
-        case ast.SpecDecl(name=name, body=b):
+        case ast.SpecDecl(name=name, body=b, params=()):
             return f"spec {name} = {format_formula(b)};"
+        case ast.SpecDecl(name=name, body=b, params=params):
+            return f"spec {name}({', '.join(params)}) = {format_formula(b)};"
     raise TypeError(f"not a declaration: {d!r}")
 
 
