@@ -10,8 +10,8 @@ import pytest
 
 from strelc.agents import load_scenario
 from strelc.cli import main
-from strelc.synth import PSO, PSOSQP, SCP, SQP, Problem, SynthError, get_method, solve
-from strelc.synth.problem import FunctionProblem
+from strelc.synth import LBFGS, PSO, PSOSQP, SCP, SQP, Chain, Constraint, Problem, SynthError, get_method, solve
+from strelc.synth.optimize import FunctionProblem
 
 pytest.importorskip("jax")
 
@@ -37,8 +37,8 @@ def double_well() -> FunctionProblem:
 OPTIMUM = np.minimum(SHIFT, 0.8)
 
 
-@pytest.mark.parametrize("opt", [PSO(particles=32, iterations=200), SQP(), SCP(iterations=200)],
-                         ids=["pso", "sqp", "scp"])
+@pytest.mark.parametrize("opt", [PSO(particles=32, iterations=200), SQP(), SCP(iterations=200), LBFGS()],
+                         ids=["pso", "sqp", "scp", "lbfgs"])
 def test_optimisers_find_a_bounded_quadratic_optimum(opt) -> None:  # type: ignore[no-untyped-def]
     r = opt.minimize(quadratic(), seed=0)
     np.testing.assert_allclose(r.x, OPTIMUM, atol=1e-3)
@@ -61,8 +61,62 @@ def test_sqp_uses_the_supplied_gradient() -> None:
     assert p.gradients == p.evaluations > 0  # every call takes the gradient: no finite differences
     np.testing.assert_allclose(r.x, OPTIMUM, atol=1e-6)
     # a wrong gradient (the true one negated) sends SLSQP uphill to a corner of the box
-    wrong = FunctionProblem(p.f, lambda x: -2 * (x - SHIFT), p.lower, p.upper)
+    wrong = FunctionProblem(p.fun, lambda x: -2 * (x - SHIFT), p.lower, p.upper)
     assert SQP().minimize(wrong, x0=np.zeros(4)).loss > 1.0
+
+
+def _ball(radius: float, dim: int) -> Constraint:
+    """||x|| <= radius, as one norm constraint on the identity map."""
+    return Constraint("ball", (1, dim), lambda X: X[:, None, :], lambda x: (x[None], np.eye(dim)[None]),
+                      np.array([-np.inf]), np.array([radius]), kind="norm", affine=True)
+
+
+def _halfspace(dim: int) -> Constraint:
+    """x_0 + x_1 >= 1, as a box on the map x -> x_0 + x_1."""
+    a = np.zeros(dim)
+    a[:2] = 1.0
+    return Constraint("half", (1, 1), lambda X: (X @ a)[:, None, None], lambda x: (np.array([[a @ x]]), a[None, None]),
+                      np.array([[1.0]]), np.array([[np.inf]]), affine=True)
+
+
+@pytest.mark.parametrize("opt", [PSO(particles=64, iterations=300, patience=300), SQP(), SCP(iterations=200),
+                                 LBFGS(), Chain(PSO(particles=16, iterations=20), SCP())],
+                         ids=["pso", "sqp", "scp", "lbfgs", "pso+scp"])
+def test_optimisers_honour_constraints(opt) -> None:  # type: ignore[no-untyped-def]
+    """(x - c)^2 over the unit ball, c outside it: the optimum is c / |c| (a norm constraint that binds); with
+    x_0 + x_1 >= 1 on top, (x - (-2, 0))^2 is minimised on the segment of the half-plane inside the ball."""
+    c = np.array([2.0, 1.0, 0.0, -1.0])
+    p = FunctionProblem(lambda x: float(np.sum((x - c) ** 2)), lambda x: 2 * (x - c), np.full(4, -np.inf),
+                        np.full(4, np.inf), box=(-2 * np.ones(4), 2 * np.ones(4)), constraints=(_ball(1.0, 4),))
+    r = opt.minimize(p, seed=0)
+    np.testing.assert_allclose(r.x, c / np.linalg.norm(c), atol=2e-3 if "pso" in opt.name else 1e-4)
+    assert r.violation <= (1e-3 if "pso" in opt.name else 1e-6)
+    # two constraints, both binding: the point of the half-plane x0 + x1 >= 1 inside the unit ball closest to
+    # (-2, 0): on the circle and the line, x = (0, 1)
+    d = np.array([-2.0, 0.0, 0.0, 0.0])
+    q = FunctionProblem(lambda x: float(np.sum((x - d) ** 2)), lambda x: 2 * (x - d), np.full(4, -np.inf),
+                        np.full(4, np.inf), box=(-2 * np.ones(4), 2 * np.ones(4)),
+                        constraints=(_ball(1.0, 4), _halfspace(4)))
+    r = opt.minimize(q, seed=0)
+    np.testing.assert_allclose(r.x, [0.0, 1.0, 0.0, 0.0], atol=3e-3 if "pso" in opt.name else 1e-4)
+
+
+def test_chain_of_pso_and_sqp_is_pso_sqp_and_composes() -> None:
+    start = np.array([1.0, 1.0])
+    a = PSOSQP(PSO(particles=16, iterations=30)).minimize(double_well(), seed=1, x0=start)
+    b = Chain(PSO(particles=16, iterations=30), SQP()).minimize(double_well(), seed=1, x0=start)
+    assert b.method == "pso+sqp" and a.method == "pso+sqp"
+    np.testing.assert_array_equal(a.x, b.x)
+    assert a.history == b.history and a.nit == b.nit == b.info["pso_iterations"] + b.info["sqp_iterations"]
+    assert all(np.diff(b.history) <= 0)  # the best loss so far, across both stages
+    c = Chain(PSO(particles=16, iterations=30), SCP()).minimize(double_well(), seed=1, x0=start)
+    assert c.method == "pso+scp" and c.fun == pytest.approx(-0.61086, abs=1e-4)
+
+
+def test_scp_repeats_are_bit_identical_in_one_process() -> None:
+    p = double_well()
+    runs = [SCP().minimize(p, x0=np.array([0.3, -0.2])) for _ in range(3)]
+    assert all(np.array_equal(r.x, runs[0].x) and r.history == runs[0].history for r in runs)
 
 
 def test_pso_is_seeded() -> None:
@@ -206,9 +260,9 @@ def test_cli_synth_writes_every_file_and_the_trace_rechecks(tmp_path: Path, caps
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["--method", "bfgs"], "unknown method 'bfgs' (expected one of: pso, sqp, pso+sqp, scp)"),
+    (["--method", "bfgs"], "unknown method 'bfgs' (expected one of: pso, sqp, pso+sqp, scp, pso+scp, lbfgs)"),
     (["--particles", "0"], "--particles must be a positive integer, got 0"),
-    (["--method", "sqp", "--particles", "8"], "--particles applies to pso and pso+sqp, not to sqp"),
+    (["--method", "sqp", "--particles", "8"], "--particles applies to pso, pso+sqp and pso+scp, not to sqp"),
 ])
 def test_cli_synth_usage_errors_are_one_line(tmp_path: Path, capsys, argv, message) -> None:  # type: ignore[no-untyped-def]
     assert main(["synth", str(MANET), "--out", str(tmp_path / "o"), *argv]) == 1

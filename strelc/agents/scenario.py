@@ -105,6 +105,7 @@ class Scenario:
     sampler: Sampler | None = None
     headings: np.ndarray | None = None
     path: Path | None = None
+    search_box: tuple[tuple[float, float], tuple[float, float]] = ((-1.0, -1.0), (1.0, 1.0))  # (lo, hi) per component
     _monitors: dict[tuple[str, tuple[tuple[str, Any], ...]], Any] = field(default_factory=dict, repr=False,
                                                                           compare=False)
 

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-HELP = "synthesise controls that satisfy the scenario's spec (PSO, SQP, PSO+SQP or SCP) and write the run"
+HELP = "synthesise controls that satisfy the scenario's spec (PSO, SQP, SCP, their chains, L-BFGS); write the run"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -34,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _options(args: argparse.Namespace) -> dict[str, Any]:
-    from strelc.synth import PSO, SQP
+    from strelc.synth import PSO, SCP, SQP
     from strelc.synth.problem import SynthError
 
     for name in ("particles", "iterations"):
@@ -50,8 +50,10 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
         return pso
     if args.method == "pso+sqp":
         return {"pso": PSO(**pso), "sqp": SQP()} if pso else {}
+    if args.method == "pso+scp":
+        return {"pso": PSO(**pso), "scp": SCP()} if pso else {}
     if args.particles is not None:
-        raise SynthError(f"--particles applies to pso and pso+sqp, not to {args.method}")
+        raise SynthError(f"--particles applies to pso, pso+sqp and pso+scp, not to {args.method}")
     return {"iterations": args.iterations} if args.iterations is not None else {}
 
 
@@ -107,8 +109,9 @@ def _progress(opt: Any, quiet: bool) -> tuple[Any, Any]:
         return None, None
     from tqdm import tqdm
 
-    total = sum(getattr(m, "iterations", 0) for m in (opt, getattr(opt, "pso", None), getattr(opt, "sqp", None))
-                if m is not None) or None
+    stages = (opt, getattr(opt, "pso", None), getattr(opt, "sqp", None), getattr(opt, "scp", None),
+              *getattr(opt, "stages", ()))
+    total = sum(getattr(m, "iterations", 0) for m in stages if m is not None) or None
     bar = tqdm(total=total, desc=opt.name, unit="it", file=sys.stderr, leave=False, dynamic_ncols=True,
                disable=None)  # None: off when stderr is not a terminal
 

@@ -6,28 +6,45 @@
 >>> r = solve(Problem.from_scenario(s, seed=3), "pso+sqp", seed=3)
 >>> r.satisfied, r.robustness, r.seconds
 
-Methods: ``pso``, ``sqp``, ``pso+sqp`` (the paper's), ``scp`` (cvxpy), and any object with a
-``name`` and ``minimize(problem, seed=, callback=, x0=)`` (the :class:`Optimizer` protocol).
+Methods: ``pso``, ``sqp``, ``pso+sqp`` (the paper's), ``scp`` (cvxpy), ``pso+scp``, ``lbfgs``
+(first order, for large decision vectors), any composition ``Chain(PSO(), SCP())``, and any
+object with a ``name`` and ``minimize(problem, seed=, callback=, x0=)`` returning an
+:class:`OptimizeResult` (the :class:`Optimizer` protocol of :mod:`strelc.synth.optimize`, which
+knows nothing of scenarios: a :class:`Problem` is one problem that follows it).
 See docs/synthesis.md.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
-from strelc.synth.hybrid import PSOSQP
-from strelc.synth.optimizer import Callback, Optimizer
-from strelc.synth.problem import Objective, Problem, SynthError
+from strelc.synth.errors import SynthError
+from strelc.synth.hybrid import PSOSCP, PSOSQP
+from strelc.synth.lbfgs import LBFGS
+from strelc.synth.optimize import (
+    Callback,
+    Chain,
+    Constraint,
+    FunctionProblem,
+    Minimizable,
+    Optimizer,
+    OptimizeResult,
+    Progress,
+)
+from strelc.synth.problem import Objective, Problem
 from strelc.synth.pso import PSO
-from strelc.synth.result import EPS_MIN, Progress, Result
+from strelc.synth.result import EPS_MIN, Result, lift
 from strelc.synth.scp import SCP
 from strelc.synth.sqp import SQP
 
-METHODS: dict[str, type] = {"pso": PSO, "sqp": SQP, "pso+sqp": PSOSQP, "scp": SCP}
+METHODS: dict[str, Callable[..., Any]] = {"pso": PSO, "sqp": SQP, "pso+sqp": PSOSQP, "scp": SCP, "pso+scp": PSOSCP,
+                                          "lbfgs": LBFGS}
 
-__all__ = ["EPS_MIN", "METHODS", "PSO", "PSOSQP", "SCP", "SQP", "Callback", "Objective", "Optimizer", "Problem",
-           "Progress", "Result", "SynthError", "get_method", "solve"]
+__all__ = ["EPS_MIN", "LBFGS", "METHODS", "PSO", "PSOSCP", "PSOSQP", "SCP", "SQP", "Callback", "Chain", "Constraint",
+           "FunctionProblem", "Minimizable", "Objective", "OptimizeResult", "Optimizer", "Problem", "Progress",
+           "Result", "SynthError", "get_method", "solve"]
 
 
 def get_method(method: str | Optimizer, **options: Any) -> Optimizer:
@@ -41,16 +58,34 @@ def get_method(method: str | Optimizer, **options: Any) -> Optimizer:
     return METHODS[method](**options)  # type: ignore[no-any-return]
 
 
+def _batch(opt: Any) -> int:
+    """The batch size the optimiser evaluates (a PSO stage's swarm), for compiling that form first."""
+    if isinstance(opt, PSO):
+        return opt.particles
+    for inner in (*getattr(opt, "stages", ()), getattr(opt, "pso", None)):
+        if inner is not None and (b := _batch(inner)) != 64:
+            return b
+    return 64
+
+
+def _prepare(opt: Any, problem: Problem) -> None:
+    for inner in getattr(opt, "stages", ()):
+        _prepare(inner, problem)
+    if hasattr(opt, "prepare"):
+        opt.prepare(problem)
+
+
 def solve(problem: Problem, method: str | Optimizer = "pso+sqp", seed: int | None = None,
           callback: Callback | None = None, x0: Any = None, **options: Any) -> Result:
-    """Compile the objective (and the method's own set-up, e.g. SCP's QP) apart from the timed run,
-    start the clock, run ``method``; the Result."""
+    """Compile the objective (and the method's own set-up, e.g. SCP's subproblem) apart from the timed
+    run, start the clock, run ``method``; its end lifted to a synthesis :class:`Result`."""
     opt = get_method(method, **options)
-    pso = opt if isinstance(opt, PSO) else getattr(opt, "pso", None)
-    problem.compile(batch=pso.particles if isinstance(pso, PSO) else 64)
-    if hasattr(opt, "prepare"):
-        t0 = time.perf_counter()
-        opt.prepare(problem)
-        problem.objective.compile_seconds += time.perf_counter() - t0
+    problem.compile(batch=_batch(opt))
+    t0 = time.perf_counter()
+    _prepare(opt, problem)
+    problem.objective.compile_seconds += time.perf_counter() - t0
     problem.begin()
-    return opt.minimize(problem, seed=seed, callback=callback, x0=x0)
+    end = opt.minimize(problem, seed=seed, callback=callback, x0=x0)
+    if isinstance(end, Result):  # an optimiser that lifted its own end
+        return end
+    return lift(problem, end)

@@ -71,7 +71,7 @@ class TailObjective:
 
 @dataclass
 class _Tail:
-    """The interface SQP.refine needs, for the tail problem at step k."""
+    """The optimiser protocol (what SQP.refine reads of it), for the tail problem at step k."""
 
     objective: TailObjective
     past: np.ndarray
@@ -84,7 +84,7 @@ class _Tail:
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return self.lower, self.upper
 
-    def loss_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+    def f_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         self.evaluations += 1
         return self.objective.loss_and_grad(x, self.past, self.k)
 

@@ -6,9 +6,11 @@
 where rho~_c is the team robustness of the scenario's semantics (smooth counting in the case
 study).  Optimisers see a flat decision vector x in [lower, upper]^dim (dim = H x
 n_controlled x 2, the controls of the controlled agents) and *minimise* the loss f = -J:
-``loss(X)`` is batched over rows (one monitor call for a whole swarm), ``loss_and_grad(x)``
-gives the exact gradient through the rollout (jax or torch).  ``result(x)`` re-evaluates a
-decision with the exact (beta unset) semantics and the boolean verdict on NumPy.
+``f(X)`` is batched over rows (one monitor call for a whole swarm), ``f_and_grad(x)``
+gives the exact gradient through the rollout (jax or torch).  A Problem is the optimiser
+protocol of :mod:`strelc.synth.optimize`; :func:`strelc.synth.result.lift` turns an
+optimiser's end into a Result, re-evaluated with the exact (beta unset) semantics and the
+boolean verdict on NumPy.
 """
 
 from __future__ import annotations
@@ -22,22 +24,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from strelc.checker.horizon import unbounded_future
-from strelc.diagnostics import StrelError
+from strelc.synth.errors import SynthError, non_finite
+from strelc.synth.optimize import Constraint, FunctionProblem, OptimizeResult, result_at
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
-    from strelc.synth.result import Result
+
+__all__ = ["SYNTH_BACKENDS", "FunctionProblem", "Objective", "Problem", "SynthError", "non_finite"]
 
 SYNTH_BACKENDS: tuple[str, ...] = ("jax", "torch")
-
-
-class SynthError(StrelError):
-    """A synthesis problem that cannot be posed or solved (bad scenario, non-finite objective)."""
-
-
-def non_finite(method: str, iteration: int, what: str) -> SynthError:
-    return SynthError(f"{method}: non-finite {what} at iteration {iteration} "
-                      "(check the spec's terms and the scenario's signals for divisions or roots of negatives)")
+PENALTY = 100.0
 
 
 class Objective:
@@ -125,17 +121,19 @@ def objective_for(scenario: Scenario, backend: str) -> Objective:
     return per[backend]
 
 
-def search_box(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """The control box per component: the dynamics' bounds (clip), or mid +- 3 half-widths (tanh),
-    or [-1, 1] without bounds (PSO needs a box to draw particles from)."""
+def control_box(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(lower, upper, search lower, search upper) per component: the dynamics' clip bounds (both), mid +- 3
+    half-widths of tanh bounds (both), or, for unbounded controls, -inf/+inf and the scenario's
+    ``[synth] search_box`` (where PSO draws and clamps)."""
     b = scenario.dynamics.bounds
     if b is None:
-        return np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+        slo, shi = (np.asarray(v, dtype=np.float64) for v in scenario.search_box)
+        return np.full(2, -np.inf), np.full(2, np.inf), slo, shi
     lo, hi = np.asarray(b.lo, dtype=np.float64), np.asarray(b.hi, dtype=np.float64)
     if b.mode == "tanh":
         mid, half = (lo + hi) / 2, (hi - lo) / 2
-        return mid - 3 * half, mid + 3 * half
-    return lo, hi
+        lo, hi = mid - 3 * half, mid + 3 * half
+    return lo, hi, lo, hi
 
 
 class Decisions:
@@ -202,9 +200,27 @@ class Problem(Decisions):
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """(lower, upper), each (dim,)."""
-        lo, hi = search_box(self.scenario)
-        return np.broadcast_to(lo, self.shape).ravel().copy(), np.broadcast_to(hi, self.shape).ravel().copy()
+        """(lower, upper), each (dim,); infinite for unbounded controls."""
+        return self._box(0), self._box(1)
+
+    @property
+    def search_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where population methods draw and clamp: the bounds, or ``[synth] search_box`` when unbounded."""
+        return self._box(2), self._box(3)
+
+    def _box(self, i: int) -> np.ndarray:
+        return np.broadcast_to(control_box(self.scenario)[i], self.shape).ravel().copy()
+
+    @property
+    def constraints(self) -> tuple[Constraint, ...]:
+        """The scenario's ``[constraints]`` on the controlled agents' trajectory."""
+        return ()
+
+    @property
+    def penalty(self) -> float:
+        """The exact-penalty weight for methods without constraint handling (PSO): a unit of violation
+        (a distance) costs more than any robustness gain."""
+        return PENALTY
 
 
     # ---------------------------------------------------------------- evaluation
@@ -228,16 +244,16 @@ class Problem(Decisions):
         """Compile the batched (``batch`` rows) and gradient forms; seconds spent."""
         return self.objective.warm_up(batch, self.initial)
 
-    def loss(self, X: np.ndarray) -> np.ndarray:
-        """f = -J for each row of X (P, dim) -> (P,); one batched monitor call."""
+    def f(self, X: np.ndarray) -> np.ndarray:
+        """The loss -J for each row of X (P, dim) -> (P,); one batched monitor call."""
         if self._t0 is None:
             self.begin()
         X = np.atleast_2d(np.asarray(X, dtype=np.float64))
         self.evaluations += len(X)
         return -self.objective.values(self.controls(X), self.initial)
 
-    def loss_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        """f = -J and its exact gradient (dim,) at one decision vector."""
+    def f_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """The loss -J and its exact gradient (dim,) at one decision vector."""
         if self._t0 is None:
             self.begin()
         self.evaluations += 1
@@ -245,21 +261,25 @@ class Problem(Decisions):
         v, g = self.objective.value_and_grad(self.controls(x), self.initial)
         return -v, -g.ravel()
 
-    @property
-    def quadratic_cost(self) -> float:
-        """gamma when the cost is exactly gamma ||x||^2 on the box (clip bounds or none), else 0 (SCP then
-        linearises the whole objective)."""
-        b = self.scenario.dynamics.bounds
-        return self.scenario.gamma if b is None or b.mode == "clip" else 0.0
+    loss = f  # the names of the loss before the optimiser protocol
+    loss_and_grad = f_and_grad
 
     def result(self, x: np.ndarray, method: str, history: list[float] | None = None, iterations: int = 0,
-               **info: Any) -> Result:
-        """The :class:`Result` of decision ``x``: exact robustness and verdict re-checked on NumPy."""
-        from strelc.synth.result import evaluate
+               **info: Any) -> OptimizeResult:
+        """The end of a run at decision ``x`` with ``history`` the best J per iteration (what ``solve``
+        lifts to a Result): a shorthand for user optimisers."""
+        x = np.asarray(x, dtype=np.float64)
+        return result_at(self, method, x, float("nan"), [-h for h in history or []], iterations, **info)
 
-        seconds, cpu = self.elapsed, self.cpu_elapsed
-        return evaluate(self, np.asarray(x, dtype=np.float64), method=method, history=list(history or []),
-                        iterations=iterations, seconds=seconds, info=info | {"cpu_seconds": cpu})
+    @property
+    def quadratic(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(L, c) with the loss's cost term exactly ||L x + c||^2 (the control cost on clip bounds or none),
+        or None (SCP then linearises the whole loss)."""
+        s = self.scenario
+        b = s.dynamics.bounds
+        if s.gamma <= 0 or (b is not None and b.mode != "clip"):
+            return None
+        return math.sqrt(s.gamma) * np.eye(self.dim), np.zeros(self.dim)
 
 
 def check_scenario(scenario: Scenario) -> None:
@@ -279,49 +299,3 @@ def check_scenario(scenario: Scenario) -> None:
     if scenario.horizon < hrz:
         raise SynthError(f"{scenario._where()}: error: horizon {scenario.horizon} is shorter than the spec's "
                          f"horizon hrz(phi) = {hrz}; the robustness at time 0 would read past the plan")
-
-
-@dataclass
-class FunctionProblem(Decisions):
-    """A plain box-constrained minimisation with the interface the optimisers use, for trying an
-    optimiser on a known function (tests, tuning): ``loss(X)`` rows -> values, ``grad(x)``.
-
-    ``result`` returns a :class:`strelc.synth.result.Optimum` (no trajectory to re-check).
-    """
-
-    f: Any
-    grad: Any
-    lower: np.ndarray
-    upper: np.ndarray
-    quadratic_cost: float = 0.0
-    evaluations: int = 0
-    gradients: int = 0
-
-    @property
-    def dim(self) -> int:
-        return len(self.lower)
-
-    @property
-    def shape(self) -> tuple[int, int, int]:
-        return (1, 1, self.dim)
-
-    @property
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return np.asarray(self.lower, dtype=np.float64), np.asarray(self.upper, dtype=np.float64)
-
-    def loss(self, X: np.ndarray) -> np.ndarray:
-        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
-        self.evaluations += len(X)
-        return np.asarray([self.f(x) for x in X], dtype=np.float64)
-
-    def loss_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        self.evaluations += 1
-        self.gradients += 1
-        return float(self.f(x)), np.asarray(self.grad(x), dtype=np.float64)
-
-    def result(self, x: np.ndarray, method: str, history: list[float] | None = None, iterations: int = 0,
-               **info: Any) -> Any:
-        from strelc.synth.result import Optimum
-
-        x = np.asarray(x, dtype=np.float64)
-        return Optimum(method, x, float(self.f(x)), list(history or []), iterations, self.evaluations, info)

@@ -21,20 +21,20 @@ making a 64-particle swarm on a 52-dimensional box any faster.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
-from strelc.synth.optimizer import Callback, finite, report
-
-if TYPE_CHECKING:
-    from strelc.synth.problem import Problem
-    from strelc.synth.result import Result
+from strelc.synth.optimize import Callback, OptimizeResult, box_of, finite, penalised, report, result_at
 
 
 @dataclass
 class PSO:
-    """Global-best PSO; ``minimize`` returns the best particle (see the module doc for defaults)."""
+    """Global-best PSO; ``minimize`` returns the best particle (see the module doc for defaults).
+
+    It draws and clamps inside ``problem.search_box``; constraints enter as the exact penalty
+    ``problem.penalty`` x their violation (so a feasible particle beats an infeasible one unless the
+    latter's loss is lower by more than that)."""
 
     particles: int = 64
     iterations: int = 30
@@ -47,35 +47,35 @@ class PSO:
     init: str = "headings"
     name: str = "pso"
 
-    def initial_swarm(self, problem: Problem, rng: np.random.Generator) -> np.ndarray:
+    def initial_swarm(self, problem: Any, rng: np.random.Generator) -> np.ndarray:
         """Particles (P, dim).  ``uniform``: every component uniform in the box (a random walk of
         the agents, which stays near the start: displacement ~ sqrt(H) x step).  ``headings``
         (default): half the swarm holds one control per agent over the horizon (straight lines
         in random directions and speeds, which reach the whole reachable set), jittered by 10% of
         the box; the other half uniform."""
-        lo, hi = problem.bounds
+        lo, hi = box_of(problem)
         x = rng.uniform(lo, hi, size=(self.particles, problem.dim))
         if self.init == "uniform":
             return x
-        H, nc, c = problem.shape
+        H, nc, c = getattr(problem, "shape", (1, 1, problem.dim))
         k = self.particles // 2
-        lo3, hi3 = problem.controls(lo)[0], problem.controls(hi)[0]  # (nc, c)
+        lo3, hi3 = lo.reshape(H, nc, c)[0], hi.reshape(H, nc, c)[0]  # (nc, c)
         held = rng.uniform(lo3, hi3, size=(k, 1, nc, c)) + 0.1 * (hi3 - lo3) * rng.uniform(-1, 1, size=(k, H, nc, c))
-        x[:k] = np.clip(problem.vector(held), lo, hi)
+        x[:k] = np.clip(held.reshape(k, problem.dim), lo, hi)
         return x
 
-    def swarm(self, problem: Problem, seed: int | None = None, callback: Callback | None = None,
+    def swarm(self, problem: Any, seed: int | None = None, callback: Callback | None = None,
               x0: np.ndarray | None = None, method: str | None = None) -> tuple[np.ndarray, float, list[float], int]:
-        """Run the swarm; (best x, best loss, best J per iteration, iterations run)."""
+        """Run the swarm; (best x, best penalised loss, best J per iteration, iterations run)."""
         name = method or self.name
         rng = np.random.default_rng(seed)
-        lo, hi = problem.bounds
+        lo, hi = box_of(problem)
         vmax = self.velocity_clamp * (hi - lo)
         x = self.initial_swarm(problem, rng)
         if x0 is not None:
             x[0] = np.clip(x0, lo, hi)
         v = rng.uniform(-vmax, vmax, size=x.shape)
-        f = finite(problem.loss(x), name, 0, "objective value")
+        f = finite(penalised(problem, x), name, 0, "objective value")
         pbest, pf = x.copy(), f.copy()
         g = int(np.argmin(pf))
         history = [-float(pf[g])]
@@ -87,7 +87,7 @@ class PSO:
             v = self.inertia * v + self.cognitive * r1 * (pbest - x) + self.social * r2 * (pbest[g] - x)
             v = np.clip(v, -vmax, vmax)
             x = np.clip(x + v, lo, hi)
-            f = finite(problem.loss(x), name, it, "objective value")
+            f = finite(penalised(problem, x), name, it, "objective value")
             better = f < pf
             pbest[better], pf[better] = x[better], f[better]
             g_new = int(np.argmin(pf))
@@ -99,7 +99,8 @@ class PSO:
                 break
         return pbest[g].copy(), float(pf[g]), history, it
 
-    def minimize(self, problem: Problem, seed: int | None = None, callback: Callback | None = None,
-                 x0: np.ndarray | None = None) -> Result:
-        x, _, history, it = self.swarm(problem, seed, callback, x0)
-        return problem.result(x, self.name, history=history, iterations=it)
+    def minimize(self, problem: Any, seed: int | None = None, callback: Callback | None = None,
+                 x0: np.ndarray | None = None) -> OptimizeResult:
+        x, f, history, it = self.swarm(problem, seed, callback, x0)
+        fun = f if not getattr(problem, "constraints", ()) else float(problem.f(x[None])[0])
+        return result_at(problem, self.name, x, fun, [-h for h in history], it)

@@ -13,21 +13,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from strelc.synth.optimize import OptimizeResult, Progress
+
 if TYPE_CHECKING:
     from strelc.agents.rollout import Rollout
     from strelc.synth.problem import Problem
 
 EPS_MIN = 0.001  # the paper's eps_min: a run is kept (smooth success) when rho~_c >= eps_min
-
-
-@dataclass(frozen=True)
-class Progress:
-    """Reported to a callback once per iteration: ``best`` is the best objective J so far."""
-
-    method: str
-    iteration: int
-    best: float
-    evaluations: int
+__all__ = ["EPS_MIN", "Progress", "Result", "evaluate", "lift", "team_values"]
 
 
 @dataclass
@@ -69,24 +62,18 @@ class Result:
         return {k: json_ready(v) if isinstance(v, float | list) else v for k, v in out.items()}
 
 
-@dataclass
-class Optimum:
-    """What an optimiser returns on a :class:`strelc.synth.problem.FunctionProblem`."""
-
-    method: str
-    x: np.ndarray
-    loss: float
-    history: list[float]
-    iterations: int
-    evaluations: int
-    info: dict[str, Any] = field(default_factory=dict)
-
-
 def team_values(scenario: Any, trace: Any) -> tuple[float, float, bool]:
     """(smooth, exact, boolean) team values at t = 0 of a trace under the scenario's semantics, on NumPy."""
     smooth = float(scenario.monitor("numpy")(trace).team[0])
     exact = float(scenario.monitor("numpy", beta=None)(trace).team[0])
     return smooth, exact, bool(scenario.monitor("numpy", semantics="boolean", beta=None)(trace).team[0])
+
+
+def lift(problem: Problem, r: OptimizeResult) -> Result:
+    """The synthesis Result of an optimiser's end ``r`` on ``problem`` (the clock stops here)."""
+    seconds, cpu = problem.elapsed, problem.cpu_elapsed
+    return evaluate(problem, np.asarray(r.x, dtype=np.float64), r.method, [-h for h in r.history], r.nit, seconds,
+                    r.info | {"cpu_seconds": cpu})
 
 
 def evaluate(problem: Problem, x: np.ndarray, method: str, history: list[float], iterations: int, seconds: float,

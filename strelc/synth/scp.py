@@ -1,117 +1,225 @@
 """Sequential convex programming with cvxpy: a trust-region method on convex subproblems.
 
-At the iterate x_k (controls), the smooth robustness is linearised, rho(x_k + d) ~ rho(x_k)
-+ g_k . d, and the control cost is kept exact, so each step solves the QP
+At the iterate x_k the loss is split into the exact quadratic cost q(x) = ||L x + c||^2 (when the
+problem states one, ``problem.quadratic``) and the rest, which is linearised with its gradient
+g_k; every :class:`strelc.synth.optimize.Constraint` is linearised too (exact for an affine
+one: a position box or a speed limit of a linear model) and kept convex (a box stays a box, a
+norm bound a second-order cone).  Each step solves
 
-    maximise  g_k . d - gamma ||x_k + d||^2
-    s.t.      lower <= x_k + d <= upper,   |d_i| <= r_k      (trust region, inf-norm)
+    minimise  g_k . d + q(x_k + d) + mu sum(s)
+    s.t.      lower <= x_k + d <= upper,   |d_i| <= r_k           (trust region, inf-norm)
+              lo - s <= g(x_k) + J_k d <= hi + s,   ||.|| <= s_max + s,   s >= 0
 
-(cvxpy, parametrised once per problem size so re-solves skip canonicalisation).  The step is
-accepted when the actual gain J(x_k + d) - J(x_k) is at least ``accept`` x the predicted gain;
-the radius doubles after a good prediction (ratio > 0.75) at the region's edge and halves after
-a poor one (ratio < 0.25).  With tanh-squashed bounds the cost is not a quadratic of x, so the
-whole objective J is linearised instead.  ``constraints(u)`` adds the user's own convex
-constraints on the controls variable u (H, n_controlled * 2; agent l's two components in
-columns 2l, 2l+1), e.g. agent 0's speed limit ``[cp.norm(u[:, 0:2], axis=1) <= 0.2]``, which a
-box cannot express and PSO/SQP cannot take.
+with the slacks s at the exact-penalty weight mu = ``problem.penalty``, so the subproblem is
+always feasible, and an infeasible start is pulled into the feasible set.  A step is accepted
+when the actual decrease of the merit f + mu violation is at least ``accept`` x the predicted
+one; the radius doubles after a good prediction (ratio > 0.75) at the region's edge and halves
+after a poor one (ratio < 0.25).  ``constraints(u)`` adds the user's own convex constraints on
+the decision reshaped to (H, n_controlled * 2) (agent l's components in columns 2l, 2l+1).
+
+Nothing is carried from one solve to the next: the parametrised subproblem is built once per
+problem structure (``prepare``, counted as compile time) and owned by this object, and the
+first subproblem of every solve starts its solver cold, so repeated solves are bit-identical.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+import contextlib
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from strelc.synth.optimizer import Callback, finite, report
-from strelc.synth.problem import SynthError
-
-if TYPE_CHECKING:
-    from strelc.synth.problem import Problem
-    from strelc.synth.result import Result
-
-
-_SUBPROBLEMS: dict[tuple[Any, ...], Any] = {}  # parametrised QPs, built once per size, cost weight and constraints
+from strelc.synth.errors import SynthError
+from strelc.synth.optimize import Callback, OptimizeResult, box_of, finite, report, result_at, violation
 
 
 @dataclass
 class SCP:
-    """Trust-region SCP on cvxpy QPs (see the module doc for the step and the radius rule)."""
+    """Trust-region SCP on cvxpy subproblems (see the module doc for the step and the radius rule)."""
 
     iterations: int = 60
-    radius: float = 0.25  # initial trust radius, a fraction of the box width
+    radius: float = 0.25  # initial trust radius, a fraction of the search box's width
     min_radius: float = 1e-5
     accept: float = 0.1
-    solver: str | None = None  # None: OSQP for the plain QP, cvxpy's choice (Clarabel) with user constraints
+    solver: str | None = None  # None: OSQP for a QP, Clarabel with cones (norm bounds, user constraints)
     start: str = "zeros"
     constraints: Callable[[Any], list[Any]] | None = None
+    verbose: bool = False
     name: str = "scp"
+    _built: tuple[Any, Any] | None = field(default=None, init=False, repr=False, compare=False)
 
-    def _subproblem(self, problem: Problem) -> Any:
+    # ---------------------------------------------------------------- the parametrised subproblem
+    def _key(self, problem: Any) -> Any:
+        quad = getattr(problem, "quadratic", None)
+        lo, hi = problem.bounds
+        cons = tuple((c.kind, c.shape, np.shape(c.lower), np.shape(c.upper), np.isfinite(c.lower).tobytes(),
+                      np.isfinite(c.upper).tobytes(), np.asarray(c.lower).tobytes(), np.asarray(c.upper).tobytes())
+                     for c in problem.constraints)
+        shape = getattr(problem, "shape", (1, 1, problem.dim))
+        return (problem.dim, shape, np.isfinite(lo).tobytes(), np.isfinite(hi).tobytes(),
+                None if quad is None else quad[0].tobytes(), cons, id(self.constraints))
+
+    def _subproblem(self, problem: Any) -> Any:
+        key = self._key(problem)
+        if self._built is not None and self._built[0] == key:
+            return self._built[1]
         try:
             import cvxpy as cp
         except ImportError as e:
             raise SynthError("the scp method needs cvxpy (pip install 'strelc[cvxpy]')") from e
-        H, nc, _ = problem.shape
-        key = (H, nc, problem.dim, problem.quadratic_cost, self.constraints)
-        if key not in _SUBPROBLEMS:
-            lo, hi = problem.bounds
-            d = cp.Variable(problem.dim)
-            g, xk, r = cp.Parameter(problem.dim), cp.Parameter(problem.dim), cp.Parameter(nonneg=True)
-            gamma = problem.quadratic_cost
-            gain = g @ d - (gamma * cp.sum_squares(xk + d) if gamma > 0 else 0)
-            cons = [xk + d >= lo, xk + d <= hi, d <= r, d >= -r]
-            if self.constraints is not None:
-                cons += self.constraints(cp.reshape(xk + d, (H, nc * 2), order="C"))
-            _SUBPROBLEMS[key] = (cp.Problem(cp.Maximize(gain), cons), d, g, xk, r)
-        return _SUBPROBLEMS[key]
-
-    @property
-    def _solver(self) -> str | None:
-        return self.solver or ("OSQP" if self.constraints is None else None)
-
-    def prepare(self, problem: Problem) -> None:
-        """Build and canonicalise the parametrised QP now (``solve`` counts it as compile time)."""
-        qp, _, g, xk, r = self._subproblem(problem)
+        n = problem.dim
+        mu = float(problem.penalty)
+        d, xk, g, r = cp.Variable(n), cp.Parameter(n), cp.Parameter(n), cp.Parameter(nonneg=True)
+        x = xk + d
         lo, hi = problem.bounds
-        g.value, xk.value, r.value = np.zeros(problem.dim), np.clip(np.zeros(problem.dim), lo, hi), 0.0
-        qp.solve(solver=self._solver)
+        cons: list[Any] = [d <= r, d >= -r]
+        a, b = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
+        if len(a):
+            cons.append(x[a] >= lo[a])
+        if len(b):
+            cons.append(x[b] <= hi[b])
+        objective: Any = g @ d
+        quad = getattr(problem, "quadratic", None)
+        c_par = None
+        if quad is not None:
+            c_par = cp.Parameter(len(quad[1]))
+            objective = objective + cp.sum_squares(quad[0] @ x + c_par)
+        lin = []
+        for con in problem.constraints:
+            m, k = _rows(con)
+            y0, J = cp.Parameter(m * k), cp.Parameter((m * k, n))
+            y = y0 + J @ d
+            if con.kind == "norm":
+                s = cp.Variable(m, nonneg=True)
+                cons.append(cp.norm(cp.reshape(y, (m, k), order="C"), 2, axis=1) <= np.broadcast_to(con.upper, (m,))
+                            + s)
+            else:
+                lo_c = np.broadcast_to(con.lower, (m, k)).ravel()
+                hi_c = np.broadcast_to(con.upper, (m, k)).ravel()
+                s = cp.Variable(m * k, nonneg=True)
+                fa, fb = np.flatnonzero(np.isfinite(lo_c)), np.flatnonzero(np.isfinite(hi_c))
+                if len(fa):
+                    cons.append(y[fa] >= lo_c[fa] - s[fa])
+                if len(fb):
+                    cons.append(y[fb] <= hi_c[fb] + s[fb])
+            objective = objective + mu * cp.sum(s)
+            lin.append((y0, J))
+        if self.constraints is not None:
+            H, nc, c = getattr(problem, "shape", (1, 1, n))
+            cons += self.constraints(cp.reshape(x, (H, nc * c), order="C"))
+        cones = any(c.kind == "norm" for c in problem.constraints) or self.constraints is not None
+        built = (cp.Problem(cp.Minimize(objective), cons), d, xk, g, r, c_par, lin,
+                 self.solver or ("CLARABEL" if cones else "OSQP"))
+        self._built = (key, built)
+        return built
 
-    def minimize(self, problem: Problem, seed: int | None = None, callback: Callback | None = None,
-                 x0: np.ndarray | None = None) -> Result:
+    def prepare(self, problem: Any) -> None:
+        """Build and canonicalise the parametrised subproblem now (``solve`` counts it as compile time)."""
+        self._solve(problem, np.clip(np.zeros(problem.dim), *problem.bounds), np.zeros(problem.dim), 0.0, cold=True)
+
+    def _solve(self, problem: Any, x: np.ndarray, grad_rest: np.ndarray, radius: float, cold: bool
+               ) -> tuple[np.ndarray, str]:
+        """One subproblem at x; (the step d, the solver's status)."""
+        qp, d, xk, g, r, c_par, lin, solver = self._subproblem(problem)
+        xk.value, g.value, r.value = x, grad_rest, radius
+        if c_par is not None:
+            c_par.value = problem.quadratic[1]
+        for (y0, J), con in zip(lin, problem.constraints, strict=True):
+            gv, Jv = con.jacobian(x)
+            y0.value, J.value = gv.ravel(), Jv.reshape(-1, len(x))
+        with _quiet(self.verbose):
+            try:
+                qp.solve(solver=solver, warm_start=not cold, verbose=self.verbose)
+            except Exception as e:  # cvxpy's SolverError: a failed subproblem, reported as such
+                raise SynthError(f"{self.name}: the convex subproblem failed ({e})") from e
+        return (None if d.value is None else np.asarray(d.value)), str(qp.status)  # type: ignore[return-value]
+
+    # ---------------------------------------------------------------- the iteration
+    def minimize(self, problem: Any, seed: int | None = None, callback: Callback | None = None,
+                 x0: np.ndarray | None = None) -> OptimizeResult:
         lo, hi = problem.bounds
-        gamma = problem.quadratic_cost
-        qp, d, g, xk, r = self._subproblem(problem)
+        blo, bhi = box_of(problem)
         if x0 is None:
-            x0 = (np.random.default_rng(seed).uniform(lo, hi) if self.start == "random" else np.zeros(problem.dim))
+            x0 = np.random.default_rng(seed).uniform(blo, bhi) if self.start == "random" else np.zeros(problem.dim)
+        mu = float(problem.penalty) if problem.constraints else 0.0
+        quad = getattr(problem, "quadratic", None)
+
+        def q(x: np.ndarray) -> float:
+            return 0.0 if quad is None else float(np.sum((quad[0] @ x + quad[1]) ** 2))
+
+        def merit(x: np.ndarray, f: float) -> float:
+            return f + mu * float(violation(problem, x)[0]) if mu else f
+
         x = np.clip(np.asarray(x0, dtype=np.float64), lo, hi)
-        f, grad = problem.loss_and_grad(x)
-        radius = self.radius * float(np.max(hi - lo))
-        history = [-f]
+        f, grad = problem.f_and_grad(x)
+        phi = merit(x, f)
+        radius = self.radius * float(np.max(bhi - blo))
+        history = [f]
         it = 0
         for it in range(1, self.iterations + 1):
             finite(np.append(grad, f), self.name, it, "objective value or gradient")
-            g.value = -grad + 2.0 * gamma * x  # the gradient of the robustness alone
-            xk.value, r.value = x, radius
-            qp.solve(solver=self._solver, warm_start=True)
-            if d.value is None:
-                raise SynthError(f"{self.name}: the convex subproblem failed at iteration {it} ({qp.status})")
-            step = np.asarray(d.value)
+            rest = grad if quad is None else grad - 2.0 * quad[0].T @ (quad[0] @ x + quad[1])
+            step, status = self._solve(problem, x, rest, radius, cold=it == 1)
+            if step is None:
+                raise SynthError(f"{self.name}: the convex subproblem failed at iteration {it} ({status})")
             xn = np.clip(x + step, lo, hi)
-            predicted = float(g.value @ (xn - x) - gamma * (xn @ xn - x @ x))
+            predicted = phi - (f + float(rest @ (xn - x)) + q(xn) - q(x) + mu * _linear_violation(problem, x, xn))
             if predicted <= 1e-12:
                 break
-            fn, gn = problem.loss_and_grad(xn)
-            ratio = (f - fn) / predicted
+            fn, gn = problem.f_and_grad(xn)
+            phin = merit(xn, fn)
+            ratio = (phi - phin) / predicted
             if ratio >= self.accept:
-                x, f, grad = xn, fn, gn
+                x, f, grad, phi = xn, fn, gn, phin
                 if ratio > 0.75 and np.max(np.abs(step)) >= 0.99 * radius:
                     radius *= 2.0
             if ratio < 0.25:
                 radius *= 0.5
-            history.append(-f)
+            history.append(f)
             report(callback, self.name, it, f, problem)
             if radius < self.min_radius:
                 break
-        return problem.result(x, self.name, history=history, iterations=it)
+        return result_at(problem, self.name, x, f, history, it)
+
+
+def _rows(con: Any) -> tuple[int, int]:
+    """(m, k): the shape of a constraint's map value."""
+    return int(con.shape[0]), int(con.shape[1])
+
+
+def _linear_violation(problem: Any, x: np.ndarray, xn: np.ndarray) -> float:
+    """The violation of the constraints linearised at x, at xn (what the subproblem's slacks measure)."""
+    total = 0.0
+    for con in problem.constraints:
+        g, J = con.jacobian(x)
+        total += float(np.sum(con.violations(g + J @ (xn - x))))
+    return total
+
+
+@contextlib.contextmanager
+def _quiet(verbose: bool) -> Iterator[None]:
+    """Silence the solver's own printing (OSQP prints "Polishing not needed" from C) unless verbose."""
+    if verbose:
+        yield
+        return
+    try:
+        fd = os.dup(1)
+    except OSError:  # no real stdout (captured): nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            import sys
+
+            sys.stdout.flush()
+            os.dup2(null.fileno(), 1)
+            try:
+                yield
+            finally:
+                sys.stdout.flush()
+                os.dup2(fd, 1)
+    finally:
+        os.close(fd)
