@@ -69,7 +69,7 @@ def describe_arrays(x: Any) -> str:
     if shape is None:
         return repr(x)
     kind = getattr(getattr(x, "dtype", None), "kind", "")
-    return f"{'str' if kind in ('U', 'S') else _dtype_name(x)} {tuple(int(s) for s in shape)}"
+    return f"{'str' if kind in ('U', 'S') else dtype_name(x)} {tuple(int(s) for s in shape)}"
 
 
 # ------------------------------------------------------------------ validation
@@ -80,11 +80,11 @@ def trace_error(path: str | os.PathLike[str], message: str) -> TraceError:
     return TraceError(d.render(), [d])
 
 
-def _dtype_name(x: Any) -> str:
+def dtype_name(x: Any) -> str:
     return str(getattr(x, "dtype", type(x).__name__)).replace("torch.", "")
 
 
-def _shape(x: Any) -> tuple[int, ...]:
+def array_shape(x: Any) -> tuple[int, ...]:
     shape = getattr(x, "shape", None)
     if shape is None:
         raise TraceError(f"expected an array, got {type(x).__name__}")
@@ -101,30 +101,30 @@ def check_structure(B: Any, signals: Mapping[str, Any], attributes: Mapping[str,
     """Check names, shapes and dtypes (no values, so it runs on jax tracers); returns the
     broadcast edge shape (*batch, T, N, N).  Errors name the array and its expected shape."""
     del B  # shapes and dtypes are read the same way on every backend
-    ashape = _shape(adjacency)
+    ashape = array_shape(adjacency)
     if len(ashape) < 3 or ashape[-1] != ashape[-2]:
         raise TraceError(f"adjacency has shape {_fmt(ashape)}, expected (*batch, T, N, N)")
-    if _dtype_name(adjacency) != "bool":
-        raise TraceError(f"adjacency has dtype {_dtype_name(adjacency)}, expected bool")
+    if dtype_name(adjacency) != "bool":
+        raise TraceError(f"adjacency has dtype {dtype_name(adjacency)}, expected bool")
     T, N = ashape[-3], ashape[-1]
     batches = [ashape[:-3]]
     for name in need_signals:
         if name not in signals:
             raise TraceError(f"missing signal/{name} (expected shape (*batch, {T}, {N}))")
-        s = _shape(signals[name])
+        s = array_shape(signals[name])
         if len(s) < 2 or s[-2:] != (T, N):
             raise TraceError(f"signal/{name} has shape {_fmt(s)}, expected (*batch, {T}, {N})")
-        if "float" not in _dtype_name(signals[name]):
-            raise TraceError(f"signal/{name} has dtype {_dtype_name(signals[name])}, expected a float dtype")
+        if "float" not in dtype_name(signals[name]):
+            raise TraceError(f"signal/{name} has dtype {dtype_name(signals[name])}, expected a float dtype")
         batches.append(s[:-2])
     for name in need_edges:
         if name not in edges:
             raise TraceError(f"missing edge/{name} (expected shape (*batch, {T}, {N}, {N}))")
-        s = _shape(edges[name])
+        s = array_shape(edges[name])
         if len(s) < 3 or s[-3:] != (T, N, N):
             raise TraceError(f"edge/{name} has shape {_fmt(s)}, expected (*batch, {T}, {N}, {N})")
-        if "float" not in _dtype_name(edges[name]):
-            raise TraceError(f"edge/{name} has dtype {_dtype_name(edges[name])}, expected a float dtype")
+        if "float" not in dtype_name(edges[name]):
+            raise TraceError(f"edge/{name} has dtype {dtype_name(edges[name])}, expected a float dtype")
         batches.append(s[:-3])
     for name, labels in need_attributes.items():
         if name not in attributes:

@@ -11,6 +11,7 @@ import pytest
 from generated import load_module
 
 from strelc.cli import main
+from strelc.codegen import generate
 from strelc.lower.monitor import compile_monitor
 from strelc.traces import Trace, load_npz
 
@@ -76,8 +77,8 @@ def test_module_on_twelve_agents_equals_embedding(tmp_path: Path, semantics: str
     from generated import load_source
 
     m = compile_monitor(OPS, semantics=semantics, beta=beta, route_count=route_count)
-    mod = load_source(m.source, tmp_path / f"twelve_{semantics}.py")
-    assert ("def _count_reach(" in m.source) == (route_count == "simple")
+    mod = load_source(generate(m), tmp_path / f"twelve_{semantics}.py")
+    assert ("def _count_reach(" in generate(m)) == (route_count == "simple")
     tr = random_trace(seed=3, T=3, N=12)
     values, team = mod.robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges)
     want = m(tr)
@@ -114,15 +115,16 @@ def test_torch_and_jax_modules_equal_embedding(tmp_path: Path, backend: str) -> 
 
 def test_embedding_source_is_the_same_text() -> None:
     m = compile_monitor(str(SPEC), semantics="robust")
-    assert "def robustness(signals, attributes, adjacency, edges=None):" in m.source
+    src = generate(m)
+    assert "def robustness(signals, attributes, adjacency, edges=None):" in src
     call = ("v7 = reach(B, v4, v6, adjacency, edges['dist'], Bound(0.0, 2.0, lo_open=False, hi_open=False), PARAMS, "
             "hint(hints, 7), False)")
-    assert call in m.source
-    assert "    connected = temporal(B, v8, 3, 13, past=False, reduce='min', beta=None)\n" in m.source
-    assert "    # G[3, 13] (role == endDevice -> (role == endDevice) reach[dist <= 2] (role == router))\n" in m.source
-    assert m.source.startswith('"""const safe = 0.15;\nconst range = 2;\n')
-    assert "spec phi = collision_free & connected & at_goal;" in m.source.split("\n\n")[0]
-    compile(m.source, "<generated>", "exec")
+    assert call in src
+    assert "    connected = temporal(B, v8, 3, 13, past=False, reduce='min', beta=None)\n" in src
+    assert "    # G[3, 13] (role == endDevice -> (role == endDevice) reach[dist <= 2] (role == router))\n" in src
+    assert src.startswith('"""const safe = 0.15;\nconst range = 2;\n')
+    assert "spec phi = collision_free & connected & at_goal;" in src.split("\n\n")[0]
+    compile(src, "<generated>", "exec")
 
 
 def defs_unreachable(text: str, root: str = "robustness") -> set[str]:

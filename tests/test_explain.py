@@ -163,9 +163,9 @@ def test_cli_explain_a_let_and_plot_its_route(tmp_path: Path, capsys: pytest.Cap
 
 
 def test_draw_route_draws_arrows() -> None:
-    from strelc.agents.plot import _pyplot, draw_route
+    from strelc.agents.plot import draw_route, pyplot
 
-    _fig, ax = _pyplot().subplots()
+    _fig, ax = pyplot().subplots()
     draw_route(ax, np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), (0, 1, 2))
     assert sum(p.get_gid() == "route" for p in ax.patches) == 3  # the start ring and two arrows
     with pytest.raises(strelc.StrelError, match=r"shape \(N, 2\)"):

@@ -13,6 +13,7 @@ from test_gradients import case, check_finite_differences, gradients
 
 import strelc
 from strelc.cli import main
+from strelc.codegen import generate
 from strelc.lower.config import Params
 from strelc.traces import Trace, save_npz
 
@@ -35,7 +36,7 @@ def test_values_on_every_backend_and_in_generated_modules(backend: str, tmp_path
     args = ({k: B.asarray(v) for k, v in tr.signals.items()}, tr.attributes, B.asbool(tr.adjacency),
             {k: B.asarray(v) for k, v in tr.edges.items()})
     np.testing.assert_allclose(np.asarray(B.to_numpy(m.robustness(*args).values)), want, rtol=1e-12, atol=1e-12)
-    mod = load_source(m.source, tmp_path / f"functions_{backend}.py")
+    mod = load_source(generate(m), tmp_path / f"functions_{backend}.py")
     np.testing.assert_allclose(np.asarray(B.to_numpy(mod.robustness(*args)[0])), want, rtol=1e-12, atol=1e-12)
 
 

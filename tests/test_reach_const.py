@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from generated import load_source
 
+from strelc.codegen import generate
 from strelc.lower import reach_dense, spatial
 from strelc.lower.evaluate import hinted_reaches
 from strelc.lower.monitor import Monitor, compile_monitor
@@ -220,7 +221,7 @@ def test_too_many_groups_fall_back() -> None:
 def test_generated_module_takes_the_host_form_too(semantics: str, beta: float | None, tmp_path: Path,
                                                    taken: list[int]) -> None:
     m = compile_monitor(DECLS + f"spec phi = {SPECS[3]};", backend="numpy", semantics=semantics, beta=beta)
-    mod = load_source(m.source, tmp_path / "monitor_const.py")
+    mod = load_source(generate(m), tmp_path / "monitor_const.py")
     tr = random_trace(3)
     assert mod._hints(tr.attributes, 4, 6) == m._hints(tr.attributes, 4, 6)
     assert all(h2 is not None for _, (_, h2) in m._hints(tr.attributes, 4, 6))

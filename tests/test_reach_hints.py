@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from generated import load_source
 
+from strelc.codegen import generate
 from strelc.lower import ir
 from strelc.lower.evaluate import hinted_reaches, reach_hints
 from strelc.lower.monitor import Monitor, compile_monitor
@@ -113,7 +114,7 @@ def test_hinted_equals_dynamic_jax_values_and_gradients(spec: str) -> None:
 def test_generated_module_computes_the_same_hints(spec: str, semantics: str, beta: float | None,
                                                   tmp_path: Path) -> None:
     m = compile_monitor(DECLS + f"spec phi = {spec};", backend="numpy", semantics=semantics, beta=beta)
-    mod = load_source(m.source, tmp_path / "monitor_hints.py")
+    mod = load_source(generate(m), tmp_path / "monitor_hints.py")
     tr = random_trace(3)
     assert mod._hints(tr.attributes, 4, 6) == m._hints(tr.attributes, 4, 6) != ()
     values, _ = mod.robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges)
@@ -130,6 +131,6 @@ def test_constant_operand_without_attributes_is_hinted_and_generated() -> None:
     assert x2 is None  # x > 0 reads a signal
     assert m._hints({}, 4, 6) == ((reach_node, ((1.0,) * 6, None)),)  # rho_max at every agent
     ns: dict[str, object] = {}
-    exec(compile(m.source, "<generated>", "exec"), ns)
+    exec(compile(generate(m), "<generated>", "exec"), ns)
     values, _ = ns["robustness"](tr.signals, {}, tr.adjacency, tr.edges)  # type: ignore[operator]
     np.testing.assert_array_equal(values, m(tr).values)

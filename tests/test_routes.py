@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 import strelc
 from strelc.checker.model import CheckedSpec
+from strelc.codegen import generate
 from strelc.diagnostics import UnsupportedError
 from strelc.lower.config import Params
 from strelc.lower.monitor import compile_monitor
@@ -195,7 +196,7 @@ def test_torch_counts_on_host_and_generated_module() -> None:
     got.values.sum().backward()
     assert x.grad is not None and np.isfinite(x.grad.numpy()).all()
     ns: dict[str, object] = {}
-    exec(compile(m_np.source, "<generated>", "exec"), ns)  # the generated monitor module
+    exec(compile(generate(m_np), "<generated>", "exec"), ns)  # the generated monitor module
     values, team = ns["robustness"](tr.signals, tr.attributes, tr.adjacency, tr.edges)  # type: ignore[operator]
     np.testing.assert_array_equal(values, want.values)
     np.testing.assert_array_equal(team, want.team)

@@ -10,6 +10,7 @@ from generated import load_source
 
 import strelc
 from strelc.cli import main
+from strelc.codegen import generate
 from strelc.traces import Trace
 
 T, N = 6, 4
@@ -66,7 +67,7 @@ def test_unbounded_windows_on_torch_and_jax(backend: str) -> None:
 def test_generated_module_reads_inf(tmp_path: Path) -> None:
     tr = _trace()
     m = strelc.compile(HEAD + "spec p = G[1, inf] (x > 0 U[0, inf] y > 0);")
-    mod = load_source(m.source, tmp_path / "unbounded.py")
+    mod = load_source(generate(m), tmp_path / "unbounded.py")
     values, _ = mod.robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges)
     np.testing.assert_array_equal(values, m(tr).values)
 

@@ -17,6 +17,7 @@ from test_gradients import case, check_finite_differences, gradients
 
 import strelc
 from strelc.cli import main
+from strelc.codegen import generate
 from strelc.lower.config import Params
 from strelc.syntax.parser import parse_formula
 from strelc.syntax.printer import format_formula
@@ -86,7 +87,7 @@ def test_untimed_on_torch_jax_and_in_generated_modules(backend: str, tmp_path: P
     args = ({k: B.asarray(v) for k, v in tr.signals.items()}, tr.attributes, B.asbool(tr.adjacency),
             {k: B.asarray(v) for k, v in tr.edges.items()})
     np.testing.assert_allclose(np.asarray(B.to_numpy(m.robustness(*args).values)), want, atol=1e-12)
-    mod = load_source(m.source, tmp_path / f"untimed_{backend}.py")
+    mod = load_source(generate(m), tmp_path / f"untimed_{backend}.py")
     values, _ = mod.robustness(*args)
     np.testing.assert_allclose(np.asarray(B.to_numpy(values)), want, atol=1e-12)
 

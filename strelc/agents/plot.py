@@ -32,7 +32,8 @@ def colours_for(labels: Sequence[str]) -> list[str]:
     return [table[str(lab)] for lab in labels]
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend (files only, never a window)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -104,7 +105,7 @@ def plot_snapshots(positions: np.ndarray, labels: Sequence[str], connection: np.
     for k in steps:
         if not 0 <= k < T:
             raise StrelError(f"step {k} is outside the rollout (steps 0..{T - 1})")
-    plt = _pyplot()
+    plt = pyplot()
     cols = min(columns, len(steps))
     rows = -(-len(steps) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.2 * rows + 0.9), squeeze=False,
@@ -121,7 +122,7 @@ def plot_snapshots(positions: np.ndarray, labels: Sequence[str], connection: np.
 
 def animate_snapshots(team: Team, title: str | None = None, fps: float = 3.0) -> Any:
     """A matplotlib animation of ``team``, one frame per step (save it with :func:`save_animation`)."""
-    plt = _pyplot()
+    plt = pyplot()
     from matplotlib.animation import FuncAnimation
 
     fig, ax = plt.subplots(figsize=(4.6, 5.2), layout="constrained")
@@ -150,7 +151,7 @@ def save_animation(anim: Any, path: str | os.PathLike[str], fps: float = 3.0) ->
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
-        _pyplot().close(anim._fig)
+        pyplot().close(anim._fig)
 
 
 def check_animation_path(path: str | os.PathLike[str]) -> str:
@@ -302,7 +303,7 @@ def plot_robustness(values: np.ndarray, labels: Sequence[str] | None = None, tea
     T, N = values.shape
     labels = list(labels) if labels is not None else ["agent"] * N
     colours = colours_for(labels)
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.2, 3.6))
     styles = ["-", "--", "-.", ":"]
     seen: dict[str, int] = {}
@@ -337,7 +338,7 @@ def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 150) -> None:
     except FileNotFoundError as e:
         raise StrelError(f"cannot write '{os.fspath(path)}': no such directory") from e
     finally:
-        _pyplot().close(fig)
+        pyplot().close(fig)
 
 
 def rollout_figures(scenario: Any, controls: np.ndarray | None = None, steps: Sequence[int] | None = None,

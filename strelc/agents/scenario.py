@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -108,6 +108,9 @@ class Scenario:
     search_box: tuple[tuple[float, float], tuple[float, float]] = ((-1.0, -1.0), (1.0, 1.0))  # (lo, hi) per component
     _monitors: dict[tuple[str, tuple[tuple[str, Any], ...]], Any] = field(default_factory=dict, repr=False,
                                                                           compare=False)
+    # what consumers compile for this scenario (see ``cached``); not an init field, so that
+    # dataclasses.replace gives a new scenario an empty one
+    _cache: dict[Hashable, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def n_controlled(self) -> int:
@@ -175,6 +178,21 @@ class Scenario:
 
     def _where(self) -> str:
         return str(self.path) if self.path else self.name
+
+    def fingerprint(self) -> dict[str, Any]:
+        """The shape a controller depends on (stored in MODEL.pt, compared by ``strelc evaluate``); the
+        controlled agents are 1-based, as in scenario files."""
+        return {"name": self.name, "n_agents": self.n_agents,
+                "controlled": [int(c) + 1 for c in self.controlled], "horizon": self.horizon,
+                "dynamics": self.dynamics.model, "spec": self.spec_name}
+
+    def cached(self, key: Hashable, make: Callable[[], Any]) -> Any:
+        """``make()``, made once for this scenario and ``key`` and kept with it: what a consumer compiles
+        for the scenario (the receding horizon's tail objective), or loads for it by content (a policy,
+        keyed by its hash), lives and dies with the scenario object."""
+        if key not in self._cache:
+            self._cache[key] = make()
+        return self._cache[key]
 
 
 # ----------------------------------------------------------------------------- loading

@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from strelc.diagnostics import StrelError
-from strelc.learn.store import fingerprint
 from strelc.threads import blas_threads
 
 if TYPE_CHECKING:
@@ -29,7 +28,7 @@ if TYPE_CHECKING:
 
 def check_fits(scenario: Scenario, ctl: Controller, model_name: str = "the model") -> None:
     """A one-line error when ``ctl`` was trained for a scenario of another shape."""
-    want, got = ctl.scenario, fingerprint(scenario)
+    want, got = ctl.scenario, scenario.fingerprint()
     keys = ("n_agents", "controlled", "horizon", "dynamics")
     diffs = [f"{k} {want.get(k)} there, {got[k]} here" for k in keys if want.get(k) != got[k]]
     if diffs:

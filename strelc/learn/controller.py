@@ -1,10 +1,5 @@
-"""Train a controller on a dataset directory and store it as one ``MODEL.pt`` (docs/learning.md).
-
-``MODEL.pt`` is a ``torch.save`` dict readable with ``torch.load(..., weights_only=True)``:
-``format``, ``model`` (the factory config), ``state_dict``, ``normalizer``, ``scenario`` (the
-fingerprint ``strelc evaluate`` checks), ``dataset`` (manifest settings, train and validation
-seeds), ``train`` (the training settings) and ``history``.
-"""
+"""Train a controller on a dataset directory and store it as one ``MODEL.pt`` (docs/learning.md;
+the file format: :mod:`strelc.learn.modelfile`)."""
 
 from __future__ import annotations
 
@@ -18,12 +13,10 @@ import torch
 
 from strelc.learn.features import Normalizer
 from strelc.learn.model import LSTMController, NumpyLSTM, build_model, lstm_factory
+from strelc.learn.modelfile import FORMAT, VERSION, read_model, write_model
 from strelc.learn.store import DatasetError, load_dataset
 from strelc.learn.trainer import SequenceData, TrainConfig, Trainer, TrainError, adam, cosine, plot_history
 from strelc.threads import torch_threads
-from strelc.traces import atomic_write
-
-FORMAT = "strelc-controller"
 
 
 @dataclass(frozen=True)
@@ -106,13 +99,13 @@ def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike
     tuned = None
     if settings.finetune_steps:
         tuned = history["finetune"] = _tune(data, model, norm, settings, out, restart, finetune_callback, meta)
-    file = {"format": FORMAT, "version": 1, "model": model.config, "state_dict": model.state_dict(),
+    file = {"format": FORMAT, "version": VERSION, "model": model.config, "state_dict": model.state_dict(),
             "normalizer": norm.to_dict(), "scenario": scenario,
             "dataset": {"dir": str(dataset_dir), "settings": data.manifest["settings"],
                         "train_seeds": [int(s) for s in train.ids], "val_seeds": [int(s) for s in val.ids],
                         "seeds": [int(min(data.manifest["seeds"])), int(max(data.manifest["seeds"]))]},
             "train": asdict(settings), "history": history}
-    atomic_write(out, lambda f: torch.save(file, f))
+    write_model(out, file)
     plot_history(history, out.with_suffix(".loss.png"))
     ckpt.unlink(missing_ok=True)
     out.with_name(out.name + ".tune.ckpt").unlink(missing_ok=True)
@@ -129,11 +122,11 @@ def _tune(data: Any, model: LSTMController, norm: Normalizer, settings: TrainSet
     if restart:
         out.with_name(out.name + ".tune.ckpt").unlink(missing_ok=True)
     with torch_threads(settings.threads):
-        return _tune_model(data.scenario(), model, norm, settings, out, callback, meta,
+        return tune_model(data.scenario(), model, norm, settings, out, callback, meta,
                            np.asarray(sorted(data.manifest["seeds"])))
 
 
-def _tune_model(scenario: Any, model: LSTMController, norm: Normalizer, settings: TrainSettings, out: Path,
+def tune_model(scenario: Any, model: LSTMController, norm: Normalizer, settings: TrainSettings, out: Path,
                 callback: Any, meta: dict[str, Any], seeds: np.ndarray | None = None) -> dict[str, Any]:
     """:func:`strelc.learn.finetune.finetune` with ``settings``' fine-tuning values, checkpointed to
     ``out``.tune.ckpt (``seeds``: the dataset's starts, for ``finetune_starts="dataset"``)."""
@@ -163,7 +156,7 @@ def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], se
         tuned = history["finetune"] = _tune(data, model, base.normalizer, settings, out, restart, callback, meta)
     file = {**d, "state_dict": model.state_dict(), "history": history,
             "train": tuned_train_settings(d, settings), "start": str(start)}
-    atomic_write(out, lambda f: torch.save(file, f))
+    write_model(out, file)
     if history.get("train"):
         plot_history(history, out.with_suffix(".loss.png"))
     out.with_name(out.name + ".tune.ckpt").unlink(missing_ok=True)
@@ -181,7 +174,7 @@ def tuned_train_settings(d: dict[str, Any], settings: TrainSettings) -> dict[str
 def start_model(start: str | os.PathLike[str], data: Any) -> dict[str, Any]:
     """The stored dict of the model ``--start`` names, checked to be made for ``data``'s scenario
     (one-line errors for a missing, foreign or mismatched file)."""
-    d = _read_model(start)
+    d = read_model(start)
     if d["scenario"] != data.manifest["scenario"]:
         raise TrainError(f"{start} was trained for scenario '{d['scenario'].get('name')}', not for the dataset "
                          f"{data.root} ('{data.manifest['scenario'].get('name')}')")
@@ -202,20 +195,7 @@ class Controller:
 
 def load_controller(path: str | os.PathLike[str]) -> Controller:
     """Read ``MODEL.pt`` (one-line errors for a missing or foreign file)."""
-    return controller_from_dict(_read_model(path))
-
-
-def _read_model(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The stored dict of ``MODEL.pt``, checked to be a strelc controller."""
-    try:
-        d = torch.load(path, weights_only=True)
-    except FileNotFoundError as e:
-        raise TrainError(f"{path}: no such model file (make one with strelc train)") from e
-    except Exception as e:
-        raise TrainError(f"{path}: cannot read the model ({type(e).__name__})") from e
-    if not isinstance(d, dict) or d.get("format") != FORMAT:
-        raise TrainError(f"{path}: not a strelc controller (made by strelc train)")
-    return d
+    return controller_from_dict(read_model(path))
 
 
 def controller_from_dict(d: dict[str, Any]) -> Controller:

@@ -31,20 +31,18 @@ the validation starts (:mod:`strelc.seeds`; the evaluation's held-out starts sta
 
 from __future__ import annotations
 
-import functools
 import hashlib
-import io
 import os
 import shutil
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from strelc import seeds as seeds_
-from strelc.learn.jobs import RELABEL, JobSpec, Record, solved_record
+from strelc.learn.jobs import JobSpec, Record, kind_settings, register, solved_record
 from strelc.threads import torch_threads
 
 if TYPE_CHECKING:
@@ -73,50 +71,59 @@ class DaggerSettings:
 
 
 # ------------------------------------------------------------------ step 1: the relabel job
-_POLICIES: dict[str, Controller] = {}
+@register
+@dataclass(frozen=True)
+class Relabel:
+    """Seed ``seed``'s start: the controller ``policy`` (a MODEL.pt's bytes) in closed loop, then SQP
+    from its controls (step 1; ``fallback`` where SQP fails from there)."""
 
+    kind: ClassVar[str] = "relabel"
+    policy: bytes = field(default=b"", repr=False)
+    iterations: int = DaggerSettings.iterations
+    fallback: str = DaggerSettings.fallback
+    backend: str = "jax"
 
-def policy_of(data: bytes) -> Controller:
-    """The controller stored in ``data`` (a MODEL.pt's bytes), loaded once per worker process."""
-    from strelc.learn.controller import controller_from_dict
+    @property
+    def name(self) -> str:
+        return "relabel"
 
-    key = hashlib.sha256(data).hexdigest()
-    if key not in _POLICIES:
-        import torch
+    def controller(self, scenario: Scenario) -> Controller:
+        """The policy, loaded once per scenario object (of a worker process) and kept with it."""
+        from strelc.learn.controller import controller_from_dict
+        from strelc.learn.modelfile import model_from_bytes
 
-        _POLICIES[key] = controller_from_dict(torch.load(io.BytesIO(data), weights_only=True))
-    return _POLICIES[key]
+        key = (Relabel, hashlib.sha256(self.policy).hexdigest())
+        return scenario.cached(key, lambda: controller_from_dict(model_from_bytes(self.policy)))  # type: ignore[no-any-return]
 
+    def run(self, scenario: Scenario, seed: int) -> Record:
+        from strelc.learn.closed_loop import closed_loop, score
+        from strelc.synth import Problem, solve
 
-def relabel_job(s: Scenario, seed: int, policy: bytes, iterations: int = DaggerSettings.iterations,
-                fallback: str = DaggerSettings.fallback) -> Record:
-    """Seed ``seed``'s start: the controller's closed loop, then SQP from its controls (step 1)."""
-    from strelc.learn.closed_loop import closed_loop, score
-    from strelc.synth import Problem, solve
+        t0 = time.perf_counter()
+        ctl = self.controller(scenario)
+        problem = Problem.from_scenario(scenario, seed=seed)
+        own, u = closed_loop(scenario, ctl, problem.initial[None])
+        verdict = score(scenario, own)
+        r = solve(problem, "sqp", x0=u[0].ravel(), iterations=self.iterations)
+        if not r.satisfied and self.fallback != "none":
+            other = solve(Problem.from_scenario(scenario, seed=seed), self.fallback, seed=seed)
+            r = other if other.robustness > r.robustness else r
+        rec = solved_record(seed, problem, r, t0)
+        if rec["status"] == "ok":  # the whole job's time, the controller's run beside the plan
+            rec |= {"seconds": time.perf_counter() - t0, "policy_positions": np.asarray(own[0], dtype=np.float64),
+                    "policy_exact_robustness": float(verdict["exact_robustness"][0]),
+                    "policy_satisfied": bool(verdict["satisfied"][0])}
+        return rec
 
-    t0 = time.perf_counter()
-    ctl = policy_of(policy)
-    problem = Problem.from_scenario(s, seed=seed)
-    own, u = closed_loop(s, ctl, problem.initial[None])
-    verdict = score(s, own)
-    r = solve(problem, "sqp", x0=u[0].ravel(), iterations=iterations)
-    if not r.satisfied and fallback != "none":
-        other = solve(Problem.from_scenario(s, seed=seed), fallback, seed=seed)
-        r = other if other.robustness > r.robustness else r
-    rec = solved_record(seed, problem, r, t0)
-    if rec["status"] == "ok":  # the whole job's time, the controller's run beside the plan
-        rec |= {"seconds": time.perf_counter() - t0, "policy_positions": np.asarray(own[0], dtype=np.float64),
-                "policy_exact_robustness": float(verdict["exact_robustness"][0]),
-                "policy_satisfied": bool(verdict["satisfied"][0])}
-    return rec
+    def config(self) -> dict[str, Any]:
+        """The relabelling's effective settings, for the dataset manifest."""
+        from strelc.synth.sqp import SQP
 
+        return {"sqp": asdict(SQP(iterations=int(self.iterations))), "fallback": str(self.fallback)}
 
-def relabel_config(options: dict[str, Any]) -> dict[str, Any]:
-    """The relabelling's effective settings, for the dataset manifest."""
-    from strelc.synth.sqp import SQP
-
-    return {"sqp": asdict(SQP(iterations=int(options.get("iterations", DaggerSettings.iterations)))),
-            "fallback": str(options.get("fallback", DaggerSettings.fallback))}
+    def settings(self) -> dict[str, Any]:
+        return kind_settings(self, {"fallback": self.fallback, "iterations": self.iterations}) | {
+            "policy_sha256": hashlib.sha256(self.policy).hexdigest()}
 
 
 # ------------------------------------------------------------------ step 2: what the network learns
@@ -185,12 +192,11 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
            executor: Executor | None = None, progress: bool = True, callbacks: tuple[Any, ...] = (),
            finetune_callback: Any = None, restart: bool = False) -> dict[str, Any]:
     """Run the rounds (see the module doc); ``out`` gets the best round's model."""
-    import torch
 
-    from strelc.learn.controller import _read_model, start_model, train_controller, tuned_train_settings
+    from strelc.learn.controller import start_model, train_controller, tuned_train_settings
     from strelc.learn.generate import generate
+    from strelc.learn.modelfile import model_from_bytes, read_model, write_model
     from strelc.learn.store import load_dataset
-    from strelc.traces import atomic_write
 
     out = Path(out)
     work = out.with_name(out.name + ".dagger")
@@ -212,17 +218,16 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
     for r in range(1, rounds.rounds + 1):
         model_path = work / f"r{r}.pt"
         if model_path.exists():
-            log.append(dict(_read_model(model_path)["history"]["dagger_round"]))
+            log.append(dict(read_model(model_path)["history"]["dagger_round"]))
             continue
         previous = (work / f"r{r - 1}.pt").read_bytes()
-        spec = JobSpec(src["scenario_name"], src["scenario_text"], src["spec_text"], method=RELABEL,
-                       options=(("fallback", rounds.fallback), ("iterations", rounds.iterations)),
-                       policy=previous)
+        spec = JobSpec(src["scenario_name"], src["scenario_text"], src["spec_text"],
+                       Relabel(previous, iterations=rounds.iterations, fallback=rounds.fallback))
         seeds = seeds_.relabel_starts(r, rounds.starts)
         t0 = time.perf_counter()
         generate(spec, work / f"relabel-r{r}", seeds, executor, progress=progress, desc=f"relabel {r}")
         relabelled = time.perf_counter() - t0
-        d = torch.load(io.BytesIO(previous), weights_only=True)
+        d = model_from_bytes(previous, str(work / f"r{r - 1}.pt"))
         entry = _train_round(scenario, work, r, d, hashlib.sha256(previous).hexdigest(), settings, rounds,
                              callbacks, finetune_callback)
         recs = load_dataset(work / f"relabel-r{r}").records()
@@ -233,7 +238,7 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
         d["state_dict"] = entry.pop("_state_dict")
         d["dagger"] = asdict(rounds)  # what this round ran (the settings may change between runs)
         d["train"] = tuned_train_settings(d, settings)
-        atomic_write(model_path, functools.partial(_save, d))
+        write_model(model_path, d)
         log.append(entry)
     return _choose(work, out, log, scenario, settings)
 
@@ -243,7 +248,7 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
                  finetune_callback: Any) -> dict[str, Any]:
     """Step 3 of round r: imitation from the previous round's weights (its stored dict) on every round's
     sequences, then fine-tuning."""
-    from strelc.learn.controller import _tune_model, controller_from_dict
+    from strelc.learn.controller import controller_from_dict, tune_model
     from strelc.learn.finetune import validation_success
     from strelc.learn.trainer import SequenceData, TrainConfig, Trainer, adam, cosine
 
@@ -266,7 +271,7 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
     t0 = time.perf_counter()
     if settings.finetune_steps:
         with torch_threads(settings.threads):
-            tuned = _tune_model(scenario, model, norm, settings, work / f"r{r}.pt", finetune_callback, meta)
+            tuned = tune_model(scenario, model, norm, settings, work / f"r{r}.pt", finetune_callback, meta)
         entry["finetune_best_step"] = tuned["best_step"]
     entry["finetune_seconds"] = time.perf_counter() - t0
     if val is not None:
@@ -282,12 +287,6 @@ def learnt_folders(work: Path, r: int, window: int = 0) -> list[Path]:
     """The relabel sets round r learns: every round's so far, or the last ``window`` rounds'."""
     first = max(1, r - window + 1) if window else 1
     return [work / f"relabel-r{i}" for i in range(first, r + 1)]
-
-
-def _save(d: dict[str, Any], f: Any) -> None:
-    import torch
-
-    torch.save(d, f)
 
 
 def _lstm(c: Controller) -> LSTMController:
@@ -309,9 +308,9 @@ def _choose(work: Path, out: Path, log: list[dict[str, Any]], scenario: Scenario
     """Copy the round with the best validation success (the last without validation) to ``out``; a round
     validated on another number of starts (an earlier run's ``--finetune-validate``) is scored again."""
 
-    from strelc.learn.controller import _read_model, controller_from_dict
+    from strelc.learn.controller import controller_from_dict
     from strelc.learn.finetune import validation_success
-    from strelc.traces import atomic_write
+    from strelc.learn.modelfile import read_model, write_model
 
     val = validation_starts(scenario, settings)
 
@@ -320,17 +319,17 @@ def _choose(work: Path, out: Path, log: list[dict[str, Any]], scenario: Scenario
             return 0.0
         if r and log[r - 1].get("val_starts") == len(val):
             return float(log[r - 1]["val_success"])
-        c = controller_from_dict(_read_model(work / f"r{r}.pt"))
+        c = controller_from_dict(read_model(work / f"r{r}.pt"))
         return validation_success(scenario, _lstm(c), c.normalizer, val)
 
     rates = [rate(r) for r in range(len(log) + 1)]
     best = int(np.argmax(rates)) if val is not None else len(log)
-    d = _read_model(work / f"r{best}.pt")
+    d = read_model(work / f"r{best}.pt")
     d["history"] = {**d.get("history", {}), "dagger": [{k: v for k, v in e.items() if not k.startswith("_")}
                                                        for e in log]}
     d["history"]["dagger_val_success"] = rates
     d["history"]["dagger_best_round"] = best
-    atomic_write(out, functools.partial(_save, d))
+    write_model(out, d)
     plot_rounds(d["history"], out.with_suffix(".dagger.png"))
     return {"rounds": len(log), "best_round": best, "val_success": rates,
             "policy_success": [e.get("policy_success") for e in log],
@@ -341,9 +340,9 @@ def _choose(work: Path, out: Path, log: list[dict[str, Any]], scenario: Scenario
 def plot_rounds(history: dict[str, Any], path: str | os.PathLike[str]) -> None:
     """Strict success per round: the controller on the round's fresh starts (before the round), the
     relabelled plans, and the validation starts after the round's imitation and fine-tuning."""
-    from strelc.agents.plot import _pyplot, save_figure
+    from strelc.agents.plot import pyplot, save_figure
 
-    plt = _pyplot()
+    plt = pyplot()
     log, val = history.get("dagger", []), history.get("dagger_val_success", [])
     fig, ax = plt.subplots(figsize=(6, 4))
     rounds = np.arange(1, len(log) + 1)

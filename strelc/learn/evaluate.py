@@ -134,14 +134,15 @@ def evaluate_mpc(scenario_path: str | os.PathLike[str], out: str | os.PathLike[s
     ``out``/mpc.  ``compare`` adds its step-0 PSO+SQP plan run blind (open loop)."""
     from strelc.agents.scenario import load_scenario
     from strelc.learn.generate import generate
-    from strelc.learn.jobs import MPC, JobSpec
+    from strelc.learn.jobs import JobSpec
+    from strelc.learn.receding import Receding
     from strelc.learn.store import load_dataset
 
     scenario = load_scenario(Path(scenario_path))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     seeds = np.arange(first_seed, first_seed + n)
-    spec = JobSpec.from_file(Path(scenario_path), method=MPC, options=(("noise", float(noise)),))
+    spec = JobSpec.from_file(Path(scenario_path), Receding(float(noise)))
     generate(spec, out / "mpc", seeds.tolist(), executor, progress=progress, desc="receding horizon")
     recs = load_dataset(out / "mpc").records(seeds.tolist())
     ok = [r for r in recs if r["status"] == "ok"]

@@ -1,7 +1,10 @@
-"""One dataset job: solve the synthesis problem from the initial state of seed i, as plain arrays.
+"""One dataset job: from the initial state of seed i, what the job's kind does (solve the synthesis
+problem, run the receding horizon, relabel a controller's run), as plain arrays.
 
-A :class:`JobSpec` carries the scenario *text* and the spec *text* (not paths), so a worker on
-another machine (a Dask cluster) needs the package, not the files.  Each worker process loads
+A :class:`JobSpec` carries the scenario *text* and the spec *text* (not paths) and a job kind, so
+a worker on another machine (a Dask cluster) needs the package, not the files.  The kinds are
+small classes registered in :data:`KINDS`: :class:`Solve` here, the receding horizon in
+:mod:`strelc.learn.receding`, DAgger's relabelling in :mod:`strelc.learn.dagger`.  Each worker process loads
 the scenario once and keeps it (the compiled jax objective is cached on the Scenario object,
 so only the first job of a process pays the compile).  ``run_job(spec, seed)`` never raises
 for a failed solve: the record says ``status = "failed"`` with the error.
@@ -19,7 +22,7 @@ import tomllib
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeVar
 
 import numpy as np
 
@@ -31,27 +34,112 @@ if TYPE_CHECKING:
 Record = dict[str, Any]
 
 
+class JobKind(Protocol):
+    """What one job does from a start (registered by its ``kind``: :data:`KINDS`).
+
+    ``run(scenario, seed)`` returns the job's record (it may raise: :func:`run_job` records the
+    failure); ``config()`` the effective parameters, defaults included; ``settings()`` what a
+    dataset's manifest keeps of the kind (``method``, ``backend``, ``options``, ``method_config``:
+    two runs belong to one dataset only where these agree)."""
+
+    kind: ClassVar[str]
+
+    @property
+    def backend(self) -> str: ...  # the objective's ("torch" pins torch's threads too)
+
+    @property
+    def name(self) -> str: ...  # the manifest's "method"
+
+    def run(self, scenario: Scenario, seed: int) -> Record: ...
+
+    def config(self) -> Any: ...
+
+    def settings(self) -> dict[str, Any]: ...
+
+
+KINDS: dict[str, type[JobKind]] = {}
+K = TypeVar("K", bound=JobKind)
+
+
+def register(cls: type[K]) -> type[K]:
+    """Register a job kind by its ``kind`` (one class per name)."""
+    if KINDS.get(cls.kind, cls) is not cls:
+        raise ValueError(f"a job kind '{cls.kind}' is registered already ({KINDS[cls.kind].__qualname__})")
+    KINDS[cls.kind] = cls
+    return cls
+
+
+def kind_settings(kind: JobKind, options: dict[str, Any]) -> dict[str, Any]:
+    """The manifest settings of ``kind`` with these ``options``."""
+    return {"method": kind.name, "backend": kind.backend, "options": options, "method_config": kind.config()}
+
+
+@register
+@dataclass(frozen=True)
+class Solve:
+    """Solve the synthesis problem from ``sample_initial(1, seed=seed)[0]`` with ``method`` (or
+    ``optimizer``, an Optimizer object: API only) seeded by ``seed``."""
+
+    kind: ClassVar[str] = "solve"
+    method: str = "pso+sqp"
+    options: tuple[tuple[str, Any], ...] = ()  # keyword options of the method (e.g. PSO iterations)
+    backend: str = "jax"
+    optimizer: Any = field(default=None, compare=False)
+
+    @property
+    def name(self) -> str:
+        opt = self.optimizer
+        return self.method if opt is None else str(getattr(opt, "name", type(opt).__name__))
+
+    def run(self, scenario: Scenario, seed: int) -> Record:
+        from strelc.synth import Problem, solve
+
+        t0 = time.perf_counter()
+        problem = Problem.from_scenario(scenario, seed=seed, backend=self.backend)
+        r = solve(problem, self.method if self.optimizer is None else self.optimizer, seed=seed, **dict(self.options))
+        return solved_record(seed, problem, r, t0)
+
+    def config(self) -> Any:
+        import dataclasses
+
+        from strelc.synth import get_method
+
+        opt = self.optimizer if self.optimizer is not None else get_method(self.method, **dict(self.options))
+        if dataclasses.is_dataclass(opt) and not isinstance(opt, type):
+            return json.loads(json.dumps(dataclasses.asdict(opt), default=str))
+        return type(opt).__name__
+
+    def settings(self) -> dict[str, Any]:
+        return kind_settings(self, dict(self.options))
+
+
 @dataclass(frozen=True)
 class JobSpec:
-    """Everything a worker needs to run job ``seed``: the scenario and spec texts, the method."""
+    """Everything a worker needs to run job ``seed``: the scenario and spec texts and the job's kind."""
 
     scenario_name: str  # the scenario file's name (for messages)
     scenario_text: str
     spec_text: str
-    method: str = "pso+sqp"
-    backend: str = "jax"
-    options: tuple[tuple[str, Any], ...] = ()  # keyword options of the method (e.g. PSO iterations)
+    kind: JobKind = field(default_factory=Solve)
     threads: int | None = 1  # pin BLAS/XLA to this many threads per worker process (None: leave alone)
-    optimizer: Any = field(default=None, compare=False)  # an Optimizer object instead of `method` (API only)
-    policy: bytes = field(default=b"", compare=False, repr=False)  # method relabel: the MODEL.pt it relabels
 
     @classmethod
-    def from_file(cls, path: str | Path, **kw: Any) -> JobSpec:
+    def from_file(cls, path: str | Path, kind: JobKind | None = None, threads: int | None = 1,
+                  **solve: Any) -> JobSpec:
+        """The spec of the scenario file ``path``; ``kind`` (default: :class:`Solve` of the keywords
+        ``method``, ``options``, ``backend``, ``optimizer``)."""
         from strelc.agents.scenario import load_scenario
 
         s = load_scenario(path)  # validates (one-line errors) before any job starts
         spec_text = "" if s.spec_file is None else Path(s.spec_file).read_text(encoding="utf-8")
-        return cls(Path(path).name, Path(path).read_text(encoding="utf-8"), spec_text, **kw)
+        if kind is not None and solve:
+            raise TypeError(f"give a job kind or the keywords of Solve, not both ({', '.join(solve)})")
+        return cls(Path(path).name, Path(path).read_text(encoding="utf-8"), spec_text,
+                   Solve(**solve) if kind is None else kind, threads)
+
+    @property
+    def method(self) -> str:
+        return self.kind.name
 
     @property
     def scenario_sha256(self) -> str:
@@ -64,7 +152,7 @@ class JobSpec:
         return hashlib.sha256(self.spec_text.encode()).hexdigest()
 
 
-_SCENARIOS: dict[tuple[str, str], Scenario] = {}
+_SCENARIOS: dict[tuple[str, str], Scenario] = {}  # this process's scenarios, by the hashes of their texts
 
 
 def scenario_of(spec: JobSpec) -> Scenario:
@@ -88,30 +176,12 @@ def failed(seed: int, error: str, seconds: float = 0.0) -> Record:
     return {"seed": seed, "status": "failed", "error": error, "seconds": seconds}
 
 
-MPC = "mpc"  # the receding-horizon controller as a job: ``options`` may hold ("noise", sigma)
-RELABEL = "relabel"  # DAgger's relabelling of a controller's run (strelc.learn.dagger); ``policy`` holds it
-
-
 def run_job(spec: JobSpec, seed: int) -> Record:
-    """Solve from ``sample_initial(1, seed=seed)[0]`` with ``spec.method`` seeded by ``seed``
-    (``mpc``: run the receding-horizon controller in closed loop from there, see :func:`_mpc_job`;
-    ``relabel``: SQP from the closed loop of ``spec.policy``, see :func:`strelc.learn.dagger.relabel_job`)."""
-    pin_process(spec.threads, torch=spec.backend == "torch")  # one job per core
+    """``spec.kind.run`` from seed ``seed``'s start; a failure (an exception) is recorded, never raised."""
+    pin_process(spec.threads, torch=spec.kind.backend == "torch")  # one job per core
     t0 = time.perf_counter()
     try:
-        from strelc.synth import Problem, solve
-
-        s = scenario_of(spec)
-        if spec.method == MPC and spec.optimizer is None:
-            return _mpc_job(s, seed, **dict(spec.options))
-        if spec.method == RELABEL and spec.optimizer is None:
-            from strelc.learn.dagger import relabel_job
-
-            return relabel_job(s, seed, spec.policy, **dict(spec.options))
-        problem = Problem.from_scenario(s, seed=seed, backend=spec.backend)
-        method = spec.optimizer if spec.optimizer is not None else spec.method
-        r = solve(problem, method, seed=seed, **dict(spec.options))
-        return solved_record(seed, problem, r, t0)
+        return spec.kind.run(scenario_of(spec), seed)
     except Exception as e:  # a failed job is data, not a crash of the run
         return _failure(seed, e, time.perf_counter() - t0)
 
@@ -133,37 +203,6 @@ def solved_record(seed: int, problem: Any, r: Any, t0: float) -> Record:
             "robustness": float(r.robustness), "exact_robustness": float(r.exact_robustness),
             "satisfied": bool(r.satisfied), "kept": bool(r.robustness >= EPS_MIN), "cost": float(r.cost),
             "seconds": float(r.seconds), "compile_seconds": float(r.compile_seconds)}
-
-
-def _mpc_job(s: Scenario, seed: int, noise: float = 0.0) -> Record:
-    """One closed-loop receding-horizon run from seed ``seed``'s initial state, under the disturbance
-    ``strelc.synth.mpc.disturbance(seed, noise, ...)``; the step-0 plan run blind under the same
-    disturbance is kept beside it (``open_loop_*``)."""
-    from strelc.synth import EPS_MIN
-    from strelc.synth.mpc import RecedingHorizon
-
-    t0 = time.perf_counter()
-    run = _CONTROLLERS.setdefault(id(s), RecedingHorizon()).run(s, seed=seed, noise=noise)
-    seconds = time.perf_counter() - t0
-    smooth, exact, verdict = run.robustness, run.exact_robustness, run.satisfied
-    blind = run.open_loop_robustness, run.open_loop_exact_robustness, run.open_loop_satisfied
-    assert run.open_loop_positions is not None and None not in blind
-    if not np.isfinite(smooth) or np.isnan(exact):
-        return failed(seed, "non-finite robustness", seconds)
-    return {"seed": seed, "status": "ok", "error": "", "method": MPC,
-            "initial": np.asarray(run.positions[0], dtype=np.float64),
-            "positions": np.asarray(run.positions, dtype=np.float64),
-            "controls": np.asarray(run.controls, dtype=np.float64),
-            "robustness": float(smooth), "exact_robustness": float(exact), "satisfied": bool(verdict),
-            "kept": bool(smooth >= EPS_MIN), "cost": float(s.cost(run.controls)), "seconds": seconds,
-            "compile_seconds": 0.0, "first_seconds": float(run.first_seconds),
-            "replan_seconds": float(np.mean(run.step_seconds)) if run.step_seconds else 0.0,
-            "open_loop_robustness": float(blind[0]), "open_loop_exact_robustness": float(blind[1]),
-            "open_loop_satisfied": bool(blind[2]),
-            "open_loop_positions": np.asarray(run.open_loop_positions, dtype=np.float64)}
-
-
-_CONTROLLERS: dict[int, Any] = {}  # one RecedingHorizon (and its compiled tail objective) per scenario
 
 
 def _failure(seed: int, e: BaseException, seconds: float) -> Record:

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from strelc.agents.plot import _pyplot, colours_for, save_figure
+from strelc.agents.plot import colours_for, pyplot, save_figure
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
@@ -26,7 +26,7 @@ def plot_trajectories(scenario: Scenario, learned: np.ndarray, optimised: np.nda
     n = len(learned)
     cols = min(columns, n)
     rows = -(-n // cols)
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.4 * rows), squeeze=False)
     labels = scenario.attributes.get("role", ("agent",) * scenario.n_agents)
     colours = colours_for(labels)

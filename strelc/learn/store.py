@@ -10,7 +10,6 @@ settings different from the manifest's is refused (:func:`open_dataset`).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from collections.abc import Iterable, Mapping
@@ -43,32 +42,12 @@ def settings_of(spec: JobSpec) -> dict[str, Any]:
 
     data = _scenario_facts(spec)
     return {"scenario_sha256": spec.scenario_sha256, "spec_sha256": spec.spec_sha256,
-            "semantics": data["semantics"], "method": spec.method if spec.optimizer is None else
-            getattr(spec.optimizer, "name", type(spec.optimizer).__name__), "backend": spec.backend,
-            "options": {k: v for k, v in spec.options}, "method_config": method_config(spec),
-            "strelc_version": __version__, "eps_min": EPS_MIN,
-            **({"policy_sha256": hashlib.sha256(spec.policy).hexdigest()} if spec.policy else {})}
+            "semantics": data["semantics"], **spec.kind.settings(), "strelc_version": __version__, "eps_min": EPS_MIN}
 
 
 def method_config(spec: JobSpec) -> Any:
-    """The optimiser's effective parameters (defaults included, so a change of defaults is a change)."""
-    import dataclasses
-
-    from strelc.learn.jobs import MPC, RELABEL
-    from strelc.synth import get_method
-
-    if spec.method == MPC and spec.optimizer is None:
-        from strelc.synth.mpc import RecedingHorizon
-
-        return RecedingHorizon().config()
-    if spec.method == RELABEL and spec.optimizer is None:
-        from strelc.learn.dagger import relabel_config
-
-        return relabel_config(dict(spec.options))
-    opt = spec.optimizer if spec.optimizer is not None else get_method(spec.method, **dict(spec.options))
-    if dataclasses.is_dataclass(opt) and not isinstance(opt, type):
-        return json.loads(json.dumps(dataclasses.asdict(opt), default=str))
-    return type(opt).__name__
+    """The job kind's effective parameters (defaults included, so a change of defaults is a change)."""
+    return spec.kind.config()
 
 
 def _scenario_facts(spec: JobSpec) -> dict[str, Any]:
@@ -78,14 +57,7 @@ def _scenario_facts(spec: JobSpec) -> dict[str, Any]:
     s = scenario_of(spec)
     semantics = {k: v for k, v in s.semantics_kwargs().items() if v is not None} | {"gamma": s.gamma}
     return {"u_scale": control_scale(s).tolist(), "semantics": semantics,
-            "scenario": fingerprint(s) | {"file": spec.scenario_name}}
-
-
-def fingerprint(scenario: Any) -> dict[str, Any]:
-    """The shape of a scenario a controller depends on (compared by ``strelc evaluate``)."""
-    return {"name": scenario.name, "n_agents": scenario.n_agents,
-            "controlled": [int(c) + 1 for c in scenario.controlled], "horizon": scenario.horizon,
-            "dynamics": scenario.dynamics.model, "spec": scenario.spec_name}
+            "scenario": s.fingerprint() | {"file": spec.scenario_name}}
 
 
 @dataclass(frozen=True)

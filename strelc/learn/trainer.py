@@ -222,9 +222,9 @@ def print_every(n: int, write: Callable[[str], None] = print) -> Callback:
 def plot_history(history: dict[str, Any], path: str | os.PathLike[str]) -> None:
     """The loss curves (log scale) to a PNG/SVG; with a fine-tuning stage, a second panel with its
     validation strict success and batch objective per step."""
-    from strelc.agents.plot import _pyplot, save_figure
+    from strelc.agents.plot import pyplot, save_figure
 
-    plt = _pyplot()
+    plt = pyplot()
     tune = history.get("finetune")
     fig, axes = plt.subplots(1, 2 if tune else 1, figsize=(11 if tune else 6, 4), squeeze=False)
     ax = axes[0, 0]

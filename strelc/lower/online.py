@@ -27,7 +27,7 @@ from strelc.lower import ir, kernels
 from strelc.lower.definitions import offsets_definition
 from strelc.lower.evaluate import Inputs, kernel_params, node_value, prepare
 from strelc.lower.smooth import smax, smin
-from strelc.traces import _dtype_name, _shape, check_structure
+from strelc.traces import array_shape, check_structure, dtype_name
 
 if TYPE_CHECKING:
     from strelc.lower.monitor import Monitor
@@ -296,18 +296,18 @@ def check_sample(signals: Mapping[str, Array], adjacency: Array, edges: Mapping[
     def want(*tail: int | str) -> str:
         return "(*batch, " + ", ".join(str(x) for x in tail) + ")"
 
-    a = _shape(adjacency)
+    a = array_shape(adjacency)
     if len(a) < 2 or a[-1] != a[-2] or (n is not None and a[-1] != n):
         size = "N" if n is None else n
         raise TraceError(f"adjacency has shape {a}, expected {want(size, size)} bool")
-    if _dtype_name(adjacency) != "bool":
-        raise TraceError(f"adjacency has dtype {_dtype_name(adjacency)}, expected bool")
+    if dtype_name(adjacency) != "bool":
+        raise TraceError(f"adjacency has dtype {dtype_name(adjacency)}, expected bool")
     n = a[-1]
     for kind, names, arrays, tail in (("signal", need_signals, signals, (n,)), ("edge", need_edges, edges, (n, n))):
         for name in names:
             if name not in arrays:
                 raise TraceError(f"missing {kind}/{name} (expected shape {want(*tail)})")
-            s = _shape(arrays[name])
+            s = array_shape(arrays[name])
             if len(s) < len(tail) or s[len(s) - len(tail):] != tail:
                 raise TraceError(f"{kind}/{name} has shape {s}, expected {want(*tail)}")
     return n
@@ -315,6 +315,6 @@ def check_sample(signals: Mapping[str, Array], adjacency: Array, edges: Mapping[
 
 def samples(trace: Any) -> list[tuple[dict[str, Array], Array, dict[str, Array]]]:
     """A recorded :class:`strelc.traces.Trace` as the per-step arguments of :meth:`OnlineMonitor.update`."""
-    T = _shape(trace.adjacency)[-3]
+    T = array_shape(trace.adjacency)[-3]
     return [({k: v[..., t, :] for k, v in trace.signals.items()}, trace.adjacency[..., t, :, :],
              {k: v[..., t, :, :] for k, v in trace.edges.items()}) for t in range(T)]

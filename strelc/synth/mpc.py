@@ -114,14 +114,13 @@ class RecedingHorizon:
 
     first: Any = field(default_factory=PSOSQP)
     replan: SQP = field(default_factory=lambda: SQP(iterations=30))
-    _tails: dict[int, TailObjective] = field(default_factory=dict, repr=False)
 
     def run(self, scenario: Scenario, initial: np.ndarray | None = None, seed: int | None = None,
             noise: float = 0.0, open_loop: bool = True) -> MPCRun:
         from strelc.synth import solve
 
         problem = Problem.from_scenario(scenario, seed=seed, initial=initial)
-        tail = self._tails.setdefault(id(scenario), TailObjective(scenario))
+        tail = scenario.cached(TailObjective, lambda: TailObjective(scenario))  # compiled once per scenario
         plan = solve(problem, self.first, seed=seed)
         first_seconds = plan.seconds
         H, nc = scenario.horizon, scenario.n_controlled
