@@ -64,6 +64,17 @@ class RefBound:
             return True
         return bool(d < self.hi) if self.hi_open else bool(d <= self.hi)
 
+    def scale(self, escape: bool) -> float:
+        """d of d_norm: hi for reach, lo for escape; on hops a nonzero end moves to the midpoint between
+        the last admitted hop count and the first refused one (found by trying every count)."""
+        end = self.lo if escape else self.hi
+        if end is None or end <= 0 or self.function != "hops":
+            return float(end) if end is not None else 0.0
+        one_end = RefBound("hops", self.lo, None, self.lo_open) if escape else RefBound("hops", Fraction(0), self.hi,
+                                                                                       hi_open=self.hi_open)
+        ks = [k for k in range(int(end) + 3) if one_end.admits(Fraction(k))]
+        return (min(ks) - 0.5) if escape else (max(ks) + 0.5)
+
     def past_hi(self, d: Fraction) -> bool:
         """True when no extension of a walk of length ``d`` can be admissible again."""
         if self.hi is None:
@@ -469,7 +480,7 @@ class Reference:
                 best = reach_targets(succ, l, r1, rho2[t], bound)
                 v = max(best.values(), default=empty)
                 if self.counting:
-                    scale = float(bound.hi) if bound.hi is not None else 0.0
+                    scale = bound.scale(escape=False)
                     routes = (reach_simple_routes(succ, l, r1, rho2[t], bound)
                               if self.params.route_count == "simple" else None)
                     v = counted(v, best, l, shortest_distances(succ, l), scale, sigma_dist_le, self.params, routes)
@@ -487,8 +498,8 @@ class Reference:
                 if self.counting:
                     routes = (escape_simple_routes(succ, l, rho[t], bound)
                               if self.params.route_count == "simple" else None)
-                    v = counted(v, best, l, shortest_distances(succ, l), float(bound.lo), sigma_dist_gt, self.params,
-                                routes)
+                    v = counted(v, best, l, shortest_distances(succ, l), bound.scale(escape=True), sigma_dist_gt,
+                                self.params, routes)
                 out[t, l] = v
         return out
 
@@ -502,7 +513,8 @@ def counted(value: float, best: dict[int, float], l: int, dist: list[Fraction | 
     route per target: the best; ``targets``), or are given by ``routes`` (``simple``); the
     value is sigma_routes(R+, R-) times the plain value, then min'd with sigma_dist(d_S(l, l*) / d),
     l* the admissible target with the best value (lowest index among ties), d the bound (reach:
-    hi, escape: lo; no sigma_dist when d is 0 or unbounded; d_norm = 2 when no target is admissible).
+    hi, escape: lo, on hops moved half a hop outwards; no sigma_dist when d is 0 or unbounded; d_norm = 2
+    when no target is admissible).
     """
     r_plus = sum(1 for j, v in best.items() if j != l and v > 0)
     r_minus = sum(1 for j, v in best.items() if j != l and v <= 0)

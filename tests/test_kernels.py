@@ -126,20 +126,31 @@ def sig_gt(x: float, k: float = 2.0) -> float:
     return math.tanh(k * (x - 1))
 
 
+def hop_scale(b: Bound, escape: bool) -> float:
+    """d of d_norm on hops: half a hop outside the last admitted hop count (by trying every count)."""
+    end = b.lo if escape else b.hi
+    if math.isinf(end) or end <= 0:
+        return 0.0 if math.isinf(end) else float(end)
+    passes = b.admits_lower if escape else (lambda k: k < b.hi if b.hi_open else k <= b.hi)
+    ks = [k for k in range(int(end) + 3) if passes(k)]
+    return min(ks) - 0.5 if escape else max(ks) + 0.5
+
+
 def reach_brute(r1, r2, A, W, b, params=ROBUST, max_edges=None):
     n = len(A)
     r1v = np.full(n, np.inf) if r1 is None else r1
     pair = reach_pairs_brute(r1v, r2, A, W, b, max_edges or n + 2)
     D = dist_brute(A, W)
     empty = min(-params.rho_max, r2.min(), r2.min() if r1 is None else r1.min())
-    scale = b.hi if not math.isinf(b.hi) else 0.0
+    scale = (b.hi if not math.isinf(b.hi) else 0.0) if W is not None else hop_scale(b, False)
     return aggregate(pair, D, b, scale, sig_le, params, empty)
 
 
 def escape_brute(r, A, W, b, params=ROBUST):
     pair = escape_pairs_brute(r, A, W, b)
     D = dist_brute(A, W)
-    return aggregate(pair, D, b, b.lo, sig_gt, params, min(-params.rho_max, r.min()))
+    scale = b.lo if W is not None else hop_scale(b, True)
+    return aggregate(pair, D, b, scale, sig_gt, params, min(-params.rho_max, r.min()))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -212,17 +223,21 @@ def test_weights_with_lower_bound_unsupported():
 
 def test_counting_by_hand():
     # path 0-1-2-3 (hops), reach[0,3]: from 0, targets 1, 2 violate (-1) and 3 satisfies (1):
-    # R+ = 1, R- = 2 -> sigma_routes = max(sigmoid(-2), sigmoid(-1)) = 0.26894; l* = 3 at 3 hops,
-    # d_norm = 1, sigma_dist = 0 -> rho_c = min(0.26894 * 1, 0) = 0.
+    # R+ = 1, R- = 2 -> sigma_routes = max(sigmoid(-2), sigmoid(-1)) = 0.26894; the route's value is
+    # min(1, 2, 3, 5) = 1; l* = 3 at 3 hops, on the bound: hops normalise at 3 + 1/2, d_norm = 6/7,
+    # sigma_dist = tanh(2/7) = 0.2783 -> rho_c = min(0.26894 * 1, 0.2783) = 0.26894 (the paper's d = 3: 0).
     A, _ = path_graph(4)
     r1 = np.array([[1.0, 2, 3, 4]])
     r2 = np.array([[-1.0, -1, -1, 5]])
     got = K.reach(B, r1, r2, A, None, Bound(0, 3), Params(semantics="counting"))
-    assert abs(got[0, 0]) < 1e-12
-    # from 2: targets 0, 1 (-1 each) and 3 (3): R+ = 1, R- = 2 -> 0.26894 * 3; l* = 3 at 1 hop,
-    # sigma = -tanh(2 (1/3 - 1)) = tanh(4/3) = 0.8701 -> min(0.8068, 0.8701) = 0.8068.
     s = max(1 / (1 + math.exp(2)), 1 / (1 + math.exp(1)))
-    assert got[0, 2] == pytest.approx(min(3 * s, math.tanh(4 / 3)))
+    assert got[0, 0] == pytest.approx(min(s, math.tanh(2 / 7)))
+    # from 2: targets 0, 1 (-1 each) and 3 (3): R+ = 1, R- = 2 -> 0.26894 * 3; l* = 3 at 1 hop,
+    # d_norm = 2/7, sigma = tanh(2 (1 - 2/7)) = tanh(10/7) = 0.8913 -> min(0.8068, 0.8913) = 0.8068.
+    assert got[0, 2] == pytest.approx(min(3 * s, math.tanh(10 / 7)))
+    # hops < 4 and hops <= 3.9 admit the same hop counts and score the same
+    for other in (Bound(0, 4, hi_open=True), Bound(0, 3.9)):
+        np.testing.assert_allclose(K.reach(B, r1, r2, A, None, other, Params(semantics="counting")), got, atol=1e-15)
 
 
 def test_team():

@@ -90,17 +90,18 @@ def test_router_reach_endDevice_counting() -> None:
     # Counting, route_count='targets': R+ / R- = admissible targets l' != l whose best route is > 0 / <= 0;
     # value = min(sigma_routes(R+, R-) * rho, sigma_dist<=(d_S(l, l*) / d)), l* the best target.
     # Agent 2: targets 3 (+1), 5 (+1): R+ = 2, R- = 0, sigma_routes = max(1/2, sig(2)) = 0.8808;
-    #   the best target 3 is at d = 1 = the bound: d_norm = 1, sigma_dist = -tanh(0) = 0 -> value 0.
-    # Agent 4: target 3 (+1): sigma_routes(1, 0) = sig(1) = 0.7311, d_norm = 1 -> 0 as well.
-    # So with d = 1 the paper's own formulas give 0 at both routers: sigma_dist is 0 at the bound.
+    #   the best target 3 is at d_S = 1 = the bound.  The paper's d = 1 gives d_norm = 1, sigma_dist = 0:
+    #   value 0, a satisfied bound that scores nothing.  strelc normalises a hop bound half a hop out
+    #   (d = 1 + 1/2, docs/semantics.md): d_norm = 2/3, sigma_dist = tanh(2/3) = 0.5828 -> value 0.5828.
+    # Agent 4: target 3 (+1): sigma_routes(1, 0) = sig(1) = 0.7311, d_norm = 2/3 -> 0.5828 as well.
     # Agent 1: targets 5, 6 via rho1(1) = -1: R+ = 0, R- = 2, sigma_routes = sig(-2) = 0.1192,
     #   value -1 * 0.1192; l* = 1 itself (d = 0): sigma_dist = tanh(2) = 0.964 -> -0.1192.
     # Agent 3: satisfied by the empty route (rho2(3) = 1); targets 2, 4, 6 all -1 (rho1(3) = -1):
     #   R+ = 0, R- = 3: 1 * sig(-3) = 0.0474; l* = 3 (d = 0) -> min(0.0474, 0.964) = 0.0474.
     # Agent 7: target 8 via rho1(7) = -1: R- = 1, sig(-1) = 0.2689 -> -0.2689 (l* = 7, d = 0).
     values, _ = run("router reach[hops <= 1] endDevice", semantics="counting")
-    assert values[1] == pytest.approx(0.0, abs=1e-12)
-    assert values[3] == pytest.approx(0.0, abs=1e-12)
+    assert values[1] == pytest.approx(math.tanh(2 / 3), abs=1e-12)
+    assert values[3] == pytest.approx(math.tanh(2 / 3), abs=1e-12)
     assert values[0] == pytest.approx(-sig(-2), abs=1e-12)
     assert values[2] == pytest.approx(sig(-3), abs=1e-12)
     assert values[6] == pytest.approx(-sig(-1), abs=1e-12)
@@ -108,13 +109,16 @@ def test_router_reach_endDevice_counting() -> None:
 
 
 def test_route_counting_separates_agents_2_and_4() -> None:
-    # hops <= 1.5 admits the same routes as hops <= 1, but the best target now sits at d_norm = 1/1.5:
-    # sigma_dist = -tanh(k_d (2/3 - 1)) = tanh(k_d / 3); with k_d = 6: tanh(2) = 0.964 > sigma_routes.
+    # hops <= 1 normalises at 1.5 (as hops <= 1.5 and hops < 2, which admit the same routes): the best
+    # target sits at d_norm = 1/1.5, sigma_dist = -tanh(k_d (2/3 - 1)) = tanh(k_d / 3); with k_d = 6:
+    # tanh(2) = 0.964 > sigma_routes.
     # Agent 2: min(sigma_routes(2, 0) = sig(2) = 0.8808, 0.964) = 0.8808.
     # Agent 4: min(sigma_routes(1, 0) = sig(1) = 0.7311, 0.964) = 0.7311: fewer satisfying routes, lower value.
-    values, _ = run("router reach[hops <= 1.5] endDevice", semantics="counting", k_d=6.0)
+    values, _ = run("router reach[hops <= 1] endDevice", semantics="counting", k_d=6.0)
     assert values[1] == pytest.approx(sig(2), abs=1e-12)
     assert values[3] == pytest.approx(sig(1), abs=1e-12)
+    for same in ("router reach[hops <= 1.5] endDevice", "router reach[hops < 2] endDevice"):
+        np.testing.assert_allclose(run(same, semantics="counting", k_d=6.0)[0], values, atol=1e-15)
     np.testing.assert_allclose(values, reference("router reach[hops <= 1.5] endDevice", "counting", k_d=6.0),
                                atol=1e-12)
 
@@ -130,15 +134,17 @@ def test_endDevice_reach_router_robust_ignores_distance() -> None:
 def test_endDevice_reach_router_counting() -> None:
     # Agent 3: targets 2 (+1), 4 (+1) at d = 1; 6 (-1, an endDevice), 5 via 6 (-1), 1 via 6 (-1):
     #   R+ = 2, R- = 3: sigma_routes = max(sig(-3), sig(-1)) = 0.2689; l* = 2 (lowest index of the best),
-    #   d_norm = 1/2: sigma_dist = tanh(1) = 0.7616 -> 0.2689.
+    #   d_norm = 1/2.5 (a hop bound normalises half a hop out): sigma_dist = tanh(1.2) = 0.8337 -> 0.2689.
     # Agent 5: targets 2 (+1); 6, 1, 3 (-1): R+ = 1, R- = 3: max(sig(-3), sig(-2)) = 0.1192; l* = 2 at d = 1
-    #   -> min(0.1192, 0.7616) = 0.1192.
+    #   -> min(0.1192, 0.8337) = 0.1192.
     # Agent 6: targets 2 (+1, via 5 or 3), 4 (+1, via 3); 5, 3, 1 (-1): R+ = 2, R- = 3: 0.2689; but l* = 2
-    #   is at d = 2 = the bound: d_norm = 1, sigma_dist = 0 -> 0.  The distance now matters (paper's point).
+    #   is at d_S = 2 = the bound: d_norm = 2/2.5, sigma_dist = tanh(0.4) = 0.3799 -> 0.2689 (the paper's
+    #   d = 2 would give d_norm = 1, sigma_dist = 0: value 0).  The distance still matters (the paper's
+    #   point): sigma_dist is 0.3799 at agent 6 against 0.8337 at agent 3, whose router is nearer.
     values, _ = run("endDevice reach[hops <= 2] router", semantics="counting")
     assert values[2] == pytest.approx(sig(-1), abs=1e-12)
     assert values[4] == pytest.approx(sig(-2), abs=1e-12)
-    assert values[5] == pytest.approx(0.0, abs=1e-12)
+    assert values[5] == pytest.approx(sig(-1), abs=1e-12)
     np.testing.assert_allclose(values, reference("endDevice reach[hops <= 2] router", "counting"), atol=1e-12)
 
 
@@ -216,8 +222,8 @@ def test_boolean_verdicts_of_the_examples() -> None:
 def test_counting_team_robustness() -> None:
     # Team value = sigma_ag(Ag+, Ag-) * min over agents (Ag+: value > 0, Ag-: value <= 0), with the paper's
     # eq. (12) as printed: max(1/(1+e^{-k Ag-}), 1/(1+e^{k (Ag- - Ag+)})).
-    # router reach[hops <= 1] endDevice (counting): values > 0 at 3, 5, 6; 0 at 2, 4; < 0 at 1, 7, 8:
-    #   Ag+ = 3, Ag- = 5: sigma_ag = max(sig(5), sig(-2)) = 0.9933; min = -sig(-1) (agents 7, 8) = -0.2689.
+    # router reach[hops <= 1] endDevice (counting): values > 0 at 2, 3, 4, 5, 6; < 0 at 1, 7, 8:
+    #   Ag+ = 5, Ag- = 3: sigma_ag = max(sig(3), sig(-2)) = 0.9526; min = -sig(-1) (agents 7, 8) = -0.2689.
     values, team = run("router reach[hops <= 1] endDevice", semantics="counting")
-    assert int((values > 0).sum()) == 3
-    assert team == pytest.approx(max(sig(5), sig(-2)) * -sig(-1), abs=1e-12)
+    assert int((values > 0).sum()) == 5
+    assert team == pytest.approx(max(sig(3), sig(-2)) * -sig(-1), abs=1e-12)

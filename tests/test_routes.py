@@ -76,7 +76,8 @@ def test_square_worked_example() -> None:
     2,1,0 (-), 2,3 (+), 2,3,0 (-) -> R+ = 2, R- = 2, sigma_routes = max(sigmoid(-2), sigmoid(0)) = 0.5.
     Agent 1: 'targets' 0 (-), 2 (+), 3 (+) -> 0.731; 'simple' 1,0 (-), 1,0,3 (+), 1,2 (+),
     1,2,3 (+) -> R+ = 3, R- = 1 -> sigmoid(2) = 0.881 (two routes reach the same target 3).
-    The value is 1 (y = 1 one hop away), sigma_dist^<=(1/2) = tanh(1) = 0.762 caps neither.
+    The value is 1 (y = 1 one hop away); a hop bound normalises half a hop out, so sigma_dist^<=(1/2.5) =
+    tanh(1.2) = 0.834 caps neither (agent 0: R+ = 3, sigma_routes = sigmoid(3) = 0.953, capped by it).
     """
     y = np.array([[-1.0, 1.0, 1.0, 1.0]])
     text = "signal y; spec phi = somewhere[hops <= 2] y > 0;"
@@ -85,7 +86,7 @@ def test_square_worked_example() -> None:
         {"y": y}, {}, square(), {}).values[0]
     assert tgt[1] == pytest.approx(sigmoid(1)) and tgt[2] == pytest.approx(sigmoid(1))
     assert smp[1] == pytest.approx(sigmoid(2)) and smp[2] == pytest.approx(0.5)
-    assert tgt[0] == smp[0] == pytest.approx(math.tanh(1.0))  # agent 0: capped by sigma_dist in both
+    assert tgt[0] == smp[0] == pytest.approx(math.tanh(1.2))  # agent 0: capped by sigma_dist in both
     plus, minus = reach_route_counts(_np(), None, y, square(), None, Bound(0.0, 2.0))
     np.testing.assert_array_equal(plus, [[4, 3, 2, 3]])  # agent 3: 3,2 / 3,2,1 / 3,0,1 (+), 3,0 (-)
     np.testing.assert_array_equal(minus, [[0, 1, 2, 1]])

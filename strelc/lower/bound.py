@@ -67,6 +67,19 @@ class Bound:
         weights with lo > 0 are refused: :func:`strelc.lower.definitions.check_reach`)."""
         return hops and self.hop_range()[0] >= 1
 
-    def reach_scale(self) -> float:
-        """d in d_norm = f(l, l*) / d for reach: the upper end (0, "no sigma_dist", when unbounded)."""
-        return self.hi if self.finite else 0.0
+    def reach_scale(self, hops: bool) -> float:
+        """d in d_norm = f(l, l*) / d for reach: the upper end (0, "no sigma_dist", when unbounded or
+        0).  On hops, the midpoint between the largest admitted hop count and the next, kmax + 1/2:
+        a target at the bound keeps a margin and equivalent bounds (``<= 2``, ``< 3``) score alike."""
+        if not self.finite:
+            return 0.0
+        if hops and self.hi > 0:
+            return max(self.hop_range()[1], 0) + 0.5
+        return float(self.hi)
+
+    def escape_scale(self, hops: bool) -> float:
+        """d in d_norm = f(l, l*) / d for escape: the lower end (0: no sigma_dist).  On hops, the
+        midpoint between the smallest admitted hop count and the one before, kmin - 1/2."""
+        if hops and self.lo > 0:
+            return self.hop_range()[0] - 0.5
+        return float(self.lo)

@@ -186,7 +186,7 @@ def reach_definition(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, 
     """rho1 reach[bound] rho2 (rho1 None: somewhere), (*batch, T, N), batch-first.
 
     reach(l) = max over l' with an admissible route of min(Bt[l, l'], rho2(l')) (smooth: smax_beta
-    of smin_beta); counting: min(sigma_routes(R+, R-) * reach, sigma_dist^<=(d_S(l, l*) / hi)).
+    of smin_beta); counting: min(sigma_routes(R+, R-) * reach, sigma_dist^<=(d_S(l, l*) / d)), d = Bound.reach_scale.
     """
     check_reach(bound, weights is None)
     rho1, rho2 = enter(B, params, rho1), enter(B, params, rho2)
@@ -205,7 +205,8 @@ def reach_definition(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, 
         if params.route_count == "simple":
             from strelc.lower.routes import reach_route_counts
             counts = reach_route_counts(B, rho1, rho2, adjacency, weights, bound)
-        value = counted_definition(B, value, exact, mask, D0, bound.reach_scale(), sigma_dist_le, params, counts)
+        value = counted_definition(B, value, exact, mask, D0, bound.reach_scale(weights is None), sigma_dist_le,
+                                   params, counts)
     return leave(B, params, value)
 
 
@@ -213,7 +214,7 @@ def escape_definition(B: Any, rho: Array, adjacency: Array, weights: Array | Non
                       params: Params) -> Array:
     """escape[bound] rho, (*batch, T, N), batch-first: max over l' with d_S(l, l') in the bound of
     W[l, l'], the best min_{j<=i} rho(tau[j]) over routes l -> l' (endpoints included); counting:
-    min(sigma_routes(R+, R-) * escape, sigma_dist^>(d_S(l, l*) / lo))."""
+    min(sigma_routes(R+, R-) * escape, sigma_dist^>(d_S(l, l*) / d)), d = Bound.escape_scale."""
     rho = enter(B, params, rho)
     beta = params.beta
     full = full_shape_definition(B, rho, adjacency)
@@ -233,7 +234,8 @@ def escape_definition(B: Any, rho: Array, adjacency: Array, weights: Array | Non
         if params.route_count == "simple":
             from strelc.lower.routes import escape_route_counts
             counts = escape_route_counts(B, r, adjacency, mask)
-        value = counted_definition(B, value, W, mask, D0, bound.lo, sigma_dist_gt, params, counts, D)
+        value = counted_definition(B, value, W, mask, D0, bound.escape_scale(weights is None), sigma_dist_gt, params,
+                                    counts, D)
     return leave(B, params, value)
 
 

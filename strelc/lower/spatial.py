@@ -150,7 +150,7 @@ def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Ar
     parts = form.run(B, args, problem)
     axis = 0 if form.layout == "agents" else -1
     empty = empty_value(B, params, axis, args.rho1, args.r2)
-    val = _finish(B, parts, empty, params, bound.reach_scale(), sigma_dist_le,
+    val = _finish(B, parts, empty, params, bound.reach_scale(weights is None), sigma_dist_le,
                   _layout(B, counts, "batch", form.layout))
     val = _to_caller(B, val, form.layout, here, full[:-3])
     return leave(B, params, val) if mapped else val
@@ -240,13 +240,13 @@ def _reach_walks(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
     eye = _eye(B, p.n, a.D0)
     Bt = _reach_hops_walks(B, a.r1, a.D0, eye, kmin, kmax)
     D = shortest_paths(B, a.D0) if _counting(p.params) else None
-    return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale())
+    return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale(p.hops))
 
 
 def _reach_np_capped(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
     """NumPy, finite upper end: the capped sweep (or closure) on exact-size blocks per step (SciPy-free)."""
     Bt, D = np_reach_capped(a.rho1, a.D0, p.bound)
-    return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale())
+    return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale(p.hops))
 
 
 def _reach_np_ball(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
@@ -289,14 +289,14 @@ def _reach_closure(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
     D = closure(B, a.D0)
     Bt = B.where(p.bound.admits(D), D * 0.0 + BIG, D * 0.0 - BIG)
     Bt, D = _with_diagonal(B, Bt, D, p.bound, _counting(p.params))
-    return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale())
+    return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale(p.hops))
 
 
 def _reach_blocks(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
     """The sorted-pivot sweep on padded sparse blocks (concrete data, e.g. eager torch)."""
     Bt, D = _reach_sorted_sweep(B, a.r1, a.D0, p.bound, "generic")
     Bt, D = _with_diagonal(B, Bt, D, p.bound, _counting(p.params))
-    return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale())
+    return _pair_parts(B, Bt, a.r2, D, p.params, p.bound.reach_scale(p.hops))
 
 
 def _dense(variant: str) -> Any:
@@ -401,7 +401,8 @@ def escape(B: Any, rho: Array, adjacency: Array, weights: Array | None, bound: B
     counts = None
     if _counting(params) and params.route_count == "simple":
         counts = parts.r_plus, parts.r_minus
-    val = _finish(B, parts, empty_value(B, params, -1, rho), params, bound.lo, sigma_dist_gt, counts)
+    val = _finish(B, parts, empty_value(B, params, -1, rho), params, bound.escape_scale(weights is None), sigma_dist_gt,
+                  counts)
     return leave(B, params, val) if mapped else val
 
 
