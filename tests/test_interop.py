@@ -76,13 +76,17 @@ def test_script_declarations() -> None:
 @pytest.mark.parametrize(("mls", "line", "col", "message"), [
     ("signal { bool b; }\ndomain boolean;\nformula p = b;\n", 1, 10, "boolean signal 'b' has no strelc form"),
     (HEAD + "formula p = (a > 0 | b > 0);\n", 4, 18, "reads '0 | b' here as a value"),
-    (HEAD + "formula p (int k) = globally [0, k] (a > 0);\n", 4, 12, "has parameters"),
+    (HEAD + "formula p (bool k) = globally [0, 1] (a > 0);\n", 4, 12, "parameter 'k' of formula 'p' must be int"),
     (HEAD + "formula p = (cos(a) > 0);\n", 4, 14, "'cos' has no strelc form"),
-    (HEAD + "formula p = eventually [0, 1.5] (a > 0);\n", 4, 28, "a time bound must be a whole number"),
+    (HEAD + "formula p = eventually [0, a] (a > 0);\n", 4, 28, "a time bound must be a number, a constant, a param"),
     (HEAD + "formula p = (a > 0) reach (a)[0, 1] (b > 0);\n", 4, 28, "a distance must be an edge variable"),
     (HEAD + "formula p = somewhere (a > 0);\n", 4, 13, "needs a distance interval"),
     (HEAD + "formula p = (a > 0) &;\n", 4, 22, "expected an expression, found ';'"),
-    (HEAD + "formula F = (a > 0);\n", 4, 1, "'F' is a strelc keyword"),
+    (HEAD + "formula p = Q(1) & (a > 0);\n", 4, 13, "unknown formula 'Q'"),
+    (HEAD + "formula q (int k) = (a > k);\nformula p = q(1, 2);\n", 5, 13, "formula 'q' takes 1 argument"),
+    (HEAD + "formula p = (a > 0);\n// a comment\n", 5, 1, "'//' starts no comment"),
+    ("monitor m {\n" + HEAD + "formula p = (a > 0);\n}\n", 1, 1, "blocks are the syntax of older"),
+    (HEAD + "formula p = globally #[ a ]#;\n", 4, 22, "is the atom syntax of older"),
     (HEAD + "formula p = (a > 0) @ (b > 0);\n", 4, 21, "unexpected character '@'"),
 ])
 def test_import_errors_point_into_the_script(mls: str, line: int, col: int, message: str) -> None:

@@ -76,7 +76,8 @@ class _Exporter:
             out.append("space { edges { " + " ".join(edges) + " } }")
         out.append(f"domain {domain};")
         for d, text in body:
-            out.append(f"formula {self.name(d.name, d.span)} = {text};")
+            params = f"({', '.join(f'real {self.name(p, d.span)}' for p in d.params)})" if d.params else ""
+            out.append(f"formula {self.name(d.name, d.span)}{params} = {text};")
         return "\n".join(out) + "\n"
 
     # -- formulas -----------------------------------------------------------------------
@@ -89,9 +90,8 @@ class _Exporter:
             attr = f.attribute or self.labels[f.label]
             return f"({attr}_{f.label} > 0)"
         if isinstance(f, ast.Ref):
-            if f.args:
-                raise UnsupportedError(f"{self.checked.source.name}: error: '{f.name}(...)' uses a let with "
-                                       "parameters; the exporter writes lets without parameters only")
+            if f.args:  # a parametric MoonLight formula, used with its arguments
+                return f"{f.name}({', '.join(self.term(a) for a in f.args)})"
             return f.name
         if isinstance(f, ast.Compare):
             if f.op == "!=":
@@ -125,7 +125,11 @@ class _Exporter:
         unbounded = hi == "inf" or (isinstance(hi, float) and math.isinf(hi))
         if unbounded and lo == 0:
             return ""  # MoonLight's untimed operator
-        return f" [{lo}, {'inf' if unbounded else hi}]"
+        return f" [{self.step(lo)}, {'inf' if unbounded else self.step(hi)}]"
+
+    def step(self, v: ast.Step) -> str:
+        """An interval end as MoonLight reads it: a number, a constant's or a parameter's name."""
+        return v if isinstance(v, str) else number(float(v))
 
     def bound(self, b: ast.DistBound, op: str) -> str:
         if b.function == "hops":

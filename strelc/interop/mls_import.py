@@ -2,34 +2,59 @@
 
 What maps to what (docs/moonlight.md): ``real``/``int`` signals -> ``signal``; the signals
 ``role_a, role_b`` of a ``/* strelc attribute role: a, b */`` comment (+1 where the agent has
-the label, -1 elsewhere, tested as ``role_a > 0``), or a signal of an enumerated ``type``, -> an
-``attribute`` (constant over time in strelc); edge variables ->
+the label, -1 elsewhere, tested as ``role_a > 0``), the integer-coded signal ``role`` of a
+``/* strelc attribute role: a = 1, b = 2 */`` comment (tested as ``role == 1``), or a signal of an
+enumerated ``type``, -> an ``attribute`` (constant over time in strelc); edge variables ->
 ``edge``, except ``hop``, which becomes the built-in ``hops`` (MoonLight's examples give it 1 on
-every edge); a formula referenced by another -> ``let``, every other -> ``spec``.  MoonLight's
-precedence is decided by :mod:`strelc.interop.mls_parse`; the strelc printer then parenthesises
-for strelc's, so meaning is kept.  Anything without a strelc form is an error at its line and
-column in the .mls file.
+every edge; a spatial operator without a distance counts 1 per edge too); a formula referenced
+by another -> ``let``, every other -> ``spec``, with its parameters.  MoonLight's precedence is
+decided by :mod:`strelc.interop.mls_parse`; the strelc printer then parenthesises for strelc's,
+so meaning is kept.  A name that is a strelc keyword is renamed (``surround`` -> ``surround_``)
+with a note.  Anything without a strelc form is an error at its line and column in the .mls file.
 """
 
 from __future__ import annotations
 
-from strelc.diagnostics import StrelError, UnsupportedError, error_from
+from dataclasses import dataclass
+
+from strelc.diagnostics import Diagnostic, StrelError, UnsupportedError, error_from
 from strelc.interop.mls_parse import Interval, Node, Script, VarDecl, parse_script
 from strelc.source import Span
 from strelc.syntax import ast
+from strelc.syntax.parser import FUNCTIONS, KEYWORDS
 
 #: The MoonLight edge variable read as strelc's built-in hop count.
 HOP = "hop"
 _TEMPORAL = {"eventually": "F", "globally": "G", "once": "O", "historically": "H"}
 _REL = {"<": "<", "<=": "<=", "=<": "<=", "==": "==", ">=": ">=", "=>": ">=", ">": ">"}
 _ARITH = {"+": "+", "-": "-", "*": "*", "/": "/"}
-_STREL_WORDS = frozenset("F G O H U S and or not implies iff always until since surround signal attribute edge const "
-                         "let spec hops in abs sqrt min max true false inf".split())
+#: Names a strelc file cannot declare: its keywords, functions and built-ins (renamed on import).
+_STREL_WORDS = KEYWORDS | frozenset(FUNCTIONS) | {"hops", "inf"}
+#: MoonLight's distance where a spatial operator names none: 1 per edge (strelc's hops).
+DEFAULT_DISTANCE = "hops"
+
+
+@dataclass(frozen=True)
+class Imported:
+    """A converted script: the strelc program and the notes on what the conversion chose (a renamed
+    name, a default distance, time units), each at its place in the .mls file."""
+
+    program: ast.Program
+    notes: tuple[Diagnostic, ...] = ()
+    domain: str = "minmax"
 
 
 def import_mls(text: str, name: str = "<string>") -> ast.Program:
     """The strelc program of a MoonLight script (raises StrelError at the .mls position)."""
-    return _Importer(parse_script(text, name)).program()
+    return convert_mls(text, name).program
+
+
+def convert_mls(text: str, name: str = "<string>") -> Imported:
+    """The strelc program of a MoonLight script and the conversion's notes."""
+    script = parse_script(text, name)
+    imp = _Importer(script)
+    program = imp.program()
+    return Imported(program, tuple(imp.notes), script.domain)
 
 
 class _Importer:
@@ -42,31 +67,60 @@ class _Importer:
         self.label_signals = {f"{n}_{lab}": (n, lab) for n, (labels, _) in script.attributes.items()
                               for lab in labels}
         self.edges: dict[str, VarDecl] = {}
+        #: signal role -> {code: label}, for the attributes passed as one integer-coded signal
+        self.coded = {n: codes for n, codes in script.codes.items()}
         self.constants = {n for n, _, _ in script.constants}
-        self.formulas = {f[0] for f in script.formulas}
+        self.formulas = {f[0]: f[1] for f in script.formulas}  # name -> parameters
         self.referenced: set[str] = set()
+        self.params: dict[str, str] = {}  # the parameters of the formula being converted: name -> type
+        self.notes: list[Diagnostic] = []
+        self.renamed: dict[str, str] = {}
+        self._taken = {v.name for v in (*script.signals, *script.edges)} | self.constants | set(self.formulas) | {
+            p.name for f in script.formulas for p in f[1]} | {lab for _, elems, _ in script.types for lab in elems}
+        self._default_noted = False
+        self._time_noted = False
 
     def error(self, span: Span, message: str, cls: type[StrelError] = UnsupportedError) -> StrelError:
         return error_from(self.s.source, span, message, cls)
 
+    def note(self, span: Span, message: str) -> None:
+        self.notes.append(Diagnostic(message, span, source=self.s.source, severity="note"))
+
     def name(self, n: str, span: Span) -> str:
-        if n in _STREL_WORDS:
-            raise self.error(span, f"'{n}' is a strelc keyword; rename it in the script")
-        return n
+        """``n``, or its new name where it is a strelc keyword (``surround`` -> ``surround_``, noted once)."""
+        if n in self.renamed:
+            return self.renamed[n]
+        if n not in _STREL_WORDS:
+            return n
+        new = n + "_"
+        while new in self._taken or new in _STREL_WORDS:
+            new += "_"
+        self._taken.add(new)
+        self.renamed[n] = new
+        self.note(span, f"'{n}' is a strelc keyword: renamed '{new}'")
+        return new
+
+    def use(self, n: str) -> str:
+        """A name at a use: its new name if its declaration was renamed."""
+        return self.renamed.get(n, n)
 
     # -- declarations -------------------------------------------------------------------
     def program(self) -> ast.Program:
         for v in self.s.signals:
-            self.name(v.name, v.span)
             if v.type in ("int", "real") and v.name in self.label_signals:
                 continue
+            if v.name in self.coded:
+                if v.type != "int":
+                    raise self.error(v.span, f"attribute '{v.name}' is integer-coded by its strelc comment: declare "
+                                     f"it 'int {v.name};'", StrelError)
+                continue
             if v.type in ("int", "real"):
-                self.signals[v.name] = v
+                self.signals[self.name(v.name, v.span)] = v
             elif v.type == "bool":
                 raise self.error(v.span, f"boolean signal '{v.name}' has no strelc form (strelc signals are real); "
                                  f"declare it 'real {v.name};' and test '{v.name} > 0'")
             elif v.type in self.types:
-                self.attributes[v.name] = self.types[v.type]
+                self.attributes[self.name(v.name, v.span)] = self.types[v.type]
             else:
                 raise self.error(v.span, f"unknown type '{v.type}' (declare it with 'type {v.type} = a | b;')",
                                  StrelError)
@@ -81,7 +135,12 @@ class _Importer:
             if missing:
                 raise self.error(span, f"attribute '{n}' needs the signals {', '.join(missing)} (+1 where the agent "
                                  "has the label, -1 elsewhere)", StrelError)
-            self.attributes[n] = labels
+            self.attributes[self.name(n, span)] = labels
+        for n, codes in self.coded.items():
+            if n not in declared:
+                raise self.error(self.s.code_spans[n], f"attribute '{n}' needs the integer signal '{n}' (its "
+                                 "label's code at each agent)", StrelError)
+            self.attributes[self.name(n, self.s.code_spans[n])] = tuple(codes.values())
         decls: list[ast.Decl] = [ast.AttributeDecl(n, labels) for n, labels in self.attributes.items()]
         if self.signals:
             decls.append(ast.SignalDecl(tuple(self.signals), self.s.signals[0].span))
@@ -89,15 +148,22 @@ class _Importer:
             decls.append(ast.EdgeDecl(tuple(self.edges), next(iter(self.edges.values())).span))
         for n, value, span in self.s.constants:
             decls.append(ast.ConstDecl(self.name(n, span), self.term(value), span))
+        names = {n: self.name(n, span) for n, _, _, span, _ in self.s.formulas}
         bodies = []
         for n, params, body, span, _ in self.s.formulas:
-            if params:
-                raise self.error(params[0].span, f"formula '{n}' has parameters; strelc formulas have none "
-                                 "(write one formula per parameter value)")
-            bodies.append((self.name(n, span), self.formula(body), span))
-        for n, body, span in bodies:  # type: ignore[assignment]
-            cls = ast.LetDecl if n in self.referenced else ast.SpecDecl
-            decls.append(cls(n, body, span=span))  # type: ignore[arg-type]
+            self.params = {p.name: p.type for p in params}
+            for p in params:
+                if p.type not in ("int", "real"):
+                    raise self.error(p.span, f"parameter '{p.name}' of formula '{n}' must be int or real in strelc "
+                                     "(a spec's parameters are numbers)")
+            strel_params = tuple(self.name(p.name, p.span) for p in params)
+            bodies.append((names[n], strel_params, self.formula(body), span, n))
+            self.params = {}
+        for n, params, body, span, original in bodies:  # type: ignore[assignment]
+            if original in self.referenced:
+                decls.append(ast.LetDecl(n, body, params, span=span))  # type: ignore[arg-type]
+            else:
+                decls.append(ast.SpecDecl(n, body, params, span=span))  # type: ignore[arg-type]
         return ast.Program(tuple(decls))
 
     # -- formulas -----------------------------------------------------------------------
@@ -110,8 +176,9 @@ class _Importer:
         if k == "ref":
             if m.text in self.formulas:
                 self.referenced.add(m.text)
-                return ast.Ref(m.text, span=sp)
-            what = "a signal" if m.text in self.signals else "a constant" if m.text in self.constants else None
+                return self.call(m, ())
+            what = "a signal" if self.use(m.text) in self.signals else "a constant" if m.text in self.constants \
+                else "a parameter" if m.text in self.params else None
             if what:
                 raise self.error(sp, f"'{m.text}' is {what}, not a formula; compare it, e.g. '{m.text} > 0'",
                                  StrelError)
@@ -145,15 +212,35 @@ class _Importer:
         if k == "next":
             raise self.error(sp, "MoonLight's spatial 'next' has no strelc form")
         if k == "call":
-            raise self.error(sp, f"'{m.text}(...)' calls a parametric formula; strelc formulas have no parameters")
+            if m.text not in self.formulas:
+                raise self.error(sp, f"unknown formula '{m.text}'", StrelError)
+            self.referenced.add(m.text)
+            return self.call(m, tuple(self.term(a) for a in m.args))
         if k == "sign":
             raise self.error(sp, f"MoonLight reads '{m.text}' here as applied to everything on its right (its unary "
                              f"'{m.text}' binds loosest); add parentheses")
         raise self.error(sp, "expected a formula here, found a value (MoonLight's comparisons bind looser than "
                          "'|', '&', '->' and the temporal and spatial operators; add parentheses)", StrelError)
 
+    def call(self, m: Node, args: tuple[ast.Term, ...]) -> ast.Formula:
+        """A formula used by another (``P`` or ``Ppar(3)``): a use of the let it becomes."""
+        params = self.formulas[m.text]
+        if len(args) != len(params):
+            raise self.error(m.span, f"formula '{m.text}' takes {len(params)} argument(s), got {len(args)}",
+                             StrelError)
+        return ast.Ref(self.use(m.text), args, span=m.span)
+
     def compare(self, m: Node) -> ast.Formula:
         left, right = (_strip(a) for a in m.args)
+        for a, b in ((left, right), (right, left)):
+            if a.kind == "ref" and a.text in self.coded:
+                codes = self.coded[a.text]
+                code = float(b.text) if b.kind in ("int", "real") else None
+                if m.text != "==" or code not in codes:
+                    known = ", ".join(f"{lab} = {c:g}" for c, lab in codes.items())
+                    raise self.error(m.span, f"'{a.text}' is an integer-coded attribute ({known}): strelc tests it "
+                                     f"only as '{a.text} == code' with one of its codes")
+                return ast.AttrTest(self.use(a.text), codes[code], m.span)
         if left.kind == "ref" and left.text in self.label_signals:
             if m.text != ">" or right.kind != "int" or int(right.text) != 0:
                 raise self.error(m.span, f"'{left.text}' passes an attribute label: strelc tests it only as "
@@ -176,8 +263,11 @@ class _Importer:
         if k in ("int", "real"):
             return ast.Num(float(m.text), sp)
         if k == "ref":
-            if m.text in self.signals or m.text in self.constants:
-                return ast.Name(m.text, sp)
+            if self.use(m.text) in self.signals or m.text in self.constants or m.text in self.params:
+                return ast.Name(self.use(m.text), sp)
+            if m.text in self.coded:
+                raise self.error(sp, f"'{m.text}' is an integer-coded attribute in strelc; it is tested only as "
+                                 f"'{m.text} == code'")
             if m.text in self.label_signals:
                 raise self.error(sp, f"'{m.text}' passes an attribute label; strelc tests it only as '{m.text} > 0'")
             if m.text in self.attributes:
@@ -217,15 +307,30 @@ class _Importer:
         return ast.Interval(self.step(iv.lo, False), self.step(iv.hi, True), iv.span)
 
     def step(self, m: Node, upper: bool) -> ast.Step:
+        """A time bound: a whole number (steps, or time units), a real (time units, noted), a constant, a
+        parameter (a real one noted: it needs time units unless its value is whole) or inf."""
         m = _strip(m)
         if m.kind == "inf" and upper:
             return "inf"
         if m.kind == "int" or (m.kind == "real" and float(m.text).is_integer()):
             return int(float(m.text))
+        if m.kind == "real":
+            self._time_note(m.span, f"time bound {m.text} is read in the trace's time units")
+            return float(m.text)
         if m.kind == "ref" and m.text in self.constants:
-            return m.text
-        raise self.error(m.span, "a time bound must be a whole number of steps, a constant or inf (strelc samples "
-                         "the signals at t = 0, 1, 2, ...)")
+            return self.use(m.text)
+        if m.kind == "ref" and m.text in self.params:
+            if self.params[m.text] == "real":
+                self._time_note(m.span, f"time bound '{m.text}' is a real parameter: a value that is not whole "
+                                "is read in the trace's time units")
+            return self.use(m.text)
+        raise self.error(m.span, "a time bound must be a number, a constant, a parameter or inf")
+
+    def _time_note(self, span: Span, what: str) -> None:
+        if not self._time_noted:
+            self._time_noted = True
+            self.note(span, f"{what}: monitor on a trace with sampling times ('time' or 'dt', docs/traces.md), as "
+                      "MoonLight's signals are in continuous time")
 
     def end(self, m: Node) -> ast.Term:
         m = _strip(m)
@@ -233,18 +338,21 @@ class _Importer:
             return ast.Name("inf", m.span)
         if m.kind in ("int", "real"):
             return ast.Num(float(m.text), m.span)
-        if m.kind == "ref" and m.text in self.constants:
-            return ast.Name(m.text, m.span)
-        raise self.error(m.span, "a distance bound must be a number, a constant or inf")
+        if m.kind == "ref" and (m.text in self.constants or m.text in self.params):
+            return ast.Name(self.use(m.text), m.span)
+        raise self.error(m.span, "a distance bound must be a number, a constant, a parameter or inf")
 
     def bound(self, dist: Node | None, iv: Interval, op: str, span: Span) -> ast.DistBound:
-        fn = "hops"
+        fn = DEFAULT_DISTANCE
+        if dist is None and not self._default_noted:
+            self._default_noted = True
+            self.note(iv.span, f"'{op}' names no distance: MoonLight's default, 1 per edge, is strelc's 'hops'")
         if dist is not None:
             d = _strip(dist)
             if d.kind != "ref" or (d.text not in self.edges and d.text != HOP):
                 raise self.error(dist.span, "a distance must be an edge variable of the 'space' block (strelc "
                                  "distances are sums of one edge attribute)")
-            fn = "hops" if d.text == HOP else d.text
+            fn = "hops" if d.text == HOP else self.use(d.text)
         lo, hi = self.end(iv.lo), self.end(iv.hi)
         if isinstance(lo, ast.Name) and lo.name == "inf":
             raise self.error(iv.lo.span, "the lower end of a distance interval cannot be inf", StrelError)

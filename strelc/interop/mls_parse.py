@@ -67,6 +67,10 @@ class Script:
     formulas: tuple[tuple[str, tuple[VarDecl, ...], Node, Span, bool], ...]  # name, parameters, body, span, default
     #: ``/* strelc attribute role: a, b */``: the attribute ``role`` passed as signals role_a, role_b (+-1)
     attributes: dict[str, tuple[tuple[str, ...], Span]] = field(default_factory=dict)
+    #: ``/* strelc attribute role: a = 1, b = 2 */``: the attribute ``role`` passed as one integer-coded
+    #: signal ``role`` (code -> label), and where each comment is
+    codes: dict[str, dict[float, str]] = field(default_factory=dict)
+    code_spans: dict[str, Span] = field(default_factory=dict)
 
 
 KEYWORDS = frozenset("""const formula default int real bool type minmax boolean domain signal space edges until since
@@ -95,13 +99,23 @@ _SPATIAL = ("escape", "somewhere", "everywhere", "next")
 
 
 def tokenize(source: Source) -> list[Tok]:
+    """The tokens of a script; where the text stops being MoonLight's, a ``bad`` token whose text is the
+    message (the parser reports it when it gets there, so an earlier mistake is reported first)."""
     text, out, pos = source.text, [], 0
     while pos < len(text):
         m = _TOKEN.match(text, pos)
-        if m is None:
+        if m is None or text.startswith(("//", "#["), pos):
             if text.startswith("/*", pos):
-                raise _error(source, pos, pos + 2, "unterminated comment")
-            raise _error(source, pos, pos + 1, f"unexpected character '{text[pos]}'")
+                why = "unterminated comment"
+            elif text.startswith("//", pos):
+                why = "'//' starts no comment in a MoonLight script (MoonLight 0.3.1 stops here too); write /* ... */"
+            elif text.startswith("#[", pos):
+                why = ("'#[ ... ]#' is the atom syntax of older MoonLight versions (MoonLight 0.3.1 rejects it too); "
+                       "write the comparison in parentheses")
+            else:
+                why = f"unexpected character '{text[pos]}'"
+            out.append(Tok("bad", why, pos, pos + (1 if why.startswith("unexpected") else 2)))
+            return out
         kind = m.lastgroup
         if kind not in ("ws", "comment"):
             word = m.group()
@@ -134,10 +148,13 @@ class _Parser:
     # -- tokens ------------------------------------------------------------------------
     @property
     def tok(self) -> Tok:
-        return self.toks[self.i]
+        t = self.toks[self.i]
+        if t.kind == "bad":
+            raise _error(self.source, t.start, t.end, t.text)
+        return t
 
     def peek(self, k: int = 1) -> Tok:
-        return self.toks[min(self.i + k, len(self.toks) - 1)]
+        return self.toks[min(self.i + k, len(self.toks) - 1)]  # a bad token is reported when it is taken
 
     def take(self) -> Tok:
         t = self.tok
@@ -176,6 +193,10 @@ class _Parser:
             value = self.expression()
             self.expect(";")
             consts.append((name, value, self.span(t0.start)))
+        if self.tok.text == "monitor":
+            raise self.error(self.tok, "'monitor NAME { ... }' blocks are the syntax of older MoonLight versions "
+                             "(MoonLight 0.3.1 rejects them too); a script declares its signals, space, domain and "
+                             "formulas at the top level")
         self.expect("signal", "'signal' (a script declares its signals after its types and constants)")
         signals = self.variables()
         if self.tok.kind == "space":
@@ -210,19 +231,39 @@ class _Parser:
             formulas.append((name, tuple(params), body, self.span(t0.start), default))
         if not formulas:
             raise self.error(self.tok, "a MoonLight script needs at least one formula")
+        labels, codes, spans = self.attribute_hints()
         return Script(self.source, tuple(types), tuple(consts), tuple(signals), tuple(edges), domain.text,
-                      tuple(formulas), self.attribute_hints())
+                      tuple(formulas), labels, codes, spans)
 
-    def attribute_hints(self) -> dict[str, tuple[tuple[str, ...], Span]]:
-        """The ``/* strelc attribute role: a, b */`` comments: an attribute passed as +-1 signals role_a, role_b."""
+    def attribute_hints(self) -> tuple[dict[str, tuple[tuple[str, ...], Span]], dict[str, dict[float, str]],
+                                       dict[str, Span]]:
+        """The ``/* strelc attribute role: a, b */`` comments (an attribute passed as +-1 signals role_a,
+        role_b) and the ``/* strelc attribute role: a = 1, b = 2 */`` ones (one integer-coded signal)."""
         out: dict[str, tuple[tuple[str, ...], Span]] = {}
+        codes: dict[str, dict[float, str]] = {}
+        spans: dict[str, Span] = {}
         for m in _HINT.finditer(self.source.text):
-            labels = tuple(x.strip() for x in m.group(2).split(","))
+            items = [x.strip() for x in m.group(2).split(",")]
+            span = span_of(self.source, m.start(), m.end())
+            if m.group(1) in out or m.group(1) in codes:
+                raise _error(self.source, m.start(), m.end(), f"attribute '{m.group(1)}' has two strelc comments")
+            if all("=" in x for x in items):
+                pairs = [tuple(y.strip() for y in x.split("=", 1)) for x in items]
+                try:
+                    coded = {float(c): lab for lab, c in pairs if _LABEL.match(lab) and float(c).is_integer()}
+                except ValueError:
+                    coded = {}
+                if len(coded) != len(pairs) or len({lab for lab, _ in pairs}) != len(pairs):
+                    raise _error(self.source, m.start(), m.end(), "expected 'strelc attribute NAME: label = code, "
+                                 "...' (distinct labels, distinct whole-number codes) in this comment")
+                codes[m.group(1)], spans[m.group(1)] = coded, span
+                continue
+            labels = tuple(items)
             if not all(_LABEL.match(x) for x in labels) or len(set(labels)) != len(labels):
                 raise _error(self.source, m.start(), m.end(), "expected 'strelc attribute NAME: label, label, ...' "
-                             "(distinct names) in this comment")
-            out[m.group(1)] = (labels, span_of(self.source, m.start(), m.end()))
-        return out
+                             "(distinct names) or 'strelc attribute NAME: label = code, ...' in this comment")
+            out[m.group(1)] = (labels, span)
+        return out, codes, spans
 
     def variables(self) -> list[VarDecl]:
         """``{ type name; ... }`` (at least one)."""
@@ -279,12 +320,12 @@ class _Parser:
 
     def _paren_then_interval(self) -> bool:
         depth, j = 0, self.i
-        while self.toks[j].kind != "end":
+        while self.toks[j].kind not in ("end", "bad"):
             k = self.toks[j].kind
             depth += k in ("(", "{", "[")
             depth -= k in (")", "}", "]")
             if depth == 0:
-                return self.toks[j + 1].kind == "["
+                return j + 1 < len(self.toks) and self.toks[j + 1].kind == "["
             j += 1
         return False
 
