@@ -31,7 +31,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from strelc.diagnostics import StrelError
     from strelc.learn.executors import make_executor
-    from strelc.learn.generate import generate, summarize
+    from strelc.learn.generate import generate, keep_note, summarize
     from strelc.learn.jobs import JobSpec
     from strelc.learn.store import load_dataset
 
@@ -59,7 +59,11 @@ def run(args: argparse.Namespace) -> int:
     rep = generate(spec, args.out, seeds, make_executor(args.executor, args.workers, args.scheduler),
                    progress=not args.quiet, retry_failed=args.retry_failed)
     print(f"{args.out}: {rep.total} jobs ({rep.ran} run now, {rep.skipped} already stored): "
-          f"{rep.ok} ok, {rep.kept} kept (robustness >= eps_min), {rep.failed} failed")
+          f"{rep.ok} ok, {rep.satisfied} satisfied (exact robustness > 0), {rep.kept} kept "
+          f"(smooth robustness >= 0.001), {rep.failed} failed")
+    note = keep_note(rep.kept, rep.satisfied, rep.satisfied_not_kept)
+    if note:
+        print(f"  {note}")
     return 0
 
 
@@ -88,6 +92,11 @@ def format_summary(s: dict[str, Any]) -> str:
              f"  jobs: {s['done']} done of {s['planned']} planned; {s['ok']} ok, {s['failed']} failed",
              f"  kept (smooth robustness >= 0.001): {s['kept']} ({100 * float(s['success_rate_smooth']):.1f}%)",
              f"  satisfied (exact robustness > 0): {s['satisfied']} ({100 * float(s['success_rate']):.1f}%)"]
+    from strelc.learn.generate import keep_note
+
+    note = keep_note(int(s["kept"]), int(s["satisfied"]), int(s.get("satisfied_not_kept", 0)))
+    if note:
+        lines.append(f"  {note}")
     for key, label in (("robustness", "smooth robustness"), ("exact_robustness", "exact robustness"),
                        ("seconds", "seconds per run")):
         st = s[key]

@@ -100,6 +100,8 @@ def run(args: argparse.Namespace) -> int:
     from strelc.learn.store import load_dataset
 
     data = load_dataset(args.dataset)  # one-line error before torch is imported
+    if args.keep == "smooth":
+        _warn_few_kept(data)
     if args.start is not None:  # and for a missing or mismatched model, before any progress bar
         from strelc.learn.controller import start_model
 
@@ -164,3 +166,16 @@ def run(args: argparse.Namespace) -> int:
         tune.close()
     print(f"wrote {args.out}: " + json.dumps(out))
     return 0
+
+
+def _warn_few_kept(data: Any) -> None:
+    """Say so when the kept runs (the ones learnt from) are few or far fewer than the satisfied ones."""
+    import sys
+
+    from strelc.learn.generate import keep_note
+
+    ok = [r for r in data.records() if r["status"] == "ok"]
+    note = keep_note(sum(bool(r["kept"]) for r in ok), sum(bool(r["satisfied"]) for r in ok),
+                     sum(bool(r["satisfied"]) and not r["kept"] for r in ok))
+    if note:
+        print(f"strelc train: warning: {note}", file=sys.stderr)

@@ -29,6 +29,8 @@ class Report:
     ok: int
     kept: int
     failed: int
+    satisfied: int = 0
+    satisfied_not_kept: int = 0
 
 
 def generate(spec: JobSpec, out: str | os.PathLike[str], seeds: Iterable[int], executor: Executor | None = None,
@@ -57,11 +59,11 @@ def generate(spec: JobSpec, out: str | os.PathLike[str], seeds: Iterable[int], e
         bar.close()
     final = _counts(data, seeds)
     return Report(ran=ran, skipped=len(seeds) - len(todo), total=len(seeds), ok=final["ok"], kept=final["kept"],
-                  failed=final["failed"])
+                  failed=final["failed"], satisfied=final["satisfied"], satisfied_not_kept=final["satisfied_not_kept"])
 
 
 def _counts(data: Dataset, seeds: list[int]) -> dict[str, int]:
-    counts = {"ok": 0, "kept": 0, "failed": 0}
+    counts = {"ok": 0, "kept": 0, "failed": 0, "satisfied": 0, "satisfied_not_kept": 0}
     for rec in data.records(s for s in seeds if data.shard_path(s).exists()):
         _count(counts, rec)
     return counts
@@ -71,6 +73,8 @@ def _count(counts: dict[str, int], rec: dict[str, Any]) -> None:
     if rec["status"] == "ok":
         counts["ok"] += 1
         counts["kept"] += int(bool(rec["kept"]))
+        counts["satisfied"] += int(bool(rec["satisfied"]))
+        counts["satisfied_not_kept"] += int(bool(rec["satisfied"]) and not rec["kept"])
     else:
         counts["failed"] += 1
 
@@ -94,7 +98,8 @@ def summarize(data: Dataset) -> dict[str, Any]:
                            "method": data.manifest["settings"]["method"],
                            "planned": len(data.manifest.get("seeds", [])), "done": len(recs), "ok": len(ok),
                            "failed": len(recs) - len(ok), "kept": sum(r["kept"] for r in ok),
-                           "satisfied": sum(r["satisfied"] for r in ok)}
+                           "satisfied": sum(r["satisfied"] for r in ok),
+                           "satisfied_not_kept": sum(bool(r["satisfied"]) and not r["kept"] for r in ok)}
     n = max(len(recs), 1)
     out["success_rate_smooth"] = out["kept"] / n
     out["success_rate"] = out["satisfied"] / n
@@ -110,3 +115,17 @@ def summarize(data: Dataset) -> dict[str, Any]:
             errors[r["error"]] = errors.get(r["error"], 0) + 1
     out["errors"] = errors
     return out
+
+
+#: Fewer kept runs than this and ``strelc train`` says so (a quarter goes to validation).
+FEW_KEPT = 50
+
+
+def keep_note(kept: int, satisfied: int, satisfied_not_kept: int) -> str | None:
+    """Why fewer runs are kept than satisfied, and how to learn from the satisfied ones; None when
+    the kept set is neither small nor far smaller than the satisfied one."""
+    if satisfied_not_kept == 0 or (kept >= FEW_KEPT and kept >= satisfied / 2):
+        return None
+    return (f"{satisfied_not_kept} of the {satisfied} satisfied runs are not kept: their smooth robustness is below "
+            f"eps_min = 0.001 (the smoothing sits up to ln(n)/beta below the exact value); strelc train learns "
+            f"from the {kept} kept runs unless given --keep strict (the satisfied runs)")
