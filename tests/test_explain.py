@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 import strelc
 from strelc.checker.model import CheckedSpec
 from strelc.cli import main
-from strelc.explain import Explanation, explain, render
+from strelc.explain import Explanation, explain, explain_spec, render
 from strelc.explain.witness import window
 from strelc.syntax import ast
 
@@ -86,7 +86,7 @@ def test_witness_reproduces_the_value(f: ast.Formula, trace: ref.Trace, data: st
     T, N = np.asarray(trace.adjacency).shape[:2]
     t = data.draw(st.integers(0, T - 1))
     agent = data.draw(st.none() | st.integers(0, N - 1))
-    report = explain(CheckedSpec("phi", f, 0, 0, ast.NOSPAN), trace, t, agent)
+    report = explain_spec(CheckedSpec("phi", f, 0, 0, ast.NOSPAN), trace, t, agent)
     expected = ref.evaluate(f, trace)
     if agent is None:
         assert report.team == expected[t].min() == report.tree.value
@@ -112,7 +112,7 @@ def test_reach_route_by_hand() -> None:
     # path 1 - 2 - 3 - 4, x = 3, 1, 5, 4: (x > 0) reach[hops <= 3] (x > 4.5) from agent 1 goes 1 -> 2 -> 3,
     # bottleneck min(x(1), x(2)) = 1 at agent 2 (the endpoint's x - 4.5 = 0.5 is larger)
     prog = strelc.check(SRC + "spec p = (x > 0) reach[hops <= 3] (x > 4.5);")
-    r = explain(prog.spec("p"), _path_trace([3.0, 1.0, 5.0, 4.0]), 0, 0, source=prog.source)
+    r = explain_spec(prog.spec("p"), _path_trace([3.0, 1.0, 5.0, 4.0]), 0, 0, source=prog.source)
     assert r.tree.value == 0.5 and r.tree.route == (0, 1, 2) and r.tree.length == 2
     assert r.tree.children[0].agent == 2 and r.tree.children[0].formula == prog.spec("p").formula.right
     text = render(r)
@@ -122,9 +122,9 @@ def test_reach_route_by_hand() -> None:
 def test_escape_and_everywhere_by_hand() -> None:
     trace = _path_trace([5.0, 1.0, 3.0, 4.0], [1.0, 2.0, 0.5])
     prog = strelc.check(SRC + "spec e = escape[w >= 3] (x > 0);\nspec v = everywhere[w <= 3] (x > 2);")
-    e = explain(prog.spec("e"), trace, 0, 3).tree  # from 4 only agent 1 is at d_S >= 3 (3.5), past agent 2 (x = 1)
+    e = explain_spec(prog.spec("e"), trace, 0, 3).tree  # from 4 only agent 1 is at d_S >= 3 (3.5), past agent 2 (x = 1)
     assert (e.value, e.route, e.length) == (1.0, (3, 2, 1, 0), 3.5) and e.children[0].agent == 1
-    v = explain(prog.spec("v"), trace, 0, 0).tree  # endpoints within 3 of agent 1: 1, 2, 3 (w 0, 1, 3)
+    v = explain_spec(prog.spec("v"), trace, 0, 0).tree  # endpoints within 3 of agent 1: 1, 2, 3 (w 0, 1, 3)
     assert v.value == -1.0 and v.route == (0, 1) and v.children[0].agent == 1
 
 
@@ -134,15 +134,15 @@ def test_empty_set_is_explained() -> None:
                               "spec v = everywhere[hops in [1, 2]] (x > 0);")
     trace = _path_trace([2.0])
     for name, value in (("s", -math.inf), ("v", math.inf)):
-        e = explain(prog.spec(name), trace, 0, 0).tree
+        e = explain_spec(prog.spec(name), trace, 0, 0).tree
         assert e.value == value and e.route is None and "no route" in e.why
 
 
 def test_monitor_explain_says_which_semantics() -> None:
     m = strelc.compile(SRC + "spec p = F[0, 0] (x > 1);", semantics="counting")
-    r = m.explain(_path_trace([3.0, 0.5]))
+    r = explain(m, _path_trace([3.0, 0.5]))
     assert r.agent == 1 and r.tree.value == -0.5 and "exact robust" in r.note
-    assert strelc.compile(SRC + "spec p = x > 1;").explain(_path_trace([3.0, 0.5])).note == ""
+    assert explain(strelc.compile(SRC + "spec p = x > 1;"), _path_trace([3.0, 0.5])).note == ""
 
 
 def test_cli_explain_case_study(capsys: pytest.CaptureFixture[str]) -> None:
@@ -188,5 +188,5 @@ def test_documented_explanations_are_real(doc: str, tmp_path: Path, capsys: pyte
 
 def test_nan_is_reported_not_chased() -> None:
     prog = strelc.check(SRC + "spec p = F[0, 0] (x > 1) & (x < 5);")
-    e = explain(prog.spec("p"), _path_trace([math.nan, 2.0]), 0, 0).tree
+    e = explain_spec(prog.spec("p"), _path_trace([math.nan, 2.0]), 0, 0).tree
     assert math.isnan(e.value) and "not a number" in e.why and not e.children

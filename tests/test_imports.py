@@ -133,17 +133,23 @@ def test_the_walker_sees_function_level_imports_and_skips_type_only_ones() -> No
     assert cycles(g, "strelc.y") == []
 
 
-@pytest.mark.parametrize("package", ["strelc.learn", "strelc.synth"])
+@pytest.mark.parametrize("package", ["strelc.learn", "strelc.synth", "strelc.cli", "strelc.explain", "strelc.codegen",
+                                     "strelc.lower"])
 def test_no_import_cycle_inside(package: str) -> None:
     assert cycles(graph(), package) == []
 
 
-@pytest.mark.parametrize("package", ["learn", "synth", "lower"])
+def test_the_compiler_stages_import_only_the_stages_before_them() -> None:
+    """The monitor (lower) is what explanations and generated code read; it imports neither."""
+    stages = packages(graph(), ("lower", "explain", "codegen", "backends", "checker", "syntax"))
+    assert cycles(stages, "strelc.parts") == []
+    assert stages["strelc.parts.lower"].isdisjoint({"strelc.parts.explain", "strelc.parts.codegen"})
+
+
+@pytest.mark.parametrize("package", ["learn", "synth", "lower", "cli", "explain", "codegen", "agents"])
 def test_no_private_name_imported_from_another_module(package: str) -> None:
     bad = []
     for path in (ROOT / package).rglob("*.py"):
-        if path.parts[-2:] == ("strelc", "__init__.py"):
-            continue  # the facade renames its own imports (``parse as _parse``)
         for mod, names in imports(path):
             if mod.startswith("strelc") and mod != _module(path):
                 bad += [f"{_module(path)}: {mod}.{n}" for n in names if n.startswith("_") and not n.startswith("__")

@@ -23,27 +23,27 @@ def chosen(program: Any, args: argparse.Namespace) -> list[Any]:
 
 def explain_specs(program: Any, trace: Any, args: argparse.Namespace) -> int:
     """Print one explanation (text, or JSON with ``--json``) per monitored spec."""
-    from strelc.cli.monitor import _check_terms
+    from strelc.cli._terms import check_terms
     from strelc.diagnostics import TraceError
-    from strelc.explain import explain, render, report_json
+    from strelc.explain import explain_spec, render, report_json
     from strelc.explain.witness import labels_of
     from strelc.lower.config import Params
     from strelc.lower.lower import lower_spec
-    from strelc.lower.monitor import _requirements, exact_robust_note
+    from strelc.lower.monitor import exact_robust_note, requirements
     from strelc.traces import trace_error, validate
 
     note = exact_robust_note(Params(semantics=args.semantics, beta=args.beta))
     agent = None if args.agent is None else args.agent - 1
     for n, spec in enumerate(chosen(program, args)):
         try:
-            validate(trace, program.decls, _requirements(lower_spec(spec, program.decls), program.decls))
+            validate(trace, program.decls, requirements(lower_spec(spec, program.decls), program.decls))
         except TraceError as e:
             raise trace_error(args.trace, e.message) from None
-        _check_terms(program, spec, trace)
+        check_terms(program, spec, trace)
         n_agents = trace.adjacency.shape[-1]
-        report = explain(spec, trace, args.at, agent, source=program.source,
-                         labels=labels_of({a: trace.attributes[a] for a in program.decls.attributes
-                                           if a in trace.attributes}, n_agents), note=note)
+        report = explain_spec(spec, trace, args.at, agent, source=program.source,
+                              labels=labels_of({a: trace.attributes[a] for a in program.decls.attributes
+                                                if a in trace.attributes}, n_agents), note=note)
         if args.plot:
             plot_route(report, trace, args.plot)
         if args.json:

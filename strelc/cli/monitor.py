@@ -13,6 +13,7 @@ import sys
 from typing import Any
 
 from strelc.cli._semantics import add_semantics_arguments, chosen_specs, semantics_kwargs
+from strelc.cli._terms import check_terms
 
 HELP = "evaluate the specs of a file on a recorded trace (.npz) and print per-agent and team values"
 
@@ -115,7 +116,7 @@ def _evaluate(program: Any, spec: Any, trace: Any, args: argparse.Namespace) -> 
         validate(trace, program.decls, monitor.requirements)
     except TraceError as e:
         raise trace_error(args.trace, e.message) from None
-    _check_terms(program, spec, trace)
+    check_terms(program, spec, trace)
     with monitor._B.float64():  # the command line prints float64 values on every backend
         result = monitor(_to_backend(trace, monitor))
         return np.asarray(monitor._B.to_numpy(result.values)), np.asarray(monitor._B.to_numpy(result.team))
@@ -143,18 +144,6 @@ def _table(name: str, args: argparse.Namespace, at: dict[str, tuple[Any, Any]], 
         for j in range(values.shape[-1]):
             print(f"  {j + 1:>5}  {roles[j]:<24} {row([_fmt(at[c][0][idx][j]) for c in cols])}")
         print(f"  {'team':>5}  {'':<24} {row([_fmt(at[c][1][idx]) for c in cols])}")
-
-
-def _check_terms(program: Any, spec: Any, trace: Any) -> None:
-    """A term that is inf or NaN somewhere on the trace is an error at its position; a clearly
-    negative sqrt argument (taken as 0) is a warning."""
-    from strelc.finite import check_terms, non_finite_error, sqrt_warning
-
-    bad, sqrt_arg = check_terms(spec.formula, trace.signals)
-    if sqrt_arg is not None:
-        print(sqrt_warning(program.source, sqrt_arg), file=sys.stderr)
-    if bad is not None:
-        raise non_finite_error(program.source, bad)
 
 
 def _to_backend(trace: Any, monitor: Any) -> Any:

@@ -26,7 +26,7 @@ from strelc.traces import Trace
 _TEMPORAL_WORDS = {"F": "max", "O": "max", "G": "min", "H": "min"}
 
 
-def explain(spec: CheckedSpec, trace: Trace, t: int = 0, agent: int | None = None, *, source: Source | None = None,
+def explain_spec(spec: CheckedSpec, trace: Trace, t: int = 0, agent: int | None = None, *, source: Source | None = None,
             labels: tuple[str, ...] = (), note: str = "") -> Report:
     """Explain ``spec`` at step ``t`` and ``agent`` (0-based) of an unbatched NumPy trace.
 

@@ -98,13 +98,6 @@ class Monitor:
         """The evaluation layout (:mod:`strelc.lower.layout`) the backend declares: jax runs agents first."""
         return bool(self._B.agents_first)
 
-    @cached_property
-    def source(self) -> str:
-        """Standalone Python module computing the same values (what ``strelc compile`` writes)."""
-        from strelc.codegen import generate
-
-        return generate(self)
-
     def __call__(self, trace: Trace, params: Mapping[str, Array] | None = None) -> MonitorResult:
         """The spec's values on ``trace``; ``params``: the values of its array parameters (see
         :meth:`robustness`)."""
@@ -115,21 +108,6 @@ class Monitor:
         from strelc.lower.online import OnlineMonitor
 
         return OnlineMonitor(self, attributes)
-
-    def explain(self, trace: Trace, t: int = 0, agent: int | None = None, source: Any = None) -> Any:
-        """Why the spec has its value at (t, agent) (0-based; None: the team's deciding agent), as a
-        :class:`strelc.explain.Report` (``strelc.explain.render`` prints it).  Always the exact robust
-        value: under other semantics the report says so.  The trace must be unbatched."""
-        from strelc.explain import explain
-        from strelc.explain.witness import labels_of
-        from strelc.traces import Trace as _Trace
-
-        B = self._B
-        host = _Trace({k: B.to_numpy(v) for k, v in trace.signals.items()}, trace.attributes,
-                      B.to_numpy(trace.adjacency), {k: B.to_numpy(v) for k, v in trace.edges.items()})
-        n = host.adjacency.shape[-1]
-        return explain(self.spec, host, t, agent, source=source, labels=labels_of(trace.attributes, n),
-                       note=exact_robust_note(self.params))
 
     def robustness(self, signals: Mapping[str, Array], attributes: Mapping[str, Any], adjacency: Array,
                    edges: Mapping[str, Array] | None = None, time: Any = None,
@@ -267,7 +245,7 @@ def compile_monitor(source_or_spec: Any, backend: str = "numpy", semantics: str 
     checked_spec, program = _resolve(source_or_spec, spec, params, array_params)
     decls = None if program is None else program.decls
     graph = lower_spec(checked_spec, decls, () if program is None else program.lets)
-    req = _requirements(graph, decls)
+    req = requirements(graph, decls)
     req = Requirements(tuple(s for s in req.signals if s not in checked_spec.arrays), req.attributes, req.edges)
     return Monitor(checked_spec, p, backend, graph, req, decls, program)
 
@@ -296,7 +274,7 @@ def _resolve(obj: Any, name: str | None, params: Mapping[str, float] | None = No
                      "a CheckedProgram or a CheckedSpec")
 
 
-def _requirements(graph: ir.Graph, decls: Declarations | None) -> Requirements:
+def requirements(graph: ir.Graph, decls: Declarations | None) -> Requirements:
     """The monitor asks only for what the spec reads (labels checked when declared)."""
     attrs: dict[str, tuple[str, ...] | None] = {}
     for name, _ in graph.attributes():
