@@ -77,6 +77,21 @@ def get_backend(name: Any) -> Any:
     return _factory(name)()
 
 
+def backend_of(x: Any, default: str = "numpy") -> str:
+    """The built-in backend whose arrays ``x`` is, read from its type's module (nothing is imported):
+    'torch' for a tensor, 'jax' for a jax array or tracer, else ``default`` (NumPy arrays, lists)."""
+    root = type(x).__module__.partition(".")[0]
+    return {"torch": "torch", "jax": "jax", "jaxlib": "jax"}.get(root, default)
+
+
+def carries_gradient(x: Any) -> bool:
+    """Is ``x`` a torch tensor that requires grad or a jax tracer (an array NumPy cannot read)?"""
+    kind = backend_of(x)
+    if kind == "torch":
+        return bool(getattr(x, "requires_grad", False))
+    return kind == "jax" and "Tracer" in type(x).__name__
+
+
 def backend_class(name: str) -> type | None:
     """The class ``get_backend(name)`` instantiates without arguments, or None when the backend
     was registered with some other factory (what ``strelc compile`` can copy)."""

@@ -144,14 +144,18 @@ class Scenario:
         rest = self.initial_rest
         return self.dynamics.initial_state(B, q0c, None if rest is None else B.asarray(rest, like=q0c))
 
-    def rollout(self, controls: Array, backend: Any = "numpy", initial: Array | None = None) -> Any:
-        """The :class:`strelc.agents.rollout.Rollout` (a Trace with positions) of ``controls``."""
+    def rollout(self, controls: Array, backend: Any = None, initial: Array | None = None) -> Any:
+        """The :class:`strelc.agents.rollout.Rollout` (a Trace with positions) of ``controls``; the
+        backend is the controls' array library unless named."""
         from strelc.agents.rollout import rollout
+        from strelc.backends import backend_of
 
-        return rollout(self, controls, backend=backend, initial=initial)
+        return rollout(self, controls, backend=backend or backend_of(controls), initial=initial)
 
     def monitor(self, backend: str = "numpy", **overrides: Any) -> Any:
         """The compiled monitor of the scenario's spec and semantics (cached per backend)."""
+        if not isinstance(backend, str) and not hasattr(backend, "jit"):  # a name or a backend object
+            raise StrelError(_not_a_backend(backend))
         if self.spec_file is None:
             raise file_error(self._where(), "the scenario names no [spec] file")
         key = (backend, tuple(sorted(overrides.items())))
@@ -168,11 +172,14 @@ class Scenario:
         return {"semantics": p.semantics, "beta": p.beta, "rho_max": p.rho_max, "k_d": p.k_d, "k_R": p.k_R,
                 "k_ag": p.k_ag, "route_count": p.route_count}
 
-    def cost(self, controls: Array, backend: Any = "numpy") -> Array:
-        """gamma * sum_k sum_l ||u_l[k]||^2 of the admissible controls (*batch,)."""
-        from strelc.backends import get_backend
+    def cost(self, controls: Array, backend: Any = None) -> Array:
+        """gamma * sum_k sum_l ||u_l[k]||^2 of the admissible controls (*batch,), in the controls' array
+        library unless ``backend`` is named (a torch tensor keeps its graph)."""
+        from strelc.backends import backend_of, get_backend
 
-        B = get_backend(backend)
+        B = get_backend(backend or backend_of(controls))
+        if isinstance(controls, list | tuple):
+            controls = np.asarray(controls, dtype=np.float64)
         u = self.dynamics.admissible(B, controls)
         return self.gamma * B.sum(B.sum(B.sum(u * u, axis=-1), axis=-1), axis=-1)
 
@@ -193,6 +200,20 @@ class Scenario:
         if key not in self._cache:
             self._cache[key] = make()
         return self._cache[key]
+
+
+def _not_a_backend(x: Any) -> str:
+    """What ``scenario.monitor(x)`` should have been when ``x`` is not a backend (a trace: call the monitor)."""
+    from strelc.backends import backend_of
+    from strelc.traces import Trace
+
+    what = type(x).__name__
+    if not isinstance(x, Trace):
+        return f"scenario.monitor(backend) takes a backend name ('numpy', 'torch' or 'jax'), got a {what}"
+    lib, var = backend_of(x.adjacency), "rollout" if what == "Rollout" else "trace"
+    call = f"scenario.monitor()({var})" if lib == "numpy" else f"scenario.monitor('{lib}')({var})"
+    return (f"scenario.monitor(backend) takes a backend name ('numpy', 'torch' or 'jax'), not the {what} to "
+            f"evaluate: call the monitor it returns, {call}")
 
 
 # ----------------------------------------------------------------------------- loading

@@ -118,6 +118,8 @@ class Monitor:
         ``params``: for a spec compiled with ``array_params``, each such parameter's values, a number
         or an array of shape (*pbatch,) that broadcasts against the trace's batch (one compilation
         serves a sweep; jax and torch differentiate through it)."""
+        if self._B.host_arrays:
+            self._refuse_gradients(signals, adjacency, edges or {})
         signals = self._with_params(signals, adjacency, params)
         shape, inp = self._inputs(signals, attributes, adjacency, edges or {})
         hints = self._hints(attributes, shape[-3], shape[-1])
@@ -129,6 +131,18 @@ class Monitor:
         if self.params.semantics == "boolean":
             return MonitorResult(values > 0, team > 0)
         return MonitorResult(values, team)
+
+    def _refuse_gradients(self, signals: Mapping[str, Array], adjacency: Array, edges: Mapping[str, Array]) -> None:
+        """A host-array monitor cannot read a torch tensor that requires grad or a jax tracer: say which
+        monitor can (rather than the library's own error from the conversion)."""
+        from strelc.backends import backend_of, carries_gradient
+
+        for name, x in (*signals.items(), ("adjacency", adjacency), *edges.items()):
+            if carries_gradient(x):
+                theirs = backend_of(x)
+                raise TraceError(f"spec '{self.spec.shown}': this monitor computes with {self.backend}, but "
+                                 f"'{name}' is a {theirs} array that carries a gradient; use a {theirs} monitor "
+                                 f"(strelc.compile(..., backend='{theirs}'), scenario.monitor('{theirs}'))")
 
     def _with_params(self, signals: Mapping[str, Array], adjacency: Array,
                      params: Mapping[str, Array] | None) -> Mapping[str, Array]:
