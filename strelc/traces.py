@@ -15,7 +15,8 @@ File format (``.npz``, :func:`save_npz` / :func:`load_npz`): one array per key â
 ``time`` (T,) float64 or the sampling period ``dt`` (a scalar: time = dt * (0, 1, ..., T - 1)).  No other
 kind of key, no pickled objects.  Only what a spec reads is required (more is allowed);
 weights on absent edges are ignored (any value); on present edges they must be finite and
->= 0.  Signals read must be finite.  docs/traces.md documents the format with an example.
+>= 0.  Signals must be finite (:func:`load_npz` checks every one it reads from a file,
+:func:`validate` those a spec reads).  docs/traces.md documents the format with an example.
 """
 
 from __future__ import annotations
@@ -187,29 +188,42 @@ def validate(trace: Trace, decls: Any, reads: Any | None = None) -> Trace:
         check_time(trace.time, shape[-3])
     if not isinstance(trace.adjacency, np.ndarray):
         return trace
-    for name in need_s:
+    check_values(trace, need_s, need_e)
+    return trace
+
+
+def check_values(trace: Trace, signals: Any, edges: Any) -> None:
+    """The named signals are finite, the named weights finite and >= 0 on present edges (NumPy arrays
+    only; an edge array whose shape does not broadcast with the adjacency is left to the structure
+    check, which names the shapes)."""
+    for name in signals:
         s = trace.signals[name]
-        if isinstance(s, np.ndarray) and not np.all(np.isfinite(s)):
+        if isinstance(s, np.ndarray) and s.dtype.kind in "fc" and not np.all(np.isfinite(s)):
             where = tuple(int(i) for i in np.argwhere(~np.isfinite(s))[0])
             raise TraceError(f"signal/{name} has a non-finite value (NaN or inf) at index {where}")
     adj = trace.adjacency
-    for name in need_e:
+    for name in edges:
         w = trace.edges[name]
-        if not isinstance(w, np.ndarray):
+        if not isinstance(w, np.ndarray) or not isinstance(adj, np.ndarray):
             continue
-        bad = np.broadcast_to(adj, np.broadcast_shapes(adj.shape, w.shape)) & ~(np.isfinite(w) & (w >= 0))
+        try:
+            shape = np.broadcast_shapes(adj.shape, w.shape)
+        except ValueError:
+            continue
+        with np.errstate(invalid="ignore"):
+            bad = np.broadcast_to(adj.astype(bool), shape) & ~(np.isfinite(w) & (w >= 0))
         if np.any(bad):
             where = tuple(int(i) for i in np.argwhere(bad)[0])
             raise TraceError(f"edge/{name} is NaN, infinite or negative on a present edge at index {where} "
                              "(weights must be finite and >= 0 where adjacency is true)")
-    return trace
 
 
 # ------------------------------------------------------------------ .npz files
 
 def load_npz(path: str | os.PathLike[str], decls: Any | None = None, reads: Any | None = None) -> Trace:
     """Read a trace written by :func:`save_npz` (keys ``signal/<name>``, ``attribute/<name>``,
-    ``adjacency``, ``edge/<name>``; any other key is an error); with ``decls``, also
+    ``adjacency``, ``edge/<name>``; any other key is an error).  Every signal must be finite and
+    every weight finite and >= 0 on present edges (:func:`check_values`); with ``decls``, also
     :func:`validate` it (against ``reads``, what one spec reads, when given)."""
     check_archive(path)
     try:
@@ -254,11 +268,12 @@ def load_npz(path: str | os.PathLike[str], decls: Any | None = None, reads: Any 
     except TraceError as e:
         raise trace_error(path, e.message) from None
     trace = Trace(signals, attributes, adjacency, edges, time)
-    if decls is not None:
-        try:
+    try:
+        check_values(trace, signals, edges)  # every value, so a library caller meets what the command does
+        if decls is not None:
             validate(trace, decls, reads)
-        except TraceError as e:
-            raise trace_error(path, e.message) from None
+    except TraceError as e:
+        raise trace_error(path, e.message) from None
     return trace
 
 
