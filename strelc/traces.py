@@ -15,8 +15,8 @@ File format (``.npz``, :func:`save_npz` / :func:`load_npz`): one array per key â
 ``time`` (T,) float64 or the sampling period ``dt`` (a scalar: time = dt * (0, 1, ..., T - 1)).  No other
 kind of key, no pickled objects.  Only what a spec reads is required (more is allowed);
 weights on absent edges are ignored (any value); on present edges they must be finite and
->= 0.  Signals must be finite (:func:`load_npz` checks every one it reads from a file,
-:func:`validate` those a spec reads).  docs/traces.md documents the format with an example.
+>= 0.  Signals must be finite (:func:`validate` checks those a spec reads; :func:`load_npz`
+without declarations checks every one in the file).  docs/traces.md documents the format with an example.
 """
 
 from __future__ import annotations
@@ -220,11 +220,13 @@ def check_values(trace: Trace, signals: Any, edges: Any) -> None:
 
 # ------------------------------------------------------------------ .npz files
 
-def load_npz(path: str | os.PathLike[str], decls: Any | None = None, reads: Any | None = None) -> Trace:
+def load_npz(path: str | os.PathLike[str], decls: Any | None = None, reads: Any | None = None,
+             check_all: bool = True) -> Trace:
     """Read a trace written by :func:`save_npz` (keys ``signal/<name>``, ``attribute/<name>``,
-    ``adjacency``, ``edge/<name>``; any other key is an error).  Every signal must be finite and
-    every weight finite and >= 0 on present edges (:func:`check_values`); with ``decls``, also
-    :func:`validate` it (against ``reads``, what one spec reads, when given)."""
+    ``adjacency``, ``edge/<name>``; any other key is an error).  With ``decls``, :func:`validate` it
+    (against ``reads``, what one spec reads, when given: unread arrays may hold anything); without,
+    every signal must be finite and every weight finite and >= 0 on present edges
+    (:func:`check_values`), unless ``check_all`` is False (a caller that validates per spec)."""
     check_archive(path)
     try:
         data = np.load(os.fspath(path), allow_pickle=False)
@@ -269,9 +271,10 @@ def load_npz(path: str | os.PathLike[str], decls: Any | None = None, reads: Any 
         raise trace_error(path, e.message) from None
     trace = Trace(signals, attributes, adjacency, edges, time)
     try:
-        check_values(trace, signals, edges)  # every value, so a library caller meets what the command does
         if decls is not None:
             validate(trace, decls, reads)
+        elif check_all:  # what no spec is known to read: every value, so no NaN reaches a monitor unsaid
+            check_values(trace, signals, edges)
     except TraceError as e:
         raise trace_error(path, e.message) from None
     return trace

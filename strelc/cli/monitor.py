@@ -60,9 +60,9 @@ def run(args: argparse.Namespace) -> int:
     if args.explain:
         from strelc.cli.explain import explain_specs
 
-        return explain_specs(program, load_npz(args.trace), args)
+        return explain_specs(program, load_npz(args.trace, check_all=False), args)
     specs = chosen_specs(program, args)
-    trace = load_npz(args.trace)
+    trace = load_npz(args.trace, check_all=False)  # each spec's reads are validated in _evaluate
     arrays: dict[str, Any] = {}
     for n, spec in enumerate(specs):
         values, team = _evaluate(program, spec, trace, args)
