@@ -25,6 +25,8 @@ SUBCOMMANDS: tuple[str, ...] = ("check", "fmt", "compile", "monitor", "plot", "s
                                 "import", "export")
 #: Subcommands whose module name differs from the command (``import`` is a Python keyword).
 MODULES: dict[str, str] = {"import": "import_mls", "export": "export_mls"}
+#: Subcommands that compile (jax programs, the parser) and so take ``--no-cache``.
+COMPILING: frozenset[str] = frozenset({"check", "fmt", "monitor", "synth", "dataset", "train", "evaluate", "plot"})
 
 
 def _available() -> dict[str, Any]:
@@ -54,6 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
     for name, mod in _available().items():
         p = sub.add_parser(name, help=getattr(mod, "HELP", None), description=getattr(mod, "HELP", None))
         mod.add_arguments(p)  # type: ignore[attr-defined]
+        if name in COMPILING:
+            from strelc.cli._cache import add_cache_argument
+
+            add_cache_argument(p)
         p.set_defaults(_run=mod.run)  # type: ignore[attr-defined]
     return parser
 
@@ -69,6 +75,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "command", None):
         parser.print_help(sys.stderr)
         return ExitCode.USAGE
+    from strelc.cli._cache import configure
+
+    configure(args)
     try:
         return int(args._run(args))
     except StrelError as e:

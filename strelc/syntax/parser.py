@@ -9,6 +9,7 @@ words (``expected ';' after the spec``), never Lark's token names.
 
 from __future__ import annotations
 
+import io
 import re
 from functools import lru_cache
 from importlib import resources
@@ -41,10 +42,26 @@ TERM_NODES = (ast.Num, ast.Name, ast.Neg, ast.BinOp, ast.Call)
 
 @lru_cache(maxsize=1)
 def _lark() -> Lark:
-    """The LALR parser, built once from the grammar shipped in the package."""
+    """The LALR parser, built once from the grammar shipped in the package (its tables kept in the
+    compile cache: building them is most of a first parse)."""
+    from strelc import cache
+
     text = resources.files("strelc.grammar").joinpath("strel.lark").read_text(encoding="utf-8")
-    return Lark(text, parser="lalr", lexer="basic", propagate_positions=True, maybe_placeholders=False,
-                start=["start", "expr"])
+    options: dict[str, Any] = {"parser": "lalr", "lexer": "basic", "propagate_positions": True,
+                               "maybe_placeholders": False, "start": ["start", "expr"]}
+    key = cache.digest("lark", text, sorted(options.items()), lark.__version__)
+    blob = None if key is None else cache.load("lark", key)
+    if blob is not None and key is not None:
+        try:
+            return Lark.load(io.BytesIO(blob))
+        except Exception as e:  # a damaged entry: build afresh
+            cache.bad_entry("lark", key, e)
+    parser = Lark(text, **options)
+    if key is not None and cache.directory() is not None:
+        buf = io.BytesIO()
+        parser.save(buf)
+        cache.store("lark", key, buf.getvalue())
+    return parser
 
 
 def _span(meta: Any) -> Span:

@@ -57,7 +57,10 @@ class TailObjective:
             team = monitor.robustness(tr.signals, s.attribute_arrays, tr.adjacency, tr.edges).team
             return team[0] - s.cost(u * (steps[:H] >= k)[:, None, None], backend=B)
 
-        self._vg = jax.jit(jax.value_and_grad(value))
+        from strelc.backends.jax_cache import jit_cached
+        from strelc.cache import digest
+
+        self._vg = jit_cached(jax.value_and_grad(value), digest("mpc-tail", s))
         self._float64 = B.float64
 
     def loss_and_grad(self, tail: np.ndarray, past: np.ndarray, k: int) -> tuple[float, np.ndarray]:

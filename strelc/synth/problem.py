@@ -55,8 +55,11 @@ class Objective:
         if backend == "jax":
             import jax
 
-            self._batch = jax.jit(self._value)
-            self._single = jax.jit(jax.value_and_grad(self._value))
+            from strelc.backends.jax_cache import jit_cached
+            from strelc.cache import digest
+
+            self._batch = jit_cached(self._value, digest("objective", scenario, "batch"))
+            self._single = jit_cached(jax.value_and_grad(self._value), digest("objective", scenario, "grad"))
 
     def _value(self, u: Any, q0: Any) -> Any:
         s = self.scenario

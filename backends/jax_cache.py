@@ -1,0 +1,102 @@
+"""The compile cache on jax: jax's persistent compilation cache in strelc's cache directory, and
+jitted functions whose traced programs are kept there too (:mod:`strelc.cache`).
+
+Not part of :class:`strelc.backends.jax.JaxBackend` (whose source ``strelc compile`` copies into
+standalone modules): the compile points of strelc (synthesis objectives, the receding-horizon
+controller) call :func:`jit_cached`.  A cache directory the user gave jax is left as it is.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from strelc import cache
+
+#: jax's persistent cache keeps programs that took at least this long to compile (smaller ones
+#: compile about as fast as a look-up), and at most this many bytes (least recently used first out).
+MIN_COMPILE_SECONDS = 0.05
+MAX_BYTES = 1 << 30
+
+_OURS: list[str | None] = [None]  # the directory strelc gave jax, if any
+
+
+def use_compile_cache() -> None:
+    """Point jax's persistent compilation cache at ``<strelc cache>/jax``, or take ours away when the
+    cache is off; a directory the user configured is never touched."""
+    root = cache.directory()
+    want = None if root is None else str(root / "jax")
+    have = jax.config.values.get("jax_compilation_cache_dir")
+    if (have is not None and have != _OURS[0]) or want == have:
+        return
+    jax.config.update("jax_compilation_cache_dir", want)
+    if want is not None:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+        try:  # with a size cap jax locks the directory around each read and write: safe for many processes
+            import filelock  # noqa: F401
+
+            jax.config.update("jax_compilation_cache_max_size", MAX_BYTES)
+        except ImportError:
+            pass
+    _OURS[0] = want
+    from jax._src import compilation_cache
+
+    compilation_cache.reset_cache()  # jax decides once per process whether a cache is in use
+
+
+def jit_cached(fn: Callable[..., Any], key: str | None) -> Callable[..., Any]:
+    """``jax.jit(fn)`` whose traced program is kept in the cache under ``key`` (a
+    :func:`strelc.cache.digest` of everything ``fn`` depends on) and the argument shapes, so a later
+    process loads it instead of tracing again; ``key`` None or the cache off: a plain jit."""
+    use_compile_cache()
+    jitted = jax.jit(fn)
+    if key is None or cache.directory() is None:
+        return jitted
+    programs: dict[tuple[Any, ...], Callable[..., Any]] = {}
+
+    def run(*args: Any) -> Any:
+        sig = (_x64(), *((np.shape(a), _dtype(a)) for a in args))
+        f = programs.get(sig)
+        if f is None:
+            f = programs[sig] = _exported(jitted, key, sig)
+        return f(*args)
+
+    return run
+
+
+def _x64() -> bool:
+    return bool(jax.dtypes.canonicalize_dtype(jnp.float64) == jnp.float64)
+
+
+def _dtype(a: Any) -> str:
+    d = a.dtype if hasattr(a, "dtype") else np.asarray(a).dtype
+    return str(jax.dtypes.canonicalize_dtype(d).name)
+
+
+def _exported(jitted: Any, key: str, sig: tuple[Any, ...]) -> Callable[..., Any]:
+    """The program of ``jitted`` at argument shapes ``sig``: loaded, or traced, exported and stored; a
+    program jax cannot serialise (or a jax without flatbuffers) stays a plain jit."""
+    import jaxlib
+    from jax import export
+
+    name = cache.digest("jax-export", key, sig, jax.__version__, jaxlib.__version__, jax.default_backend())
+    if name is None:
+        return jitted  # type: ignore[no-any-return]
+    blob = cache.load("export", name)
+    if blob is not None:
+        try:
+            return jax.jit(export.deserialize(bytearray(blob)).call)
+        except Exception as e:  # a foreign or damaged entry that passed the checksum: trace afresh
+            cache.bad_entry("export", name, e)
+    try:
+        exp = export.export(jitted)(*(jax.ShapeDtypeStruct(shape, dtype) for shape, dtype in sig[1:]))
+        data = bytes(exp.serialize())
+    except Exception:
+        return jitted  # type: ignore[no-any-return]  # a real error surfaces from the plain jit, at the caller
+    cache.store("export", name, data)
+    return jax.jit(exp.call)
