@@ -147,6 +147,16 @@ def test_counterexample_reach_positive_lower_bound() -> None:
     np.testing.assert_array_equal(moonlight_values(f, trace), [[-np.inf, -np.inf]])  # MoonLight: no route
 
 
+def test_counterexample_escape_timing() -> None:
+    # path 0 - 1, y = (1, 3) at t = 0 and (-2, -4) at t = 1: escape[hops >= 1] (y > 0) at t = 0 is min(1, 3) = 1 at
+    # both agents; MoonLight, in both domains, gives the value of step t = 1 (as for somewhere and everywhere)
+    head = "signal { real y; }\nspace { edges { int hop; } }\ndomain %s;\nformula phi = escape (hop)[1, inf] (y > 0);\n"
+    trace = ref.Trace({"y": np.array([[1.0, 3.0], [-2.0, -4.0]])}, {}, _path(2, [0.0, 0.0], T=2).adjacency, {})
+    np.testing.assert_array_equal(strelc_run(head % "minmax", trace), [[1.0, 1.0], [-4.0, -4.0]])
+    np.testing.assert_array_equal(moonlight_run(head % "minmax", trace), [[-4.0, -4.0], [-4.0, -4.0]])
+    np.testing.assert_array_equal(moonlight_run(head % "boolean", trace), [[-1.0, -1.0], [-1.0, -1.0]])
+
+
 def test_counterexample_escape_min_max() -> None:
     # path 0 - 1 - 2 - 3, x = (5, 1, 3, 4); escape[hops in [2, 10]] (x > 0): every route to a node at
     # d_S >= 2 passes agent 1 (x = 1) or ends beyond it, so the bottleneck is 1 at every agent.

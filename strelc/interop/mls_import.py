@@ -15,7 +15,8 @@ with a note.  Anything without a strelc form is an error at its line and column 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 from strelc.diagnostics import Diagnostic, StrelError, UnsupportedError, error_from
 from strelc.interop.mls_parse import Interval, Node, Script, VarDecl, parse_script
@@ -42,6 +43,7 @@ class Imported:
     program: ast.Program
     notes: tuple[Diagnostic, ...] = ()
     domain: str = "minmax"
+    renamed: Mapping[str, str] = field(default_factory=dict)  # a MoonLight name -> its strelc name
 
 
 def import_mls(text: str, name: str = "<string>") -> ast.Program:
@@ -54,7 +56,7 @@ def convert_mls(text: str, name: str = "<string>") -> Imported:
     script = parse_script(text, name)
     imp = _Importer(script)
     program = imp.program()
-    return Imported(program, tuple(imp.notes), script.domain)
+    return Imported(program, tuple(imp.notes), script.domain, dict(imp.renamed))
 
 
 class _Importer:
