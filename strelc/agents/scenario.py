@@ -24,6 +24,7 @@ from strelc.agents.signals import BUILTIN_SIGNALS, SignalSpec
 from strelc.diagnostics import Diagnostic, ScenarioError, StrelCheckError, StrelError
 from strelc.lower.config import SEMANTICS, Params
 from strelc.source import Source, Span
+from strelc.suggest import did_you_mean
 
 Array = Any
 TOP_KEYS = ("name", "horizon", "spec", "semantics", "agents", "initial", "dynamics", "graph", "signals", "cost")
@@ -240,6 +241,30 @@ class _Reader:
         span = next((sp for k in (key, *near) if (sp := _locate(self.source.text, k)) is not None), None)
         d = Diagnostic(f"key '{key}': {message}", span, source=self.source)
         return ScenarioError(d.render(), [d])
+
+    def label(self, key: str, index: int, value: str, message: str) -> ScenarioError:
+        """:meth:`at`, with the caret under the ``index``-th string of the list set at ``key`` when found."""
+        err = self.at(key, message)
+        span = err.diagnostics[0].span
+        if span is None:
+            return err
+        lines = self.source.text.splitlines()
+        strings = re.compile(r"\"(?:[^\"\\]|\\.)*\"|'[^']*'")
+        seen = 0
+        for ln in range(span.line - 1, len(lines)):
+            code = _code(lines[ln])
+            start = span.end_column if ln == span.line - 1 else 0
+            for m in strings.finditer(lines[ln], start):
+                if m.start() >= len(code) or code[m.start()] != lines[ln][m.start()]:  # in a comment
+                    continue
+                if seen == index:
+                    at = Span(ln + 1, m.start() + 2, ln + 1, m.start() + 2 + len(value))
+                    d = Diagnostic(f"key '{key}': {message}", at, source=self.source)
+                    return ScenarioError(d.render(), [d])
+                seen += 1
+            if "]" in code:
+                break
+        return err
 
     def table(self, data: Mapping[str, Any], key: str, allowed: tuple[str, ...], required: bool = False
               ) -> dict[str, Any]:
@@ -571,6 +596,15 @@ def _check_spec_inputs(r: _Reader, spec_file: Path, spec_name: str | None, spec_
         if name not in attributes:
             raise r.at("agents.attributes", f"{which} tests attribute '{name}'; add {name} = [...] under "
                        "[agents.attributes], one label per agent", near=("agents.controlled", "spec.file"))
+    for name, labels in attributes.items():
+        declared = program.decls.attributes.get(name)
+        if declared is None:
+            continue
+        for i, label in enumerate(labels):
+            if label not in declared:
+                raise r.label(f"agents.attributes.{name}", i, label,
+                              f"agent {i + 1}'s label '{label}' is not one that {spec_file.name} declares for "
+                              f"attribute '{name}' ({', '.join(declared)}){did_you_mean(label, declared)}")
 
 
 def _num(x: Any) -> bool:
