@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from strelc.source import Source, Span
 
@@ -78,7 +79,11 @@ class StrelError(Exception):
 
 
 class StrelSyntaxError(StrelError):
-    """The text does not parse."""
+    """The text does not parse.  ``recovered``: when the declarations around each syntax error
+    were skipped and the rest parsed, (that Program, the skipped texts), so that the checker
+    can report the later mistakes too; else None."""
+
+    recovered: tuple[Any, tuple[str, ...]] | None = None
 
 
 class StrelCheckError(StrelError):

@@ -456,14 +456,58 @@ def _unknown_operator(text: str, word: str, start: int, candidates: tuple[str, .
     return f"unknown operator '{word}'{hint}", _point(text, start, len(word))
 
 
+#: Syntax errors one file reports at most (each further one costs a parse of the file).
+MAX_SYNTAX_ERRORS = 20
+
+
+def _recovering_parse(text: str, source: Source) -> tuple[Any, list[Diagnostic], list[str]]:
+    """Parse a whole file; after a syntax error, blank the declaration it is in (up to its ';',
+    newlines kept so every position stays) and parse again, so the later declarations are read
+    and their mistakes reported too.  The tree (None if nothing after the last error could be
+    saved), the syntax diagnostics and the blanked texts."""
+    diags: list[Diagnostic] = []
+    skipped: list[str] = []
+    current = text
+    while True:
+        try:
+            return _lark().parse(current, start="start"), diags, skipped
+        except UnexpectedInput as e:
+            message, span = _syntax_message(current, e)
+            diags.append(Diagnostic(message, span, source=source))
+            cut = _blank_declaration(current, span.start)
+            if cut is None or len(diags) >= MAX_SYNTAX_ERRORS:
+                return None, diags, skipped
+            current, gone = cut
+            skipped.append(gone)
+
+
+def _blank_declaration(text: str, pos: int) -> tuple[str, str] | None:
+    """``text`` with the declaration holding offset ``pos`` (from after the ';' before it through the
+    next ';') replaced by blanks, and the text removed; None when no ';' follows ``pos``."""
+    semis = [m.start() for m in _TOKEN_RE.finditer(text) if m.group(0) == ";"]
+    after = next((i for i in semis if i >= pos), None)
+    if after is None:
+        return None
+    lo, hi = max((i for i in semis if i < pos), default=-1) + 1, after + 1
+    gone = text[lo:hi]
+    return text[:lo] + "".join(c if c == "\n" else " " for c in gone) + text[hi:], gone
+
+
 def _build(text: str, name: str, start: str, lets: frozenset[str] | None) -> Any:
     source = Source(name, text)
-    try:
-        tree = _lark().parse(text, start=start)
-    except UnexpectedInput as e:
-        message, span = _syntax_message(text, e)
-        d = Diagnostic(message, span, source=source)
-        raise StrelSyntaxError(d.render(), [d]) from None
+    syntax: list[Diagnostic] = []
+    skipped: list[str] = []
+    if start == "start":
+        tree, syntax, skipped = _recovering_parse(text, source)
+        if tree is None:
+            raise StrelSyntaxError(render_all(syntax), syntax)
+    else:
+        try:
+            tree = _lark().parse(text, start=start)
+        except UnexpectedInput as e:
+            message, span = _syntax_message(text, e)
+            d = Diagnostic(message, span, source=source)
+            raise StrelSyntaxError(d.render(), [d]) from None
     if lets is None:
         lets = frozenset(str(t.children[0]) for t in tree.find_data("let_decl"))
     builder = _Build(source, lets)
@@ -471,9 +515,12 @@ def _build(text: str, name: str, start: str, lets: frozenset[str] | None) -> Any
         result = builder.transform(tree)
     except VisitError as e:  # pragma: no cover - a bug in the transformer, not the user's input
         raise e.orig_exc from None
-    if builder.errors:
-        diags = sorted(builder.errors, key=lambda d: (d.line, d.column))
-        raise StrelSyntaxError(render_all(diags), diags)
+    if builder.errors or syntax:
+        diags = sorted([*syntax, *builder.errors], key=lambda d: (d.line, d.column))
+        err = StrelSyntaxError(render_all(diags), diags)
+        if syntax and not builder.errors:  # the rest of the file parsed: the checker can read it
+            err.recovered = (result, tuple(skipped))
+        raise err
     return builder, result
 
 
