@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import warnings
 from pathlib import Path
 
@@ -194,7 +195,7 @@ def test_a_model_for_another_scenario_is_refused(tmp_path: Path) -> None:
     data = straight_line_dataset(tmp_path / "data", n=4)
     train_controller(data, tmp_path / "m.pt", TrainSettings(epochs=1, hidden=4, layers=1, val_fraction=0.25))
     s = load_scenario(SHIPPED)
-    other = type(s)(**{**{f: getattr(s, f) for f in s.__dataclass_fields__ if f != "_monitors"}, "horizon": 10})
+    other = dataclasses.replace(s, horizon=10, _monitors={})
     with pytest.raises(EnvError) as e:
         strelc.env.make(other, model=tmp_path / "m.pt")
     assert "\n" not in str(e.value) and "trained for scenario 'manet'" in str(e.value) and "horizon 13 there, 10 here" \
