@@ -280,7 +280,7 @@ def test_cli_synth_scenario_errors(tmp_path: Path, capsys) -> None:  # type: ign
     short = _scenario(tmp_path, "signal x, y; spec p = F[0, 6] (x > 1);", horizon=3)
     assert main(["synth", str(short), "--out", str(tmp_path / "o")]) == 1
     err = capsys.readouterr().err.strip()
-    assert err.endswith("horizon 3 is shorter than the spec's horizon hrz(phi) = 6; "
+    assert err.endswith("horizon 3 is shorter than the horizon of spec 'p', hrz(p) = 6; "
                         "the robustness at time 0 would read past the plan") and "\n" not in err
     nobody = _scenario(tmp_path, "signal x, y; spec p = F[0, 2] (x > 1);", controlled="[]")
     assert main(["synth", str(nobody), "--out", str(tmp_path / "o")]) == 1

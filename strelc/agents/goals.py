@@ -1,5 +1,6 @@
-"""Goal discs a spec states, for drawing: ``sqrt((x - a)^2 + (y - b)^2) <= r`` or ``d <= r`` with ``d``
-a scenario's distance-to-point signal.
+"""Goal and keep-out discs a spec states, for drawing: ``sqrt((x - a)^2 + (y - b)^2) <= r`` or ``d <= r``
+with ``d`` a scenario's distance-to-point signal (a goal), and the same with ``>`` / ``>=`` (a keep-out
+disc: an obstacle the agents must stay out of).
 
 Only these readable forms are recognised (the checker has already inlined the constants); a spec
 that says "near a point" another way simply gets no disc.
@@ -19,10 +20,21 @@ def goal_discs(formula: Any, xy: tuple[str, str] = ("x", "y"),
                points: Mapping[str, tuple[float, float]] | None = None) -> list[Disc]:
     """The (centre, radius) of every ``distance <= r`` atom of ``formula`` (a checked AST), each once,
     in the plane of the position signals ``xy``."""
+    return _discs(formula, xy, points or {}, inside=True)
+
+
+def keepout_discs(formula: Any, xy: tuple[str, str] = ("x", "y"),
+                  points: Mapping[str, tuple[float, float]] | None = None) -> list[Disc]:
+    """The (centre, radius) of every ``distance > r`` atom of ``formula``, each once: the discs the
+    spec keeps the agents out of."""
+    return _discs(formula, xy, points or {}, inside=False)
+
+
+def _discs(formula: Any, xy: tuple[str, str], points: Mapping[str, tuple[float, float]], inside: bool) -> list[Disc]:
     found: list[Disc] = []
     for node in _walk(formula):
         if isinstance(node, ast.Compare):
-            disc = _disc(node, xy, points or {})
+            disc = _disc(node, xy, points, inside)
             if disc is not None and disc not in found:
                 found.append(disc)
     return found
@@ -38,10 +50,13 @@ def _walk(node: Any) -> Any:
                     yield from _walk(child)
 
 
-def _disc(c: ast.Compare, xy: tuple[str, str], points: Mapping[str, tuple[float, float]]) -> Disc | None:
-    if c.op in ("<", "<=") and isinstance(c.right, ast.Num):
+def _disc(c: ast.Compare, xy: tuple[str, str], points: Mapping[str, tuple[float, float]],
+          inside: bool) -> Disc | None:
+    """The disc of ``distance <= r`` (``inside``) or ``distance > r``, either side written first."""
+    below, above = ("<", "<="), (">", ">=")
+    if c.op in (below if inside else above) and isinstance(c.right, ast.Num):
         term, r = c.left, c.right.value
-    elif c.op in (">", ">=") and isinstance(c.left, ast.Num):
+    elif c.op in (above if inside else below) and isinstance(c.left, ast.Num):
         term, r = c.right, c.left.value
     else:
         return None

@@ -64,6 +64,7 @@ class Team:
     voronoi: np.ndarray | None = None
     trails: Sequence[int] = ()
     goals: Sequence[Disc] = ()
+    keepouts: Sequence[Disc] = ()  # discs the spec keeps the agents out of
     points: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     verdict: np.ndarray | None = None
     radius: float | None = None  # None: 3.2% of the drawn extent
@@ -93,13 +94,14 @@ def plot_snapshots(positions: np.ndarray, labels: Sequence[str], connection: np.
                    voronoi: np.ndarray | None = None, steps: Sequence[int] | None = None,
                    controlled: Sequence[int] = (), goals: Sequence[Disc] = (),
                    points: Mapping[str, tuple[float, float]] | None = None, verdict: np.ndarray | None = None,
-                   radius: float | None = None, columns: int = 4, title: str | None = None) -> Any:
+                   radius: float | None = None, columns: int = 4, title: str | None = None,
+                   keepouts: Sequence[Disc] = ()) -> Any:
     """One panel per step in ``steps``: the connection graph (solid), Voronoi adjacencies that are not
     connections (dashed), numbered agents coloured by type (or by ``verdict``), the trajectories of the
-    ``controlled`` agents (0-based) up to that step, goal discs and named points; a legend below.
+    ``controlled`` agents (0-based) up to that step, goal and keep-out discs and named points; a legend below.
     ``positions`` (T, N, 2); graphs (T, N, N)."""
     team = team_of(positions, labels, connection, voronoi=voronoi, trails=tuple(controlled), goals=tuple(goals),
-                   points=dict(points or {}), verdict=verdict, radius=radius)
+                   keepouts=tuple(keepouts), points=dict(points or {}), verdict=verdict, radius=radius)
     T = team.steps
     steps = list(range(0, T, max(1, T // 4))) if steps is None else list(steps)
     for k in steps:
@@ -170,12 +172,15 @@ def draw_step(ax: Any, team: Team, k: int) -> None:
     from matplotlib.patches import Circle
 
     p = team.positions[k]
-    everything = np.concatenate([team.positions.reshape(-1, 2), np.array([c for c, _ in team.goals] +
-                                                                         list(team.points.values())).reshape(-1, 2)])
+    marked = [c for c, _ in (*team.goals, *team.keepouts)] + list(team.points.values())
+    everything = np.concatenate([team.positions.reshape(-1, 2), np.array(marked).reshape(-1, 2)])
     lo, hi = everything.min(0) - 0.3, everything.max(0) + 0.3
     for c, r in team.goals:
         ax.add_patch(Circle(c, r, fill=True, alpha=0.12, color="tab:green", lw=0, gid="goal", zorder=0))
         ax.add_patch(Circle(c, r, fill=False, ls=":", color="tab:green", gid="goal-edge", zorder=0))
+    for c, r in team.keepouts:
+        ax.add_patch(Circle(c, r, fill=True, alpha=0.12, color="tab:red", lw=0, gid="keepout", zorder=0))
+        ax.add_patch(Circle(c, r, fill=False, ls=":", color="tab:red", gid="keepout-edge", zorder=0))
     for name, (px, py) in team.points.items():
         ax.plot([px], [py], marker="x", color="tab:purple", ms=7, mew=1.5, ls="none", gid=f"point-{name}", zorder=1)
         ax.annotate(name, (px, py), xytext=(4, -9), textcoords="offset points", fontsize=7, color="tab:purple",
@@ -286,6 +291,9 @@ def _legend(fig: Any, team: Team, columns: int | None = None) -> None:
     if team.goals:
         handles.append(Line2D([], [], marker="o", ls="none", mfc=(0.17, 0.63, 0.17, 0.25), mec="tab:green",
                               ms=10, label="goal (from the spec)"))
+    if team.keepouts:
+        handles.append(Line2D([], [], marker="o", ls="none", mfc=(0.84, 0.15, 0.16, 0.25), mec="tab:red",
+                              ms=10, label="keep out (from the spec)"))
     if team.points:
         handles.append(Line2D([], [], marker="x", ls="none", color="tab:purple", ms=7, label="point"))
     fits = max(1, int(fig.get_figwidth() / 1.9))  # entries one row of this figure holds
@@ -362,7 +370,8 @@ def rollout_animation(scenario: Any, controls: np.ndarray | None = None, initial
     r = _scenario_rollout(scenario, controls, initial)
     marks = _scenario_marks(scenario, r.positions)
     team = team_of(r.positions, _type_labels(scenario), r.adjacency, voronoi=marks["voronoi"],
-                   trails=tuple(marks["controlled"]), goals=tuple(marks["goals"]), points=marks["points"])
+                   trails=tuple(marks["controlled"]), goals=tuple(marks["goals"]), keepouts=tuple(marks["keepouts"]),
+                   points=marks["points"])
     return animate_snapshots(team, title or scenario.name)
 
 
@@ -379,16 +388,18 @@ def _scenario_rollout(scenario: Any, controls: np.ndarray | None, initial: np.nd
 
 def _scenario_marks(scenario: Any, positions: np.ndarray) -> dict[str, Any]:
     """What a scenario adds to its snapshots: its Voronoi adjacency (only when a rule reads it), the
-    controlled agents' trajectories, the goal discs of its spec and its named points."""
-    from strelc.agents.goals import goal_discs
+    controlled agents' trajectories, the goal and keep-out discs of its spec and its named points."""
+    from strelc.agents.goals import goal_discs, keepout_discs
     from strelc.agents.graphs import AllOf, Voronoi
 
     rules = scenario.graph.rules if isinstance(scenario.graph, AllOf) else (scenario.graph,)
     vor = next((g for g in rules if isinstance(g, Voronoi)), None)
     points = dict(scenario.signals.points)
-    goals = [] if scenario.spec_file is None else goal_discs(scenario.monitor().spec.formula, points=points)
+    formula = None if scenario.spec_file is None else scenario.monitor().spec.formula
     return {"voronoi": None if vor is None else vor.adjacency(scenario_backend(), positions),
-            "controlled": scenario.controlled, "goals": goals, "points": points}
+            "controlled": scenario.controlled, "points": points,
+            "goals": [] if formula is None else goal_discs(formula, points=points),
+            "keepouts": [] if formula is None else keepout_discs(formula, points=points)}
 
 
 def scenario_backend() -> Any:

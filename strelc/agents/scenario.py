@@ -225,6 +225,23 @@ def file_error(file: str, message: str) -> ScenarioError:
     return ScenarioError(d.render(), [d])
 
 
+def toml_error(file: str, text: str, e: tomllib.TOMLDecodeError) -> ScenarioError:
+    """A TOML syntax error at its line and column, with the source line and a caret (tomllib puts
+    the position in its message: "... (at line 3, column 5)")."""
+    m = re.search(r"\s*\(at line (\d+), column (\d+)\)$", str(e))
+    end = re.search(r"\s*\(at end of document\)$", str(e))
+    message = str(e)[:m.start()] if m else str(e)[:end.start()] if end else str(e)
+    span = None
+    if m:
+        line, col = int(m.group(1)), int(m.group(2))
+        span = Span(line, col, line, col + 1)
+    elif end:
+        lines = text.splitlines() or [""]
+        span = Span(len(lines), len(lines[-1]) + 1, len(lines), len(lines[-1]) + 2)
+    d = Diagnostic(f"not valid TOML: {message}", span, source=Source(file, text))
+    return ScenarioError(d.render(), [d])
+
+
 class _Reader:
     """Typed access to a TOML table that reports file, key and expectation on every mistake."""
 
@@ -386,7 +403,7 @@ def load_scenario(path: str | Path) -> Scenario:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise file_error(str(path), f"not valid TOML: {e}") from e
+        raise toml_error(str(path), text, e) from None
     return scenario_from_dict(data, str(path), base=path.parent, path=path, text=text)
 
 

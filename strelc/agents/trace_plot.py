@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from strelc.agents.goals import goal_discs
+from strelc.agents.goals import goal_discs, keepout_discs
 from strelc.agents.plot import Team, animate_snapshots, plot_robustness, plot_snapshots, role_labels, team_of
 from strelc.diagnostics import StrelError
 from strelc.traces import Trace
@@ -35,7 +35,7 @@ def trace_team(trace: Trace, monitor: Any, xy: tuple[str, str] = ("x", "y")) -> 
     labels = role_labels(trace.attributes, x.shape[-1])
     goals = goal_discs(monitor.spec.formula, xy=xy)
     team = team_of(np.stack([x, y], -1), labels, np.asarray(trace.adjacency, dtype=bool), goals=tuple(goals),
-                   verdict=verdict)
+                   keepouts=tuple(keepout_discs(monitor.spec.formula, xy=xy)), verdict=verdict)
     return team, result
 
 
@@ -51,7 +51,7 @@ def trace_figures(trace: Trace, monitor: Any, steps: Sequence[int] | None = None
     held = int(np.sum(team.verdict))  # type: ignore[arg-type]
     title = f"{name}: satisfied by {held} of {len(team.labels)} agents at k = 0"
     return plot_snapshots(team.positions, team.labels, team.connection, steps=steps, goals=team.goals,
-                          verdict=team.verdict, title=title)
+                          keepouts=team.keepouts, verdict=team.verdict, title=title)
 
 
 def trace_animation(trace: Trace, monitor: Any, xy: tuple[str, str] = ("x", "y")) -> Any:

@@ -164,7 +164,7 @@ def _fmt(v: Any) -> str:
 
     if np.asarray(v).dtype == bool:
         return "true" if bool(v) else "false"
-    return f"{float(v):.6g}"
+    return f"{float(v) + 0.0:.6g}"  # + 0.0: an exact zero without a sign
 
 
 def _py(x: Any) -> Any:

@@ -89,8 +89,8 @@ def run(args: argparse.Namespace) -> int:
 
     verdict = "satisfied" if result.satisfied else "NOT satisfied"
     start = "fixed start" if result.seed is None else f"seed {result.seed}"
-    print(f"{scenario.name} [{result.method}, {start}]: {verdict}; robustness {result.robustness:.4f} "
-          f"(smooth), {result.exact_robustness:.4f} (exact); cost {result.cost:.4f}; {result.seconds:.3f} s "
+    print(f"{scenario.name} [{result.method}, {start}]: {verdict}; robustness {fixed(result.robustness)} "
+          f"(smooth), {fixed(result.exact_robustness)} (exact); cost {fixed(result.cost)}; {result.seconds:.3f} s "
           f"(+ {result.compile_seconds:.1f} s compile)")
     summary = result.summary() | {"scenario": str(scenario.path), "backend": args.backend,
                                   "initial": problem.initial.tolist()}
@@ -101,6 +101,11 @@ def run(args: argparse.Namespace) -> int:
     atomic_write(out / "summary.json", lambda f: f.write(json.dumps(summary, indent=2) + "\n"), mode="w")
     print(f"wrote {out}/summary.json, trace.npz, controls.npz" + ("" if args.no_plot else ", trajectory.png"))
     return 0
+
+
+def fixed(x: float, digits: int = 4) -> str:
+    """``x`` with ``digits`` decimals; an exact zero (-0.0, e.g. -tanh(0)) prints without a sign."""
+    return f"{float(x) + 0.0:.{digits}f}"
 
 
 def _progress(opt: Any, quiet: bool) -> tuple[Any, Any]:
@@ -128,6 +133,6 @@ def _plot(scenario: Any, result: Any, initial: Any, path: Path) -> None:
 
     H = scenario.horizon
     steps = sorted({0, H // 3, (2 * H) // 3, H})
-    title = (f"{scenario.name}: {result.method}, robustness {result.robustness:.4f} smooth, "
-             f"{result.exact_robustness:.4f} exact ({'satisfied' if result.satisfied else 'violated'})")
+    title = (f"{scenario.name}: {result.method}, robustness {fixed(result.robustness)} smooth, "
+             f"{fixed(result.exact_robustness)} exact ({'satisfied' if result.satisfied else 'violated'})")
     save_figure(rollout_figures(scenario, result.controls, steps, initial=initial, title=title), path)

@@ -300,5 +300,6 @@ def check_scenario(scenario: Scenario) -> None:
         raise SynthError(f"{scenario._where()}: error: spec '{spec.name}' needs a bounded horizon: an interval to inf"
                          f"{at} reads to the end of the trace, so no plan length H covers it; give it an upper end")
     if scenario.horizon < hrz:
-        raise SynthError(f"{scenario._where()}: error: horizon {scenario.horizon} is shorter than the spec's "
-                         f"horizon hrz(phi) = {hrz}; the robustness at time 0 would read past the plan")
+        raise SynthError(f"{scenario._where()}: error: horizon {scenario.horizon} is shorter than the horizon of "
+                         f"spec '{spec.name}', hrz({spec.name}) = {hrz}; the robustness at time 0 would read past "
+                         "the plan")
