@@ -1,7 +1,7 @@
 """Diagnostics are values; this module renders them and defines the user-error exceptions.
 
 User mistakes raise a :class:`StrelError` subclass (the CLI turns them into exit code 1);
-anything else escaping is a compiler bug (exit code 3).
+anything else escaping is a compiler bug (exit code 4, with its traceback).
 """
 
 from __future__ import annotations

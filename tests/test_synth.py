@@ -300,7 +300,7 @@ def test_cli_synth_interrupted_leaves_no_file(tmp_path: Path, monkeypatch, capsy
     monkeypatch.setattr(cli_synth, "_progress", interrupt)
     out = tmp_path / "run"
     f = _scenario(tmp_path, "signal x, y; spec p = F[0, 4] (x > 1);")
-    assert main(["synth", str(f), "--method", "pso", "--particles", "8", "--out", str(out)]) == 1
+    assert main(["synth", str(f), "--method", "pso", "--particles", "8", "--out", str(out)]) == 130
     assert "interrupted" in capsys.readouterr().err
     assert list(out.iterdir()) == []
 

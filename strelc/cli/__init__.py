@@ -15,10 +15,14 @@ from typing import Any, NoReturn
 
 
 class ExitCode(IntEnum):
+    """Every status the command exits with (README.md, "Exit codes")."""
+
     OK = 0
-    USER_ERROR = 1
-    USAGE = 2
-    INTERNAL = 3
+    USER_ERROR = 1  # an error in the input: spec, trace, scenario, dataset, model, an option's value
+    USAGE = 2  # the command line itself: unknown option, missing argument
+    NOT_SATISFIED = 3  # strelc synth --require-satisfied: the run does not satisfy the spec
+    INTERNAL = 4  # a bug in strelc (a Python traceback is printed)
+    INTERRUPTED = 130  # Ctrl-C (128 + SIGINT, as shells report it)
 
 
 SUBCOMMANDS: tuple[str, ...] = ("check", "fmt", "compile", "monitor", "plot", "synth", "dataset", "train", "evaluate",
@@ -85,9 +89,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return ExitCode.USER_ERROR
     except KeyboardInterrupt:
         print("strelc: interrupted", file=sys.stderr)
-        return ExitCode.USER_ERROR
+        return ExitCode.INTERRUPTED
     except BrokenPipeError:
         return ExitCode.OK
+    except Exception:  # not the user's mistake: say so, with the traceback to report
+        import traceback
+
+        traceback.print_exc()
+        print("strelc: internal error (a bug in strelc; the traceback above helps to report it)", file=sys.stderr)
+        return ExitCode.INTERNAL
 
 
 def entry() -> None:

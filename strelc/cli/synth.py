@@ -30,6 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, default=None, help="iterations of the (first-stage) method")
     p.add_argument("--no-plot", action="store_true", help="skip DIR/trajectory.png")
     p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.add_argument("--require-satisfied", action="store_true",
+                   help="exit with status 3 when the run does not satisfy the spec (the files are written all the "
+                        "same; without it an unsatisfied run exits 0)")
     p.add_argument("--out", metavar="DIR", required=True, help="output directory (created if needed)")
 
 
@@ -100,6 +103,10 @@ def run(args: argparse.Namespace) -> int:
         _plot(scenario, result, problem.initial, out / "trajectory.png")
     atomic_write(out / "summary.json", lambda f: f.write(json.dumps(summary, indent=2) + "\n"), mode="w")
     print(f"wrote {out}/summary.json, trace.npz, controls.npz" + ("" if args.no_plot else ", trajectory.png"))
+    if args.require_satisfied and not result.satisfied:
+        from strelc.cli import ExitCode
+
+        return ExitCode.NOT_SATISFIED
     return 0
 
 
