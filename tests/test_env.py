@@ -147,11 +147,13 @@ def test_the_lstm_acts_in_the_env_as_in_closed_loop(tmp_path: Path) -> None:
     closed loop's trajectory."""
     import torch
 
-    from strelc.learn.controller import TrainSettings, load_controller, train_controller
+    from strelc.learn.controller import load_controller, train_controller
+    from strelc.learn.settings import FitSettings, ModelSettings, TrainSettings
     from tests.tiny_learning import straight_line_dataset
 
     data = straight_line_dataset(tmp_path / "data", n=8)
-    train_controller(data, tmp_path / "m.pt", TrainSettings(epochs=2, hidden=8, layers=1, val_fraction=0.25))
+    train_controller(data, tmp_path / "m.pt", TrainSettings(
+        ModelSettings(hidden=8, layers=1), FitSettings(epochs=2, val_fraction=0.25)))
     ctl = load_controller(tmp_path / "m.pt")
     s = load_scenario(SHIPPED)
     env = strelc.env.make(s, model=tmp_path / "m.pt")
@@ -189,11 +191,13 @@ def test_bad_input_is_one_line(scenario, tmp_path: Path) -> None:  # type: ignor
 
 
 def test_a_model_for_another_scenario_is_refused(tmp_path: Path) -> None:
-    from strelc.learn.controller import TrainSettings, train_controller
+    from strelc.learn.controller import train_controller
+    from strelc.learn.settings import FitSettings, ModelSettings, TrainSettings
     from tests.tiny_learning import straight_line_dataset
 
     data = straight_line_dataset(tmp_path / "data", n=4)
-    train_controller(data, tmp_path / "m.pt", TrainSettings(epochs=1, hidden=4, layers=1, val_fraction=0.25))
+    train_controller(data, tmp_path / "m.pt", TrainSettings(
+        ModelSettings(hidden=4, layers=1), FitSettings(epochs=1, val_fraction=0.25)))
     s = load_scenario(SHIPPED)
     other = dataclasses.replace(s, horizon=10, _monitors={})
     with pytest.raises(EnvError) as e:

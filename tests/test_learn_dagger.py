@@ -14,8 +14,9 @@ from tiny_learning import SCENARIO, straight_line_dataset, straight_lines
 from strelc.agents import load_scenario
 from strelc.cli import main
 from strelc.learn.closed_loop import closed_loop, score
-from strelc.learn.controller import TrainSettings, load_controller
-from strelc.learn.dagger import FIRST_SEED, DaggerSettings, dagger, learnt_folders, round_sequences, tracking_runs
+from strelc.learn.controller import load_controller
+from strelc.learn.dagger import FIRST_SEED, dagger, learnt_folders, round_sequences, tracking_runs
+from strelc.learn.settings import DaggerSettings, FitSettings, ModelSettings, TrainSettings, TuneSettings
 from strelc.learn.store import load_dataset
 
 
@@ -81,9 +82,10 @@ def test_focus_learns_the_failed_starts_more_often(tmp_path: Path, monkeypatch: 
 
 def test_a_round_relabels_the_controllers_runs_and_resumes(tmp_path: Path) -> None:
     ds = straight_line_dataset(tmp_path / "ds")
-    settings = TrainSettings(epochs=10, hidden=16, layers=2, lr=1e-2, finetune_validate=8)
     rounds = DaggerSettings(rounds=1, starts=3, epochs=3, copies=1, iterations=15, fallback="none")
-    out = dagger(ds, tmp_path / "m.pt", settings, rounds, progress=False)
+    settings = TrainSettings(ModelSettings(hidden=16, layers=2), FitSettings(epochs=10, lr=1e-2),
+                             TuneSettings(validate=8), rounds)
+    out = dagger(ds, tmp_path / "m.pt", settings, progress=False)
     work = tmp_path / "m.pt.dagger"
     assert out["rounds"] == 1 and out["best_round"] in (0, 1) and len(out["val_success"]) == 2
     s = load_scenario(SCENARIO)
@@ -100,7 +102,7 @@ def test_a_round_relabels_the_controllers_runs_and_resumes(tmp_path: Path) -> No
         assert r["satisfied"] == bool(score(s, r["positions"][None])["satisfied"][0])
         assert r["method"] == "sqp"
     before = (work / "r1.pt").read_bytes()
-    again = dagger(ds, tmp_path / "m.pt", settings, rounds, progress=False)  # a rerun: nothing redone
+    again = dagger(ds, tmp_path / "m.pt", settings, progress=False)  # a rerun: nothing redone
     assert (work / "r1.pt").read_bytes() == before and again["val_success"] == out["val_success"]
     best = load_controller(tmp_path / "m.pt")
     assert best.info["history"]["dagger_best_round"] == out["best_round"]
@@ -108,16 +110,16 @@ def test_a_round_relabels_the_controllers_runs_and_resumes(tmp_path: Path) -> No
     import torch
 
     stored = torch.load(work / "r1.pt", weights_only=True)  # the round keeps what it ran
-    assert stored["dagger"]["epochs"] == 3 and stored["train"]["finetune_validate"] == 8
+    assert stored["dagger"]["epochs"] == 3 and stored["train"]["finetune"]["validate"] == 8
     assert (tmp_path / "m.dagger.png").stat().st_size > 1000
 
 
 def test_dagger_cli_checks_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     ds = straight_line_dataset(tmp_path / "ds", n=2)
-    for argv, match in ((["--dagger", "-1"], "--dagger and --dagger-copies must be >= 0"),
+    for argv, match in ((["--dagger", "-1"], "dagger.rounds (--dagger) must be >= 0, got -1"),
                         (["--workers", "2"], "run the DAgger relabelling; give --dagger"),
-                        (["--dagger", "1", "--dagger-window", "-1"], "--dagger-noise and --dagger-window >= 0"),
-                        (["--dagger", "1", "--dagger-focus", "0"], "--dagger-epochs and --dagger-focus >= 1"),
+                        (["--dagger", "1", "--dagger-window", "-1"], "dagger.window (--dagger-window) must be >= 0"),
+                        (["--dagger", "1", "--dagger-focus", "0"], "dagger.focus (--dagger-focus) must be >= 1, got 0"),
                         (["--dagger", "1", "--scheduler", "tcp://x:1"], "--scheduler needs --executor dask")):
         assert main(["train", str(ds), "--out", str(tmp_path / "m.pt"), *argv]) == 1
         err = capsys.readouterr().err.strip()

@@ -17,8 +17,9 @@ from tiny_learning import ROOT, SCENARIO, straight_line_dataset
 from strelc.agents import load_scenario
 from strelc.cli import main
 from strelc.learn.closed_loop import closed_loop, initial_states
-from strelc.learn.controller import TrainSettings, load_controller, train_controller
+from strelc.learn.controller import load_controller, train_controller
 from strelc.learn.evaluate import evaluate
+from strelc.learn.settings import FitSettings, ModelSettings, TrainSettings, TuneSettings
 
 
 @pytest.fixture(scope="module")
@@ -26,8 +27,8 @@ def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A small controller trained (briefly) on a hand-made dataset of straight-line runs."""
     root = tmp_path_factory.mktemp("learn")
     straight_line_dataset(root / "ds")
-    out = train_controller(root / "ds", root / "m.pt", TrainSettings(epochs=40, hidden=16, layers=2, lr=1e-2,
-                                                                     finetune_steps=2))
+    out = train_controller(root / "ds", root / "m.pt", TrainSettings(
+        ModelSettings(hidden=16, layers=2), FitSettings(epochs=40, lr=1e-2), TuneSettings(steps=2)))
     assert (root / "m.loss.png").exists() and not (root / "m.pt.ckpt").exists()
     assert np.isfinite(out["finetune_objective"]) and 1 <= out["best_epoch"] <= 40
     return root / "m.pt"
@@ -135,9 +136,9 @@ def test_finetuning_resumes_to_the_same_weights_and_keeps_the_best_validated(mod
     from strelc.learn.finetune import TuneSettings, finetune, validation_success
 
     s, ctl = load_scenario(SCENARIO), load_controller(model)
-    cfg = TuneSettings(steps=4, batch=6, lr=3e-3, validate=12, every=2, seed=3)
+    cfg = TuneSettings(steps=4, batch=6, lr=3e-3, validate=12, every=2)
     whole = copy.deepcopy(ctl.torch_model)
-    h = finetune(s, whole, ctl.normalizer, settings=cfg, checkpoint=tmp_path / "a.ckpt")
+    h = finetune(s, whole, ctl.normalizer, settings=cfg, seed=3, checkpoint=tmp_path / "a.ckpt")
     assert h["val_step"] == [0, 2, 4] and h["best_step"] in (0, 2, 4) and len(h["objective"]) == 4
     starts = initial_states(s, np.arange(900_000, 900_012))
     assert validation_success(s, whole, ctl.normalizer, starts) == max(h["val_success"])  # the best weights kept
@@ -151,9 +152,9 @@ def test_finetuning_resumes_to_the_same_weights_and_keeps_the_best_validated(mod
 
     part = copy.deepcopy(ctl.torch_model)
     with pytest.raises(Stop):
-        finetune(s, part, ctl.normalizer, settings=cfg, checkpoint=tmp_path / "b.ckpt", callback=stop_after_2)
+        finetune(s, part, ctl.normalizer, settings=cfg, seed=3, checkpoint=tmp_path / "b.ckpt", callback=stop_after_2)
     resumed = copy.deepcopy(ctl.torch_model)
-    h2 = finetune(s, resumed, ctl.normalizer, settings=cfg, checkpoint=tmp_path / "b.ckpt")
+    h2 = finetune(s, resumed, ctl.normalizer, settings=cfg, seed=3, checkpoint=tmp_path / "b.ckpt")
     assert h2["objective"] == h["objective"] and h2["val_success"] == h["val_success"]
     for (k, a), b in zip(whole.state_dict().items(), resumed.state_dict().values(), strict=True):
         assert torch.equal(a, b), k
@@ -201,9 +202,9 @@ def test_exploration_changes_the_fine_tuning_reproducibly(model: Path, tmp_path:
 
     def tuned(explore: float) -> list[torch.Tensor]:
         m = copy.deepcopy(ctl.torch_model)
-        cfg = TuneSettings(steps=3, batch=4, lr=3e-3, validate=0, seed=1, explore=explore, explore_starts=3,
+        cfg = TuneSettings(steps=3, batch=4, lr=3e-3, validate=0, explore=explore, explore_starts=3,
                            explore_runs=2, explore_weight=1.0)
-        finetune(s, m, ctl.normalizer, settings=cfg)
+        finetune(s, m, ctl.normalizer, settings=cfg, seed=1)
         return list(m.state_dict().values())
 
     plain, a, b = tuned(0.0), tuned(0.05), tuned(0.05)

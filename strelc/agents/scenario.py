@@ -25,6 +25,7 @@ from strelc.diagnostics import Diagnostic, ScenarioError, StrelCheckError, Strel
 from strelc.lower.config import SEMANTICS, Params
 from strelc.source import Source, Span
 from strelc.suggest import did_you_mean
+from strelc.tomlspan import code_only, locate
 
 Array = Any
 TOP_KEYS = ("name", "horizon", "spec", "semantics", "agents", "initial", "dynamics", "graph", "signals", "cost")
@@ -255,7 +256,7 @@ class _Reader:
 
     def at(self, key: str, message: str, near: tuple[str, ...] = ()) -> ScenarioError:
         """``key 'KEY': message`` at the key's line (when it is not written, at the first of ``near`` that is)."""
-        span = next((sp for k in (key, *near) if (sp := _locate(self.source.text, k)) is not None), None)
+        span = next((sp for k in (key, *near) if (sp := locate(self.source.text, k)) is not None), None)
         d = Diagnostic(f"key '{key}': {message}", span, source=self.source)
         return ScenarioError(d.render(), [d])
 
@@ -269,7 +270,7 @@ class _Reader:
         strings = re.compile(r"\"(?:[^\"\\]|\\.)*\"|'[^']*'")
         seen = 0
         for ln in range(span.line - 1, len(lines)):
-            code = _code(lines[ln])
+            code = code_only(lines[ln])
             start = span.end_column if ln == span.line - 1 else 0
             for m in strings.finditer(lines[ln], start):
                 if m.start() >= len(code) or code[m.start()] != lines[ln][m.start()]:  # in a comment
@@ -340,48 +341,6 @@ class _Reader:
             count = "" if n is None else f"{n} "
             raise self.fail(full, f"a list of {count}[x, y] number pairs", v)
         return np.asarray(v, dtype=np.float64).reshape(-1, 2)
-
-
-def _locate(text: str, dotted: str) -> Span | None:
-    """Where ``dotted`` (``graph.rules[0].radius``) is set in the TOML text, as well as a line search can tell."""
-    parts = [p.split("[")[0] for p in dotted.split(".")]
-    lines = [_code(line) for line in text.splitlines()]
-    start = 0
-    for depth in range(len(parts) - 1, 0, -1):  # after the deepest [table] header that exists
-        header = re.compile(r"^\s*\[+\s*" + re.escape(".".join(parts[:depth])) + r"\s*\]+")
-        hit = next((i for i, line in enumerate(lines) if header.match(line)), None)
-        if hit is not None:
-            start = hit
-            break
-    key = re.compile(r"(^|[\s{,])(" + re.escape(parts[-1]) + r")\s*=")
-    for i in range(start, len(lines)):
-        m = key.search(lines[i])
-        if m:
-            col = m.start(2) + 1
-            return Span(i + 1, col, i + 1, col + len(parts[-1]))
-    return None
-
-
-def _code(line: str) -> str:
-    """A TOML line with its comment and the insides of its strings blanked (same columns), so that
-    ``# radius = 2`` or ``name = "radius = 2"`` is not taken for where a key is set."""
-    out, quote, i = [], "", 0
-    while i < len(line):
-        c = line[i]
-        if quote:
-            if c == "\\" and quote == '"' and i + 1 < len(line):
-                out.append("  ")
-                i += 2
-                continue
-            out.append(c if c == quote else " ")
-            quote = "" if c == quote else quote
-        elif c == "#":
-            break
-        else:
-            out.append(c)
-            quote = c if c in "\"'" else ""
-        i += 1
-    return "".join(out)
 
 
 def _dig(data: Mapping[str, Any], dotted: str) -> Any:

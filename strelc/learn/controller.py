@@ -4,7 +4,7 @@ the file format: :mod:`strelc.learn.modelfile`)."""
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -14,31 +14,10 @@ import torch
 from strelc.learn.features import Normalizer
 from strelc.learn.model import LSTMController, NumpyLSTM, build_model, lstm_factory
 from strelc.learn.modelfile import FORMAT, VERSION, read_model, write_model
+from strelc.learn.settings import TrainSettings
 from strelc.learn.store import DatasetError, load_dataset
-from strelc.learn.trainer import SequenceData, TrainConfig, Trainer, TrainError, adam, cosine, plot_history
+from strelc.learn.trainer import SequenceData, Trainer, TrainError, adam, cosine, plot_history
 from strelc.threads import torch_threads
-
-
-@dataclass(frozen=True)
-class TrainSettings(TrainConfig):
-    """The fitting loop's settings (epochs, batch size, seed, threads: :class:`TrainConfig`) and what
-    ``strelc train`` adds; the defaults reproduce the paper: LSTM 4 x 64, 700 epochs, a quarter of
-    the kept runs held out."""
-
-    hidden: int = 64
-    layers: int = 4
-    lr: float = 3e-3
-    val_fraction: float = 0.245  # the paper: 850 training / 275 test of 1125 kept runs
-    distances: bool = True  # inputs include the distances from each controlled agent to every other (features.py)
-    keep: str = "smooth"  # which runs to learn from: "smooth" (rho~ >= eps_min, the paper) or "strict" (exact > 0)
-    finetune_steps: int = 0  # > 0: then fine-tune through the closed-loop robustness (strelc.learn.finetune)
-    finetune_lr: float = 1e-3
-    finetune_starts: str = "fresh"  # fresh sampler draws every step, or "dataset" (the dataset's starts)
-    finetune_validate: int = 256  # validation starts; the fine-tuned weights with the best strict success are kept
-    finetune_batch: int = 64  # teams rolled out per fine-tuning step
-    finetune_margin: float = 0.05  # cap on each team's robustness in the fine-tuning objective
-    finetune_explore: float = 0.0  # > 0: std of the fine-tuning's exploration noise (the score-function term)
-    finetune_explore_weight: float = 0.3  # that term's weight
 
 
 def sequences(dataset_dir: str | os.PathLike[str], keep: str = "smooth") -> tuple[Any, dict[str, np.ndarray]]:
@@ -56,25 +35,26 @@ def sequences(dataset_dir: str | os.PathLike[str], keep: str = "smooth") -> tupl
 
 
 def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str],
-                     settings: TrainSettings = TrainSettings(), callbacks: tuple[Any, ...] = (),
+                     settings: TrainSettings | None = None, callbacks: tuple[Any, ...] = (),
                      restart: bool = False, finetune_callback: Any = None,
                      start: str | os.PathLike[str] | None = None) -> dict[str, Any]:
     """Train on the kept runs of ``dataset_dir``; write ``out`` (and ``out``.ckpt while training,
     ``out``.tune.ckpt while fine-tuning).  ``start``: a model trained on this dataset before, whose
     imitation is reused (only the fine-tuning runs)."""
+    settings = settings or TrainSettings()
     if start is not None:
         return _retune(dataset_dir, out, settings, start, restart, finetune_callback)
-    data, arrays = sequences(dataset_dir, settings.keep)
+    data, arrays = sequences(dataset_dir, settings.fit.keep)
     scenario = data.manifest["scenario"]
     u_scale = np.asarray(data.manifest["u_scale"], dtype=np.float64)
     horizon = int(scenario["horizon"])
     all_rows = SequenceData(np.zeros((len(arrays["seed"]), 0)), np.zeros((len(arrays["seed"]), 0)), arrays["seed"])
-    train_ids, val_ids = (d.ids for d in all_rows.split(settings.val_fraction, settings.seed))
+    train_ids, val_ids = (d.ids for d in all_rows.split(settings.fit.val_fraction, settings.fit.seed))
     pick = {int(s): i for i, s in enumerate(arrays["seed"])}
     tr = np.array([pick[int(s)] for s in train_ids])
     va = np.array([pick[int(s)] for s in val_ids], dtype=np.int64)
     # the fingerprint's labels are 1-based, as in scenario files
-    controlled = tuple(int(c) - 1 for c in scenario["controlled"]) if settings.distances else None
+    controlled = tuple(int(c) - 1 for c in scenario["controlled"]) if settings.model.distances else None
     norm = Normalizer.fit(arrays["positions"][tr], u_scale, horizon, controlled)
 
     def rows(idx: np.ndarray) -> SequenceData:
@@ -83,10 +63,11 @@ def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike
 
     train, val = rows(tr), rows(va)
     n_out = int(train.targets.shape[-1])
-    cfg = TrainConfig(**{f.name: getattr(settings, f.name) for f in fields(TrainConfig)})
-    trainer = Trainer(lambda: lstm_factory(norm.n_inputs, n_out, settings.hidden, settings.layers),
-                      optimizer=adam(settings.lr), schedule=cosine, callbacks=callbacks, config=cfg)
-    same = {k: v for k, v in asdict(settings).items() if k != "threads"}  # threads do not change the result
+    trainer = Trainer(lambda: lstm_factory(norm.n_inputs, n_out, settings.model.hidden, settings.model.layers),
+                      optimizer=adam(settings.fit.lr), schedule=cosine, callbacks=callbacks,
+                      config=settings.fit)
+    same = settings.to_dict()
+    same["fit"].pop("threads")  # threads do not change the result
     meta = {"settings": same, "dataset": data.manifest["settings"],
             "train_seeds": [int(s) for s in train.ids]}
     out = Path(out)
@@ -97,19 +78,19 @@ def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike
     model = trainer.model
     assert isinstance(model, LSTMController)
     tuned = None
-    if settings.finetune_steps:
+    if settings.finetune.steps:
         tuned = history["finetune"] = _tune(data, model, norm, settings, out, restart, finetune_callback, meta)
     file = {"format": FORMAT, "version": VERSION, "model": model.config, "state_dict": model.state_dict(),
             "normalizer": norm.to_dict(), "scenario": scenario,
             "dataset": {"dir": str(dataset_dir), "settings": data.manifest["settings"],
                         "train_seeds": [int(s) for s in train.ids], "val_seeds": [int(s) for s in val.ids],
                         "seeds": [int(min(data.manifest["seeds"])), int(max(data.manifest["seeds"]))]},
-            "train": asdict(settings), "history": history}
+            "train": settings.to_dict(), "history": history}
     write_model(out, file)
     plot_history(history, out.with_suffix(".loss.png"))
     ckpt.unlink(missing_ok=True)
     out.with_name(out.name + ".tune.ckpt").unlink(missing_ok=True)
-    return {"train_runs": len(train), "val_runs": len(val), "epochs": settings.epochs,
+    return {"train_runs": len(train), "val_runs": len(val), "epochs": settings.fit.epochs,
             "final_train_loss": history["train"][-1], "final_val_loss": history["val"][-1],
             "best_epoch": history.get("best_epoch"), "seconds": history["seconds"],
             **({"finetune_objective": tuned["objective"][-1], "best_step": tuned["best_step"],
@@ -121,23 +102,19 @@ def _tune(data: Any, model: LSTMController, norm: Normalizer, settings: TrainSet
     """The fine-tuning stage, checkpointed to ``out``.tune.ckpt."""
     if restart:
         out.with_name(out.name + ".tune.ckpt").unlink(missing_ok=True)
-    with torch_threads(settings.threads):
+    with torch_threads(settings.fit.threads):
         return tune_model(data.scenario(), model, norm, settings, out, callback, meta,
                            np.asarray(sorted(data.manifest["seeds"])))
 
 
 def tune_model(scenario: Any, model: LSTMController, norm: Normalizer, settings: TrainSettings, out: Path,
                 callback: Any, meta: dict[str, Any], seeds: np.ndarray | None = None) -> dict[str, Any]:
-    """:func:`strelc.learn.finetune.finetune` with ``settings``' fine-tuning values, checkpointed to
-    ``out``.tune.ckpt (``seeds``: the dataset's starts, for ``finetune_starts="dataset"``)."""
-    from strelc.learn.finetune import TuneSettings, finetune
+    """:func:`strelc.learn.finetune.finetune` with ``settings.finetune``, seeded by ``settings.fit.seed``,
+    checkpointed to ``out``.tune.ckpt (``seeds``: the dataset's starts, for ``starts = "dataset"``)."""
+    from strelc.learn.finetune import finetune
 
-    tune = TuneSettings(steps=settings.finetune_steps, batch=settings.finetune_batch, lr=settings.finetune_lr,
-                        margin=settings.finetune_margin, starts=settings.finetune_starts,
-                        validate=settings.finetune_validate, seed=settings.seed, explore=settings.finetune_explore,
-                        explore_weight=settings.finetune_explore_weight)
-    return finetune(scenario, model, norm, seeds, tune, callback=callback,
-                    checkpoint=out.with_name(out.name + ".tune.ckpt"), meta=meta)
+    return finetune(scenario, model, norm, seeds, settings.finetune, callback=callback,
+                    checkpoint=out.with_name(out.name + ".tune.ckpt"), meta=meta, seed=settings.fit.seed)
 
 
 def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], settings: TrainSettings,
@@ -152,7 +129,7 @@ def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], se
     meta = {"start": str(start), "dataset": data.manifest["settings"]}
     history = dict(d.get("history", {}))
     tuned = None
-    if settings.finetune_steps:
+    if settings.finetune.steps:
         tuned = history["finetune"] = _tune(data, model, base.normalizer, settings, out, restart, callback, meta)
     file = {**d, "state_dict": model.state_dict(), "history": history,
             "train": tuned_train_settings(d, settings), "start": str(start)}
@@ -160,15 +137,17 @@ def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], se
     if history.get("train"):
         plot_history(history, out.with_suffix(".loss.png"))
     out.with_name(out.name + ".tune.ckpt").unlink(missing_ok=True)
-    return {"start": str(start), "finetune_steps": settings.finetune_steps,
+    return {"start": str(start), "finetune_steps": settings.finetune.steps,
             **({"finetune_objective": tuned["objective"][-1], "best_step": tuned["best_step"],
                 "val_success": max(tuned["val_success"], default=None)} if tuned else {})}
 
 
 def tuned_train_settings(d: dict[str, Any], settings: TrainSettings) -> dict[str, Any]:
     """A stored model's ``train`` settings with the fine-tuning ones of ``settings``: what a model
-    fine-tuned again (``--start``, or a DAgger round) was last trained with."""
-    return {**d.get("train", {}), **{k: v for k, v in asdict(settings).items() if k.startswith("finetune")}}
+    fine-tuned again (``--start``, or a DAgger round) was last trained with (a model stored before the
+    settings were nested keeps its flat keys, less the ``finetune_*`` ones)."""
+    kept = {k: v for k, v in d.get("train", {}).items() if not k.startswith("finetune")}
+    return kept | {"finetune": settings.to_dict()["finetune"]}
 
 
 def start_model(start: str | os.PathLike[str], data: Any) -> dict[str, Any]:

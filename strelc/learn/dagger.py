@@ -22,7 +22,7 @@ visits.  Each round here works on both (docs/learning.md, "DAgger"):
    states that still go wrong weigh more than the many it already handles.
 3. **train**: imitation from the current weights on the sequences of every round so far, or of
    the last ``window`` rounds (``epochs``, Adam ``lr``, cosine-annealed), then the fine-tuning stage of
-   :mod:`strelc.learn.finetune` when ``finetune_steps`` > 0.
+   :mod:`strelc.learn.finetune` when ``settings.finetune.steps`` > 0.
 
 Round r's model is ``OUT.dagger/r{r}.pt`` (round 0: plain ``strelc train``, or ``--start``).  A
 rerun skips the rounds whose model exists.  ``OUT`` is the round with the best strict success on
@@ -35,7 +35,7 @@ import hashlib
 import os
 import shutil
 import time
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -43,31 +43,16 @@ import numpy as np
 
 from strelc import seeds as seeds_
 from strelc.learn.jobs import JobSpec, Record, kind_settings, register, solved_record
+from strelc.learn.settings import DaggerSettings, TrainSettings
 from strelc.threads import torch_threads
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
-    from strelc.learn.controller import Controller, TrainSettings
+    from strelc.learn.controller import Controller
     from strelc.learn.executors import Executor
     from strelc.learn.model import LSTMController
 
 FIRST_SEED = seeds_.RELABEL.first  # relabelling starts: seeds 2000000.. (strelc.seeds)
-
-
-@dataclass(frozen=True)
-class DaggerSettings:
-    """The rounds' parameters (see the module doc)."""
-
-    rounds: int = 3
-    starts: int = 2000  # fresh starts relabelled per round
-    epochs: int = 100  # imitation epochs per round, from the current weights
-    lr: float = 1e-3
-    copies: int = 2  # noisy tracking runs per relabelled start
-    noise: float = 0.03  # std of the noise added to each executed step of those runs
-    iterations: int = 100  # SQP iterations of the relabelling
-    fallback: str = "pso+sqp"  # where SQP from the controller fails ("none": drop the start)
-    window: int = 0  # imitation learns the last ``window`` rounds' relabelled starts (0: every round so far)
-    focus: int = 1  # a start the controller failed is learnt ``focus`` times, each with its own noisy runs
 
 
 # ------------------------------------------------------------------ step 1: the relabel job
@@ -188,10 +173,10 @@ def round_sequences(scenario: Scenario, folders: list[Path], settings: DaggerSet
 
 # ------------------------------------------------------------------ the rounds
 def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], settings: TrainSettings,
-           rounds: DaggerSettings = DaggerSettings(), start: str | os.PathLike[str] | None = None,
-           executor: Executor | None = None, progress: bool = True, callbacks: tuple[Any, ...] = (),
-           finetune_callback: Any = None, restart: bool = False) -> dict[str, Any]:
-    """Run the rounds (see the module doc); ``out`` gets the best round's model."""
+           start: str | os.PathLike[str] | None = None, executor: Executor | None = None, progress: bool = True,
+           callbacks: tuple[Any, ...] = (), finetune_callback: Any = None, restart: bool = False) -> dict[str, Any]:
+    """Run the ``settings.dagger`` rounds (see the module doc); ``out`` gets the best round's model."""
+    rounds = settings.dagger
 
     from strelc.learn.controller import start_model, train_controller, tuned_train_settings
     from strelc.learn.generate import generate
@@ -250,13 +235,13 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
     sequences, then fine-tuning."""
     from strelc.learn.controller import controller_from_dict, tune_model
     from strelc.learn.finetune import validation_success
-    from strelc.learn.trainer import SequenceData, TrainConfig, Trainer, adam, cosine
+    from strelc.learn.trainer import SequenceData, Trainer, adam, cosine
 
     base = controller_from_dict(previous)
     model, norm = _lstm(base), base.normalizer
-    q, u, ids = round_sequences(scenario, learnt_folders(work, r, rounds.window), rounds, settings.seed + r)
-    cfg = replace(TrainConfig(**{f.name: getattr(settings, f.name) for f in fields(TrainConfig)}),
-                  epochs=rounds.epochs, seed=settings.seed + r, keep_best=False)
+    seed = settings.fit.seed + r
+    q, u, ids = round_sequences(scenario, learnt_folders(work, r, rounds.window), rounds, seed)
+    cfg = replace(settings.fit, epochs=rounds.epochs, seed=seed, keep_best=False)
     trainer = Trainer(lambda: model, optimizer=adam(rounds.lr), schedule=cosine, callbacks=callbacks, config=cfg)
     meta = {"dagger": asdict(rounds), "round": r, "previous": previous_sha256}
     t0 = time.perf_counter()
@@ -269,8 +254,8 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
     if val is not None:
         entry["val_success_imitation"] = validation_success(scenario, model, norm, val)
     t0 = time.perf_counter()
-    if settings.finetune_steps:
-        with torch_threads(settings.threads):
+    if settings.finetune.steps:
+        with torch_threads(settings.fit.threads):
             tuned = tune_model(scenario, model, norm, settings, work / f"r{r}.pt", finetune_callback, meta)
         entry["finetune_best_step"] = tuned["best_step"]
     entry["finetune_seconds"] = time.perf_counter() - t0
@@ -299,7 +284,7 @@ def _lstm(c: Controller) -> LSTMController:
 def validation_starts(scenario: Scenario, settings: TrainSettings) -> np.ndarray | None:
     from strelc.learn.closed_loop import initial_states
 
-    n = settings.finetune_validate
+    n = settings.finetune.validate
     return initial_states(scenario, seeds_.validation_starts(n)) if n else None
 
 

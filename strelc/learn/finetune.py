@@ -22,7 +22,7 @@ import functools
 import math
 import os
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -31,6 +31,7 @@ import torch
 
 from strelc import seeds as seeds_
 from strelc.learn.features import Normalizer, pair_distances
+from strelc.learn.settings import TuneSettings
 from strelc.traces import atomic_write
 
 if TYPE_CHECKING:
@@ -134,29 +135,13 @@ def exploration_objective(scenario: Scenario, model: LSTMController, norm: Norma
     return score_function_objective(rewards, loop.noise.reshape(shape), mean.reshape(shape), cfg.explore)
 
 
-@dataclass(frozen=True)
-class TuneSettings:
-    """Fine-tuning's parameters (docs/learning.md, "Fine-tuning")."""
-
-    steps: int = 200
-    batch: int = 64
-    lr: float = 1e-3  # Adam, cosine-annealed to 0 over ``steps``
-    margin: float = 0.05  # the cap on each team's robustness in the objective
-    starts: str = "fresh"  # "fresh": new sampler draws every step; "dataset": the dataset's own starts
-    validate: int = 256  # starts scored (strict, exact > 0) every ``every`` steps; the best weights are kept
-    every: int = 25  # validation and checkpoint period, in steps
-    seed: int = 0
-    explore: float = 0.0  # > 0: std of the exploration noise on the controls (the score-function term)
-    explore_weight: float = 0.3  # its weight in the objective
-    explore_starts: int = 128  # fresh starts per step for it ...
-    explore_runs: int = 4  # ... and noisy runs from each
-
-
 def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds: np.ndarray | None = None,
-             settings: TuneSettings = TuneSettings(), callback: Callable[[int, dict[str, float]], None] | None = None,
-             checkpoint: str | os.PathLike[str] | None = None, meta: dict[str, Any] | None = None) -> dict[str, Any]:
+             settings: TuneSettings | None = None, callback: Callable[[int, dict[str, float]], None] | None = None,
+             checkpoint: str | os.PathLike[str] | None = None, meta: dict[str, Any] | None = None,
+             seed: int = 0) -> dict[str, Any]:
     """Fine-tune ``model`` in place (see the module doc); the history of the objective and of the
-    validation success.  ``seeds``: the dataset's starts (used when ``settings.starts == "dataset"``).
+    validation success.  ``seeds``: the dataset's starts (used when ``settings.starts == "dataset"``);
+    ``seed`` draws each step's starts and noise.
     Every ``settings.every`` steps the closed loop is scored on ``settings.validate`` fixed starts
     (the validation seeds 900000..) and the weights with the highest strict success are the ones returned;
     the state is saved to ``checkpoint`` then, so an interrupted run resumes where it was."""
@@ -165,14 +150,11 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
     from strelc.learn.trainer import TrainError
     from strelc.synth import EPS_MIN
 
-    cfg = settings
+    cfg = settings or TuneSettings()
     if scenario.dynamics.model != "single_integrator":
         raise TrainError(f"fine-tuning steps the single integrator only, not {scenario.dynamics.model} dynamics")
-    if cfg.explore < 0 or (cfg.explore > 0 and (cfg.explore_runs < 2 or cfg.explore_starts < 1)):
-        raise TrainError("fine-tuning exploration needs a std >= 0, at least 2 runs per start and 1 start")
-    if cfg.starts not in ("fresh", "dataset") or (cfg.starts == "dataset" and seeds is None):
-        raise TrainError(f"fine-tuning starts must be 'fresh' or 'dataset' (with the dataset's seeds), "
-                         f"not {cfg.starts!r}")
+    if cfg.starts == "dataset" and seeds is None:  # (the settings themselves are valid: strelc.learn.settings)
+        raise TrainError("fine-tuning from the dataset's starts needs the dataset's seeds")
     monitor = scenario.monitor("torch")
     pool = None if cfg.starts == "fresh" else torch.as_tensor(initial_states(scenario, seeds), dtype=torch.float64)
     val = initial_states(scenario, seeds_.validation_starts(cfg.validate)) if cfg.validate else None
@@ -180,12 +162,13 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
     sched = torch.optim.lr_scheduler.LambdaLR(opt,
         lambda i: 0.5 * (1 + math.cos(math.pi * min(i, cfg.steps) / cfg.steps)))
     history: dict[str, Any] = {"objective": [], "smooth_success": [], "val_step": [], "val_success": [],
-                               "best_step": None, "settings": asdict(cfg)}
+                               "best_step": None, "settings": asdict(cfg) | {"seed": seed}}
     best: dict[str, torch.Tensor] | None = None
     ckpt = Path(checkpoint) if checkpoint else None
     begin = 0
     if ckpt is not None and ckpt.exists():
-        begin, history, best = _resume(ckpt, model, opt, sched, {"settings": asdict(cfg), **(meta or {})})
+        begin, history, best = _resume(ckpt, model, opt, sched,
+                                       {"settings": asdict(cfg) | {"seed": seed}, **(meta or {})})
 
     def validate(step: int) -> None:
         nonlocal best
@@ -209,7 +192,7 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
         return pool[torch.as_tensor(rng.choice(len(pool), size=min(m, len(pool)), replace=False))]
 
     for step in range(begin, cfg.steps):
-        rng = np.random.default_rng([cfg.seed, step])
+        rng = np.random.default_rng([seed, step])
         positions, u = torch_closed_loop(scenario, model, norm, draw(rng, cfg.batch))
         rob = monitor(trace_of(scenario, positions, "torch")).team[..., 0]
         cost = scenario.cost(u, backend="torch")
@@ -237,7 +220,7 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
             if ckpt is not None:
                 state = {"step": done, "model": model.state_dict(), "optimizer": opt.state_dict(),
                          "schedule": sched.state_dict(), "history": history, "best": best,
-                         "meta": {"settings": asdict(cfg), **(meta or {})}}
+                         "meta": {"settings": asdict(cfg) | {"seed": seed}, **(meta or {})}}
                 atomic_write(ckpt, functools.partial(torch.save, state))
         if callback is not None:
             callback(done, logs)

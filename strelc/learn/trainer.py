@@ -29,6 +29,7 @@ import torch
 from torch import nn
 
 from strelc.diagnostics import StrelError
+from strelc.learn.settings import FitSettings
 from strelc.threads import torch_threads
 from strelc.traces import atomic_write
 
@@ -79,15 +80,9 @@ class SequenceData:
         return self.take(np.sort(perm[n_val:])), self.take(np.sort(perm[:n_val]))
 
 
-@dataclass(frozen=True)
-class TrainConfig:
-    epochs: int = 700
-    batch_size: int = 64
-    seed: int = 0
-    checkpoint_every: int = 25
-    grad_clip: float | None = 1.0
-    threads: int | None = 1  # torch threads while fitting (small recurrent nets run best on one; restored after)
-    keep_best: bool = True  # end with the weights of the epoch with the lowest validation loss (when there is one)
+# the fitting loop's settings (epochs, batch_size, seed, checkpoint_every, grad_clip, threads: torch threads
+# while fitting, restored after; keep_best: end with the weights of the epoch of lowest validation loss)
+TrainConfig = FitSettings
 
 
 @dataclass
