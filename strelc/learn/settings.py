@@ -33,6 +33,7 @@ from typing import Any, ClassVar
 
 from strelc.diagnostics import Diagnostic, StrelError
 from strelc.source import Source, Span
+from strelc.suggest import did_you_mean
 from strelc.tomlspan import locate
 
 
@@ -207,8 +208,8 @@ def from_dict(data: Mapping[str, Any], file: str = "", text: str = "") -> TrainS
     sections = {}
     for name, value in data.items():
         if name not in SECTIONS:
-            raise _located(SettingsError(f"unknown section '{name}' (expected one of {', '.join(SECTIONS)})", name),
-                           file, text)
+            raise _located(SettingsError(f"unknown section '{name}' (expected one of {', '.join(SECTIONS)})"
+                                         f"{did_you_mean(name, SECTIONS)}", name), file, text)
         cls = SECTIONS[name]
         if not isinstance(value, Mapping):
             raise _located(SettingsError(f"'{name}' must be a table [{name}], got {value!r}", name), file, text)
@@ -216,7 +217,8 @@ def from_dict(data: Mapping[str, Any], file: str = "", text: str = "") -> TrainS
         for k in value:
             if k not in known:
                 raise _located(SettingsError(f"unknown key '{name}.{k}' (the keys of [{name}]: "
-                                             f"{', '.join(sorted(known))})", f"{name}.{k}"), file, text)
+                                             f"{', '.join(sorted(known))}){did_you_mean(k, known)}", f"{name}.{k}"),
+                               file, text)
         try:
             sections[name] = cls(**value)
         except SettingsError as e:
@@ -257,7 +259,10 @@ def read_recipe(path: str | Path) -> tuple[dict[str, Any], str]:
     try:
         return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as e:
-        raise SettingsError(f"{path}: error: not valid TOML: {e}") from e
+        from strelc.agents.scenario import toml_error  # at its line and column, as a scenario file's
+
+        err = toml_error(str(path), text, e)
+        raise SettingsError(err.message, "", err.diagnostics) from None
 
 
 def recipe_text(settings: TrainSettings, only_changed: bool = True) -> str:
