@@ -300,3 +300,21 @@ def test_counterexamples_of_docs_semantics() -> None:
         got = _moonlight_q(c.moonlight, c.q)
         np.testing.assert_array_equal(got[list(c.steps)], c.moonlight_values, err_msg=c.moonlight)
         assert cases.strelc_values(c) != tuple(c.moonlight_values)
+
+
+def test_exported_parametric_spec_agrees_with_moonlight() -> None:
+    # strelc export --mls of a parametric spec: MoonLight takes the values in declaration order
+    text = "signal x, y;\nspec phi(LB, UB, th) = G[LB, UB] (x - y > th) | F[0, LB] (y > th);\n"
+    script = export_mls(strelc.check(text))
+    assert "formula phi(real LB, real UB, real th) = " in script
+    comp = moonlight.ScriptLoader.loadFromText(script).getMonitor("phi").scriptComponent
+    rng = np.random.default_rng(5)
+    x, y = rng.normal(size=(10, 1)), rng.normal(size=(10, 1))
+    trace = strelc.Trace({"x": x, "y": y}, {}, np.zeros((10, 1, 1), bool), {})
+    for lb, ub, th in ((0, 2, 0.0), (1, 3, 0.5), (2, 2, -0.3)):
+        ours = np.asarray(strelc.compile(text, params={"LB": lb, "UB": ub, "th": th})(trace).values)[:, 0]
+        pts = np.array(comp.monitorToArray([float(t) for t in range(10)],
+                                           [[float(x[t, 0]), float(y[t, 0])] for t in range(10)],
+                                           float(lb), float(ub), float(th)), dtype=float)
+        theirs = [pts[pts[:, 0] <= t + 1e-9][-1, 1] for t in range(10 - ub)]
+        np.testing.assert_allclose(ours[:10 - ub], theirs, rtol=0, atol=1e-12)

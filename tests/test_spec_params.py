@@ -136,8 +136,7 @@ def _fd(m: strelc.lower.monitor.Monitor, tr: Trace, ths: np.ndarray, h: float = 
 
 
 def test_jax_gradient_with_respect_to_the_threshold_matches_finite_differences() -> None:
-    jax = pytest.importorskip("jax")
-    jax.config.update("jax_enable_x64", True)
+    jax = pytest.importorskip("jax")  # in float64: tests/conftest.py
     import jax.numpy as jnp
 
     tr = _trace()
@@ -173,6 +172,10 @@ def test_cli_monitor_and_check_take_param(tmp_path: Path, capsys: pytest.Capture
     assert main(["check", str(spec)]) == 0
     assert capsys.readouterr().out.splitlines()[:2] == ["phi(LB, UB): parametric (horizon once LB, UB are given)",
                                                         "near(th, d): parametric (horizon once th, d are given)"]
+    assert main(["check", str(spec), "--param", "LB=1", "--param", "UB=4"]) == 0
+    assert capsys.readouterr().out.splitlines()[0] == "phi(LB=1, UB=4): horizon 4"
+    assert main(["check", str(spec), "--param", "Q=1"]) == 1
+    assert capsys.readouterr().err.strip() == f"{spec}: error: --param Q: no spec of the file has a parameter 'Q'"
     assert main(["monitor", str(spec), str(npz), "--spec", "phi", "--param", "LB=0", "--param", "UB=2", "--json"]) == 0
     import json
 
@@ -191,6 +194,18 @@ def test_cli_monitor_and_check_take_param(tmp_path: Path, capsys: pytest.Capture
     assert [json.loads(x)["spec"] for x in capsys.readouterr().out.splitlines()] == ["phi", "near", "sweep"]
     assert main(["monitor", str(spec), str(npz), "--param", "LB=0", "--param", "Q=1"]) == 1
     assert "--param Q: no spec of the file has a parameter 'Q'" in capsys.readouterr().err
+
+
+def test_cli_compile_takes_param(tmp_path: Path) -> None:
+    from generated import load_module
+
+    spec, out = tmp_path / "p.strel", tmp_path / "phi.py"
+    spec.write_text(SRC)
+    assert main(["compile", str(spec), "--spec", "phi", "--param", "LB=1", "--param", "UB=3", "-o", str(out)]) == 0
+    tr = _trace()
+    values, _ = load_module(out).robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges)
+    want = strelc.compile(SRC + "spec w = G[1, 3] (x >= y);\n", spec="w")(tr).values
+    np.testing.assert_array_equal(values, want)
 
 
 def test_fmt_keeps_spec_parameters(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

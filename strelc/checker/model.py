@@ -75,7 +75,7 @@ class CheckedProgram:
     def lets_of(self, name: str | None = None) -> tuple[CheckedSpec, ...]:
         """The lets spec ``name`` uses, directly or through other lets and specs, in the order the
         checker resolved them."""
-        spec = self.spec(name)
+        spec = self.find_spec(name)
         bodies = {d.name: d.body for d in self.program.decls if isinstance(d, ast.LetDecl | ast.SpecDecl)}
         used: set[str] = set()
         todo = [bodies[spec.name]] if spec.name in bodies else []
@@ -91,16 +91,22 @@ class CheckedProgram:
         """The spec called ``name``; with None, the only (or the last) spec of the file.  A spec with
         parameters is bound to ``params`` (name -> number), ``arrays`` naming the threshold parameters
         left as array arguments of the monitor (:func:`strelc.checker.params.bind`)."""
+        found = self.find_spec(name)
+        if found.params or params or arrays:
+            from strelc.checker.params import bind
+
+            return bind(self, found, params or {}, arrays)
+        return found
+
+
+    def find_spec(self, name: str | None) -> CheckedSpec:
+        """The spec called ``name`` as checked (a parametric one unbound); None: the last."""
         if not self.specs:
             raise StrelError(f"{self.source.name}: error: the file declares no spec")
         found = self.specs[-1] if name is None else next((s for s in self.specs if s.name == name), None)
         if found is None:
             known = ", ".join(s.name for s in self.specs)
             raise StrelError(f"{self.source.name}: error: no spec named '{name}' (the file has: {known})")
-        if found.params or params or arrays:
-            from strelc.checker.params import bind
-
-            return bind(self, found, params or {}, arrays)
         return found
 
 

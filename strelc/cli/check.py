@@ -15,6 +15,9 @@ HELP = "check STREL files and print the horizon of each spec"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("files", nargs="+", metavar="FILE", help="a .strel file ('-' reads standard input)")
+    parser.add_argument("--param", dest="params", action="append", default=[], metavar="NAME=VALUE",
+                        help="bind the parametric specs that have this parameter (repeat it): their horizon is "
+                             "printed for these values")
 
 
 def describe(spec: CheckedSpec) -> str:
@@ -22,7 +25,7 @@ def describe(spec: CheckedSpec) -> str:
     interval to ``inf`` makes a horizon ``unbounded`` (it reads to the end of the trace)."""
     if spec.unbound:
         return f"{spec.shown}: parametric (horizon once {', '.join(spec.params)} are given)"
-    text = f"{spec.name}: horizon {_steps(spec.horizon)}"
+    text = f"{spec.shown}: horizon {_steps(spec.horizon)}"
     return f"{text}, past horizon {_steps(spec.past_horizon)}" if spec.past_horizon else text
 
 
@@ -34,8 +37,10 @@ def _steps(n: float) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from strelc.checker import load
+    from strelc.checker.params import parse_assignments
     from strelc.diagnostics import StrelError
 
+    values = parse_assignments(args.params)
     status = 0
     for path in args.files:
         try:
@@ -47,6 +52,19 @@ def run(args: argparse.Namespace) -> int:
         prefix = f"{checked.source.name}: " if len(args.files) > 1 else ""
         if not checked.specs:
             print(f"{prefix}no spec declared")
-        for spec in checked.specs:
+        unknown = [k for k in values if not any(k in s.params for s in checked.specs)]
+        if unknown:
+            print(f"{checked.source.name}: error: --param {unknown[0]}: no spec of the file has a parameter "
+                  f"'{unknown[0]}'", file=sys.stderr)
+            status = 1
+            continue
+        try:
+            specs = [checked.spec(s.name, {k: v for k, v in values.items() if k in s.params})
+                     if values and any(k in s.params for k in values) else s for s in checked.specs]
+        except StrelError as e:
+            print(e.render(), file=sys.stderr)
+            status = 1
+            continue
+        for spec in specs:
             print(prefix + describe(spec))
     return status

@@ -446,7 +446,7 @@ def spec_document(program: Any, spec_name: str) -> str:
     from strelc.syntax import ast as sast
     from strelc.syntax.printer import format_decl
 
-    spec = program.spec(spec_name)
+    spec = program.find_spec(spec_name)  # as written: a parametric spec's document shows its parameters
     lets = {let.name for let in program.lets_of(spec.name)}
     decls: Sequence[Any] = program.program.decls
     used = {spec.name} | lets
