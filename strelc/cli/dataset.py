@@ -56,8 +56,12 @@ def run(args: argparse.Namespace) -> int:
     spec = JobSpec.from_file(args.scenario, method=args.method, backend=args.backend, options=options,
                              threads=None if args.executor == "serial" else 1)
     seeds = range(args.first_seed, args.first_seed + args.n)
-    rep = generate(spec, args.out, seeds, make_executor(args.executor, args.workers, args.scheduler),
-                   progress=not args.quiet, retry_failed=args.retry_failed)
+    try:
+        rep = generate(spec, args.out, seeds, make_executor(args.executor, args.workers, args.scheduler),
+                       progress=not args.quiet, retry_failed=args.retry_failed)
+    except KeyboardInterrupt:
+        _say_what_was_kept(args.out, seeds)
+        raise
     print(f"{args.out}: {rep.total} jobs ({rep.ran} run now, {rep.skipped} already stored): "
           f"{rep.ok} ok, {rep.satisfied} satisfied (exact robustness > 0), {rep.kept} kept "
           f"(smooth robustness >= 0.001), {rep.failed} failed")
@@ -65,6 +69,21 @@ def run(args: argparse.Namespace) -> int:
     if note:
         print(f"  {note}")
     return 0
+
+
+def _say_what_was_kept(out: str, seeds: range) -> None:
+    """After Ctrl-C: how many of the jobs are stored (kept) and how to go on."""
+    import sys
+
+    from strelc.diagnostics import StrelError
+    from strelc.learn.store import load_dataset
+
+    try:
+        stored = len(load_dataset(out).done() & set(seeds))
+    except StrelError:  # interrupted before the dataset existed
+        stored = 0
+    print(f"strelc dataset: stopped; {stored} of {len(seeds)} jobs are stored in {out} (the jobs running were "
+          "dropped); run the same command again to continue", file=sys.stderr)
 
 
 def parse_options(items: list[str]) -> tuple[tuple[str, object], ...]:

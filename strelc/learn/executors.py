@@ -54,8 +54,22 @@ class SerialExecutor:
             yield fn(spec, s)
 
 
+#: Seconds a worker is given to end after SIGTERM before it is killed (on Ctrl-C or an error).
+STOP_GRACE = 1.0
+
+
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C reaches the whole process group, but only the parent decides (it
+    stops the workers itself), so a worker busy compiling never holds the exit up."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class LocalExecutor:
-    """``workers`` spawned processes (``spawn``: no forked jax/torch threads); at most 2 jobs queued each."""
+    """``workers`` spawned processes (``spawn``: no forked jax/torch threads); at most 2 jobs queued each.
+    Leaving the context by an exception (Ctrl-C included) ends the workers at once: SIGTERM, then
+    SIGKILL after :data:`STOP_GRACE` s; their running jobs are lost, the finished ones are kept."""
 
     name = "local"
 
@@ -64,13 +78,26 @@ class LocalExecutor:
         self._pool: ProcessPoolExecutor | None = None
 
     def __enter__(self) -> LocalExecutor:
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                         initializer=_ignore_sigint)
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=not exc or exc[0] is None, cancel_futures=True)
-            self._pool = None
+        if self._pool is None:
+            return
+        pool, self._pool = self._pool, None
+        if not exc or exc[0] is None:
+            pool.shutdown(wait=True)
+            return
+        procs = list((getattr(pool, "_processes", None) or {}).values())  # the workers, to stop them now
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.join(STOP_GRACE)
+            if proc.is_alive():
+                proc.kill()
+                proc.join(STOP_GRACE)
 
     def imap(self, fn: Job, spec: Any, seeds: Sequence[int]) -> Iterator[Any]:
         assert self._pool is not None, "use the executor as a context manager"

@@ -1,0 +1,68 @@
+"""Ctrl-C while the dataset's worker processes compile: the command ends within seconds (the workers
+are stopped, not waited for) and says how many jobs are stored."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "examples" / "manet" / "scenario.toml"
+
+
+def session_processes(sid: int) -> list[int]:
+    """Live processes of session ``sid`` (Linux /proc; zombies excluded)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()
+        if fields[0] != "Z" and int(fields[3]) == sid:
+            out.append(int(d.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
+def test_ctrl_c_during_the_workers_compilation_ends_quickly_and_says_what_was_kept(tmp_path: Path) -> None:
+    out = tmp_path / "ds"
+    cmd = [sys.executable, "-c", "from strelc.cli import entry; entry()", "dataset", str(SCENARIO), "-n", "6",
+           "--out", str(out), "--method", "pso", "--backend", "jax", "--option", "iterations=2",
+           "--option", "particles=6", "--workers", "2", "--quiet"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)
+    try:
+        interrupt_and_check(proc, out)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def interrupt_and_check(proc: subprocess.Popen[str], out: Path) -> None:
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(session_processes(proc.pid)) < 3:  # the parent and its 2 workers
+        time.sleep(0.05)
+    assert len(session_processes(proc.pid)) >= 3, "the workers never started"
+    time.sleep(1.0)  # into their imports and compilation (jax: seconds)
+    assert not list(out.glob("jobs/seed-*.npz")), "too late: a job finished before the interrupt"
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole foreground group
+    t0 = time.monotonic()
+    _, err = proc.communicate(timeout=30)
+    took = time.monotonic() - t0
+    print(f"ended {took:.2f} s after Ctrl-C")  # -s shows it; seconds, where waiting for compilation took 12-30
+    assert proc.returncode == 130, err
+    assert "strelc dataset: stopped; 0 of 6 jobs are stored in" in err and "run the same command again" in err
+    assert "Traceback" not in err
+    time.sleep(0.2)
+    assert session_processes(proc.pid) == [], "a worker outlived the command"
