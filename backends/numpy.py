@@ -81,6 +81,9 @@ class NumpyBackend:
     def sin(self, x: Array) -> Array:
         return self.xp.sin(x)
 
+    def arctan2(self, y: Array, x: Array) -> Array:
+        return self.xp.arctan2(y, x)
+
     def sigmoid(self, x: Array) -> Array:
         # e^{-|x|} form: never overflows, and stays > 0 for x < -37 (0.5 (1 + tanh(x/2)) rounds to 0
         # there, which turned a counting value sigma_routes * rho into an exact 0 and lost its sign)

@@ -83,6 +83,10 @@ class TorchBackend(NumpyBackend):
     def sin(self, x: Array) -> Array:
         return torch.sin(x)
 
+    def arctan2(self, y: Array, x: Array) -> Array:
+        y, x = self._pair(y, x)
+        return torch.atan2(y, x)
+
     def sigmoid(self, x: Array) -> Array:
         return torch.sigmoid(self._t(x))
 

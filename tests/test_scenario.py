@@ -83,7 +83,26 @@ def test_minimal_scenario_defaults(tmp_path: Path) -> None:
     (lambda t: t + "[semantics]\nname = 'fuzzy'\n", "semantics.name", "boolean, robust, counting"),
     (lambda t: t + "[semantics]\nbeta = 0\n", "semantics.beta", "positive"),
     (lambda t: t + "[spec]\nfile = 'nope.strel'\n", "spec.file", "relative to the scenario file"),
-    (lambda t: t + "[signals]\nbuiltin = ['speed']\n", "signals.builtin", "x, y, nearest"),
+    (lambda t: t + "[signals]\nbuiltin = ['accel']\n", "signals.builtin", "x, y, nearest, vx, vy, speed, heading"),
+    (lambda t: t + "[signals]\nbuiltin = ['speed']\n", "signals.builtin",
+     "signal 'speed' needs a model whose state has it; the single_integrator model's state gives none"),
+    (lambda t: t + "[constraints]\nspeed = 1.0\n", "constraints.speed", "the single_integrator model's state has "
+     "no velocity"),
+    (lambda t: t + "[constraints]\nposition = [[1.0, 0.0], [0.0, 1.0]]\n", "constraints.position",
+     "an empty box: a lower end above its upper end"),
+    (lambda t: t + "[constraints]\nposition = [0.0, 1.0]\n", "constraints.position", "[[xmin, xmax], [ymin, ymax]]"),
+    (lambda t: t + "[cost]\nvelocity = -0.1\n", "cost.velocity", "a weight >= 0"),
+    (lambda t: t + "[cost]\nposition = { weight = -1.0, target = [0.0, 0.0] }\n", "cost.position.weight",
+     "a weight >= 0"),
+    (lambda t: t + "[cost]\ncontrol = 0.1\ngamma = 0.1\n", "cost.gamma", "give the control weight once"),
+    (lambda t: t + "[cost]\nvelocity = 0.1\n", "cost.velocity", "the single_integrator model's state has no velocity"),
+    (lambda t: t.replace("positions = [[0.0, 0.0], [1.0, 0.0]]", "positions = [[0.0, 0.0], [1.0, 0.0]]\n"
+                         "velocities = [[0.0, 0.0]]"), "initial.velocities", "a first-order model"),
+    (lambda t: t.replace("positions = [[0.0, 0.0], [1.0, 0.0]]", "positions = [[0.0, 0.0], [1.0, 0.0]]\n"
+                         "velocities = [[0.0, 0.0], [1.0, 1.0]]") + "[dynamics]\nmodel = 'double_integrator'\n",
+     "initial.velocities", "a list of 1 [x, y] number pairs"),
+    (lambda t: t + "[synth]\nsearch_box = [1.0, -1.0]\n", "synth.search_box", "[lo, hi] with lo < hi"),
+    (lambda t: t + "[dynamics]\nbounds = 'off'\n", "dynamics.bounds", '"none" (unbounded controls)'),
     (lambda t: t + "[signals.points]\ngoal = [0.0]\n", "signals.points.goal", "[x, y]"),
     (lambda t: t + "[cost]\ngamma = -1\n", "cost.gamma", ">= 0"),
     (lambda t: t + "[initial.random]\nbounds = [[1, 0], [0, 1]]\n", "initial.random.bounds", "min < max"),
@@ -96,6 +115,58 @@ def test_validation_errors_name_file_and_key(tmp_path: Path, edit, key: str, exp
         load_scenario(f)
     msg = str(e.value)
     assert str(f) in msg and f"'{key}'" in msg and expected in msg, msg
+
+
+def test_bad_schema_input_is_one_line_at_the_key(tmp_path: Path) -> None:
+    """FILE:LINE:COL at the key that is wrong, the source line and a caret; no traceback, one message line."""
+    f = tmp_path / "bad.toml"
+    f.write_text(MINIMAL + "[constraints]\nposition = [[0.0, 10.0], [5.0, 4.0]]\n")
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(f)
+    line = len(MINIMAL.splitlines()) + 2
+    head = str(e.value).splitlines()[0]
+    assert head == (f"{f}:{line}:1: error: key 'constraints.position': an empty box: a lower end above its upper end "
+                    "in [[0.0, 10.0], [5.0, 4.0]]")
+
+
+def test_the_control_problem_schema_loads(tmp_path: Path) -> None:
+    f = tmp_path / "s.toml"
+    f.write_text("""horizon = 4
+[agents]
+count = 1
+[initial]
+positions = [[1.0, 2.0]]
+velocities = [[0.5, -0.5]]
+[dynamics]
+model = "double_integrator"
+bounds = "none"
+[cost]
+control = 0.1
+velocity = 0.2
+position = { weight = 0.3, target = [1.0, 1.0] }
+terminal = { weight = 2.0, target = [7.5, 8.5] }
+[constraints]
+position = [[0.0, 10.0], [0.0, 10.0]]
+speed = 1.0
+[synth]
+search_box = [-2.0, 2.0]
+""")
+    s = load_scenario(f)
+    assert s.dynamics.bounds is None and s.search_box == ((-2.0, -2.0), (2.0, 2.0))
+    assert s.gamma == 0.1 and s.costs.velocity == 0.2 and s.costs.terminal.target == (7.5, 8.5)  # type: ignore[union-attr]
+    assert s.limits.position == ((0.0, 10.0), (0.0, 10.0)) and s.limits.speed == 1.0
+    assert s.signals.builtin == ("x", "y") and s.graph.adjacency  # one agent, no [graph], no spec: no nearest
+    # the cost, term by term, by hand: v0 = (0.5, -0.5), u = (1, 0) at every step
+    u = np.zeros((4, 1, 2))
+    u[:, 0, 0] = 1.0
+    q, v = np.array([1.0, 2.0]), np.array([0.5, -0.5])
+    want = 0.1 * 4.0
+    for _ in range(4):
+        want += 0.2 * v @ v + 0.3 * np.sum((q - [1.0, 1.0]) ** 2)
+        q, v = q + v, v + u[0, 0]
+    want += 2.0 * np.sum((q - [7.5, 8.5]) ** 2)
+    assert float(s.cost(u)) == pytest.approx(want, abs=1e-12)
+    np.testing.assert_allclose(s.rollout(u).positions[-1, 0], q)
 
 
 def test_not_toml_and_missing_file(tmp_path: Path) -> None:

@@ -276,16 +276,33 @@ def team_positions(B: Any, dynamics: Dynamics, q0: Array, controls: Array, contr
     The controlled agents are picked and put back with a one-hot selection matrix (plain
     products and sums: exact, differentiable, and no scatter primitive needed).
     """
-    n = B.shape(q0)[-2]
     ctrl = list(controlled)
     cshape = B.shape(controls)
     if len(cshape) < 3 or cshape[-1] != 2 or cshape[-2] != len(ctrl):
         raise StrelError(f"controls must have shape (*batch, H, {len(ctrl)}, 2), got {cshape}")
-    onehot = [[1.0 if i == c else 0.0 for c in ctrl] for i in range(n)]  # (N, nc)
-    S = B.asarray(np.asarray(onehot, dtype=np.float64), like=q0)
-    free = B.asarray(np.asarray([[0.0 if i in ctrl else 1.0] for i in range(n)]), like=q0)  # (N, 1)
+    q0c = pick_controlled(B, q0, ctrl)  # (*qb, nc, 2)
+    return place_controlled(B, q0, dynamics.integrate(B, q0c, controls, rest), ctrl)
+
+
+def _selection(B: Any, n: int, controlled: Sequence[int], like: Array) -> tuple[Array, Array]:
+    """The one-hot (N, nc) matrix of the controlled agents and the (N, 1) mask of the others."""
+    ctrl = list(controlled)
+    onehot = [[1.0 if i == c else 0.0 for c in ctrl] for i in range(n)]
+    S = B.asarray(np.asarray(onehot, dtype=np.float64), like=like)
+    free = B.asarray(np.asarray([[0.0 if i in ctrl else 1.0] for i in range(n)]), like=like)
+    return S, free
+
+
+def pick_controlled(B: Any, values: Array, controlled: Sequence[int]) -> Array:
+    """The controlled agents' rows (*batch, nc, k) of per-agent values (*batch, N, k)."""
+    S, _ = _selection(B, B.shape(values)[-2], controlled, values)
     St = B.expand_dims(B.swapaxes(S, 0, 1), -1)  # (nc, N, 1)
-    q0c = B.sum(B.expand_dims(q0, -3) * St, axis=-2)  # (*qb, nc, 2)
-    moving = dynamics.integrate(B, q0c, controls, rest)  # (*batch, T, nc, 2)
-    placed = B.sum(B.expand_dims(moving, -3) * B.expand_dims(S, -1), axis=-2)  # (*batch, T, N, 2)
-    return placed + B.expand_dims(q0 * free, -3)
+    return B.sum(B.expand_dims(values, -3) * St, axis=-2)
+
+
+def place_controlled(B: Any, fixed: Array, moving: Array, controlled: Sequence[int]) -> Array:
+    """Team values (*batch, T, N, k): the controlled agents' ``moving`` (*batch, T, nc, k) put back among the
+    others' ``fixed`` (N, k) or (*batch, N, k), held over time."""
+    S, free = _selection(B, B.shape(fixed)[-2], controlled, fixed)
+    placed = B.sum(B.expand_dims(moving, -3) * B.expand_dims(S, -1), axis=-2)  # (*batch, T, N, k)
+    return placed + B.expand_dims(fixed * free, -3)

@@ -90,3 +90,47 @@ def _square(t: ast.Term) -> tuple[str, float] | None:
             and isinstance(base.right, ast.Num):
         return base.left.name, (base.right.value if base.op == "-" else -base.right.value)
     return None
+
+
+def goal_point(formula: Any, xy: tuple[str, str] = ("x", "y"),
+               points: Mapping[str, tuple[float, float]] | None = None) -> tuple[float, float] | None:
+    """The centre of the first goal region the spec states under an eventually (``F[a, b] region``): a disc
+    (:func:`goal_discs`) or a box ``x >= x0 & x <= x1 & y >= y0 & y <= y1``; None when it states none."""
+    for node in _walk(formula):
+        if isinstance(node, ast.Temporal) and node.op == "F":
+            discs = goal_discs(node.operand, xy, points)
+            if discs:
+                return discs[0][0]
+            box = _first_box(node.operand, xy)
+            if box is not None:
+                return box
+    return None
+
+
+def _first_box(formula: Any, xy: tuple[str, str]) -> tuple[float, float] | None:
+    """The centre of the first conjunction of bounds on both position signals found in ``formula``."""
+    for node in _walk(formula):
+        if isinstance(node, ast.And):
+            ends: dict[tuple[str, str], float] = {}
+            for part in _conjuncts(node):
+                bound = _bound(part, xy)
+                if bound is not None:
+                    ends[bound[:2]] = bound[2]
+            if all((n, side) in ends for n in xy for side in ("lo", "hi")):
+                return tuple((ends[(n, "lo")] + ends[(n, "hi")]) / 2 for n in xy)  # type: ignore[return-value]
+    return None
+
+
+def _conjuncts(f: Any) -> list[Any]:
+    return _conjuncts(f.left) + _conjuncts(f.right) if isinstance(f, ast.And) else [f]
+
+
+def _bound(c: Any, xy: tuple[str, str]) -> tuple[str, str, float] | None:
+    """(signal, "lo" | "hi", value) of ``s >= v``, ``s <= v`` (or mirrored) on a position signal."""
+    if not isinstance(c, ast.Compare) or c.op not in ("<", "<=", ">", ">="):
+        return None
+    if isinstance(c.left, ast.Name) and c.left.name in xy and isinstance(c.right, ast.Num):
+        return c.left.name, ("lo" if c.op in (">", ">=") else "hi"), float(c.right.value)
+    if isinstance(c.right, ast.Name) and c.right.name in xy and isinstance(c.left, ast.Num):
+        return c.right.name, ("hi" if c.op in (">", ">=") else "lo"), float(c.left.value)
+    return None

@@ -92,6 +92,15 @@ class Delaunay(Rule):
 
 
 @dataclass(frozen=True)
+class NoEdges(Rule):
+    """Nobody is connected (a scenario without [graph]: one agent, or a spec without spatial operators)."""
+
+    def adjacency(self, B: Any, positions: Array) -> Array:
+        d = distances(B, B.stop_gradient(positions))
+        return d < 0.0
+
+
+@dataclass(frozen=True)
 class AllOf(Rule):
     """Connected when every rule says so (the paper: ``Proximity(2) & Voronoi()``)."""
 

@@ -14,9 +14,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from strelc.agents.dynamics import team_positions
+from strelc.agents.dynamics import pick_controlled, place_controlled
 from strelc.agents.graphs import Rule, distances, edge_attributes
-from strelc.agents.signals import BUILTIN_SIGNALS, SignalSpec
+from strelc.agents.motion import MOTION_SIGNALS
+from strelc.agents.motion import signals as motion_signals
+from strelc.agents.signals import POSITION_SIGNALS, SignalSpec
 from strelc.backends import get_backend
 from strelc.diagnostics import StrelError
 from strelc.traces import Trace
@@ -32,11 +34,13 @@ class Rollout(Trace):
     """A :class:`Trace` (signals, attributes, adjacency, edges) plus the positions that made it.
 
     ``positions`` is (*batch, T, N, 2) with T = H + 1; ``controls`` are the admissible
-    (bounded) controls (*batch, H, n_controlled, 2) the agents applied.
+    (bounded) controls (*batch, H, n_controlled, 2) the agents applied; ``states`` the controlled
+    agents' states (*batch, T, n_controlled, S).
     """
 
     positions: Any = None
     controls: Any = None
+    states: Any = None  # (*batch, T, nc, S): the controlled agents' states (positions, then velocity or heading)
 
     def as_trace(self) -> Trace:
         """The plain :class:`Trace` (for code that checks the exact type)."""
@@ -80,21 +84,36 @@ def rollout(scenario: Scenario, controls: Array, backend: Any = "numpy", initial
             raise StrelError(f"initial positions must have shape (*batch, {scenario.n_agents}, 2), "
                              f"got {q0n.shape}")
         q0 = B.asarray(q0n, like=controls)
+    dyn, ctrl = scenario.dynamics, scenario.controlled
     rest = None if scenario.initial_rest is None else B.asarray(scenario.initial_rest, like=controls)
-    positions = team_positions(B, scenario.dynamics, q0, controls, scenario.controlled, rest)
-    return trace_of(scenario, positions, B, controls=scenario.dynamics.admissible(B, controls))
+    states = dyn.states(B, dyn.initial_state(B, pick_controlled(B, q0, ctrl), rest), controls)  # (*batch, T, nc, S)
+    positions = place_controlled(B, q0, dyn.positions(states), ctrl)
+    return trace_of(scenario, positions, B, controls=dyn.admissible(B, controls), states=states)
 
 
-def trace_of(scenario: Scenario, positions: Array, backend: Any = "numpy", controls: Array | None = None) -> Rollout:
-    """The trace of given team positions (*batch, T, N, 2) under the scenario's graph and signals."""
+def trace_of(scenario: Scenario, positions: Array, backend: Any = "numpy", controls: Array | None = None,
+             states: Array | None = None) -> Rollout:
+    """The trace of given team positions (*batch, T, N, 2) under the scenario's graph and signals; ``states``
+    (*batch, T, nc, S), the controlled agents' states, give the motion signals (vx, vy, speed, heading)."""
+    B = get_backend(backend)
+    wanted = tuple(n for n in scenario.signals.builtin if n in MOTION_SIGNALS)
+    motion = None
+    if wanted:
+        if states is None:
+            raise StrelError(f"the signals {', '.join(wanted)} need the agents' states, not only their positions")
+        zeros = B.full_like(positions[..., 0, :, :1], 0.0)  # (*batch, N, 1): the others do not move
+        own = motion_signals(B, scenario.dynamics.model, states, wanted)
+        motion = {k: place_controlled(B, zeros, B.expand_dims(v, -1), scenario.controlled)[..., 0]
+                  for k, v in own.items()}
     return trace_from_positions(positions, scenario.graph, scenario.attribute_arrays, scenario.signals,
-                                scenario.edges, backend, controls=controls)
+                                scenario.edges, B, controls=controls, motion=motion, states=states)
 
 
 def trace_from_positions(positions: Array, graph: Rule, attributes: Mapping[str, Any] | None = None,
-                         signals: SignalSpec | Sequence[str] = BUILTIN_SIGNALS, edges: Sequence[str] = ("dist",),
+                         signals: SignalSpec | Sequence[str] = POSITION_SIGNALS, edges: Sequence[str] = ("dist",),
                          backend: Any = "numpy", points: Mapping[str, tuple[float, float]] | None = None,
-                         controls: Array | None = None) -> Rollout:
+                         controls: Array | None = None, motion: Mapping[str, Array] | None = None,
+                         states: Array | None = None) -> Rollout:
     """A monitorable trace of recorded positions (*batch, T, N, 2) and a graph rule, without a scenario.
 
     >>> tr = trace_from_positions(pos, Proximity(0.5), {"role": roles}, signals=("x", "y", "nearest"))
@@ -120,5 +139,7 @@ def trace_from_positions(positions: Array, graph: Rule, attributes: Mapping[str,
     if isinstance(signals, SignalSpec) and points:
         spec = SignalSpec(spec.builtin, {**spec.points, **points}, spec.nearest_beta)
     dist = distances(B, positions)
-    return Rollout(signals=spec.compute(B, positions, dist), attributes=labels, adjacency=graph.adjacency(B, positions),
-                   edges=edge_attributes(B, positions, tuple(edges), dist=dist), positions=positions, controls=controls)
+    return Rollout(signals=spec.compute(B, positions, dist, motion), attributes=labels,
+                   adjacency=graph.adjacency(B, positions),
+                   edges=edge_attributes(B, positions, tuple(edges), dist=dist),
+                   positions=positions, controls=controls, states=states)

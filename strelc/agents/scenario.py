@@ -18,17 +18,21 @@ from typing import Any
 
 import numpy as np
 
+from strelc.agents.costs import Cost, Limits, Target
 from strelc.agents.dynamics import BOUND_MODES, Bounds, Dynamics, get_model
-from strelc.agents.graphs import EDGE_ATTRIBUTES, AllOf, Delaunay, Proximity, Rule, Voronoi
-from strelc.agents.signals import BUILTIN_SIGNALS, SignalSpec
+from strelc.agents.graphs import EDGE_ATTRIBUTES, AllOf, Delaunay, NoEdges, Proximity, Rule, Voronoi
+from strelc.agents.motion import MOTION_SIGNALS, VELOCITY_MODELS, has_velocity, motion_signals
+from strelc.agents.signals import BUILTIN_SIGNALS, POSITION_SIGNALS, SignalSpec
 from strelc.diagnostics import Diagnostic, ScenarioError, StrelCheckError, StrelError
 from strelc.lower.config import SEMANTICS, Params
+from strelc.lower.ir import Escape, Reach
 from strelc.source import Source, Span
 from strelc.suggest import did_you_mean
 from strelc.tomlspan import code_only, locate
 
 Array = Any
-TOP_KEYS = ("name", "horizon", "spec", "semantics", "agents", "initial", "dynamics", "graph", "signals", "cost")
+TOP_KEYS = ("name", "horizon", "spec", "semantics", "agents", "initial", "dynamics", "graph", "signals", "cost",
+            "constraints", "synth")
 
 
 @dataclass(frozen=True)
@@ -100,12 +104,14 @@ class Scenario:
     signals: SignalSpec
     horizon: int
     params: Params = field(default_factory=Params)
-    gamma: float = 0.0
+    costs: Cost = field(default_factory=Cost)
+    limits: Limits = field(default_factory=Limits)
     spec_file: Path | None = None
     spec_name: str | None = None
     spec_params: Mapping[str, float] = field(default_factory=dict)  # a parametric spec's values ([spec.params])
     sampler: Sampler | None = None
     headings: np.ndarray | None = None
+    velocities: np.ndarray | None = None  # (n_controlled, 2) initial velocities (models with one); None: zeros
     path: Path | None = None
     search_box: tuple[tuple[float, float], tuple[float, float]] = ((-1.0, -1.0), (1.0, 1.0))  # (lo, hi) per component
     _monitors: dict[tuple[str, tuple[tuple[str, Any], ...]], Any] = field(default_factory=dict, repr=False,
@@ -138,6 +144,8 @@ class Scenario:
         zeros (:meth:`strelc.agents.dynamics.Dynamics.initial_state`): the unicycle's headings."""
         if self.headings is not None and self.dynamics.model == "unicycle":
             return np.asarray(self.headings, dtype=np.float64)[:, None]
+        if self.velocities is not None and has_velocity(self.dynamics.model):
+            return np.asarray(self.velocities, dtype=np.float64)
         return None
 
     def initial_state(self, B: Any, initial: Array) -> Array:
@@ -174,16 +182,27 @@ class Scenario:
         return {"semantics": p.semantics, "beta": p.beta, "rho_max": p.rho_max, "k_d": p.k_d, "k_R": p.k_R,
                 "k_ag": p.k_ag, "route_count": p.route_count}
 
-    def cost(self, controls: Array, backend: Any = None) -> Array:
-        """gamma * sum_k sum_l ||u_l[k]||^2 of the admissible controls (*batch,), in the controls' array
-        library unless ``backend`` is named (a torch tensor keeps its graph)."""
+    @property
+    def gamma(self) -> float:
+        """The control cost's weight (the paper's gamma, ``[cost] control``)."""
+        return self.costs.control
+
+    def cost(self, controls: Array, backend: Any = None, states: Array | None = None,
+             initial: Array | None = None) -> Array:
+        """The ``[cost]`` of the admissible controls (*batch,): control, velocity, position and terminal
+        terms (:mod:`strelc.agents.costs`), in the controls' array library unless ``backend`` is named (a
+        torch tensor keeps its graph).  The state terms read ``states`` (*batch, H+1, nc, S) (a rollout's),
+        or roll the controlled agents out from ``initial`` (default: the scenario's)."""
         from strelc.backends import backend_of, get_backend
 
         B = get_backend(backend or backend_of(controls))
         if isinstance(controls, list | tuple):
             controls = np.asarray(controls, dtype=np.float64)
         u = self.dynamics.admissible(B, controls)
-        return self.gamma * B.sum(B.sum(B.sum(u * u, axis=-1), axis=-1), axis=-1)
+        if states is None and self.costs.needs_states:
+            q0 = B.asarray(np.asarray(self.initial if initial is None else initial, dtype=np.float64), like=u)
+            states = self.dynamics.states(B, self.initial_state(B, q0), controls)
+        return self.costs(B, self.dynamics.model, u, states)
 
     def _where(self) -> str:
         return str(self.path) if self.path else self.name
@@ -379,7 +398,7 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
     # agents
     agents = r.table(data, "agents", ("count", "controlled", "attributes"), required=True)
     n = r.integer(agents, "count", "agents.count", default=None, minimum=1)
-    initial = r.table(data, "initial", ("positions", "random"), required=True)
+    initial = r.table(data, "initial", ("positions", "velocities", "random"), required=True)
     fixed = None
     if "positions" in initial:
         fixed = r.points(initial["positions"], "initial.positions", n)
@@ -448,6 +467,12 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
     else:
         bounds_obj = None if model_spec.bounds is None else Bounds(model_spec.bounds.lo, model_spec.bounds.hi, mode)  # type: ignore[arg-type]
     dt = r.number(dyn, "dt", "dynamics.dt", default=1.0, positive=True)
+    velocities = None
+    if "velocities" in initial:
+        if not has_velocity(model):
+            raise r.at("initial.velocities", f"the {model} model's state has no velocity (a first-order model: "
+                       f"only {', '.join(VELOCITY_MODELS)} starts with one)", near=("dynamics.model",))
+        velocities = r.points(initial["velocities"], "initial.velocities", len(controlled))
     headings = None
     if "headings" in dyn:
         if model != "unicycle":
@@ -459,32 +484,7 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
                          h)
         headings = np.asarray(h, dtype=np.float64)
 
-    # graph
-    graph = r.table(data, "graph", ("rules", "edges"), required=True)
-    rules_raw = graph.get("rules")
-    if not isinstance(rules_raw, list) or not rules_raw:
-        raise r.fail("graph.rules", "a non-empty list of rules like {kind = \"proximity\", radius = 2.0}", rules_raw)
-    rules = [_rule(r, x, f"graph.rules[{i}]") for i, x in enumerate(rules_raw)]
-    rule: Rule = rules[0] if len(rules) == 1 else AllOf(tuple(rules))
-    edges = graph.get("edges", ["dist"])
-    if not isinstance(edges, list) or not all(isinstance(e, str) and e in EDGE_ATTRIBUTES for e in edges):
-        raise r.fail("graph.edges", f"a list of edge attributes among {', '.join(EDGE_ATTRIBUTES)}", edges)
-
-    # signals
-    sig = r.table(data, "signals", ("builtin", "points", "nearest_beta"))
-    builtin = sig.get("builtin", list(BUILTIN_SIGNALS))
-    if not isinstance(builtin, list) or not all(isinstance(s, str) and s in BUILTIN_SIGNALS for s in builtin):
-        raise r.fail("signals.builtin", f"a list of signal names among {', '.join(BUILTIN_SIGNALS)}", builtin)
-    pts_raw = r.table(data, "signals.points", tuple(_dig(data, "signals.points") or ()))
-    points: dict[str, tuple[float, float]] = {}
-    for k, v in pts_raw.items():
-        if k in BUILTIN_SIGNALS:
-            raise r.fail(f"signals.points.{k}", "a name that is not a built-in signal")
-        xy = r.points([v], f"signals.points.{k}")[0]
-        points[k] = (float(xy[0]), float(xy[1]))
-    nearest_beta = r.number(sig, "nearest_beta", "signals.nearest_beta", default=None, positive=True)
-
-    # spec and semantics
+    # spec and semantics (first: what the spec reads decides the defaults of [graph] and [signals])
     spec = r.table(data, "spec", ("file", "name", "params"))
     spec_file = None
     if "file" in spec:
@@ -499,6 +499,7 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
     for k, v in spec_params.items():
         if not _num(v):
             raise r.fail(f"spec.params.{k}", "a number (the value of the spec's parameter)", v)
+    reads = None if spec_file is None else _read_spec(r, spec_file, spec_name, spec_params)
     sem = r.table(data, "semantics", ("name", "beta", "rho_max", "k_d", "k_R", "k_ag", "route_count"))
     try:
         params = Params(
@@ -514,31 +515,127 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
         raise
     except StrelError as e:
         raise file_error(file, f"[semantics] {e.message}") from e
-    cost = r.table(data, "cost", ("gamma",))
-    gamma = r.number(cost, "gamma", "cost.gamma", default=0.0)
-    if gamma < 0:
-        raise r.fail("cost.gamma", "a number >= 0", gamma)
+
+    # graph: optional for one agent or a spec without spatial operators (then no agent is connected)
+    spatial = reads is None or any(isinstance(x, Reach | Escape) for x in reads[1].nodes)
+    if "graph" not in data and (n == 1 or not spatial):
+        rule: Rule = NoEdges()
+        edges: list[str] = list(reads[1].edge_functions()) if reads is not None else []
+    else:
+        graph = r.table(data, "graph", ("rules", "edges"), required=True)
+        rules_raw = graph.get("rules")
+        if not isinstance(rules_raw, list) or not rules_raw:
+            raise r.fail("graph.rules", "a non-empty list of rules like {kind = \"proximity\", radius = 2.0}",
+                         rules_raw)
+        rules = [_rule(r, x, f"graph.rules[{i}]") for i, x in enumerate(rules_raw)]
+        rule = rules[0] if len(rules) == 1 else AllOf(tuple(rules))
+        edges = graph.get("edges", ["dist"])
+        if not isinstance(edges, list) or not all(isinstance(e, str) and e in EDGE_ATTRIBUTES for e in edges):
+            raise r.fail("graph.edges", f"a list of edge attributes among {', '.join(EDGE_ATTRIBUTES)}", edges)
+
+    # signals: the built-in ones default to what the spec reads
+    sig = r.table(data, "signals", ("builtin", "points", "nearest_beta"))
+    if "builtin" in sig:
+        builtin = sig["builtin"]
+    elif reads is not None:
+        builtin = [x for x in reads[1].signals() if x in BUILTIN_SIGNALS]
+    else:
+        builtin = [x for x in POSITION_SIGNALS if n > 1 or x != "nearest"]
+    if not isinstance(builtin, list) or not all(isinstance(s, str) and s in BUILTIN_SIGNALS for s in builtin):
+        raise r.fail("signals.builtin", f"a list of signal names among {', '.join(BUILTIN_SIGNALS)}", builtin)
+    for x in builtin:
+        if x in MOTION_SIGNALS and x not in motion_signals(model):
+            has = ", ".join(motion_signals(model)) or "none"
+            raise r.at("signals.builtin", f"signal '{x}' needs a model whose state has it; the {model} model's "
+                       f"state gives {has}", near=("dynamics.model", "spec.file"))
+        if x == "nearest" and n < 2:
+            raise r.at("signals.builtin", "signal 'nearest' needs at least two agents", near=("spec.file",))
+    pts_raw = r.table(data, "signals.points", tuple(_dig(data, "signals.points") or ()))
+    points: dict[str, tuple[float, float]] = {}
+    for k, v in pts_raw.items():
+        if k in BUILTIN_SIGNALS:
+            raise r.fail(f"signals.points.{k}", "a name that is not a built-in signal")
+        xy = r.points([v], f"signals.points.{k}")[0]
+        points[k] = (float(xy[0]), float(xy[1]))
+    nearest_beta = r.number(sig, "nearest_beta", "signals.nearest_beta", default=None, positive=True)
+
+    costs = _cost(r, data, model)
+    limits = _limits(r, data, model)
+    synth = r.table(data, "synth", ("search_box",))
+    search = ((-1.0, -1.0), (1.0, 1.0))
+    if "search_box" in synth:
+        box = _box2(synth["search_box"])
+        if box is None:
+            raise r.fail("synth.search_box", "[lo, hi] with lo < hi for both components, or [[lo1, hi1], [lo2, hi2]]",
+                         synth["search_box"])
+        search = box
 
     signals = SignalSpec(tuple(builtin), points, nearest_beta)
-    if spec_file is not None:
-        _check_spec_inputs(r, spec_file, spec_name, spec_params, signals, tuple(edges), attributes)
+    if reads is not None:
+        _check_spec_inputs(r, reads, signals, tuple(edges), attributes)
 
     return Scenario(name=name, n_agents=n, attributes=attributes, controlled=controlled, initial=fixed,
                     dynamics=Dynamics(model, bounds_obj, dt), graph=rule, edges=tuple(edges),
-                    signals=signals, horizon=horizon, params=params,
-                    gamma=gamma, spec_file=spec_file, spec_name=spec_name, spec_params=spec_params, sampler=sampler,
-                    headings=headings,
-                    path=path)
+                    signals=signals, horizon=horizon, params=params, costs=costs, limits=limits,
+                    spec_file=spec_file, spec_name=spec_name, spec_params=spec_params, sampler=sampler,
+                    headings=headings, velocities=velocities, path=path, search_box=search)
 
 
-def _check_spec_inputs(r: _Reader, spec_file: Path, spec_name: str | None, spec_params: Mapping[str, float],
-                       signals: SignalSpec,
-                       edges: tuple[str, ...], attributes: Mapping[str, tuple[str, ...]]) -> None:
-    """The scenario computes every signal, edge attribute and attribute its spec reads.
+def _cost(r: _Reader, data: Mapping[str, Any], model: str) -> Cost:
+    """[cost]: every weight >= 0; a velocity term only for a model whose state has a velocity."""
+    cost = r.table(data, "cost", ("control", "gamma", "velocity", "position", "terminal"))
+    if "control" in cost and "gamma" in cost:
+        raise r.at("cost.gamma", "give the control weight once (gamma is another name for control)")
+    key = "gamma" if "gamma" in cost else "control"
 
-    Checked at load, so that a missing ``signals.points`` entry fails here, at the TOML key,
-    and not at the first ``--robustness`` or optimisation run as ``missing signal/...``.
-    """
+    def weight(raw: Any, full: str) -> float:
+        if isinstance(raw, bool) or not isinstance(raw, int | float) or not raw >= 0:
+            raise r.fail(full, "a weight >= 0", raw)
+        return float(raw)
+
+    control = weight(cost[key], f"cost.{key}") if key in cost else 0.0
+    vel = weight(cost["velocity"], "cost.velocity") if "velocity" in cost else 0.0
+    if vel and not has_velocity(model):
+        raise r.at("cost.velocity", f"the {model} model's state has no velocity (only "
+                   f"{', '.join(VELOCITY_MODELS)} has one)", near=("dynamics.model",))
+    targets: dict[str, Target] = {}
+    for term in ("position", "terminal"):
+        if term not in cost:
+            continue
+        raw = cost[term]
+        if not isinstance(raw, dict) or set(raw) - {"weight", "target"} or "weight" not in raw:
+            raise r.fail(f"cost.{term}", "{ weight = W, target = [x, y] }", raw)
+        w = weight(raw["weight"], f"cost.{term}.weight")
+        t = r.points([raw.get("target", [0.0, 0.0])], f"cost.{term}.target")[0]
+        targets[term] = Target(w, (float(t[0]), float(t[1])))
+    return Cost(control, vel, targets.get("position"), targets.get("terminal"))
+
+
+def _limits(r: _Reader, data: Mapping[str, Any], model: str) -> Limits:
+    """[constraints]: a position box with lo <= hi, a positive speed bound on a model with a velocity."""
+    con = r.table(data, "constraints", ("position", "speed"))
+    box = None
+    if "position" in con:
+        raw = con["position"]
+        ok = isinstance(raw, list) and len(raw) == 2 and all(
+            isinstance(b, list) and len(b) == 2 and all(_num(c) for c in b) for b in raw)
+        if not ok:
+            raise r.fail("constraints.position", "[[xmin, xmax], [ymin, ymax]]", raw)
+        if any(b[0] > b[1] for b in raw):
+            raise r.at("constraints.position", f"an empty box: a lower end above its upper end in {raw}")
+        box = ((float(raw[0][0]), float(raw[0][1])), (float(raw[1][0]), float(raw[1][1])))
+    speed = None
+    if "speed" in con:
+        speed = r.number(con, "speed", "constraints.speed", positive=True)
+        if not has_velocity(model):
+            raise r.at("constraints.speed", f"the {model} model's state has no velocity (only "
+                       f"{', '.join(VELOCITY_MODELS)} has one)", near=("dynamics.model",))
+    return Limits(box, speed)
+
+
+def _read_spec(r: _Reader, spec_file: Path, spec_name: str | None, spec_params: Mapping[str, float]
+               ) -> tuple[str, Any]:
+    """The chosen spec's name and lowered graph (what it reads), errors at the [spec] keys."""
     from strelc.checker import load
     from strelc.lower.lower import lower_spec
 
@@ -552,8 +649,18 @@ def _check_spec_inputs(r: _Reader, spec_file: Path, spec_name: str | None, spec_
         raise
     except StrelError as e:  # a parameter missing, unknown or ill-typed: at the key
         raise r.at("spec.params", str(e).split("error: ", 1)[-1], near=("spec.file",)) from None
-    graph = lower_spec(chosen, program.decls)
-    which = f"spec '{chosen.name}'"
+    return chosen.name, lower_spec(chosen, program.decls)
+
+
+def _check_spec_inputs(r: _Reader, reads: tuple[str, Any], signals: SignalSpec, edges: tuple[str, ...],
+                       attributes: Mapping[str, tuple[str, ...]]) -> None:
+    """The scenario computes every signal, edge attribute and attribute its spec reads.
+
+    Checked at load, so that a missing ``signals.points`` entry fails here, at the TOML key,
+    and not at the first ``--robustness`` or optimisation run as ``missing signal/...``.
+    """
+    name, graph = reads
+    which = f"spec '{name}'"
     made = (*signals.builtin, *signals.points)
     for name in graph.signals():
         if name in made:
@@ -587,15 +694,24 @@ def _num(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool)
 
 
-def _bounds(r: _Reader, raw: Any, mode: str) -> Bounds | None:
-    if raw is False:
-        return None
+def _box2(raw: Any) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """((lo1, lo2), (hi1, hi2)) of ``[lo, hi]`` (both components) or ``[[lo1, hi1], [lo2, hi2]]``, lo < hi."""
     if isinstance(raw, list) and len(raw) == 2 and all(_num(x) for x in raw) and raw[0] < raw[1]:
-        return Bounds((float(raw[0]),) * 2, (float(raw[1]),) * 2, mode)  # type: ignore[arg-type]
+        return (float(raw[0]), float(raw[0])), (float(raw[1]), float(raw[1]))
     if (isinstance(raw, list) and len(raw) == 2 and all(isinstance(b, list) and len(b) == 2 and all(_num(x) for x in b)
                                                         and b[0] < b[1] for b in raw)):
-        return Bounds((float(raw[0][0]), float(raw[1][0])), (float(raw[0][1]), float(raw[1][1])), mode)  # type: ignore[arg-type]
-    raise r.fail("dynamics.bounds", "[lo, hi] for both components, [[lo1, hi1], [lo2, hi2]], or false", raw)
+        return (float(raw[0][0]), float(raw[1][0])), (float(raw[0][1]), float(raw[1][1]))
+    return None
+
+
+def _bounds(r: _Reader, raw: Any, mode: str) -> Bounds | None:
+    if raw is False or raw == "none":
+        return None
+    box = _box2(raw)
+    if box is None:
+        raise r.fail("dynamics.bounds", "[lo, hi] for both components, [[lo1, hi1], [lo2, hi2]], or \"none\" "
+                     "(unbounded controls)", raw)
+    return Bounds(box[0], box[1], mode)  # type: ignore[arg-type]
 
 
 def _rule(r: _Reader, raw: Any, full: str) -> Rule:

@@ -9,7 +9,11 @@ Every signal is (*batch, T, N) and differentiable in the positions:
   ``nearest_beta=None`` it is the exact min (differentiable almost everywhere; the gradient
   goes to the closest pair, like any max/min in the robustness); with a temperature beta
   it is the soft-min -1/beta log sum_j exp(-beta d_ij), a lower bound within ln(N-1)/beta.
-  It needs at least two agents.
+  It needs at least two agents;
+* ``vx``, ``vy``, ``speed``, ``heading``: the motion the model's state carries
+  (:mod:`strelc.agents.motion`: velocity and speed for the double integrator, heading for it
+  and the unicycle), zero for the agents that are not controlled.  They come from the states of
+  a rollout, not from positions alone.
 """
 
 from __future__ import annotations
@@ -21,17 +25,19 @@ from typing import Any
 import numpy as np
 
 from strelc.agents.graphs import distances, eye_like
+from strelc.agents.motion import MOTION_SIGNALS
 from strelc.diagnostics import StrelError
 
 Array = Any
-BUILTIN_SIGNALS: tuple[str, ...] = ("x", "y", "nearest")
+BUILTIN_SIGNALS: tuple[str, ...] = ("x", "y", "nearest", *MOTION_SIGNALS)
+POSITION_SIGNALS: tuple[str, ...] = ("x", "y", "nearest")  # what positions alone give (the default set before)
 
 
 @dataclass(frozen=True)
 class SignalSpec:
     """Which signals a rollout computes: built-in names plus named distances to points."""
 
-    builtin: tuple[str, ...] = BUILTIN_SIGNALS
+    builtin: tuple[str, ...] = POSITION_SIGNALS
     points: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     nearest_beta: float | None = None
 
@@ -50,11 +56,17 @@ class SignalSpec:
     def names(self) -> tuple[str, ...]:
         return tuple(self.builtin) + tuple(self.points)
 
-    def compute(self, B: Any, positions: Array, dist: Array | None = None) -> dict[str, Array]:
-        """The signals of ``positions`` (*batch, T, N, 2); ``dist`` reuses pairwise distances."""
+    def compute(self, B: Any, positions: Array, dist: Array | None = None,
+                motion: Mapping[str, Array] | None = None) -> dict[str, Array]:
+        """The signals of ``positions`` (*batch, T, N, 2); ``dist`` reuses pairwise distances; ``motion``
+        holds the motion signals (*batch, T, N) when the spec reads any."""
         out: dict[str, Array] = {}
         for name in self.builtin:
-            if name == "x":
+            if name in MOTION_SIGNALS:
+                if motion is None or name not in motion:
+                    raise StrelError(f"the signal '{name}' needs the agents' states (a rollout), not only positions")
+                out[name] = motion[name]
+            elif name == "x":
                 out[name] = positions[..., 0]
             elif name == "y":
                 out[name] = positions[..., 1]

@@ -23,8 +23,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", default="pso+sqp", metavar="|".join(METHODS),
                    help="optimiser (default: pso+sqp, the paper's two-stage method)")
     p.add_argument("--seed", type=int, default=None,
-                   help="draw the initial state from the scenario's [initial.random] sampler with this seed "
-                        "(also seeds the optimiser); without it the fixed initial positions are used")
+                   help="draw the initial state from the scenario's [initial.random] sampler with this seed, when it "
+                        "has one (otherwise the fixed start is kept); also the optimiser's seed by default")
+    p.add_argument("--optimizer-seed", type=int, default=None, metavar="N",
+                   help="seed of the optimiser's randomness (PSO's swarm, --start random); default: --seed")
+    p.add_argument("--start", choices=("zero", "heading", "random"), default=None,
+                   help="where sqp, scp and lbfgs start: zero controls (default), straight lines towards the goal "
+                        "region the spec states, or a draw from the search box")
     p.add_argument("--backend", choices=("jax", "torch"), default="jax", help="autodiff backend (default: jax)")
     p.add_argument("--particles", type=int, default=None, help="PSO swarm size (default: 64)")
     p.add_argument("--iterations", type=int, default=None, help="iterations of the (first-stage) method")
@@ -66,13 +71,19 @@ def run(args: argparse.Namespace) -> int:
     from strelc.agents.scenario import load_scenario
     from strelc.synth import METHODS, Problem, get_method, solve
     from strelc.synth.problem import SynthError
+    from strelc.synth.starts import start_point
     from strelc.traces import atomic_write, save_npz
 
     if args.method not in METHODS:
         raise SynthError(f"unknown method '{args.method}' (expected one of: {', '.join(METHODS)})")
+    if args.start is not None and args.method not in ("sqp", "scp", "lbfgs"):
+        raise SynthError(f"--start applies to sqp, scp and lbfgs, not to {args.method} (PSO draws its own swarm)")
     scenario = load_scenario(args.scenario)
-    problem = Problem.from_scenario(scenario, seed=args.seed, backend=args.backend)
+    draw = args.seed is not None and scenario.sampler is not None
+    problem = Problem.from_scenario(scenario, seed=args.seed if draw else None, backend=args.backend)
+    opt_seed = args.optimizer_seed if args.optimizer_seed is not None else args.seed
     opt = get_method(args.method, **_options(args))
+    x0 = None if args.start is None else start_point(problem, args.start, opt_seed)
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -85,19 +96,26 @@ def run(args: argparse.Namespace) -> int:
               "(compiling ...)", file=sys.stderr)
     bar, callback = _progress(opt, quiet)
     try:
-        result = solve(problem, opt, seed=args.seed, callback=callback)
+        result = solve(problem, opt, seed=opt_seed, callback=callback, x0=x0)
     finally:
         if bar is not None:
             bar.close()
 
     verdict = "satisfied" if result.satisfied else "NOT satisfied"
+    if scenario.limits:
+        verdict += ("; constraints hold" if result.constraints_satisfied
+                    else f"; constraints VIOLATED (by {result.constraint_violation:.3g})")
     start = "fixed start" if result.seed is None else f"seed {result.seed}"
+    if opt_seed is not None and opt_seed != result.seed:
+        start += f", optimiser seed {opt_seed}"
     print(f"{scenario.name} [{result.method}, {start}]: {verdict}; robustness {fixed(result.robustness)} "
           f"(smooth), {fixed(result.exact_robustness)} (exact); cost {fixed(result.cost)}; {result.seconds:.3f} s "
           f"(+ {result.compile_seconds:.1f} s compile)")
     summary = result.summary() | {"scenario": str(scenario.path), "backend": args.backend,
-                                  "initial": problem.initial.tolist()}
-    atomic_write(out / "controls.npz", lambda f: np.savez(f, controls=result.controls, initial=problem.initial))
+                                  "initial": problem.initial.tolist(), "optimizer_seed": opt_seed,
+                                  "start": args.start or "zero"}
+    atomic_write(out / "controls.npz", lambda f: np.savez(f, controls=result.controls, initial=problem.initial,
+                                                          states=np.asarray(result.trace.states)))
     save_npz(out / "trace.npz", result.trace.as_trace())
     if not args.no_plot:
         _plot(scenario, result, problem.initial, out / "trajectory.png")

@@ -19,6 +19,7 @@ import math
 import time
 import weakref
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -26,6 +27,9 @@ import numpy as np
 from strelc.checker.horizon import unbounded_future
 from strelc.synth.errors import SynthError, non_finite
 from strelc.synth.optimize import Constraint, FunctionProblem, OptimizeResult, result_at
+from strelc.synth.states import StateMap
+from strelc.synth.states import constraints as state_constraints
+from strelc.synth.states import quadratic as state_quadratic
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
@@ -65,7 +69,7 @@ class Objective:
         s = self.scenario
         r = s.rollout(u, backend=self._B, initial=q0)
         team = self.monitor.robustness(r.signals, s.attribute_arrays, r.adjacency, r.edges).team
-        return team[..., 0] - s.cost(u, backend=self._B)
+        return team[..., 0] - s.cost(u, backend=self._B, states=r.states)
 
     def _timed(self, kind: str, size: int, run: Any) -> Any:
         """Run ``run()``; the first call per (kind, batch size) counts as compile time."""
@@ -214,10 +218,15 @@ class Problem(Decisions):
     def _box(self, i: int) -> np.ndarray:
         return np.broadcast_to(control_box(self.scenario)[i], self.shape).ravel().copy()
 
-    @property
+    @cached_property
+    def state_map(self) -> StateMap:
+        """Decision -> the controlled agents' states (affine for linear models, else through jax)."""
+        return StateMap(self)
+
+    @cached_property
     def constraints(self) -> tuple[Constraint, ...]:
-        """The scenario's ``[constraints]`` on the controlled agents' trajectory."""
-        return ()
+        """The scenario's ``[constraints]`` on the controlled agents' trajectory (:mod:`strelc.synth.states`)."""
+        return state_constraints(self, self.state_map)
 
     @property
     def penalty(self) -> float:
@@ -274,15 +283,11 @@ class Problem(Decisions):
         x = np.asarray(x, dtype=np.float64)
         return result_at(self, method, x, float("nan"), [-h for h in history or []], iterations, **info)
 
-    @property
+    @cached_property
     def quadratic(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """(L, c) with the loss's cost term exactly ||L x + c||^2 (the control cost on clip bounds or none),
-        or None (SCP then linearises the whole loss)."""
-        s = self.scenario
-        b = s.dynamics.bounds
-        if s.gamma <= 0 or (b is not None and b.mode != "clip"):
-            return None
-        return math.sqrt(s.gamma) * np.eye(self.dim), np.zeros(self.dim)
+        """(L, c) with the loss's cost term exactly ||L x + c||^2 inside the box, or None (SCP then
+        linearises the whole loss); see :func:`strelc.synth.states.quadratic`."""
+        return state_quadratic(self, self.state_map)
 
 
 def check_scenario(scenario: Scenario) -> None:

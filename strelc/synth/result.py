@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from strelc.synth.problem import Problem
 
 EPS_MIN = 0.001  # the paper's eps_min: a run is kept (smooth success) when rho~_c >= eps_min
+CONSTRAINT_TOL = 1e-6  # a constraint holds on a trace when violated by at most this (a distance)
 __all__ = ["EPS_MIN", "Progress", "Result", "evaluate", "lift", "team_values"]
 
 
@@ -42,6 +43,8 @@ class Result:
     evaluations: int
     history: list[float] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
+    constraints_satisfied: bool = True  # the scenario's [constraints] hold on the trace (within CONSTRAINT_TOL)
+    constraint_violation: float = 0.0  # their largest violation on the trace (a distance)
 
     @property
     def smooth_success(self) -> bool:
@@ -58,6 +61,7 @@ class Result:
                 "smooth_success": self.smooth_success, "cost": self.cost, "objective": self.objective,
                 "seconds": self.seconds, "compile_seconds": self.compile_seconds, "iterations": self.iterations,
                 "evaluations": self.evaluations, "history": self.history,
+                "constraints_satisfied": self.constraints_satisfied, "constraint_violation": self.constraint_violation,
                 **{k: v for k, v in self.info.items() if isinstance(v, int | float | str | bool)}}
         return {k: json_ready(v) if isinstance(v, float | list) else v for k, v in out.items()}
 
@@ -83,11 +87,13 @@ def evaluate(problem: Problem, x: np.ndarray, method: str, history: list[float],
     u = s.dynamics.admissible(_np(), problem.controls(x))
     trace = s.rollout(u, backend="numpy", initial=problem.initial)
     smooth, exact, verdict = team_values(s, trace)
-    cost = float(s.cost(u))
+    cost = float(s.cost(u, states=trace.states))
+    worst = s.limits.violation(s.dynamics.model, trace.states) if s.limits else 0.0
     return Result(method=method, seed=problem.seed, controls=np.asarray(u), trace=trace, robustness=smooth,
                   exact_robustness=exact, satisfied=verdict, cost=cost, objective=smooth - cost, seconds=seconds,
                   compile_seconds=problem.objective.compile_seconds, iterations=iterations,
-                  evaluations=problem.evaluations, history=[float(h) for h in history], info=info)
+                  evaluations=problem.evaluations, history=[float(h) for h in history], info=info,
+                  constraints_satisfied=worst <= CONSTRAINT_TOL, constraint_violation=worst)
 
 
 def _np() -> Any:

@@ -1,0 +1,101 @@
+"""The control problems of docs/agents.md: state costs, unbounded controls, initial velocities, constraints
+that bind (checked on the written trace), one agent without a [graph]."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from strelc.agents import load_scenario
+from strelc.cli import main
+from strelc.synth import Problem, solve
+
+pytest.importorskip("jax")
+
+SPEC = "signal x, y;\nspec far = F[6, 6] (x + y >= 5);\n"
+SCENARIO = """horizon = 6
+[spec]
+file = "far.strel"
+[agents]
+count = 1
+[initial]
+positions = [[0.0, 0.0]]
+velocities = [[0.0, 0.0]]
+[dynamics]
+model = "double_integrator"
+bounds = "none"
+[synth]
+search_box = [-1.0, 1.0]
+"""
+LIMITS = "[constraints]\nposition = [[-1.0, 10.0], [-1.0, 1.0]]\nspeed = 1.0\n"
+
+
+def _files(tmp_path: Path, limits: str = LIMITS) -> Path:
+    (tmp_path / "far.strel").write_text(SPEC)
+    f = tmp_path / "far.toml"
+    f.write_text(SCENARIO + limits)
+    return f
+
+
+@pytest.mark.parametrize("method", ["sqp", "scp", "pso+sqp"])
+def test_a_position_box_and_a_speed_limit_bind_on_the_written_trace(tmp_path: Path, method: str, capsys) -> None:  # type: ignore[no-untyped-def]
+    """max x6 + y6 with y <= 1 and |v| <= 1: the agent climbs to the box's top and runs at the speed limit.
+    Read back from trace.npz (the signals x, y; v_k = q_k+1 - q_k with dt = 1), not from the optimiser."""
+    out = tmp_path / method
+    assert main(["synth", str(_files(tmp_path)), "--method", method, "--seed", "0", "--out", str(out), "--quiet",
+                 "--no-plot"]) == 0
+    assert "satisfied; constraints hold" in capsys.readouterr().out
+    with np.load(out / "trace.npz") as z:
+        q = np.stack([z["signal/x"], z["signal/y"]], axis=-1)[:, 0]  # (T, 2) of the one agent
+    speeds = np.linalg.norm(np.diff(q, axis=0), axis=-1)
+    assert speeds.max() <= 1.0 + 1e-6 and speeds.max() >= 0.99  # the speed limit binds
+    assert q[:, 1].max() <= 1.0 + 1e-6 and q[:, 1].max() >= 0.99  # the box's top binds
+    assert q[-1].sum() > 5.0  # and the spec holds: x6 + y6 >= 5
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["constraints_satisfied"] is True and summary["satisfied"] is True
+    assert summary["seed"] is None and summary["optimizer_seed"] == 0  # a fixed start takes --seed for the optimiser
+    with np.load(out / "controls.npz") as z:
+        np.testing.assert_allclose(z["states"][:, 0, :2], q, atol=1e-12)
+        np.testing.assert_allclose(z["states"][:-1, 0, 2:], np.diff(q, axis=0), atol=1e-12)  # v_k = q_k+1 - q_k
+
+
+def test_without_the_constraints_the_same_problem_leaves_the_box(tmp_path: Path) -> None:
+    s = load_scenario(_files(tmp_path, limits=""))
+    r = solve(Problem.from_scenario(s), "sqp")
+    q = np.asarray(r.trace.positions)[:, 0]
+    assert q[:, 1].max() > 1.5 and np.linalg.norm(np.diff(q, axis=0), axis=-1).max() > 1.5
+    assert r.constraints_satisfied  # nothing to violate
+
+
+def test_the_pso_penalty_reports_a_violation_it_cannot_remove(tmp_path: Path) -> None:
+    """A speed limit of 0.1 cannot hold where the start already moves at 0.5: the result says so."""
+    f = _files(tmp_path, limits="[constraints]\nspeed = 0.1\n")
+    f.write_text(f.read_text().replace("velocities = [[0.0, 0.0]]", "velocities = [[0.5, 0.0]]"))
+    r = solve(Problem.from_scenario(load_scenario(f)), "sqp")
+    assert not r.constraints_satisfied and r.constraint_violation == pytest.approx(0.4, abs=1e-9)  # |v_0| - 0.1
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_heading_start_aims_at_the_goal_box_the_spec_states() -> None:
+    from strelc.synth.starts import start_point
+
+    s = load_scenario(ROOT / "examples" / "stl" / "reach_avoid.toml")
+    p = Problem.from_scenario(s)
+    u = p.controls(start_point(p, "heading"))
+    np.testing.assert_allclose(u[0, 0], (np.array([7.5, 8.5]) - [1.0, 2.0]) / 10)  # the goal box's centre in H steps
+    assert np.all(u[1:] == 0) and s.signals.builtin == ("x", "y")  # a double integrator holds the velocity
+    np.testing.assert_allclose(np.asarray(s.rollout(u).positions)[-1, 0], [1.0, 2.0] + 9 * u[0, 0])
+    assert np.all(start_point(p, "zero") == 0)
+    a, b = start_point(p, "random", seed=3), start_point(p, "random", seed=3)
+    assert np.array_equal(a, b) and np.all(np.abs(a) <= 1.0)
+
+
+def test_cli_start_is_for_local_methods(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    assert main(["synth", str(_files(tmp_path)), "--start", "heading", "--out", str(tmp_path / "o")]) == 1
+    assert capsys.readouterr().err.strip() == ("error: --start applies to sqp, scp and lbfgs, not to pso+sqp "
+                                               "(PSO draws its own swarm)")
