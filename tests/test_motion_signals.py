@@ -53,7 +53,7 @@ def test_motion_signals_have_exact_gradients(tmp_path: Path) -> None:
     s = load_scenario(_scenario(tmp_path))
     p = Problem.from_scenario(s)
     x = np.random.default_rng(0).uniform(-0.5, 0.5, p.dim)
-    f, g = p.f_and_grad(x)
+    _, g = p.f_and_grad(x)
     assert np.all(np.isfinite(g)) and np.any(g != 0)
     for i in range(p.dim):
         e = np.zeros(p.dim)
