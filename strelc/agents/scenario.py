@@ -634,8 +634,8 @@ def _limits(r: _Reader, data: Mapping[str, Any], model: str) -> Limits:
 
 
 def _read_spec(r: _Reader, spec_file: Path, spec_name: str | None, spec_params: Mapping[str, float]
-               ) -> tuple[str, Any]:
-    """The chosen spec's name and lowered graph (what it reads), errors at the [spec] keys."""
+               ) -> tuple[str, Any, Any, Path]:
+    """The chosen spec's name, lowered graph (what it reads), program and file; errors at the [spec] keys."""
     from strelc.checker import load
     from strelc.lower.lower import lower_spec
 
@@ -649,17 +649,17 @@ def _read_spec(r: _Reader, spec_file: Path, spec_name: str | None, spec_params: 
         raise
     except StrelError as e:  # a parameter missing, unknown or ill-typed: at the key
         raise r.at("spec.params", str(e).split("error: ", 1)[-1], near=("spec.file",)) from None
-    return chosen.name, lower_spec(chosen, program.decls)
+    return chosen.name, lower_spec(chosen, program.decls), program, spec_file
 
 
-def _check_spec_inputs(r: _Reader, reads: tuple[str, Any], signals: SignalSpec, edges: tuple[str, ...],
+def _check_spec_inputs(r: _Reader, reads: tuple[str, Any, Any, Path], signals: SignalSpec, edges: tuple[str, ...],
                        attributes: Mapping[str, tuple[str, ...]]) -> None:
     """The scenario computes every signal, edge attribute and attribute its spec reads.
 
     Checked at load, so that a missing ``signals.points`` entry fails here, at the TOML key,
     and not at the first ``--robustness`` or optimisation run as ``missing signal/...``.
     """
-    name, graph = reads
+    name, graph, program, spec_file = reads
     which = f"spec '{name}'"
     made = (*signals.builtin, *signals.points)
     for name in graph.signals():
