@@ -120,10 +120,10 @@ def test_lets_of_lists_each_use_for_the_lets_columns() -> None:
                                                   "apart(0.1)"]
 
 
-def test_export_to_moonlight_keeps_spec_references_and_refuses_parameters() -> None:
+def test_export_to_moonlight_keeps_spec_references_and_let_parameters() -> None:
     from strelc.interop import export_mls
 
     script = export_mls(strelc.check("signal x;\nspec a = F[0, 2] x > 0;\nspec b = a & x < 1;\n"))
     assert script.splitlines()[-1] == "formula b = (a & (x < 1));"
-    with pytest.raises(strelc.StrelError, match="uses a let with parameters"):
-        export_mls(strelc.check("signal x;\nlet near(d) = x < d;\nspec b = near(1);\n"))
+    script = export_mls(strelc.check("signal x;\nlet near(d) = x < d;\nspec b = near(1);\n"))
+    assert script.splitlines()[-2:] == ["formula near(real d) = (x < d);", "formula b = near(1);"]
