@@ -25,7 +25,7 @@ def add_semantics_arguments(p: argparse.ArgumentParser,
     p.add_argument("--param", dest="params", action="append", default=[], metavar="NAME=VALUE",
                    help="the value of a parameter of a parametric spec ('spec phi(LB, UB) = ...'); repeat it for "
                         "each parameter")
-    p.add_argument("--semantics", choices=SEMANTICS, default="robust")
+    p.add_argument("--semantics", choices=SEMANTICS, default=None, help="default: robust (or the scenario's)")
     p.add_argument("--beta", type=float, default=None, help="smooth max/min temperature (default: exact)")
     for flag, _, help_ in _FLOAT_PARAMS:
         p.add_argument(f"--{flag}", type=float, default=None, help=help_)
@@ -54,10 +54,25 @@ def chosen_specs(program: CheckedProgram, args: argparse.Namespace, every: bool 
 
 def semantics_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     """Keyword arguments for strelc.compile / Params: only the options the user gave."""
-    kw: dict[str, Any] = {"semantics": args.semantics, "beta": args.beta}
+    kw: dict[str, Any] = {"semantics": args.semantics or "robust", "beta": args.beta}
     for _, name, _ in _FLOAT_PARAMS:
         if getattr(args, name) is not None:
             kw[name] = getattr(args, name)
     if args.route_count is not None:
         kw["route_count"] = args.route_count
     return kw
+
+
+def scenario_defaults(args: argparse.Namespace, scenario: Any) -> None:
+    """The options not given on the command line from the scenario (its semantics, beta and
+    parameters; ``--exact``: beta unset, synth's exact value); its spec unless ``--spec``."""
+    p = scenario.params
+    if args.semantics is None:
+        args.semantics = p.semantics
+        if args.beta is None and not getattr(args, "exact", False):
+            args.beta = p.beta
+    for _, name, _ in _FLOAT_PARAMS:
+        if getattr(args, name) is None:
+            setattr(args, name, getattr(p, name))
+    if args.route_count is None:
+        args.route_count = p.route_count

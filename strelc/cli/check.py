@@ -14,7 +14,9 @@ HELP = "check STREL files and print the horizon of each spec"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("files", nargs="+", metavar="FILE", help="a .strel file ('-' reads standard input)")
+    parser.add_argument("files", nargs="+", metavar="FILE",
+                        help="a .strel file ('-' reads standard input), or a scenario .toml: the scenario and its "
+                             "spec checked together")
     parser.add_argument("--param", dest="params", action="append", default=[], metavar="NAME=VALUE",
                         help="bind the parametric specs that have this parameter (repeat it): their horizon is "
                              "printed for these values")
@@ -43,6 +45,9 @@ def run(args: argparse.Namespace) -> int:
     values = parse_assignments(args.params)
     status = 0
     for path in args.files:
+        if str(path).endswith(".toml"):
+            status = max(status, _check_scenario(path, len(args.files) > 1))
+            continue
         try:
             checked = load(path)
         except StrelError as e:
@@ -68,3 +73,25 @@ def run(args: argparse.Namespace) -> int:
         for spec in specs:
             print(prefix + describe(spec))
     return status
+
+
+def _check_scenario(path: str, prefixed: bool) -> int:
+    """A scenario and its spec together: what load_scenario checks (keys, labels, what the spec reads)
+    and what synth needs (a spec, controlled agents, a horizon covering the spec's)."""
+    from strelc.agents.scenario import load_scenario
+    from strelc.diagnostics import StrelError
+    from strelc.synth.problem import check_scenario
+
+    try:
+        scenario = load_scenario(path)
+        check_scenario(scenario)
+        spec = scenario.monitor("numpy").spec
+    except StrelError as e:
+        print(e.render(), file=sys.stderr)
+        return 1
+    p = scenario.params
+    semantics = p.semantics + ("" if p.beta is None else f", beta {p.beta:g}")
+    prefix = f"{path}: " if prefixed else ""
+    print(f"{prefix}scenario {scenario.name}: {scenario.n_agents} agents ({scenario.n_controlled} controlled), "
+          f"horizon {scenario.horizon}, {semantics}; {describe(spec)}")
+    return 0

@@ -38,6 +38,7 @@ def run(args: argparse.Namespace) -> int:
     from strelc.lower.lower import lower_spec
     from strelc.traces import atomic_write
 
+    args.semantics = args.semantics or "robust"
     program = load(args.spec)
     spec = chosen_specs(program, args, every=False)[0]
     if args.spec_name is None and len(program.specs) > 1:  # one module holds one spec: say which

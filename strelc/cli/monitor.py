@@ -19,9 +19,15 @@ HELP = "evaluate the specs of a file on a recorded trace (.npz) and print per-ag
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("spec", metavar="SPEC", help="a .strel file ('-' reads standard input)")
-    p.add_argument("trace", metavar="TRACE", help="a trace .npz (keys signal/<name>, attribute/<name>, adjacency, "
-                                                  "edge/<name>; see docs/traces.md)")
+    p.add_argument("spec", metavar="SPEC", nargs="?", help="a .strel file ('-' reads standard input); not with "
+                                                           "--scenario")
+    p.add_argument("trace", metavar="TRACE", nargs="?", help="a trace .npz (keys signal/<name>, attribute/<name>, "
+                                                             "adjacency, edge/<name>; see docs/traces.md)")
+    p.add_argument("--scenario", metavar="S.toml", default=None,
+                   help="take the spec, its parameters, the semantics and its parameters from this scenario (the "
+                        "values synth reports as smooth; options given here override them): "
+                        "strelc monitor --scenario S.toml TRACE")
+    p.add_argument("--exact", action="store_true", help="with --scenario: beta unset (synth's exact value)")
     add_semantics_arguments(p, spec_help="monitor only this spec (default: every spec of the file, in order); "
                                          "with --explain also a let")
     p.add_argument("--at", type=int, default=0, metavar="T", help="time step to report (default 0)")
@@ -52,11 +58,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from strelc.checker import load
     from strelc.diagnostics import StrelError
     from strelc.traces import atomic_write, load_npz
 
-    program = load(args.spec)
+    program = _program(args)
     if args.explain:
         from strelc.cli.explain import explain_specs
 
@@ -93,6 +98,38 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         atomic_write(args.out, lambda f: np.savez(f, **arrays))
     return 0
+
+
+def _program(args: argparse.Namespace) -> Any:
+    """The checked spec file: SPEC, or the scenario's (then the options it sets, and its spec)."""
+    from strelc.checker import load
+    from strelc.diagnostics import StrelError
+
+    if args.scenario is None:
+        if args.spec is None or args.trace is None:
+            raise StrelError("strelc monitor: give SPEC and TRACE, or --scenario S.toml TRACE")
+        if args.exact:
+            raise StrelError("strelc monitor: --exact applies to --scenario (without it beta is unset unless given)")
+        args.semantics = args.semantics or "robust"
+        return load(args.spec)
+    from strelc.agents.scenario import load_scenario
+    from strelc.cli._semantics import scenario_defaults
+
+    if args.trace is not None and args.spec is not None:
+        raise StrelError("strelc monitor: with --scenario give only TRACE (the spec is the scenario's)")
+    args.trace = args.trace or args.spec
+    if args.trace is None:
+        raise StrelError("strelc monitor: --scenario S.toml needs a TRACE")
+    scenario = load_scenario(args.scenario)
+    if scenario.spec_file is None:
+        raise StrelError(f"{args.scenario}: error: the scenario names no [spec] file")
+    scenario_defaults(args, scenario)
+    args.spec = str(scenario.spec_file)
+    if args.spec_name is None:
+        args.spec_name = scenario.spec_name or load(args.spec).specs[-1].name
+        given = {item.partition("=")[0].strip() for item in args.params}
+        args.params = [*(f"{k}={v!r}" for k, v in scenario.spec_params.items() if k not in given), *args.params]
+    return load(args.spec)
 
 
 def _evaluate(program: Any, spec: Any, trace: Any, args: argparse.Namespace) -> tuple[Any, Any]:
