@@ -4,6 +4,7 @@ disturbance stream apart from every start's."""
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -48,3 +49,13 @@ def test_a_starts_disturbance_is_no_other_starts_stream() -> None:
     key = np.random.SeedSequence(1_000_000, spawn_key=(seeds.DISTURBANCE,))
     assert np.array_equal(push, np.random.default_rng(key).standard_normal((5, 3, 2)))
     assert disturbance(1_000_000, 0.5, 5, 3) == pytest.approx(0.5 * push)
+
+
+def test_dagger_refuses_rounds_that_outgrow_the_relabel_seeds_before_any_work(tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    from strelc.learn.dagger import dagger
+    from strelc.learn.settings import DaggerSettings, TrainSettings
+
+    with pytest.raises(StrelError, match=r"2000 relabel starts from seed 3000000 leave the relabel seeds 2000000\.\."):
+        dagger(tmp_path / "ds", tmp_path / "m.pt", TrainSettings(dagger=DaggerSettings(rounds=501, starts=2000)))
+    assert not (tmp_path / "m.pt.dagger").exists()

@@ -177,6 +177,7 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
            callbacks: tuple[Any, ...] = (), finetune_callback: Any = None, restart: bool = False) -> dict[str, Any]:
     """Run the ``settings.dagger`` rounds (see the module doc); ``out`` gets the best round's model."""
     rounds = settings.dagger
+    seeds_.relabel_starts(rounds.rounds, rounds.starts)  # every round's starts fit the relabel seeds: fail before work
 
     from strelc.learn.controller import start_model, train_controller, tuned_train_settings
     from strelc.learn.generate import generate
