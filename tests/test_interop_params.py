@@ -111,3 +111,17 @@ def test_export_of_parametric_specs_round_trips() -> None:
     assert "formula p2(real th, real k) = ((near(th) & ((x > 0) reach (hop)[0, k] (y > th))) & " \
            "(eventually [0, 0.5] (x > 1)));" in script
     assert import_mls(script) == strelc.parse(text)
+
+
+def test_every_kind_of_name_is_renamed_at_its_uses() -> None:
+    mls = ("const let = 2;\nsignal { real in; real G; }\nspace { edges { real spec; } }\ndomain minmax;\n"
+           "formula U(real S) = (in > S) reach (spec)[0, let] (G > 0);\n"
+           "formula p = U(1) & somewhere (spec) [0, 1] (in > 0);\n")
+    imp = convert_mls(mls, "kw.mls")
+    assert format_program(imp.program) == (
+        "signal in_, G_;\nedge spec_;\nconst let_ = 2;\nlet U_(S_) = (in_ > S_) reach[spec_ <= let_] (G_ > 0);\n"
+        "spec p = U_(1) & somewhere[spec_ <= 1] (in_ > 0);\n")
+    assert dict(imp.renamed) == {"in": "in_", "G": "G_", "spec": "spec_", "let": "let_", "U": "U_", "S": "S_"}
+    assert [n.message for n in imp.notes][:2] == ["'in' is a strelc keyword: renamed 'in_'",
+                                                  "'G' is a strelc keyword: renamed 'G_'"]
+    strelc.check(imp.program)

@@ -247,12 +247,13 @@ class _Importer:
             if m.text != ">" or right.kind != "int" or int(right.text) != 0:
                 raise self.error(m.span, f"'{left.text}' passes an attribute label: strelc tests it only as "
                                  f"'{left.text} > 0'")
-            return ast.AttrTest(*self.label_signals[left.text], m.span)
+            attr, label = self.label_signals[left.text]
+            return ast.AttrTest(self.use(attr), label, m.span)
         for a, b in ((left, right), (right, left)):
-            if a.kind == "ref" and a.text in self.attributes:
-                labels = self.attributes[a.text]
+            if a.kind == "ref" and self.use(a.text) in self.attributes:
+                labels = self.attributes[self.use(a.text)]
                 if m.text == "==" and b.kind == "ref" and b.text in labels:
-                    return ast.AttrTest(a.text, b.text, m.span)
+                    return ast.AttrTest(self.use(a.text), b.text, m.span)
                 raise self.error(m.span, f"'{a.text}' is an attribute in strelc: it is tested only as "
                                  f"'{a.text} == label' with a label of {{{', '.join(labels)}}}")
         return ast.Compare(_REL[m.text], self.term(m.args[0]), self.term(m.args[1]), m.span)  # type: ignore[arg-type]
@@ -272,7 +273,7 @@ class _Importer:
                                  f"'{m.text} == code'")
             if m.text in self.label_signals:
                 raise self.error(sp, f"'{m.text}' passes an attribute label; strelc tests it only as '{m.text} > 0'")
-            if m.text in self.attributes:
+            if self.use(m.text) in self.attributes:
                 raise self.error(sp, f"'{m.text}' is an attribute in strelc; it is tested only as "
                                  f"'{m.text} == label'")
             raise self.error(sp, f"unknown name '{m.text}'" + (" (a formula, where a value is expected)"
@@ -351,7 +352,7 @@ class _Importer:
             self.note(iv.span, f"'{op}' names no distance: MoonLight's default, 1 per edge, is strelc's 'hops'")
         if dist is not None:
             d = _strip(dist)
-            if d.kind != "ref" or (d.text not in self.edges and d.text != HOP):
+            if d.kind != "ref" or (self.use(d.text) not in self.edges and d.text != HOP):
                 raise self.error(dist.span, "a distance must be an edge variable of the 'space' block (strelc "
                                  "distances are sums of one edge attribute)")
             fn = "hops" if d.text == HOP else self.use(d.text)
