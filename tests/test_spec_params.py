@@ -126,6 +126,8 @@ def test_one_compilation_serves_a_batched_sweep() -> None:
         m(tr)
     with pytest.raises(strelc.TraceError, match="'LB' is not an array parameter of this monitor"):
         m(tr, params={"th": 1.0, "LB": 2.0})
+    with pytest.raises(strelc.StrelError, match="the online monitor takes no array parameters"):
+        m.online()
 
 
 def _fd(m: strelc.lower.monitor.Monitor, tr: Trace, ths: np.ndarray, h: float = 1e-6) -> np.ndarray:

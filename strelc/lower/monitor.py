@@ -107,6 +107,9 @@ class Monitor:
         """This spec fed one time step at a time, in constant memory (:mod:`strelc.lower.online`)."""
         from strelc.lower.online import OnlineMonitor
 
+        if self.spec.arrays:
+            raise StrelError(f"spec '{self.spec.shown}': the online monitor takes no array parameters; compile it "
+                             f"with their values (params={{'{self.spec.arrays[0]}': ...}})")
         return OnlineMonitor(self, attributes)
 
     def robustness(self, signals: Mapping[str, Array], attributes: Mapping[str, Any], adjacency: Array,
