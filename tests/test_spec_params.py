@@ -30,6 +30,7 @@ def _trace(T: int = 6, N: int = 3, seed: int = 0) -> Trace:
 @pytest.mark.parametrize(("spec", "params", "written"), [
     ("phi", {"LB": 0, "UB": 2}, "G[0, 2] (x >= y)"),
     ("phi", {"LB": 1, "UB": 3.0}, "G[1, 3] (x >= y)"),
+    ("phi", {"LB": np.int64(1), "UB": np.float64(2)}, "G[1, 2] (x >= y)"),
     ("near", {"th": 0.25, "d": 1.5}, "a reach[dist <= 1.5] (x > 0.25)"),
     ("sweep", {"th": 0.5}, "F[0, 2] (x > 0.5) & G[0, 1] (y < 1)"),
 ])
@@ -62,6 +63,10 @@ def test_parameter_errors_name_the_spec_and_the_parameter() -> None:
         "<string>: error: spec 'phi' has no parameter 'K' (its parameters: LB, UB)"
     assert _error({"LB": 0, "UB": "two"}) == \
         "<string>: error: spec 'phi': parameter 'UB' must be a finite real number, got 'two'"
+    assert _error({"LB": True, "UB": 2}) == \
+        "<string>: error: spec 'phi': parameter 'LB' must be a finite real number, got True"
+    assert _error({"LB": 0, "UB": float("inf")}) == \
+        "<string>: error: spec 'phi': parameter 'UB' must be a finite real number, got inf"
     assert _error({"LB": 0, "UB": 1}, arrays=("UB",)) == \
         "<string>: error: spec 'phi': parameter 'UB' is given twice (a value and an array argument)"
     assert _error({"th": 1}, spec="sweep", arrays=("th",)) == \

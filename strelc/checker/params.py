@@ -11,6 +11,7 @@ and the monitor takes its values per call, batched (strelc.lower.monitor).
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 
 from strelc.checker.horizon import horizons
@@ -36,7 +37,7 @@ def bind(program: CheckedProgram, spec: CheckedSpec, params: Mapping[str, object
             raise StrelError(f"{where}: parameter '{name}' is named twice as an array argument")
     values: dict[str, float] = {}
     for name, v in params.items():
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
             raise StrelError(f"{where}: parameter '{name}' must be a finite real number, got {v!r}")
         values[name] = float(v)
     missing = [p for p in spec.params if p not in values and p not in arrays]
