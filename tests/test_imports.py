@@ -5,6 +5,7 @@ stages, and no private name imported from another module."""
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -56,6 +57,7 @@ def imports_in(text: str, package: str) -> list[tuple[str, tuple[str, ...]]]:
     return out
 
 
+@functools.cache
 def graph() -> dict[str, set[str]]:
     """Module -> the strelc modules it imports (``from pkg import mod`` counts as importing mod)."""
     g: dict[str, set[str]] = {}
