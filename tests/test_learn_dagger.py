@@ -31,7 +31,7 @@ def test_tracking_targets_step_back_onto_the_plan() -> None:
     ctrl = list(s.controlled)
     own = plans.copy()
     own[:, 1:, ctrl] += 0.05  # a controller that ran 0.05 off the plan in x and y after its first step
-    q, u = tracking_runs(s, plans, own, copies=2, noise=0.0, seed=0)
+    q, u, _ = tracking_runs(s, plans, own, copies=2, noise=0.0, seed=0)
     assert q.shape == (9, 14, 7, 2) and u.shape == (9, 13, 2, 2)
     want = np.clip(plans[:, 1:, ctrl] - own[:, :-1, ctrl], -0.2, 0.2)  # dt = 1, the box [-0.2, 0.2]
     np.testing.assert_allclose(u[:3], want)
@@ -42,8 +42,8 @@ def test_tracking_targets_step_back_onto_the_plan() -> None:
     for c in (1, 2):
         np.testing.assert_allclose(u[3 * c: 3 * c + 3], controls, atol=1e-12)
         np.testing.assert_allclose(q[3 * c: 3 * c + 3], plans, atol=1e-12)
-    noisy_q, noisy_u = tracking_runs(s, plans, own, copies=1, noise=0.02, seed=5)
-    again_q, _ = tracking_runs(s, plans, own, copies=1, noise=0.02, seed=5)
+    noisy_q, noisy_u, _ = tracking_runs(s, plans, own, copies=1, noise=0.02, seed=5)
+    again_q, _, _ = tracking_runs(s, plans, own, copies=1, noise=0.02, seed=5)
     np.testing.assert_array_equal(noisy_q, again_q)  # seeded
     steps = np.diff(noisy_q[3:, :, ctrl], axis=1)
     assert 0 < np.abs(steps - noisy_u[3:]).max() < 0.2 and np.all(np.abs(steps) <= 0.2 + 1e-12)
@@ -73,9 +73,9 @@ def test_focus_learns_the_failed_starts_more_often(tmp_path: Path, monkeypatch: 
     monkeypatch.setattr(strelc.learn.store, "load_dataset", lambda folder: Folder())
     per_start = 2 + 2  # the plan, the controller's run, two noisy runs
     for focus, want in ((1, {10: per_start, 11: per_start}), (3, {10: per_start, 11: 3 * per_start})):
-        q, u, ids = round_sequences(s, [tmp_path], DaggerSettings(copies=2, focus=focus), seed=0)
+        q, u, ids, _ = round_sequences(s, [tmp_path], DaggerSettings(copies=2, focus=focus), seed=0)
         assert dict(zip(*np.unique(ids, return_counts=True), strict=True)) == want and len(q) == len(u) == len(ids)
-    q, _, ids = round_sequences(s, [tmp_path], DaggerSettings(copies=2, noise=0.03, focus=3), seed=0)
+    q, _, ids, _ = round_sequences(s, [tmp_path], DaggerSettings(copies=2, noise=0.03, focus=3), seed=0)
     noisy = q[ids == 11][-6:]  # the failed start's six noisy runs differ from each other
     assert len({np.round(x, 9).tobytes() for x in noisy}) == 6
 

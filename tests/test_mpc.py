@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from strelc.agents import load_scenario
-from strelc.synth import PSO, PSOSQP, SynthError
+from strelc.synth import PSO, PSOSQP
 from strelc.synth.mpc import RecedingHorizon
 
 pytest.importorskip("jax")
@@ -41,16 +41,6 @@ def test_replanning_recovers_from_a_disturbance_the_open_loop_plan_does_not(hard
     np.testing.assert_array_equal(run.positions[:, 2:], np.broadcast_to(run.positions[0, 2:], (14, 5, 2)))
     again = mpc.run(hard, seed=3, noise=0.06)
     np.testing.assert_array_equal(again.positions, run.positions)
-
-
-def test_receding_horizon_needs_position_state(tmp_path: Path, hard) -> None:  # type: ignore[no-untyped-def]
-    import dataclasses
-
-    from strelc.agents.dynamics import Dynamics
-
-    uni = dataclasses.replace(hard, dynamics=Dynamics("double_integrator", hard.dynamics.bounds), _monitors={})
-    with pytest.raises(SynthError, match="needs single_integrator dynamics, not double_integrator"):
-        RecedingHorizon().run(uni, seed=0)
 
 
 def test_evaluate_mpc_is_a_resumable_closed_loop_run_under_each_starts_disturbance(tmp_path: Path) -> None:

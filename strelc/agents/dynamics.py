@@ -73,7 +73,9 @@ class Model:
     ``features(B, state)`` is what a learned controller observes beyond the positions
     (*batch, n, F), by default ``state[..., 2:]``; ``admissible(B, u, bounds)`` replaces the
     scenario's control box when given (e.g. a speed that is never negative); ``bounds`` is the
-    box a scenario that names none gets.
+    box a scenario that names none gets.  ``track(state, plan_states, plan_controls, k, dt) -> u``
+    (NumPy, (B, n, S), (B, H+1, n, S), (B, H, n, 2)) is the step back onto a plan that DAgger
+    teaches; without one, the plan's own control u*[k] is the label.
     """
 
     name: str
@@ -82,6 +84,7 @@ class Model:
     features: Callable[[Any, Array], Array] | None = None
     admissible: Callable[[Any, Array, Bounds | None], Array] | None = None
     bounds: Bounds | None = Bounds()
+    track: Callable[[np.ndarray, np.ndarray, np.ndarray, int, float], np.ndarray] | None = None
     doc: str = ""
 
     def __post_init__(self) -> None:
@@ -121,6 +124,38 @@ def _unicycle(B: Any, state: Array, u: Array, dt: float) -> Array:
     speed, omega = u[..., 0], u[..., 1]
     q = q + dt * B.stack([speed * B.cos(theta), speed * B.sin(theta)], axis=-1)
     return B.concat([q, B.expand_dims(theta + dt * omega, -1)], axis=-1)
+
+
+def _track_single(state: np.ndarray, plan: np.ndarray, plan_u: np.ndarray, k: int, dt: float) -> np.ndarray:
+    """The one step onto the plan: (q*[k+1] - q[k]) / dt."""
+    return (plan[:, k + 1, :, :2] - state[..., :2]) / dt
+
+
+def _track_double(state: np.ndarray, plan: np.ndarray, plan_u: np.ndarray, k: int, dt: float) -> np.ndarray:
+    """Back onto the plan in two steps, q[k+2] = q*[k+2] (the control acts on positions one step late);
+    at the last step, the plan's velocity."""
+    q, v = state[..., :2], state[..., 2:]
+    if k + 2 < plan.shape[1]:
+        return (plan[:, k + 2, :, :2] - q - 2 * dt * v) / (dt * dt)
+    return (plan[:, k + 1, :, 2:] - v) / dt
+
+
+def _track_unicycle(state: np.ndarray, plan: np.ndarray, plan_u: np.ndarray, k: int, dt: float) -> np.ndarray:
+    """Speed: the step to q*[k+1] along the heading; turn: to face q*[k+2] from where that step ends (or
+    away from it, where the plan drives backwards there), the plan's heading at k+1 where q*[k+2]
+    is that point and at the last step.  On the plan, this is the plan's control."""
+    q, theta = state[..., :2], state[..., 2]
+    ahead = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    speed = np.sum((plan[:, k + 1, :, :2] - q) * ahead, axis=-1) / dt
+    want = plan[:, k + 1, :, 2]
+    if k + 2 < plan.shape[1]:
+        to = plan[:, k + 2, :, :2] - (q + dt * speed[..., None] * ahead)
+        back = np.sum(to * np.stack([np.cos(want), np.sin(want)], axis=-1), axis=-1) < 0
+        to = np.where(back[..., None], -to, to)
+        far = np.hypot(to[..., 0], to[..., 1]) > 1e-9
+        want = np.where(far, np.arctan2(to[..., 1], to[..., 0]), want)
+    turn = (want - theta + np.pi) % (2 * np.pi) - np.pi
+    return np.stack([speed, turn / dt], axis=-1)
 
 
 def _heading_features(B: Any, state: Array) -> Array:
@@ -175,10 +210,11 @@ def known_models() -> tuple[str, ...]:
 
 
 BUILTIN: tuple[Model, ...] = (
-    Model("single_integrator", 2, _single, doc="q[k+1] = q[k] + dt u[k] (the paper's, with dt = 1)"),
-    Model("double_integrator", 4, _double,
+    Model("single_integrator", 2, _single, track=_track_single,
+          doc="q[k+1] = q[k] + dt u[k] (the paper's, with dt = 1)"),
+    Model("double_integrator", 4, _double, track=_track_double,
           doc="q[k+1] = q[k] + dt v[k], v[k+1] = v[k] + dt u[k]; state (x, y, vx, vy)"),
-    Model("unicycle", 3, _unicycle, features=_heading_features,
+    Model("unicycle", 3, _unicycle, features=_heading_features, track=_track_unicycle,
           doc="u = (speed, turn rate); x += dt v cos(theta), y += dt v sin(theta), theta += dt omega; "
               "state (x, y, theta)"),
 )
@@ -250,9 +286,10 @@ class Dynamics:
         """The positions (*batch, n, 2) of a state."""
         return state if self.state_size == 2 else state[..., :2]
 
-    def states(self, B: Any, s0: Array, u: Array) -> Array:
-        """States (*batch, H+1, n, S) from ``s0`` (*batch, n, S) under raw controls u (*batch, H, n, 2)."""
-        u = self.admissible(B, u)
+    def states(self, B: Any, s0: Array, u: Array, applied: bool = False) -> Array:
+        """States (*batch, H+1, n, S) from ``s0`` (*batch, n, S) under raw controls u (*batch, H, n, 2)
+        (``applied``: u is admissible already, as stored runs' controls are)."""
+        u = u if applied else self.admissible(B, u)
         H = B.shape(u)[-3]
         s = s0 + 0.0 * (u[..., 0, :, :] if self.state_size == 2 else u[..., 0, :, :1])  # s0 to u's batch
         out = [s]

@@ -1,13 +1,15 @@
-"""Closed loop: the controller picks u[k] from the states so far, the dynamics move the team, repeat.
+"""Closed loop of the learned controller: :class:`LSTMPolicy` in :func:`strelc.agents.simulate.simulate`.
 
 ``closed_loop(scenario, ctl, initial)`` runs B teams at once (B = 1 for one team): at each
-step k the network reads z[k] (the team's positions at k, normalised, and k / H) with its
-LSTM state holding z[0..k-1], outputs u[k], the bounds clip it and the dynamics apply it.
-The connection graph at step k is a function of the positions at k only, so it is computed
-for all steps after the loop, vectorised (the same graphs a step-by-step recomputation
-gives); the monitors then score the whole trajectory.  The network, with the input scaling and
-the fixed agents folded into it, and its stepper are made once per controller and kept on it,
-so a trajectory costs its steps only.
+step k the network reads z[k] (:meth:`strelc.learn.features.Normalizer.inputs`: the team's
+positions at k, normalised, k / H, distances, the state's features) with its LSTM state
+holding z[0..k-1], outputs u[k], the bounds clip it and the dynamics step the state.  The
+connection graph at step k is a function of the positions at k only, so it is computed for
+all steps after the loop; the monitors then score the whole trajectory.  The network, with
+the input scaling and the fixed agents folded into it (:class:`Folded`), and its stepper are
+made once per controller and kept on it, so a trajectory costs its steps only; on the single
+integrator a registered fast form of the loop (:func:`_fast_loop`) runs it in preallocated
+buffers, the same values bit for bit.
 """
 
 from __future__ import annotations
@@ -38,29 +40,92 @@ def check_fits(scenario: Scenario, ctl: Controller, model_name: str = "the model
 
 def closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
                 disturbance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (B, H+1, N, 2) and admissible controls (B, H, nc, 2) from ``initial`` (B, N, 2).
+    """Positions (B, H+1, N, 2) and admissible controls (B, H, nc, 2) from ``initial`` (B, N, 2):
+    :func:`strelc.agents.simulate.simulate` of the controller's :class:`LSTMPolicy`.
 
-    ``disturbance`` (B, H, nc, 2), single integrator only, is added to the controlled agents'
-    positions after each step (``strelc.synth.mpc.disturbance`` draws the one a start meets).
+    ``disturbance`` (B, H, nc, 2) is added to the controlled agents' positions after each step,
+    (B, H, nc, S) to their state (``strelc.synth.mpc.disturbance`` draws the one a start meets).
     BLAS runs on one thread: the products are small, and threads only add contention."""
+    run = simulate_controller(scenario, ctl, initial, disturbance)
+    return run.positions, run.controls
+
+
+def simulate_controller(scenario: Scenario, ctl: Controller, initial: np.ndarray,
+                        disturbance: np.ndarray | None = None, fast: bool = True) -> Any:
+    """The :class:`strelc.agents.simulate.Run` of the controller from ``initial`` (one BLAS thread)."""
+    from strelc.agents.simulate import simulate
+
     with blas_threads(1):
-        return _closed_loop(scenario, ctl, initial, disturbance)
+        return simulate(scenario, LSTMPolicy(scenario, ctl), initial, disturbance, fast=fast)
 
 
-def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
-                 disturbance: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    q = np.array(initial, dtype=np.float64)
-    if q.ndim == 2:
-        q = q[None]
-    B, H, ctrl = len(q), scenario.horizon, list(scenario.controlled)
+class LSTMPolicy:
+    """A trained controller as a :class:`strelc.agents.simulate.Policy` on NumPy.
+
+    ``folded=True`` (the default) runs the network with the encoder folded into its first layer
+    (:class:`Folded`) in float32; ``folded=False`` encodes each observation with
+    :meth:`strelc.learn.features.Normalizer.inputs` and runs the plain network in float64 (the
+    reference the folded form is tested against).  One team or many: ``reset(batch, ...)``."""
+
+    def __init__(self, scenario: Scenario, ctl: Controller, folded: bool = True) -> None:
+        self.scenario, self.ctl, self.is_folded = scenario, ctl, folded
+        ctrl = list(scenario.controlled)
+        self.ctrl, self.nc = ctrl, len(ctrl)
+        self.model = scenario.dynamics.spec
+        if ctl.normalizer.n_features != self.model.n_features * self.nc:
+            from strelc.diagnostics import StrelError
+
+            raise StrelError(f"the controller reads {ctl.normalizer.n_features} state features, the scenario's "
+                             f"{scenario.dynamics.model} dynamics give {self.model.n_features * self.nc}")
+        self.folded = _prepared(ctl, ctrl, scenario.horizon) if folded else None
+
+    def reset(self, batch: int, initial: Any) -> None:
+        q0 = np.asarray(initial.positions, dtype=np.float64)
+        if self.folded is None:
+            self.step = self.ctl.net.stepper(batch, dtype=np.float64)
+            self.step.reset()
+            return
+        f = self.folded
+        self.biases = f.biases(q0)
+        self.step = f.stepper(batch)
+        self.pairs = None if f.pair_matrix is None else (f.pair_matrix, f.pair_offsets(q0))
+        self.x = np.empty((batch, f.n_inputs))
+
+    def act(self, observation: Any, k: int) -> np.ndarray:
+        state = np.asarray(observation.state, dtype=np.float64)
+        batch = len(state)
+        features = self.model.observe(_np(), state)
+        if self.folded is None:
+            z = self.ctl.normalizer.inputs(np.asarray(observation.positions), k, features)
+            return self.ctl.normalizer.controls(self.step(z), self.nc).astype(np.float64).reshape(batch, self.nc, 2)
+        x, n2 = self.x, 2 * self.nc
+        x[:, :n2] = state[..., :2].reshape(batch, n2)
+        nd = self.folded.n_distances
+        if self.pairs is not None:
+            diff = np.matmul(self.pairs[0], state[..., :2])
+            diff += self.pairs[1]
+            np.hypot(diff[..., 0], diff[..., 1], out=x[:, n2: n2 + nd])
+        if features is not None:
+            x[:, n2 + nd:] = np.asarray(features).reshape(batch, -1)
+        return self.step(x, self.biases[:, k]).reshape(batch, self.nc, 2).astype(np.float64)
+
+
+def _fast_applies(scenario: Scenario, policy: Any) -> bool:
+    dyn = scenario.dynamics
+    return bool(policy.is_folded and dyn.model == "single_integrator" and dyn.spec.admissible is None
+                and (dyn.bounds is None or dyn.bounds.mode == "clip"))
+
+
+def _fast_loop(scenario: Scenario, policy: LSTMPolicy, q: np.ndarray,
+               disturbance: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`strelc.agents.simulate.simulate` of a folded :class:`LSTMPolicy` on the single integrator
+    with clipped (or no) bounds, in preallocated buffers: the same values, bit for bit (tests)."""
+    B, H, ctrl = len(q), scenario.horizon, policy.ctrl
     nc, dyn = len(ctrl), scenario.dynamics
-    simple = dyn.model == "single_integrator"
-    if disturbance is not None and (not simple or np.shape(disturbance) != (B, H, nc, 2)):
-        raise StrelError(f"a disturbance needs single_integrator dynamics and shape {(B, H, nc, 2)}, "
-                         f"not {dyn.model} and {np.shape(disturbance)}")
     lo, hi = (np.asarray(-np.inf), np.asarray(np.inf)) if dyn.bounds is None else \
         (np.asarray(dyn.bounds.lo), np.asarray(dyn.bounds.hi))
-    prep = _prepared(ctl, ctrl, H)
+    prep = policy.folded
+    assert prep is not None
     biases = prep.biases(q)
     step = prep.stepper(B)
     qc = q[:, ctrl]
@@ -68,8 +133,7 @@ def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
     controls = np.empty((B, H, nc, 2))
     moving[:, 0] = qc
     pairs = None if prep.pair_matrix is None else (prep.pair_matrix, prep.pair_offsets(q))
-    x = np.empty((B, 2 * nc + ctl.normalizer.n_distances))  # what the folded first layer reads
-    clip = dyn.bounds is not None and dyn.bounds.mode == "clip"
+    x = np.empty((B, prep.n_inputs))  # what the folded first layer reads
     for k in range(H):
         x[:, : 2 * nc] = qc.reshape(B, 2 * nc)
         if pairs is not None:  # pair_distances of the team now, as one small product on the moving agents
@@ -77,33 +141,29 @@ def _closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
             diff += pairs[1]
             np.hypot(diff[..., 0], diff[..., 1], out=x[:, 2 * nc:])
         y = step(x, biases[:, k]).reshape(B, nc, 2)
-        if clip:  # the usual case, in as few calls as the step allows (two ufuncs: np.clip's wrapper costs more)
-            np.minimum(np.maximum(y, lo, out=controls[:, k]), hi, out=controls[:, k])
-        else:
-            controls[:, k] = y if dyn.bounds is None else _admissible(dyn, y.astype(np.float64))
-        if simple:
-            np.add(qc, controls[:, k] if dyn.dt == 1 else dyn.dt * controls[:, k], out=moving[:, k + 1])
-        else:
-            moving[:, k + 1] = _integrate(scenario, q, controls[:, : k + 1])[:, ctrl]
+        # the clip in as few calls as the step allows (two ufuncs: np.clip's wrapper costs more)
+        np.minimum(np.maximum(y, lo, out=controls[:, k]), hi, out=controls[:, k])
+        np.add(qc, controls[:, k] if dyn.dt == 1 else dyn.dt * controls[:, k], out=moving[:, k + 1])
         if disturbance is not None:
             moving[:, k + 1] += disturbance[:, k]
         qc = moving[:, k + 1]
     positions = np.repeat(q[:, None], H + 1, axis=1)
     positions[:, :, ctrl] = moving
-    return positions, controls
+    return positions, moving, controls
 
 
-class _Prepared:
+class Folded:
     """A controller's network with its input and output scaling folded into the weights (the same
-    function), for one set of moving agents and horizon; made once per controller (and thread).
+    function as :meth:`strelc.learn.features.Normalizer.inputs` then the network), for one set of
+    moving agents and horizon; made once per controller (and thread).
 
-    The first layer reads z = ((q - mean) / std, k / H); the agents that do not move and the
+    The first layer reads z = ((q - mean) / std, k / H, ...); the agents that do not move and the
     clock enter it only through its bias, so per team and step it becomes a bias
     (:meth:`biases`), and the layer reads the controlled agents' raw positions only.  The head
-    absorbs the control scale.  The distance features' scaling is folded the same way; the
-    layer then reads [controlled positions, raw distances], and the pair differences
-    q[src] - q[dst] of :func:`strelc.learn.features.pair_distances` are ``pair_matrix @ q_c``
-    plus the fixed agents' part (:meth:`pair_offsets`).
+    absorbs the control scale.  The distance and state features' scaling is folded the same
+    way; the layer then reads [controlled positions, raw distances, raw state features], and the
+    pair differences q[src] - q[dst] of :func:`strelc.learn.features.pair_distances` are
+    ``pair_matrix @ q_c`` plus the fixed agents' part (:meth:`pair_offsets`).
     """
 
     def __init__(self, ctl: Controller, ctrl: list[int], H: int) -> None:
@@ -113,21 +173,30 @@ class _Prepared:
         inv = 1.0 / norm.std.reshape(-1)
         wq = w0[:n2] * inv[:, None]
         const = b0 - (norm.mean.reshape(-1) * inv) @ w0[:n2]
-        nd = norm.n_distances
+        nd, ne = norm.n_distances, norm.n_features
         rows_d = slice(n2 + 1, n2 + 1 + nd)  # the distance features (none for a model without them)
         wd = w0[rows_d]
         if nd:
             assert norm.d_mean is not None and norm.d_std is not None
             wd = wd / norm.d_std[:, None]
             const = const - (norm.d_mean / norm.d_std) @ w0[rows_d]
+        rows_e = slice(n2 + 1 + nd, n2 + 1 + nd + ne)  # the state features (none for the single integrator)
+        we = w0[rows_e]
+        if ne:
+            assert norm.e_mean is not None and norm.e_std is not None
+            we = we / norm.e_std[:, None]
+            const = const - (norm.e_mean / norm.e_std) @ w0[rows_e]
         cols = np.array([2 * i + c for i in ctrl for c in (0, 1)])
         self.fixed = np.setdiff1d(np.arange(n2), cols)
         self.w_fixed, self.const, self.n2 = wq[self.fixed], const, n2
         self.clock = (np.arange(H) / norm.horizon)[:, None] * w0[n2]  # (H, 4h)
         scale = np.tile(norm.u_scale, len(ctrl))
-        self.first = (np.concatenate([wq[cols], wd, w0[n2 + 1 + nd:]]), const)
+        self.first = (np.concatenate([wq[cols], wd, we, w0[n2 + 1 + nd + ne:]]), const) if ne else \
+            (np.concatenate([wq[cols], wd, w0[n2 + 1 + nd:]]), const)
         self.head = (net.head_w * scale, net.head_b * scale)
         self.net = net
+        self.n_distances = nd
+        self.n_inputs = 2 * len(ctrl) + nd + ne
         self._steppers: dict[int, Any] = {}
         self.pair_matrix: np.ndarray | None = None
         if norm.controlled is not None:
@@ -160,27 +229,26 @@ class _Prepared:
         return step
 
 
-def _prepared(ctl: Controller, ctrl: list[int], H: int) -> _Prepared:
+def _prepared(ctl: Controller, ctrl: list[int], H: int) -> Folded:
     key = (tuple(ctrl), H, threading.get_ident())  # a stepper's buffers are its own: one per thread
     if key not in ctl.cache:
-        ctl.cache[key] = _Prepared(ctl, ctrl, H)
-    return ctl.cache[key]
+        ctl.cache[key] = Folded(ctl, ctrl, H)
+    return ctl.cache[key]  # type: ignore[no-any-return]
 
 
-def _admissible(dyn: Any, u: np.ndarray) -> np.ndarray:
+def _np() -> Any:
     from strelc.backends import get_backend
 
-    return np.asarray(dyn.admissible(get_backend("numpy"), u))
+    return get_backend("numpy")
 
 
-def _integrate(scenario: Scenario, initial: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Positions after the controls u (B, k, nc, 2): the prefix re-integrated (any dynamics model)."""
-    from strelc.agents.dynamics import team_positions
-    from strelc.backends import get_backend
+def _register() -> None:
+    from strelc.agents.simulate import register_fast_form
 
-    B = get_backend("numpy")
-    return np.asarray(team_positions(B, scenario.dynamics, np.asarray(initial, dtype=np.float64), u,
-                                     scenario.controlled, scenario.initial_rest))[:, -1]
+    register_fast_form(LSTMPolicy, _fast_applies, _fast_loop)  # type: ignore[arg-type]
+
+
+_register()
 
 
 def initial_states(scenario: Scenario, seeds: Any) -> np.ndarray:
@@ -199,13 +267,25 @@ def score(scenario: Scenario, positions: np.ndarray) -> dict[str, np.ndarray]:
     return {"robustness": smooth, "exact_robustness": exact, "satisfied": verdict}
 
 
-def rates(robustness: np.ndarray, exact: np.ndarray, satisfied: np.ndarray) -> dict[str, float]:
-    """success_rate (strict: exact > 0, equal to the boolean verdict), success_rate_smooth (>= eps_min)."""
+def rates(robustness: np.ndarray, exact: np.ndarray, satisfied: np.ndarray, failed: int = 0) -> dict[str, float]:
+    """The one definition of success, for dataset summaries, evaluation and comparisons: over every run
+    attempted, the ``failed`` ones (no finite result) counting as failures,
+
+    * ``success_rate`` (strict): exact robustness > 0, which is the boolean verdict
+      (``success_rate_boolean`` says so);
+    * ``success_rate_smooth``: smooth robustness >= eps_min (the paper's, what a dataset keeps).
+
+    The mean robustness values are of the runs that gave one."""
     from strelc.synth import EPS_MIN
 
-    return {"success_rate": float(np.mean(exact > 0)), "success_rate_boolean": float(np.mean(satisfied)),
-            "success_rate_smooth": float(np.mean(robustness >= EPS_MIN)),
-            "mean_robustness": float(np.mean(robustness)), "mean_exact_robustness": float(np.mean(exact))}
+    rob, ex, sat = (np.asarray(a) for a in (robustness, exact, satisfied))
+    n = len(rob) + int(failed)
+    if n == 0:
+        return {}
+    return {"success_rate": float(np.sum(ex > 0)) / n, "success_rate_boolean": float(np.sum(sat)) / n,
+            "success_rate_smooth": float(np.sum(rob >= EPS_MIN)) / n,
+            "mean_robustness": float(np.mean(rob)) if len(rob) else float("nan"),
+            "mean_exact_robustness": float(np.mean(ex)) if len(ex) else float("nan")}
 
 
 def time_single(scenario: Scenario, ctl: Controller, initial: np.ndarray, repeat: int = 3) -> tuple[float, float]:

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from strelc.learn.features import Normalizer
+from strelc.learn.features import Normalizer, state_features
 from strelc.learn.model import LSTMController, NumpyLSTM, build_model, lstm_factory
 from strelc.learn.modelfile import FORMAT, VERSION, read_model, write_model
 from strelc.learn.settings import TrainSettings
@@ -55,11 +55,13 @@ def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike
     va = np.array([pick[int(s)] for s in val_ids], dtype=np.int64)
     # the fingerprint's labels are 1-based, as in scenario files
     controlled = tuple(int(c) - 1 for c in scenario["controlled"]) if settings.model.distances else None
-    norm = Normalizer.fit(arrays["positions"][tr], u_scale, horizon, controlled)
+    features = state_features(data.scenario(), arrays["positions"], arrays["controls"])  # None: single integrator
+    norm = Normalizer.fit(arrays["positions"][tr], u_scale, horizon, controlled,
+                          None if features is None else features[tr])
 
     def rows(idx: np.ndarray) -> SequenceData:
-        return SequenceData(norm.sequence(arrays["positions"][idx]), norm.targets(arrays["controls"][idx]),
-                            arrays["seed"][idx])
+        return SequenceData(norm.sequence(arrays["positions"][idx], None if features is None else features[idx]),
+                            norm.targets(arrays["controls"][idx]), arrays["seed"][idx])
 
     train, val = rows(tr), rows(va)
     n_out = int(train.targets.shape[-1])

@@ -96,6 +96,7 @@ class Relabel:
         rec = solved_record(seed, problem, r, t0)
         if rec["status"] == "ok":  # the whole job's time, the controller's run beside the plan
             rec |= {"seconds": time.perf_counter() - t0, "policy_positions": np.asarray(own[0], dtype=np.float64),
+                    "policy_controls": np.asarray(u[0], dtype=np.float64),
                     "policy_exact_robustness": float(verdict["exact_robustness"][0]),
                     "policy_satisfied": bool(verdict["satisfied"][0])}
         return rec
@@ -113,47 +114,67 @@ class Relabel:
 
 # ------------------------------------------------------------------ step 2: what the network learns
 def tracking_runs(scenario: Scenario, plans: np.ndarray, own: np.ndarray, copies: int, noise: float,
-                  seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (M (1 + copies), T, N, 2) and tracking targets (M (1 + copies), H, nc, 2) of step 2:
+                  seed: int, plan_controls: np.ndarray | None = None,
+                  own_controls: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Positions (M (1 + copies), T, N, 2), tracking targets (M (1 + copies), H, nc, 2) and the state
+    features the network reads (M (1 + copies), T, nc, F; None for the single integrator) of step 2:
     the controller's own runs ``own`` and ``copies`` noisy runs per plan, each labelled with the
-    admissible step back onto its plan ``plans`` (M, T, N, 2)."""
+    model's admissible step back onto its plan ``plans`` (M, T, N, 2)
+    (:func:`strelc.agents.simulate.track`; the noisy runs are
+    :func:`strelc.agents.simulate.simulate` of :class:`strelc.agents.simulate.Tracking`).  A model
+    whose state is more than the position needs the plans' and the runs' controls (M, H, nc, 2),
+    from which their states are re-integrated."""
+    from strelc.agents.simulate import Tracking, simulate, track
+    from strelc.backends import get_backend
+
+    plan_states = _states(scenario, plans, plan_controls)
+    own_states = _states(scenario, own, own_controls)
+    observe = scenario.dynamics.spec.observe
+    B = get_backend("numpy")
+    out_q, out_e = [own], [observe(B, own_states)]
+    out_u = [np.stack([track(scenario, own_states[:, k], plan_states, _or_zeros(plan_controls, own), k)
+                       for k in range(scenario.horizon)], axis=1)]
+    rng = seeds_.tracking_rng(seed)
+    for _ in range(copies):
+        policy = Tracking(scenario, plan_states, _or_zeros(plan_controls, own), noise, rng)
+        run = simulate(scenario, policy, plans[:, 0])
+        out_q.append(np.asarray(run.positions))
+        out_u.append(np.stack(policy.targets, axis=1))
+        out_e.append(observe(B, np.asarray(run.states)))
+    features = None if out_e[0] is None else np.concatenate([np.asarray(e) for e in out_e])
+    return np.concatenate(out_q), np.concatenate(out_u), features
+
+
+def _states(scenario: Scenario, positions: np.ndarray, controls: np.ndarray | None) -> np.ndarray:
+    """The controlled agents' states (M, T, nc, S) of runs: their positions for the single integrator,
+    else re-integrated from the start under their (admissible) controls."""
     from strelc.backends import get_backend
     from strelc.learn.trainer import TrainError
 
     dyn = scenario.dynamics
-    if dyn.model != "single_integrator":
-        raise TrainError(f"DAgger's tracking targets need the single integrator, not {dyn.model} dynamics")
+    if dyn.state_size == 2:
+        return np.asarray(positions)[:, :, list(scenario.controlled)]
+    if controls is None:
+        raise TrainError(f"DAgger's tracking targets on {dyn.model} dynamics need the runs' controls")
     B = get_backend("numpy")
-    ctrl = list(scenario.controlled)
-    goal = plans[:, 1:, ctrl]  # (M, H, nc, 2)
+    return np.asarray(dyn.states(B, scenario.initial_state(B, np.asarray(positions)[:, 0]), controls, applied=True))
 
-    def back(q: np.ndarray, k: int) -> np.ndarray:
-        return np.asarray(dyn.admissible(B, (goal[:, k] - q[:, k, ctrl]) / dyn.dt))
 
-    out_q, out_u = [own], [np.stack([back(own, k) for k in range(scenario.horizon)], axis=1)]
-    rng = seeds_.tracking_rng(seed)
-    for _ in range(copies):
-        q = plans.copy()
-        u = np.empty_like(out_u[0])
-        for k in range(scenario.horizon):
-            u[:, k] = back(q, k)
-            step = np.asarray(dyn.admissible(B, u[:, k] + rng.normal(0.0, noise, u[:, k].shape)))
-            q[:, k + 1] = q[:, k]
-            q[:, k + 1, ctrl] = q[:, k, ctrl] + dyn.dt * step
-        out_q.append(q)
-        out_u.append(u)
-    return np.concatenate(out_q), np.concatenate(out_u)
+def _or_zeros(controls: np.ndarray | None, like: np.ndarray) -> np.ndarray:
+    return np.asarray(controls) if controls is not None else np.zeros((len(like), like.shape[1] - 1, 1, 2))
 
 
 def round_sequences(scenario: Scenario, folders: list[Path], settings: DaggerSettings,
-                    seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Positions, control targets and row ids of every relabelled start in ``folders`` (the rounds
-    learnt, :func:`learnt_folders`): the plans, the controller's runs and the noisy runs, all
-    labelled (step 2); a start the controller failed ``settings.focus`` times."""
+                    seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Positions, control targets, row ids and state features (None for the single integrator) of
+    every relabelled start in ``folders`` (the rounds learnt, :func:`learnt_folders`): the plans,
+    the controller's runs and the noisy runs, all labelled (step 2); a start the controller failed
+    ``settings.focus`` times."""
+    from strelc.learn.features import state_features
     from strelc.learn.store import load_dataset
     from strelc.learn.trainer import TrainError
 
-    qs, us, ids = [], [], []
+    qs, us, ids, es = [], [], [], []
     for i, folder in enumerate(folders):
         rows = [r for r in load_dataset(folder).records() if r["status"] == "ok" and r["satisfied"]]
         rows = [r for r in rows for _ in range(1 if r.get("policy_satisfied", True) else settings.focus)]
@@ -161,14 +182,18 @@ def round_sequences(scenario: Scenario, folders: list[Path], settings: DaggerSet
             continue
         plans = np.stack([r["positions"] for r in rows])
         own = np.stack([r["policy_positions"] for r in rows])
-        tq, tu = tracking_runs(scenario, plans, own, settings.copies, settings.noise, seed + i)
+        plan_u = np.stack([r["controls"] for r in rows])
+        own_u = np.stack([r["policy_controls"] for r in rows]) if "policy_controls" in rows[0] else None
+        tq, tu, te = tracking_runs(scenario, plans, own, settings.copies, settings.noise, seed + i, plan_u, own_u)
         qs += [plans, tq]
-        us += [np.stack([r["controls"] for r in rows]), tu]
+        us += [plan_u, tu]
+        es += [state_features(scenario, plans, plan_u), te]
         seeds = np.array([r["seed"] for r in rows], dtype=np.int64)
         ids += [seeds] * (2 + settings.copies)
     if not qs:
         raise TrainError("DAgger: no relabelled start satisfied the spec; nothing to learn from")
-    return np.concatenate(qs), np.concatenate(us), np.concatenate(ids)
+    features = None if es[0] is None else np.concatenate([np.asarray(e) for e in es])
+    return np.concatenate(qs), np.concatenate(us), np.concatenate(ids), features
 
 
 # ------------------------------------------------------------------ the rounds
@@ -241,12 +266,12 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
     base = controller_from_dict(previous)
     model, norm = _lstm(base), base.normalizer
     seed = settings.fit.seed + r
-    q, u, ids = round_sequences(scenario, learnt_folders(work, r, rounds.window), rounds, seed)
+    q, u, ids, e = round_sequences(scenario, learnt_folders(work, r, rounds.window), rounds, seed)
     cfg = replace(settings.fit, epochs=rounds.epochs, seed=seed, keep_best=False)
     trainer = Trainer(lambda: model, optimizer=adam(rounds.lr), schedule=cosine, callbacks=callbacks, config=cfg)
     meta = {"dagger": asdict(rounds), "round": r, "previous": previous_sha256}
     t0 = time.perf_counter()
-    history = trainer.fit(SequenceData(norm.sequence(q), norm.targets(u), ids),
+    history = trainer.fit(SequenceData(norm.sequence(q, e), norm.targets(u), ids),
                           checkpoint=work / f"r{r}.pt.ckpt", meta=meta)
     imitation = time.perf_counter() - t0
     val = validation_starts(scenario, settings)

@@ -119,8 +119,8 @@ def _compare(scenario: Any, scenario_path: Any, folder: Path, seeds: np.ndarray,
         arrays["positions"][rows] = blind
     good = ~np.isnan(arrays["robustness"])
     summary = {"method": "pso+sqp", "loop": "open" if pushes is not None else "plan", "failed": int((~good).sum()),
-               **(rates(arrays["robustness"][good], arrays["exact_robustness"][good], arrays["satisfied"][good])
-                  if good.any() else {}),
+               **rates(arrays["robustness"][good], arrays["exact_robustness"][good], arrays["satisfied"][good],
+                       failed=int((~good).sum())),
                "ms_per_trajectory": 1e3 * float(np.mean([r["seconds"] for r in ok])) if ok else None,
                "compile_seconds": float(np.mean([r["compile_seconds"] for r in ok])) if ok else None}
     return summary, arrays
@@ -157,7 +157,7 @@ def evaluate_mpc(scenario_path: str | os.PathLike[str], out: str | os.PathLike[s
     summary: dict[str, Any] = {
         "controller": "mpc", "scenario": str(scenario_path), "n": n, "noise": noise, "failed": len(recs) - len(ok),
         "seeds": [int(seeds[0]), int(seeds[-1])],
-        **rates(col["robustness"], col["exact_robustness"], col["satisfied"]),
+        **rates(col["robustness"], col["exact_robustness"], col["satisfied"], failed=len(recs) - len(ok)),
         "ms_per_step": 1e3 * float(np.mean(col["seconds"])) / H,
         "ms_per_replan": 1e3 * float(np.mean(col["replan_seconds"])),
         "ms_first_solve": 1e3 * float(np.mean(col["first_seconds"])),
@@ -165,7 +165,7 @@ def evaluate_mpc(scenario_path: str | os.PathLike[str], out: str | os.PathLike[s
     if compare:
         summary["compare"] = {"method": "pso+sqp", "loop": "open",
                               **rates(col["open_loop_robustness"], col["open_loop_exact_robustness"],
-                                      col["open_loop_satisfied"]),
+                                      col["open_loop_satisfied"], failed=len(recs) - len(ok)),
                               "ms_per_trajectory": summary["ms_first_solve"]}
     if plot:
         from strelc.learn.plot import plot_trajectories

@@ -3,14 +3,21 @@
 Input at step k (the paper's u[k] = g(x[0..k]); the LSTM's state carries x[0..k-1]):
 
     z[k] = ( (q[k] - mean) / std  flattened over the N agents and (x, y),   k / H,
-             (d[k] - d_mean) / d_std )                                  (2N + 1 + nc (N - 1),)
+             (d[k] - d_mean) / d_std,                                  (2N + 1 + nc (N - 1)
+             (e[k] - e_mean) / e_std )                                  + nc F,)
 
 with ``mean`` and ``std`` (per agent and coordinate, std floored at 1e-3 for the agents that
 never move) taken from the training states.  ``d[k]`` (``distances=True``, the default of
 ``strelc train``) are the distances from each controlled agent to every other agent, each
 normalised by its own training mean and std: the spec's collision and connection terms are
 functions of these distances, which the positions give only through a sharp function a small
-network learns slowly.  Agent types are fixed by the scenario, so they are not inputs.
+network learns slowly.  ``e[k]`` is what the dynamics model carries beyond the positions
+(:meth:`strelc.agents.dynamics.Model.observe`: the double integrator's velocities, the
+unicycle's cos and sin of the heading; F = 0 for the single integrator, whose inputs are the
+first three parts only), flattened over the controlled agents.  Agent types are fixed by the
+scenario, so they are not inputs.  :meth:`Normalizer.inputs` is the one encoder: training,
+fine-tuning (torch) and evaluation read it, and the closed loop's folded first layer
+(:class:`strelc.learn.closed_loop.Folded`) is derived from it and tested against it.
 Output at step k: the controls of the controlled agents divided by the
 control scale (the half-width of the control box), flattened (2 n_controlled,).
 """
@@ -46,7 +53,8 @@ def pair_distances(q: Any, pairs: tuple[np.ndarray, np.ndarray], out: np.ndarray
 @dataclass(frozen=True)
 class Normalizer:
     """Input and output scaling: ``mean``, ``std`` (N, 2); ``u_scale`` (2,); ``horizon`` H; with
-    ``controlled`` set, the distance features and their ``d_mean``, ``d_std`` (nc (N - 1),)."""
+    ``controlled`` set, the distance features and their ``d_mean``, ``d_std`` (nc (N - 1),); with
+    ``e_mean``, ``e_std`` (nc F,), the state features of the dynamics model."""
 
     mean: np.ndarray
     std: np.ndarray
@@ -55,12 +63,14 @@ class Normalizer:
     controlled: tuple[int, ...] | None = None
     d_mean: np.ndarray | None = None
     d_std: np.ndarray | None = None
+    e_mean: np.ndarray | None = None
+    e_std: np.ndarray | None = None
 
     @classmethod
     def fit(cls, positions: np.ndarray, u_scale: np.ndarray, horizon: int,
-            controlled: tuple[int, ...] | None = None) -> Normalizer:
+            controlled: tuple[int, ...] | None = None, features: np.ndarray | None = None) -> Normalizer:
         """From training positions (M, T, N, 2) (steps 0..H-1, the ones the network sees); with
-        ``controlled``, the distance features too."""
+        ``controlled``, the distance features too; with ``features`` (M, T, nc, F), the state's."""
         q = np.asarray(positions, dtype=np.float64)[:, :horizon]
         flat = q.reshape(-1, *q.shape[-2:])
         extra: dict[str, Any] = {}
@@ -68,6 +78,10 @@ class Normalizer:
             controlled = tuple(int(c) for c in controlled)
             d = pair_distances(flat, distance_pairs(flat.shape[-2], controlled))
             extra = {"controlled": controlled, "d_mean": d.mean(axis=0), "d_std": np.maximum(d.std(axis=0), STD_FLOOR)}
+        if features is not None:
+            e = np.asarray(features, dtype=np.float64)[:, :horizon]
+            e = e.reshape(-1, e.shape[-2] * e.shape[-1])
+            extra |= {"e_mean": e.mean(axis=0), "e_std": np.maximum(e.std(axis=0), STD_FLOOR)}
         return cls(flat.mean(axis=0), np.maximum(flat.std(axis=0), STD_FLOOR),
                    np.asarray(u_scale, dtype=np.float64), int(horizon), **extra)
 
@@ -85,23 +99,42 @@ class Normalizer:
         return distance_pairs(self.n_agents, self.controlled)
 
     @property
+    def n_features(self) -> int:
+        """How many state features (nc F) the network reads beyond positions, clock and distances."""
+        return 0 if self.e_mean is None else int(self.e_mean.size)
+
+    @property
     def n_inputs(self) -> int:
-        return int(self.mean.size) + 1 + self.n_distances
+        return int(self.mean.size) + 1 + self.n_distances + self.n_features
 
-    def inputs(self, q: np.ndarray, k: int | np.ndarray) -> np.ndarray:
-        """z for positions (..., N, 2) at step(s) k (broadcast against the leading dims) -> (..., n_inputs)."""
-        q = np.asarray(q, dtype=np.float64)
-        z = ((q - self.mean) / self.std).reshape(*q.shape[:-2], 2 * q.shape[-2])
-        t = np.broadcast_to(np.asarray(k, dtype=np.float64) / self.horizon, z.shape[:-1])[..., None]
-        parts = [z, t]
+    def inputs(self, q: Any, k: int | np.ndarray, features: Any = None) -> Any:
+        """z for positions (..., N, 2) at step(s) k (broadcast against the leading dims) -> (..., n_inputs);
+        ``features`` (..., nc, F): the state's (:meth:`strelc.agents.dynamics.Model.observe`).  NumPy
+        arrays or torch tensors (differentiable), the same arithmetic on both."""
+        from strelc.backends import get_backend
+
+        B = get_backend("numpy" if isinstance(q, np.ndarray | list | tuple) else "torch")
+        q = B.asarray(q, like=q) if isinstance(q, np.ndarray | list | tuple) else q
+        lead = tuple(B.shape(q))[:-2]
+        z = B.reshape((q - B.asarray(self.mean, like=q)) / B.asarray(self.std, like=q), (*lead, 2 * self.n_agents))
+        t = np.array(np.broadcast_to(np.asarray(k, dtype=np.float64) / self.horizon, lead))[..., None]
+        parts = [z, B.asarray(t, like=q)]
         if self.controlled is not None:
-            parts.append((pair_distances(q, self.pairs) - self.d_mean) / self.d_std)
-        return np.concatenate(parts, axis=-1)
+            d_mean, d_std = B.asarray(self.d_mean, like=q), B.asarray(self.d_std, like=q)
+            parts.append((pair_distances(q, self.pairs) - d_mean) / d_std)
+        if self.e_mean is not None:
+            if features is None:
+                raise ValueError("this network reads the dynamics' state features; pass them")
+            e = B.reshape(features, (*lead, self.n_features))
+            parts.append((e - B.asarray(self.e_mean, like=q)) / B.asarray(self.e_std, like=q))
+        return B.concat(parts, axis=-1)
 
-    def sequence(self, positions: np.ndarray) -> np.ndarray:
-        """Inputs for whole trajectories (..., T, N, 2) -> (..., H, 2N + 1), steps 0..H-1."""
+    def sequence(self, positions: np.ndarray, features: np.ndarray | None = None) -> np.ndarray:
+        """Inputs for whole trajectories (..., T, N, 2) -> (..., H, n_inputs), steps 0..H-1; ``features``
+        (..., T, nc, F) where the network reads the state's."""
         q = np.asarray(positions)[..., : self.horizon, :, :]
-        return self.inputs(q, np.arange(self.horizon))
+        e = None if features is None or self.e_mean is None else np.asarray(features)[..., : self.horizon, :, :]
+        return np.asarray(self.inputs(q, np.arange(self.horizon), e))
 
     def targets(self, controls: np.ndarray) -> np.ndarray:
         """Scaled targets (..., H, nc, 2) -> (..., H, 2 nc)."""
@@ -117,6 +150,8 @@ class Normalizer:
                                "horizon": self.horizon}
         if self.controlled is not None and self.d_mean is not None and self.d_std is not None:
             out |= {"controlled": list(self.controlled), "d_mean": self.d_mean.tolist(), "d_std": self.d_std.tolist()}
+        if self.e_mean is not None and self.e_std is not None:
+            out |= {"e_mean": self.e_mean.tolist(), "e_std": self.e_std.tolist()}
         return out
 
     @classmethod
@@ -126,6 +161,9 @@ class Normalizer:
             extra = {"controlled": tuple(int(c) for c in d["controlled"]),
                      "d_mean": np.asarray(d["d_mean"], dtype=np.float64),
                      "d_std": np.asarray(d["d_std"], dtype=np.float64)}
+        if d.get("e_mean") is not None:  # a model of a scenario whose dynamics carry more than positions
+            extra |= {"e_mean": np.asarray(d["e_mean"], dtype=np.float64),
+                      "e_std": np.asarray(d["e_std"], dtype=np.float64)}
         return cls(np.asarray(d["mean"], dtype=np.float64), np.asarray(d["std"], dtype=np.float64),
                    np.asarray(d["u_scale"], dtype=np.float64), int(d["horizon"]), **extra)
 
@@ -136,3 +174,19 @@ def control_scale(scenario: Any) -> np.ndarray:
     if b is None:
         return np.ones(2)
     return (np.asarray(b.hi, dtype=np.float64) - np.asarray(b.lo, dtype=np.float64)) / 2
+
+
+def state_features(scenario: Any, positions: np.ndarray, controls: np.ndarray) -> np.ndarray | None:
+    """The state features (M, T, nc, F) of stored runs (positions (M, T, N, 2), admissible controls
+    (M, H, nc, 2)), the states re-integrated from their starts; None for the single integrator."""
+    from strelc.backends import get_backend
+
+    dyn = scenario.dynamics
+    if dyn.state_size == 2 and dyn.spec.features is None:
+        return None
+    B = get_backend("numpy")
+    positions = np.asarray(positions, dtype=np.float64)
+    s0 = scenario.initial_state(B, positions[:, 0])
+    states = dyn.states(B, s0, np.asarray(controls, dtype=np.float64), applied=True)
+    e = dyn.spec.observe(B, states)
+    return None if e is None else np.asarray(e)

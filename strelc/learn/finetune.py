@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from strelc import seeds as seeds_
-from strelc.learn.features import Normalizer, pair_distances
+from strelc.learn.features import Normalizer
 from strelc.learn.settings import TuneSettings
 from strelc.traces import atomic_write
 
@@ -52,49 +52,53 @@ class Loop(NamedTuple):
 def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalizer,
                       q0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Positions (B, T, N, 2) and admissible controls (B, H, nc, 2) of the closed loop, differentiable
-    (single-integrator steps q += dt u; the network reads the normalised z[k] of
-    :mod:`strelc.learn.features`, unfolded)."""
+    (:func:`run_loop`)."""
     loop = run_loop(scenario, model, norm, q0)
     return loop.positions, loop.controls
 
 
+class TorchLSTMPolicy:
+    """The network in torch as a :class:`strelc.agents.simulate.Policy` (differentiable): it reads
+    :meth:`strelc.learn.features.Normalizer.inputs` of each observation, unfolded; with ``sigma`` > 0,
+    N(0, sigma^2) noise is added to each control before the bounds apply.  It keeps the inputs it
+    read and the noise it drew (for the exploration term)."""
+
+    def __init__(self, scenario: Scenario, model: LSTMController, norm: Normalizer, sigma: float = 0.0,
+                 generator: torch.Generator | None = None) -> None:
+        self.scenario, self.model, self.norm, self.sigma, self.generator = scenario, model, norm, sigma, generator
+        self.spec = scenario.dynamics.spec
+        self.nc = scenario.n_controlled
+
+    def reset(self, batch: int, initial: Any) -> None:
+        self.state: Any = None
+        self.inputs: list[torch.Tensor] = []
+        self.noise: list[torch.Tensor] = []
+        self.scale = torch.as_tensor(self.norm.u_scale, dtype=initial.positions.dtype)
+
+    def act(self, observation: Any, k: int) -> torch.Tensor:
+        from strelc.backends import get_backend
+
+        q = observation.positions
+        z = self.norm.inputs(q, k, self.spec.observe(get_backend("torch"), observation.state))
+        y, self.state = self.model(z[:, None].float(), self.state)
+        wanted = y[:, 0].double().reshape(len(q), self.nc, 2) * self.scale
+        self.inputs.append(z)
+        if self.sigma > 0:  # only then: the plain loop (fine-tuning's and validation's) adds nothing
+            self.noise.append(torch.randn(len(q), self.nc, 2, generator=self.generator, dtype=q.dtype) * self.sigma)
+            wanted = wanted + self.noise[-1]
+        return wanted
+
+
 def run_loop(scenario: Scenario, model: LSTMController, norm: Normalizer, q0: torch.Tensor, sigma: float = 0.0,
              generator: torch.Generator | None = None) -> Loop:
-    """The closed loop of :func:`torch_closed_loop`; with ``sigma`` > 0, N(0, sigma^2) noise is added to
-    each control before the bounds apply (the exploration of :func:`exploration_objective`)."""
-    from strelc.backends import get_backend
+    """:func:`strelc.agents.simulate.simulate` of :class:`TorchLSTMPolicy` from ``q0`` (B, N, 2) on torch,
+    any dynamics model; with ``sigma`` > 0 the exploration noise of :func:`exploration_objective`."""
+    from strelc.agents.simulate import simulate
 
-    B = get_backend("torch")
-    ctrl = list(scenario.controlled)
-    n, nc = scenario.n_agents, len(ctrl)
-    place = torch.zeros(n, nc, dtype=q0.dtype)
-    place[ctrl, range(nc)] = 1.0
-    mean = torch.as_tensor(norm.mean, dtype=q0.dtype)
-    std = torch.as_tensor(norm.std, dtype=q0.dtype)
-    scale = torch.as_tensor(norm.u_scale, dtype=q0.dtype)
-    q, state, qs, us, zs, es = q0, None, [q0], [], [], []
-    reads_distances = norm.controlled is not None and norm.d_mean is not None and norm.d_std is not None
-    if reads_distances:  # the distance features' pairs and scaling, made once
-        pairs = norm.pairs
-        d_mean, d_std = (torch.as_tensor(a, dtype=q0.dtype) for a in (norm.d_mean, norm.d_std))
-    for k in range(scenario.horizon):
-        parts = [((q - mean) / std).reshape(len(q), -1), torch.full((len(q), 1), k / norm.horizon, dtype=q0.dtype)]
-        if reads_distances:
-            parts.append((pair_distances(q, pairs) - d_mean) / d_std)
-        z = torch.cat(parts, dim=1)
-        y, state = model(z[:, None].float(), state)
-        wanted = y[:, 0].double().reshape(len(q), nc, 2) * scale
-        if sigma > 0:  # only then: the plain loop (fine-tuning's and validation's) adds nothing
-            es.append(torch.randn(len(q), nc, 2, generator=generator, dtype=q0.dtype) * sigma)
-            wanted = wanted + es[-1]
-        u = scenario.dynamics.admissible(B, wanted)
-        q = q + scenario.dynamics.dt * torch.einsum("nc,bcd->bnd", place, u)
-        qs.append(q)
-        us.append(u)
-        zs.append(z)
-    controls = torch.stack(us, dim=1)
-    noise = torch.stack(es, dim=1) if es else torch.zeros_like(controls)
-    return Loop(torch.stack(qs, dim=1), controls, torch.stack(zs, dim=1), noise)
+    policy = TorchLSTMPolicy(scenario, model, norm, sigma, generator)
+    run = simulate(scenario, policy, q0, backend="torch")
+    noise = torch.stack(policy.noise, dim=1) if policy.noise else torch.zeros_like(run.controls)
+    return Loop(run.positions, run.controls, torch.stack(policy.inputs, dim=1), noise)
 
 
 def score_function_objective(rewards: torch.Tensor, noise: torch.Tensor, mean: torch.Tensor,
@@ -151,8 +155,6 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
     from strelc.synth import EPS_MIN
 
     cfg = settings or TuneSettings()
-    if scenario.dynamics.model != "single_integrator":
-        raise TrainError(f"fine-tuning steps the single integrator only, not {scenario.dynamics.model} dynamics")
     if cfg.starts == "dataset" and seeds is None:  # (the settings themselves are valid: strelc.learn.settings)
         raise TrainError("fine-tuning from the dataset's starts needs the dataset's seeds")
     monitor = scenario.monitor("torch")

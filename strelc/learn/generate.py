@@ -100,9 +100,12 @@ def summarize(data: Dataset) -> dict[str, Any]:
                            "failed": len(recs) - len(ok), "kept": sum(r["kept"] for r in ok),
                            "satisfied": sum(r["satisfied"] for r in ok),
                            "satisfied_not_kept": sum(bool(r["satisfied"]) and not r["kept"] for r in ok)}
-    n = max(len(recs), 1)
-    out["success_rate_smooth"] = out["kept"] / n
-    out["success_rate"] = out["satisfied"] / n
+    from strelc.learn.closed_loop import rates
+
+    out |= {"success_rate": 0.0, "success_rate_smooth": 0.0}
+    col = {k: np.array([r[k] for r in ok]) for k in ("robustness", "exact_robustness", "satisfied")}
+    out |= {k: v for k, v in rates(col["robustness"], col["exact_robustness"], col["satisfied"],
+                                   failed=out["failed"]).items() if k in ("success_rate", "success_rate_smooth")}
     for key in ("robustness", "exact_robustness", "seconds"):
         v = np.array([r[key] for r in ok], dtype=np.float64)
         out[key] = {"mean": float(v.mean()), "median": float(np.median(v)), "min": float(v.min()),

@@ -5,9 +5,10 @@ decision is the rest of the plan u[k..H-1]; the objective is still the spec's ro
 time 0 of the whole trajectory, past and planned, so the horizon shrinks as the spec's windows
 pass.  Step 0 solves the full problem (PSO+SQP by default); every later step warm-starts SQP
 from the tail of the previous plan.  One jax compilation serves every step: the past is a
-padded (H+1, N, 2) array and k a traced index.  Single-integrator dynamics only (their state is
-the position; other models also carry velocities or headings that a position history does not
-give back).
+padded (H+1, N, 2) array, k a traced index, and the plan ahead starts from the controlled
+agents' state at k (positions, and the velocity or heading the model carries), so every
+dynamics model re-plans.  The loop is :func:`strelc.agents.simulate.simulate` of
+:class:`RecedingHorizonPolicy`.
 """
 
 from __future__ import annotations
@@ -43,15 +44,13 @@ class TailObjective:
         from strelc.agents.rollout import trace_of
 
         s = self.scenario
-        if s.dynamics.model != "single_integrator":
-            raise SynthError(f"receding-horizon control needs single_integrator dynamics, not {s.dynamics.model}")
         monitor = s.monitor("jax")
         B = monitor._B
         H = s.horizon
 
-        def value(u: Any, past: Any, k: Any) -> Any:
+        def value(u: Any, past: Any, k: Any, rest: Any) -> Any:
             steps = jnp.arange(H + 1)
-            ahead = team_positions(B, s.dynamics, past[k], jnp.roll(u, -k, axis=0), s.controlled)
+            ahead = team_positions(B, s.dynamics, past[k], jnp.roll(u, -k, axis=0), s.controlled, rest)
             positions = jnp.where((steps <= k)[:, None, None], past, ahead[jnp.clip(steps - k, 0, H)])
             tr = trace_of(s, positions, B)
             team = monitor.robustness(tr.signals, s.attribute_arrays, tr.adjacency, tr.edges).team
@@ -63,12 +62,14 @@ class TailObjective:
         self._vg = jit_cached(jax.value_and_grad(value), digest("mpc-tail", s))
         self._float64 = B.float64
 
-    def loss_and_grad(self, tail: np.ndarray, past: np.ndarray, k: int) -> tuple[float, np.ndarray]:
+    def loss_and_grad(self, tail: np.ndarray, past: np.ndarray, k: int,
+                      rest: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+        """-J and its gradient in the tail; ``rest`` (nc, S - 2): the state at k beyond the positions."""
         H, nc = self.scenario.horizon, self.scenario.n_controlled
         u = np.zeros((H, nc, 2))
         u[k:] = tail.reshape(H - k, nc, 2)
         with self._float64():  # float64 whatever the user's jax setting
-            v, g = self._vg(u, past, k)
+            v, g = self._vg(u, past, k, rest)
             return -float(v), -np.asarray(g)[k:].ravel()
 
 
@@ -81,6 +82,7 @@ class _Tail:
     k: int
     lower: np.ndarray
     upper: np.ndarray
+    rest: np.ndarray | None = None
     evaluations: int = 0
 
     @property
@@ -89,7 +91,7 @@ class _Tail:
 
     def f_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         self.evaluations += 1
-        return self.objective.loss_and_grad(x, self.past, self.k)
+        return self.objective.loss_and_grad(x, self.past, self.k, self.rest)
 
 
 @dataclass
@@ -113,41 +115,37 @@ class MPCRun:
 @dataclass
 class RecedingHorizon:
     """Closed-loop control by re-planning (see the module doc); ``noise`` is the standard deviation of
-    a Gaussian disturbance added to every controlled agent's position at every step."""
+    a Gaussian disturbance added to every controlled agent's position at every step.  The compiled
+    tail objective is kept on the scenario (``Scenario.cached``)."""
 
     first: Any = field(default_factory=PSOSQP)
     replan: SQP = field(default_factory=lambda: SQP(iterations=30))
 
+    def tail(self, scenario: Scenario) -> TailObjective:
+        """The compiled tail objective of ``scenario`` (kept on the scenario: compiled once per scenario)."""
+        return scenario.cached(TailObjective, lambda: TailObjective(scenario))  # type: ignore[no-any-return]
+
+    def policy(self, scenario: Scenario, seeds: list[int | None]) -> RecedingHorizonPolicy:
+        """The :class:`RecedingHorizonPolicy` of one team per seed (the seed of its optimisers)."""
+        return RecedingHorizonPolicy(self, scenario, seeds)
+
     def run(self, scenario: Scenario, initial: np.ndarray | None = None, seed: int | None = None,
             noise: float = 0.0, open_loop: bool = True) -> MPCRun:
-        from strelc.synth import solve
+        from strelc.agents.simulate import OpenLoop, simulate
 
-        problem = Problem.from_scenario(scenario, seed=seed, initial=initial)
-        tail = scenario.cached(TailObjective, lambda: TailObjective(scenario))  # compiled once per scenario
-        plan = solve(problem, self.first, seed=seed)
-        first_seconds = plan.seconds
+        q0 = Problem.from_scenario(scenario, seed=seed, initial=initial).initial
         H, nc = scenario.horizon, scenario.n_controlled
-        lo, hi = problem.bounds
-        lo3, hi3 = problem.controls(lo), problem.controls(hi)
         push = disturbance(seed, noise, H, nc)
-        u_plan = np.asarray(plan.controls, dtype=np.float64).copy()
-        past = np.repeat(problem.initial[None], H + 1, axis=0)
-        applied = np.zeros((H, nc, 2))
-        step_seconds: list[float] = []
-        for k in range(H):
-            if k > 0:
-                t0 = time.perf_counter()
-                sub = _Tail(tail, past, k, lo3[k:].ravel(), hi3[k:].ravel())
-                x, _, _, _ = self.replan.refine(sub, u_plan[k:].ravel())  # type: ignore[arg-type]
-                u_plan[k:] = x.reshape(H - k, nc, 2)
-                step_seconds.append(time.perf_counter() - t0)
-            applied[k] = np.clip(u_plan[k], lo3[k], hi3[k])
-            _advance(scenario, past, k, applied[k], push[k])
+        policy = self.policy(scenario, [seed])
+        run = simulate(scenario, policy, q0[None], push[None])
+        past, applied = np.asarray(run.positions[0]), np.asarray(run.controls[0])
         smooth, exact, verdict = _values(scenario, past)
-        out = MPCRun(past, applied, exact, verdict, first_seconds, step_seconds, robustness=smooth)
+        team = policy.teams[0]
+        out = MPCRun(past, applied, exact, verdict, team.first_seconds, team.step_seconds, robustness=smooth)
         if open_loop:
-            blind = apply_open_loop(scenario, problem.initial, np.asarray(plan.controls), push)
-            out.open_loop_controls = np.asarray(plan.controls)
+            plan = team.first_plan
+            blind = np.asarray(simulate(scenario, OpenLoop(plan[None]), q0[None], push[None]).positions[0])
+            out.open_loop_controls = plan
             out.open_loop_positions = blind
             out.open_loop_robustness, out.open_loop_exact_robustness, out.open_loop_satisfied = _values(scenario, blind)
         return out
@@ -162,6 +160,61 @@ class RecedingHorizon:
                 "replan": {"method": self.replan.name, **dataclasses.asdict(self.replan)}}
 
 
+@dataclass
+class _Team:
+    """One team's re-planning: its plan, the positions it reached, its search box and timings."""
+
+    plan: np.ndarray  # (H, nc, 2), re-planned from each step on
+    first_plan: np.ndarray  # the step-0 plan
+    past: np.ndarray  # (H+1, N, 2): the positions reached so far (the rest padding)
+    lower: np.ndarray  # (H, nc, 2)
+    upper: np.ndarray
+    first_seconds: float
+    step_seconds: list[float] = field(default_factory=list)
+
+
+class RecedingHorizonPolicy:
+    """The receding horizon as a :class:`strelc.agents.simulate.Policy`: ``reset`` solves each team's full
+    problem from its start (PSO+SQP, seeded by its seed), ``act`` at step k > 0 re-plans the tail by
+    SQP from the state reached and returns the plan's control at k."""
+
+    def __init__(self, controller: RecedingHorizon, scenario: Scenario, seeds: list[int | None]) -> None:
+        self.controller, self.scenario, self.seeds = controller, scenario, list(seeds)
+        self.teams: list[_Team] = []
+
+    def reset(self, batch: int, initial: Any) -> None:
+        from strelc.synth import solve
+
+        if batch != len(self.seeds):
+            raise SynthError(f"a receding-horizon policy for {len(self.seeds)} teams run on {batch} starts")
+        s, H = self.scenario, self.scenario.horizon
+        self.tail = self.controller.tail(s)
+        self.teams = []
+        for q0, seed in zip(np.asarray(initial.positions, dtype=np.float64), self.seeds, strict=True):
+            problem = Problem.from_scenario(s, seed=seed, initial=q0)
+            plan = solve(problem, self.controller.first, seed=seed)
+            lo, hi = problem.bounds
+            u = np.asarray(plan.controls, dtype=np.float64)
+            self.teams.append(_Team(u.copy(), u, np.repeat(problem.initial[None], H + 1, axis=0),
+                                    problem.controls(lo), problem.controls(hi), plan.seconds))
+
+    def act(self, observation: Any, k: int) -> np.ndarray:
+        H, nc, S = self.scenario.horizon, self.scenario.n_controlled, self.scenario.dynamics.state_size
+        out = []
+        for team, q, state in zip(self.teams, np.asarray(observation.positions), np.asarray(observation.state),
+                                  strict=True):
+            team.past[k] = q
+            if k > 0:
+                t0 = time.perf_counter()
+                sub = _Tail(self.tail, team.past, k, team.lower[k:].ravel(), team.upper[k:].ravel(),
+                            None if S == 2 else state[:, 2:])
+                x, _, _, _ = self.controller.replan.refine(sub, team.plan[k:].ravel())  # type: ignore[arg-type]
+                team.plan[k:] = x.reshape(H - k, nc, 2)
+                team.step_seconds.append(time.perf_counter() - t0)
+            out.append(np.clip(team.plan[k], team.lower[k], team.upper[k]))
+        return np.stack(out)
+
+
 def disturbance(seed: int | None, noise: float, horizon: int, n_controlled: int) -> np.ndarray:
     """The position disturbance (H, n_controlled, 2) of the start ``seed``: N(0, noise^2) per component and
     step, drawn from its own stream (:func:`strelc.seeds.disturbance_rng`) so that every controller run
@@ -172,11 +225,13 @@ def disturbance(seed: int | None, noise: float, horizon: int, n_controlled: int)
 
 
 def apply_open_loop(scenario: Scenario, initial: np.ndarray, controls: np.ndarray, push: np.ndarray) -> np.ndarray:
-    """Positions (H+1, N, 2) of a fixed plan ``controls`` (H, nc, 2) run blind under the disturbance ``push``."""
-    positions = np.repeat(np.asarray(initial, dtype=np.float64)[None], scenario.horizon + 1, axis=0)
-    for k in range(scenario.horizon):
-        _advance(scenario, positions, k, controls[k], push[k])
-    return positions
+    """Positions (H+1, N, 2) of a fixed plan ``controls`` (H, nc, 2) run blind under the disturbance ``push``
+    (:class:`strelc.agents.simulate.OpenLoop`)."""
+    from strelc.agents.simulate import OpenLoop, simulate
+
+    plan = np.asarray(controls, dtype=np.float64)[None]
+    run = simulate(scenario, OpenLoop(plan), np.asarray(initial)[None], np.asarray(push)[None])
+    return np.asarray(run.positions[0])
 
 
 def _values(scenario: Scenario, positions: np.ndarray) -> tuple[float, float, bool]:
@@ -184,10 +239,3 @@ def _values(scenario: Scenario, positions: np.ndarray) -> tuple[float, float, bo
     from strelc.agents.rollout import trace_of
 
     return team_values(scenario, trace_of(scenario, positions))
-
-
-def _advance(scenario: Scenario, positions: np.ndarray, k: int, u: np.ndarray, disturbance: np.ndarray) -> None:
-    """positions[k+1] from positions[k]: the controlled agents take u (single integrator) plus the disturbance."""
-    ctrl = list(scenario.controlled)
-    positions[k + 1] = positions[k]
-    positions[k + 1, ctrl] = positions[k, ctrl] + scenario.dynamics.dt * u + disturbance
