@@ -3,8 +3,11 @@
     python benchmarks/controller.py [--repeat 5] [--steps 2000] [--teams 1000]
 
 Rows: the NumPy stepper the closed loop uses (``strelc.learn.model.LSTMStepper``) in float32
-and float64, and torch's own ``nn.LSTM`` called one step at a time (what a torch user would
-write).  The weights are random (the time does not depend on them).  Each cell is the median
+and float64, torch's own ``nn.LSTM`` called one step at a time (what a torch user would
+write), and the whole closed loop of one team on the case study (``strelc.learn.closed_loop``:
+``simulate`` of the folded ``LSTMPolicy``, its registered fast form; with the distance inputs
+``strelc train`` uses; a step is a trajectory's time over H = 13), and the plain ``simulate``
+loop of the same policy (``fast=False``).  The weights are random (the time does not depend on them).  Each cell is the median
 over ``--repeat`` passes of wall-clock and CPU microseconds per step; one thread (BLAS and
 torch).  Prints a table and writes benchmarks/results/controller.json.
 """
@@ -77,6 +80,7 @@ def main() -> None:
 
             wall, cpu = timed(torch_step, n, args.repeat)
             rows.append({"form": "torch nn.LSTM, one step per call", "teams": teams, "wall_us": wall, "cpu_us": cpu})
+        rows += closed_loop_rows(args.repeat)
     print("| form | teams | us per step (wall) | us per step (CPU) | CPU us per team step |")
     print("|---|---|---|---|---|")
     for r in rows:
@@ -86,6 +90,33 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"rows": rows, "repeat": args.repeat}, indent=1) + "\n")
     print(f"wrote {out}")
+
+
+def closed_loop_rows(repeat: int) -> list[dict[str, Any]]:
+    """One team's closed loop on the case study, per step: the fast form and the plain loop."""
+    import torch
+
+    from strelc.agents import load_scenario
+    from strelc.learn.closed_loop import initial_states, simulate_controller
+    from strelc.learn.controller import Controller
+    from strelc.learn.features import Normalizer, control_scale
+    from strelc.learn.model import LSTMController, NumpyLSTM
+
+    s = load_scenario(ROOT / "examples/manet/scenario.toml")
+    pos = np.repeat(initial_states(s, range(50))[:, None], s.horizon + 1, axis=1)
+    norm = Normalizer.fit(pos, control_scale(s), s.horizon, s.controlled)
+    torch.manual_seed(0)
+    model = LSTMController(norm.n_inputs, N_OUTPUTS).eval()
+    ctl = Controller(NumpyLSTM(model), norm, s.fingerprint(), {}, model)
+    q0 = initial_states(s, range(1_000_000, 1_000_100))
+    rows = []
+    for fast, form in ((True, "closed loop, one team (simulate, fast form)"),
+                       (False, "closed loop, one team (simulate, plain loop)")):
+        i = iter(range(10**9))
+        wall, cpu = timed(lambda fast=fast, i=i: simulate_controller(s, ctl, q0[next(i) % 100][None], fast=fast),
+                          200, repeat)
+        rows.append({"form": form, "teams": 1, "wall_us": wall / s.horizon, "cpu_us": cpu / s.horizon})
+    return rows
 
 
 if __name__ == "__main__":

@@ -28,7 +28,6 @@ from strelc.learn.dagger import tracking_runs  # noqa: E402
 from strelc.learn.features import Normalizer, control_scale, state_features  # noqa: E402
 from strelc.learn.finetune import run_loop  # noqa: E402
 from strelc.learn.model import LSTMController, NumpyLSTM  # noqa: E402
-from strelc.learn.store import fingerprint  # noqa: E402
 from strelc.synth.mpc import apply_open_loop  # noqa: E402
 
 OLD = np.load(Path(__file__).parent / "fixtures" / "old_loops.npz")
@@ -47,7 +46,7 @@ def controller(s, seed: int = 3, features: bool = False) -> Controller:  # type:
     norm = Normalizer.fit(pos, control_scale(s), s.horizon, s.controlled, feats)
     m = LSTMController(norm.n_inputs, 2 * s.n_controlled, 16, 2)
     m.eval()
-    return Controller(NumpyLSTM(m), norm, fingerprint(s), {}, m)
+    return Controller(NumpyLSTM(m), norm, s.fingerprint(), {}, m)
 
 
 def starts(s, n: int = 6) -> np.ndarray:  # type: ignore[no-untyped-def]

@@ -52,15 +52,27 @@ def heading_controls(scenario: Scenario, targets: np.ndarray, steps: int, limit:
     """Controls (H, n_controlled, 2) that steer the controlled agents in straight lines to ``targets``,
     arriving after ``steps`` steps and then holding; each component clipped to |u| <= ``limit``.
 
-    A hand-made baseline (single-integrator steps q += u), e.g. for plots, tests and the results
-    tables; not optimised.  ``initial`` (N, 2) overrides the scenario's initial positions.
+    A hand-made baseline, e.g. for plots, tests and the results tables; not optimised.  ``initial``
+    (N, 2) overrides the scenario's initial positions.  These are single-integrator steps
+    (q += u); for another model, the lines are a path (H+1, nc, 2) that the model's tracking law
+    (:func:`strelc.agents.simulate.track`: e.g. the double integrator's two-step return, the
+    unicycle's turn-then-drive) follows, and its controls (admissible) are returned.
     """
-    q = np.asarray(scenario.initial if initial is None else initial)[list(scenario.controlled)].copy()
+    q0 = np.asarray(scenario.initial if initial is None else initial, dtype=np.float64)
+    q = q0[list(scenario.controlled)].copy()
     u = np.zeros((scenario.horizon, len(q), 2))
+    path = [q]
     for k in range(scenario.horizon):
         u[k] = np.clip((targets - q) / max(steps - k, 1), -limit, limit)
         q = q + u[k]
-    return u
+        path.append(q)
+    if scenario.dynamics.model == "single_integrator":
+        return u
+    from strelc.agents.simulate import Tracking, simulate
+
+    S = scenario.dynamics.state_size
+    plan = np.concatenate([np.stack(path), np.zeros((len(path), len(q), S - 2))], axis=-1)[None]
+    return np.asarray(simulate(scenario, Tracking(scenario, plan, np.zeros_like(u)[None]), q0[None]).controls[0])
 
 
 def rollout(scenario: Scenario, controls: Array, backend: Any = "numpy", initial: Array | None = None) -> Rollout:
