@@ -5,6 +5,7 @@ consistent, not how well."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -32,11 +33,12 @@ def glider_scenario(folder: Path) -> Path:
 
 def test_a_user_model_runs_through_synth_dataset_train_and_evaluate(tmp_path: Path) -> None:
     from strelc.learn import SerialExecutor, load_dataset
-    from strelc.learn.controller import TrainSettings, load_controller, train_controller
-    from strelc.learn.dagger import DaggerSettings, dagger
+    from strelc.learn.controller import load_controller, train_controller
+    from strelc.learn.dagger import dagger
     from strelc.learn.evaluate import evaluate
     from strelc.learn.generate import generate
     from strelc.learn.jobs import JobSpec
+    from strelc.learn.settings import DaggerSettings, FitSettings, ModelSettings, TrainSettings, TuneSettings
     from strelc.synth import Problem, solve
 
     path = glider_scenario(tmp_path)
@@ -53,15 +55,14 @@ def test_a_user_model_runs_through_synth_dataset_train_and_evaluate(tmp_path: Pa
     data = load_dataset(tmp_path / "ds")
     assert data.manifest["scenario"]["dynamics"] == "user_dynamics:glider"
 
-    settings = TrainSettings(epochs=3, hidden=8, layers=1, finetune_steps=2, finetune_batch=4, finetune_validate=4,
-                             val_fraction=0.34)
+    settings = TrainSettings(ModelSettings(hidden=8, layers=1), FitSettings(epochs=3, val_fraction=0.34),
+                             TuneSettings(steps=2, batch=4, validate=4))
     _keep_all(tmp_path / "ds")
     train_controller(tmp_path / "ds", tmp_path / "m.pt", settings)  # imitation, then fine-tuning
     ctl = load_controller(tmp_path / "m.pt")
     assert ctl.normalizer.n_features == 2 * 2  # the velocity of both endDevices
-    out = dagger(tmp_path / "ds", tmp_path / "d.pt", settings,
-                 DaggerSettings(rounds=1, starts=2, epochs=2, copies=1, iterations=3, fallback="none"),
-                 progress=False)
+    rounds = DaggerSettings(rounds=1, starts=2, epochs=2, copies=1, iterations=3, fallback="none")
+    out = dagger(tmp_path / "ds", tmp_path / "d.pt", dataclasses.replace(settings, dagger=rounds), progress=False)
     assert out["rounds"] == 1
     summary = evaluate(tmp_path / "d.pt", path, tmp_path / "e", n=3, batch_teams=0, plot=1, progress=False,
                        noise=0.02)
