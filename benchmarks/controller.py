@@ -8,8 +8,8 @@ write), and the whole closed loop of one team on the case study (``strelc.learn.
 ``simulate`` of the folded ``LSTMPolicy``, its registered fast form; with the distance inputs
 ``strelc train`` uses; a step is a trajectory's time over H = 13), and the plain ``simulate``
 loop of the same policy (``fast=False``).  The weights are random (the time does not depend on
-them).  Each cell is the median over ``--repeat`` passes of wall-clock and CPU microseconds per step; one thread (BLAS and
-torch).  Prints a table and writes benchmarks/results/controller.json.
+them).  Each cell is the median over ``--repeat`` passes of wall-clock and CPU microseconds per
+step; one thread (BLAS and torch).  Prints a table and writes benchmarks/results/controller.json.
 """
 
 from __future__ import annotations
