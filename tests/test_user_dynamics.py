@@ -1,6 +1,6 @@
 """A dynamics model registered from Python (tests/user_dynamics.py, the glider) through the whole
-control half: synthesis, a dataset, training (imitation, fine-tuning, DAgger), evaluation (the RNN
-and the receding horizon under noise), a plot.  Tiny sizes: this checks that it runs and is
+control half: synthesis, a dataset, training (imitation, fine-tuning, DAgger), evaluation of the RNN
+under noise; and (slow) the receding horizon under noise and a plot.  Tiny sizes: this checks that it runs and is
 consistent, not how well."""
 
 from __future__ import annotations
@@ -77,19 +77,23 @@ def test_a_user_model_runs_through_synth_dataset_train_and_evaluate(tmp_path: Pa
         v = 0.5 * v + u[:, k]
         np.testing.assert_allclose(q[:, k + 1], q[:, k] + v + push[:, k], atol=1e-9)  # the push: positions only
 
-    # the receding horizon re-plans from the state reached (velocities included): its run is the glider's
-    # under its controls and the disturbance, replayed blind
+
+
+@pytest.mark.slow  # a compilation of its own (the tail objective); the default run has the case study's
+def test_the_receding_horizon_and_plots_on_a_user_model(tmp_path: Path) -> None:
+    """The receding horizon re-plans from the state reached (velocities included): its run is the
+    glider's under its controls and the disturbance, replayed blind."""
     from strelc.agents.plot import rollout_figures, save_figure
     from strelc.agents.simulate import OpenLoop, simulate
-    from strelc.learn.evaluate import evaluate_mpc
+    from strelc.synth.mpc import RecedingHorizon, disturbance
+    from strelc.synth.sqp import SQP
 
-    m = evaluate_mpc(path, tmp_path / "mpc", n=1, noise=0.02, executor=SerialExecutor(), plot=0, progress=False)
-    assert m["failed"] == 0
-    rec = load_dataset(tmp_path / "mpc" / "mpc").records()[0]
-    assert np.all(np.abs(rec["controls"]) <= 0.15 + 1e-12)  # the model's own box
-    replay = simulate(s, OpenLoop(rec["controls"]), rec["positions"][0], push[:1])
-    np.testing.assert_array_equal(replay.positions[0], rec["positions"])
-    save_figure(rollout_figures(s, rec["controls"], steps=[0, 6, 13], initial=rec["positions"][0]), tmp_path / "p.png")
+    s = load_scenario(glider_scenario(tmp_path))
+    run = RecedingHorizon(first=SQP(iterations=3), replan=SQP(iterations=2)).run(s, seed=1, noise=0.02)
+    assert len(run.step_seconds) == s.horizon - 1 and np.all(np.abs(run.controls) <= 0.15 + 1e-12)  # its own box
+    replay = simulate(s, OpenLoop(run.controls), run.positions[0], disturbance(1, 0.02, s.horizon, 2)[None])
+    np.testing.assert_array_equal(replay.positions[0], run.positions)
+    save_figure(rollout_figures(s, run.controls, steps=[0, 6, 13], initial=run.positions[0]), tmp_path / "p.png")
     assert (tmp_path / "p.png").stat().st_size > 1000
 
 
