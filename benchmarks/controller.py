@@ -97,24 +97,28 @@ def closed_loop_rows(repeat: int) -> list[dict[str, Any]]:
     import torch
 
     from strelc.agents import load_scenario
-    from strelc.learn.closed_loop import initial_states, simulate_controller
+    from strelc.learn import closed_loop as cl
     from strelc.learn.controller import Controller
     from strelc.learn.features import Normalizer, control_scale
     from strelc.learn.model import LSTMController, NumpyLSTM
 
     s = load_scenario(ROOT / "examples/manet/scenario.toml")
-    pos = np.repeat(initial_states(s, range(50))[:, None], s.horizon + 1, axis=1)
+    pos = np.repeat(cl.initial_states(s, range(50))[:, None], s.horizon + 1, axis=1)
     norm = Normalizer.fit(pos, control_scale(s), s.horizon, s.controlled)
     torch.manual_seed(0)
     model = LSTMController(norm.n_inputs, N_OUTPUTS).eval()
-    ctl = Controller(NumpyLSTM(model), norm, s.fingerprint(), {}, model)
-    q0 = initial_states(s, range(1_000_000, 1_000_100))
+    fingerprint = s.fingerprint() if hasattr(s, "fingerprint") else {}
+    ctl = Controller(NumpyLSTM(model), norm, fingerprint, {}, model)
+    q0 = cl.initial_states(s, range(1_000_000, 1_000_100))
+    forms: list[tuple[str, Callable[[np.ndarray], Any]]] = [
+        ("closed loop, one team (closed_loop: simulate's fast form)", lambda q: cl.closed_loop(s, ctl, q))]
+    if hasattr(cl, "simulate_controller"):  # (absent before simulate: the benchmark also runs on older trees)
+        forms.append(("closed loop, one team (simulate, plain loop)",
+                      lambda q: cl.simulate_controller(s, ctl, q, fast=False)))
     rows = []
-    for fast, form in ((True, "closed loop, one team (simulate, fast form)"),
-                       (False, "closed loop, one team (simulate, plain loop)")):
+    for form, run in forms:
         i = iter(range(10**9))
-        wall, cpu = timed(lambda fast=fast, i=i: simulate_controller(s, ctl, q0[next(i) % 100][None], fast=fast),
-                          200, repeat)
+        wall, cpu = timed(lambda run=run, i=i: run(q0[next(i) % 100][None]), 200, repeat)
         rows.append({"form": form, "teams": 1, "wall_us": wall / s.horizon, "cpu_us": cpu / s.horizon})
     return rows
 
