@@ -233,3 +233,19 @@ def test_error_caret_skips_commented_out_keys_and_strings(tmp_path: Path) -> Non
     col = f.read_text().splitlines()[line - 1].index("radius = -1") + 1
     d = e.value.diagnostics[0]
     assert (d.line, d.column) == (line, col), str(e.value)
+
+
+def test_graph_is_needed_only_for_spatial_operators_among_several_agents(tmp_path: Path) -> None:
+    """Two agents and a spec without reach/escape load without [graph] (nobody connected) and compute only the
+    signals the spec reads; a spatial spec without [graph] is an error at the key."""
+    text = MINIMAL[:MINIMAL.index("[graph]")] + "[spec]\nfile = 's.strel'\n"
+    (tmp_path / "s.strel").write_text("signal x, y;\nspec p = F[0, 3] (x > 1);\n")
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    s = load_scenario(f)
+    assert s.signals.builtin == ("x",) and s.edges == ()
+    assert not np.any(s.rollout(np.zeros((3, 1, 2))).adjacency)
+    (tmp_path / "s.strel").write_text("attribute kind: {a, b};\nsignal x;\nedge dist;\n"
+                                      "spec p = a reach[dist <= 1] (x > 0);\n")
+    with pytest.raises(ScenarioError, match=r"key 'graph': a \[graph\] with rules: the spec's spatial operators"):
+        load_scenario(f)

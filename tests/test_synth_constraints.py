@@ -99,3 +99,10 @@ def test_cli_start_is_for_local_methods(tmp_path: Path, capsys) -> None:  # type
     assert main(["synth", str(_files(tmp_path)), "--start", "heading", "--out", str(tmp_path / "o")]) == 1
     assert capsys.readouterr().err.strip() == ("error: --start applies to sqp, scp and lbfgs, not to pso+sqp "
                                                "(PSO draws its own swarm)")
+
+
+def test_straight_line_particles_hold_a_velocity_on_a_double_integrator(tmp_path: Path) -> None:
+    s = load_scenario(_files(tmp_path, limits=""))
+    p = Problem.from_scenario(s)
+    w = np.random.default_rng(0).uniform(-1, 1, (6, 1, 2))
+    np.testing.assert_allclose(np.asarray(s.rollout(p.straight_lines(w)).states)[1:, :, 2:], w, atol=1e-15)

@@ -522,6 +522,9 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
         rule: Rule = NoEdges()
         edges: list[str] = list(reads[1].edge_functions()) if reads is not None else []
     else:
+        if "graph" not in data:
+            raise r.at("graph", f"a [graph] with rules: the spec's spatial operators (reach, escape, somewhere, "
+                       f"everywhere) connect {n} agents through it", near=("spec.file",))
         graph = r.table(data, "graph", ("rules", "edges"), required=True)
         rules_raw = graph.get("rules")
         if not isinstance(rules_raw, list) or not rules_raw:

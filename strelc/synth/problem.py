@@ -273,6 +273,17 @@ class Problem(Decisions):
         v, g = self.objective.value_and_grad(self.controls(x), self.initial)
         return -v, -g.ravel()
 
+    def straight_lines(self, w: np.ndarray) -> np.ndarray:
+        """The controls (..., H, nc, 2) that make the controlled agents move with velocity w (..., H, nc, 2)
+        at every step (PSO's straight-line particles): w itself for the single integrator and the others,
+        the accelerations w_k - w_k-1 (from the initial velocity) for the double integrator."""
+        s = self.scenario
+        if s.dynamics.model != "double_integrator":
+            return w
+        v0 = np.zeros((s.n_controlled, 2)) if s.velocities is None else np.asarray(s.velocities)
+        prev = np.concatenate([np.broadcast_to(v0, (*w.shape[:-3], 1, *w.shape[-2:])), w[..., :-1, :, :]], axis=-3)
+        return (w - prev) / s.dynamics.dt
+
     loss = f  # the names of the loss before the optimiser protocol
     loss_and_grad = f_and_grad
 

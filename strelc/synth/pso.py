@@ -52,7 +52,9 @@ class PSO:
         the agents, which stays near the start: displacement ~ sqrt(H) x step).  ``headings``
         (default): half the swarm holds one control per agent over the horizon (straight lines
         in random directions and speeds, which reach the whole reachable set), jittered by 10% of
-        the box; the other half uniform."""
+        the box; the other half uniform.  A problem with ``straight_lines(w)`` maps such a held
+        motion w (k, H, nc, c) to its own controls (a double integrator's accelerations that hold
+        the velocity w)."""
         lo, hi = box_of(problem)
         x = rng.uniform(lo, hi, size=(self.particles, problem.dim))
         if self.init == "uniform":
@@ -61,6 +63,9 @@ class PSO:
         k = self.particles // 2
         lo3, hi3 = lo.reshape(H, nc, c)[0], hi.reshape(H, nc, c)[0]  # (nc, c)
         held = rng.uniform(lo3, hi3, size=(k, 1, nc, c)) + 0.1 * (hi3 - lo3) * rng.uniform(-1, 1, size=(k, H, nc, c))
+        lines = getattr(problem, "straight_lines", None)  # a model's own controls for a held motion
+        if lines is not None:
+            held = lines(np.broadcast_to(held, (k, H, nc, c)))
         x[:k] = np.clip(held.reshape(k, problem.dim), lo, hi)
         return x
 

@@ -47,6 +47,7 @@ class SCP:
     solver: str | None = None  # None: OSQP for a QP, Clarabel with cones (norm bounds, user constraints)
     start: str = "zeros"
     constraints: Callable[[Any], list[Any]] | None = None
+    hessian: str = "bfgs"  # "bfgs": a damped BFGS model of the rest's curvature in each subproblem; "none": linear
     verbose: bool = False
     name: str = "scp"
     _built: tuple[Any, Any] | None = field(default=None, init=False, repr=False, compare=False)
@@ -82,6 +83,10 @@ class SCP:
         if len(b):
             cons.append(x[b] <= hi[b])
         objective: Any = g @ d
+        Lt = None
+        if self.hessian == "bfgs":
+            Lt = cp.Parameter((n, n))
+            objective = objective + 0.5 * cp.sum_squares(Lt @ d)
         quad = getattr(problem, "quadratic", None)
         c_par = None
         if quad is not None:
@@ -112,19 +117,22 @@ class SCP:
             cons += self.constraints(cp.reshape(x, (H, nc * c), order="C"))
         cones = any(c.kind == "norm" for c in problem.constraints) or self.constraints is not None
         built = (cp.Problem(cp.Minimize(objective), cons), d, xk, g, r, c_par, lin,
-                 self.solver or ("CLARABEL" if cones else "OSQP"))
+                 self.solver or ("CLARABEL" if cones else "OSQP"), Lt)
         self._built = (key, built)
         return built
 
     def prepare(self, problem: Any) -> None:
         """Build and canonicalise the parametrised subproblem now (``solve`` counts it as compile time)."""
-        self._solve(problem, np.clip(np.zeros(problem.dim), *problem.bounds), np.zeros(problem.dim), 0.0, cold=True)
+        n = problem.dim
+        self._solve(problem, np.clip(np.zeros(n), *problem.bounds), np.zeros(n), 0.0, np.zeros((n, n)), cold=True)
 
-    def _solve(self, problem: Any, x: np.ndarray, grad_rest: np.ndarray, radius: float, cold: bool
-               ) -> tuple[np.ndarray, str]:
-        """One subproblem at x; (the step d, the solver's status)."""
-        qp, d, xk, g, r, c_par, lin, solver = self._subproblem(problem)
+    def _solve(self, problem: Any, x: np.ndarray, grad_rest: np.ndarray, radius: float, hess: np.ndarray,
+               cold: bool) -> tuple[np.ndarray, str]:
+        """One subproblem at x with the curvature model ``hess``; (the step d, the solver's status)."""
+        qp, d, xk, g, r, c_par, lin, solver, Lt = self._subproblem(problem)
         xk.value, g.value, r.value = x, grad_rest, radius
+        if Lt is not None:
+            Lt.value = _factor(hess)
         if c_par is not None:
             c_par.value = problem.quadratic[1]
         for (y0, J), con in zip(lin, problem.constraints, strict=True):
@@ -153,25 +161,33 @@ class SCP:
         def merit(x: np.ndarray, f: float) -> float:
             return f + mu * float(violation(problem, x)[0]) if mu else f
 
+        def rest_of(x: np.ndarray, grad: np.ndarray) -> np.ndarray:  # the gradient of the loss less its quadratic
+            return grad if quad is None else grad - 2.0 * quad[0].T @ (quad[0] @ x + quad[1])
+
         x = np.clip(np.asarray(x0, dtype=np.float64), lo, hi)
         f, grad = problem.f_and_grad(x)
         phi = merit(x, f)
+        hess = np.zeros((problem.dim, problem.dim))
         radius = self.radius * float(np.max(bhi - blo))
         history = [f]
         it = 0
         for it in range(1, self.iterations + 1):
             finite(np.append(grad, f), self.name, it, "objective value or gradient")
-            rest = grad if quad is None else grad - 2.0 * quad[0].T @ (quad[0] @ x + quad[1])
-            step, status = self._solve(problem, x, rest, radius, cold=it == 1)
+            rest = rest_of(x, grad)
+            step, status = self._solve(problem, x, rest, radius, hess, cold=it == 1)
             if step is None:
                 raise SynthError(f"{self.name}: the convex subproblem failed at iteration {it} ({status})")
             xn = np.clip(x + step, lo, hi)
-            predicted = phi - (f + float(rest @ (xn - x)) + q(xn) - q(x) + mu * _linear_violation(problem, x, xn))
+            dx = xn - x
+            model = f + float(rest @ dx) + 0.5 * float(dx @ hess @ dx) + q(xn) - q(x)
+            predicted = phi - (model + mu * _linear_violation(problem, x, xn))
             if predicted <= 1e-12:
                 break
             fn, gn = problem.f_and_grad(xn)
             phin = merit(xn, fn)
             ratio = (phi - phin) / predicted
+            if self.hessian == "bfgs":
+                hess = _bfgs(hess, dx, rest_of(xn, gn) - rest)
             if ratio >= self.accept:
                 x, f, grad, phi = xn, fn, gn, phin
                 if ratio > 0.75 and np.max(np.abs(step)) >= 0.99 * radius:
@@ -183,6 +199,34 @@ class SCP:
             if radius < self.min_radius:
                 break
         return result_at(problem, self.name, x, f, history, it)
+
+
+def _bfgs(B: np.ndarray, s: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Powell's damped BFGS update of the curvature model B with the step s and the gradient change y (B stays
+    positive semidefinite, so the subproblem stays convex); the first update scales the identity."""
+    if not np.any(B):
+        sy, yy = float(s @ y), float(y @ y)
+        if sy <= 0 or yy <= 0:
+            return B
+        B = (yy / sy) * np.eye(len(s))
+    Bs = B @ s
+    sBs = float(s @ Bs)
+    if sBs <= 1e-16:
+        return B
+    sy = float(s @ y)
+    if sy < 0.2 * sBs:
+        theta = 0.8 * sBs / (sBs - sy)
+        y = theta * y + (1 - theta) * Bs
+        sy = float(s @ y)
+    return B + np.outer(y, y) / sy - np.outer(Bs, Bs) / sBs
+
+
+def _factor(B: np.ndarray) -> np.ndarray:
+    """L^T with B = L L^T (B positive semidefinite; zeros for B = 0), for the subproblem's ||L^T d||^2."""
+    if not np.any(B):
+        return np.zeros_like(B)
+    w, V = np.linalg.eigh(0.5 * (B + B.T))
+    return (V * np.sqrt(np.clip(w, 0.0, None))).T
 
 
 def _rows(con: Any) -> tuple[int, int]:
