@@ -88,6 +88,9 @@ def test_cli_errors_are_one_line(model: Path, tmp_path: Path, capsys: pytest.Cap
     other.write_text(text)
     one_line_error(["evaluate", str(model), str(other), "--out", str(tmp_path / "e")], capsys,
                    "was trained for scenario 'manet'")
+    # a single-integrator controller on the double-integrator team (another state, another input size)
+    one_line_error(["evaluate", str(model), str(ROOT / "examples/manet/double.toml"), "--out", str(tmp_path / "e")],
+                   capsys, "(dynamics single_integrator there, double_integrator here)")
     ds = model.parent / "ds"
     one_line_error(["dataset", str(SCENARIO), "-n", "2", "--out", str(ds), "--method", "pso", "--quiet"], capsys,
                    "other settings (method 'pso+sqp' there, 'pso' now)")

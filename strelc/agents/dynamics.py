@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
@@ -94,7 +95,7 @@ class Model:
         if not callable(self.step):
             raise StrelError(f"dynamics model '{self.name}': step must be a function (B, state, u, dt) -> state")
 
-    @property
+    @cached_property
     def n_features(self) -> int:
         """How many numbers per agent :meth:`observe` adds to the positions (0 for the single integrator)."""
         if self.features is None:

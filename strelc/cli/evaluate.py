@@ -16,7 +16,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(with --controller mpc: the scenario alone)")
     p.add_argument("--controller", choices=("rnn", "mpc"), default="rnn",
                    help="rnn: the model (default); mpc: re-solve the synthesis problem at every step "
-                        "(single integrator)")
+                        "from the state reached")
     p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
                    help="add N(0, SIGMA^2) to each controlled position at every step, the same draw for every "
                         "controller from a start (default 0)")

@@ -58,6 +58,8 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
         summary["compare"], opt = _compare(scenario, scenario_path, out / "pso+sqp", seeds, executor, progress, pushes)
         opt_positions = opt.pop("positions")
         arrays |= {f"pso_sqp_{k}": v for k, v in opt.items()} | {"pso_sqp_positions": opt_positions}
+        if opt_positions.ndim != positions.ndim:  # every PSO+SQP run failed: nothing of it to draw
+            opt_positions = None
         won = np.nan_to_num(opt["exact_robustness"], nan=-1.0) > 0  # the states PSO+SQP solves
         summary["compare"]["states_solved"] = int(won.sum())
         summary["compare"]["rnn_on_solved_states"] = rates(sc["robustness"][won], sc["exact_robustness"][won],
