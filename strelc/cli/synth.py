@@ -38,6 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--require-satisfied", action="store_true",
                    help="exit with status 3 when the run does not satisfy the spec (the files are written all the "
                         "same; without it an unsatisfied run exits 0)")
+    p.add_argument("--verbose", action="store_true",
+                   help="let the convex solvers of scp and pso+scp print (OSQP, Clarabel); silent without it")
     p.add_argument("--out", metavar="DIR", required=True, help="output directory (created if needed)")
 
 
@@ -45,6 +47,8 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
     from strelc.synth import PSO, SCP, SQP
     from strelc.synth.problem import SynthError
 
+    if args.verbose and args.method not in ("scp", "pso+scp"):
+        raise SynthError(f"--verbose applies to scp and pso+scp (their convex solvers), not to {args.method}")
     for name in ("particles", "iterations"):
         v = getattr(args, name)
         if v is not None and v < 1:
@@ -59,10 +63,11 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
     if args.method == "pso+sqp":
         return {"pso": PSO(**pso), "sqp": SQP()} if pso else {}
     if args.method == "pso+scp":
-        return {"pso": PSO(**pso), "scp": SCP()} if pso else {}
+        return {"pso": PSO(**pso), "scp": SCP(verbose=args.verbose)} if pso or args.verbose else {}
     if args.particles is not None:
         raise SynthError(f"--particles applies to pso, pso+sqp and pso+scp, not to {args.method}")
-    return {"iterations": args.iterations} if args.iterations is not None else {}
+    out: dict[str, Any] = {"iterations": args.iterations} if args.iterations is not None else {}
+    return out | ({"verbose": True} if args.verbose else {})
 
 
 def run(args: argparse.Namespace) -> int:
