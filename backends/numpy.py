@@ -22,6 +22,8 @@ class NumpyBackend:
     * ``host_arrays``: the arrays are NumPy ndarrays (the SciPy / exact-size-block forms apply);
     * :meth:`concrete`: the data of an array can be read during the call (data-sized blocks);
     * :meth:`may_need_grad`: could an array carry a gradient?
+    * ``sliding_windows``: :meth:`sliding_max` is one library kernel (torch's max_pool1d), so exact
+      temporal windows take it instead of gathering every window;
 
     and two the monitor reads: ``agents_first`` (evaluate in the layout of strelc/lower/layout.py,
     (N, T, K), which XLA vectorises better) and :meth:`jit` (compile the evaluation once).
@@ -31,6 +33,7 @@ class NumpyBackend:
     xp: Any = np  # subclasses whose library mirrors NumPy (jax.numpy) swap this and inherit the methods
     host_arrays = True
     agents_first = False
+    sliding_windows = False
 
     def jit(self, fn: Callable[..., Any], static_argnames: tuple[str, ...] = ()) -> Callable[..., Any]:
         """``fn`` compiled for repeated calls (the arguments ``static_argnames`` are hashable

@@ -25,6 +25,14 @@ def _device(like: Any) -> Any:
 class TorchBackend(NumpyBackend):
     name = "torch"
     host_arrays = False
+    sliding_windows = True
+
+    def sliding_max(self, x: Array, width: int) -> Array:
+        """max of x[..., t:t+width, :] along axis -2 for t = 0..T-width: max_pool1d over (rows, N, T)."""
+        shape = tuple(x.shape)
+        rows = x.transpose(-1, -2).reshape(-1, shape[-1], shape[-2])
+        out = torch.nn.functional.max_pool1d(rows, kernel_size=width, stride=1)
+        return out.reshape(*shape[:-2], shape[-1], out.shape[-1]).transpose(-1, -2)
 
     def concrete(self, x: Array) -> bool:
         return not (isinstance(x, torch.Tensor) and x.device.type == "meta")  # meta tensors: shapes only

@@ -175,7 +175,7 @@ def test_module_holds_only_what_it_calls(tmp_path: Path, backend: str) -> None:
     simple = tmp_path / "f.strel"
     simple.write_text("signal x; spec phi = F[0,2] x > 0;")
     sizes = {}
-    for spec, flags, limit in ((SPEC, [], ANY_TEAM[backend]), (SPEC, ["--max-agents", "8"], 800), (simple, [], 300)):
+    for spec, flags, limit in ((SPEC, [], ANY_TEAM[backend]), (SPEC, ["--max-agents", "8"], 830), (simple, [], 300)):
         out = tmp_path / f"{spec.stem}_{backend}_{len(flags)}.py"
         assert main(["compile", str(spec), "--backend", backend, *flags, "-o", str(out)]) == 0
         text = out.read_text()

@@ -211,7 +211,14 @@ def test_temporal_forms_equal_the_definition(form: Any, backend: str) -> None:
 
                     check(backend, run, define, [x], beta is not None and ran < (1 if backend == "jax" else 4))
                     ran += 1
-    assert ran
+    if not ran:  # a form for a capability this backend lacks (test_every_temporal_form_applies_somewhere)
+        pytest.skip(f"form '{form.name}' applies to no window problem on {backend}")
+
+
+@pytest.mark.parametrize("form", TEMPORAL_FORMS, ids=lambda f: f.name)
+def test_every_temporal_form_applies_somewhere(form: Any) -> None:
+    problems = [WindowProblem(9, lo, hi, beta) for lo, hi in ((0, 3), (2, 2)) for beta in (None, 4.0)]
+    assert any(form.applies(p, get_backend(b)) for p in problems for b in BACKENDS)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

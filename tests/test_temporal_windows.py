@@ -69,3 +69,26 @@ def test_jax_gradient_equals_dense_gradient(spread: float) -> None:
     np.testing.assert_allclose(float(v1), float(v2), rtol=1e-12)
     np.testing.assert_allclose(np.asarray(g1), np.asarray(g2), rtol=1e-9, atol=1e-15)
     assert np.all(np.isfinite(np.asarray(g1)))
+
+
+@pytest.mark.parametrize("lo,hi,past", WINDOWS)
+@pytest.mark.parametrize("reduce", ["max", "min"])
+def test_torch_sliding_windows_values_and_gradients(lo: int, hi: int, past: bool, reduce: str) -> None:
+    """The max_pool1d form against the dense windows: values, and the gradient (one-hot at the
+    window's extreme sample; no ties in normal draws) of a weighted sum."""
+    torch = pytest.importorskip("torch")
+    from strelc.backends import get_backend
+    from strelc.lower.definitions import temporal_definition
+
+    T = get_backend("torch")
+    x = np.random.default_rng(lo * 5 + hi).normal(size=(2, 3, 11, 4))
+    w = np.random.default_rng(1).normal(size=x.shape)
+    grads = []
+    for fn in (lambda t: temporal(T, t, lo, hi, past=past, reduce=reduce, beta=None, force_form="sliding"),
+               lambda t: temporal_definition(T, t, lo, hi, past=past, reduce=reduce, beta=None)):
+        t = torch.tensor(x, requires_grad=True)
+        v = fn(t)
+        (v * torch.tensor(w)).sum().backward()
+        grads.append((v.detach().numpy(), t.grad.numpy()))
+    np.testing.assert_array_equal(grads[0][0], grads[1][0])
+    np.testing.assert_allclose(grads[0][1], grads[1][1], rtol=1e-12, atol=1e-12)

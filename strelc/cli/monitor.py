@@ -154,8 +154,10 @@ def _evaluate(program: Any, spec: Any, trace: Any, args: argparse.Namespace) -> 
     except TraceError as e:
         raise trace_error(args.trace, e.message) from None
     check_terms(program, spec, trace)
+    T = np.shape(trace.adjacency)[-3]
+    at = args.at if args.out is None and 0 <= args.at < T else None  # a table at one t reads only what reaches it
     with monitor._B.float64():  # the command line prints float64 values on every backend
-        result = monitor(_to_backend(trace, monitor))
+        result = monitor(_to_backend(trace, monitor), at=at)
         return np.asarray(monitor._B.to_numpy(result.values)), np.asarray(monitor._B.to_numpy(result.team))
 
 

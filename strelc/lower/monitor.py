@@ -98,10 +98,10 @@ class Monitor:
         """The evaluation layout (:mod:`strelc.lower.layout`) the backend declares: jax runs agents first."""
         return bool(self._B.agents_first)
 
-    def __call__(self, trace: Trace, params: Mapping[str, Array] | None = None) -> MonitorResult:
-        """The spec's values on ``trace``; ``params``: the values of its array parameters (see
-        :meth:`robustness`)."""
-        return self.robustness(trace.signals, trace.attributes, trace.adjacency, trace.edges, trace.time, params)
+    def __call__(self, trace: Trace, params: Mapping[str, Array] | None = None, at: int | None = None) -> MonitorResult:
+        """The spec's values on ``trace``; ``params``: the values of its array parameters, ``at``: only
+        t = 0..at wanted (see :meth:`robustness`)."""
+        return self.robustness(trace.signals, trace.attributes, trace.adjacency, trace.edges, trace.time, params, at)
 
     def online(self, attributes: Mapping[str, Any] | None = None) -> OnlineMonitor:
         """This spec fed one time step at a time, in constant memory (:mod:`strelc.lower.online`)."""
@@ -114,15 +114,21 @@ class Monitor:
 
     def robustness(self, signals: Mapping[str, Array], attributes: Mapping[str, Any], adjacency: Array,
                    edges: Mapping[str, Array] | None = None, time: Any = None,
-                   params: Mapping[str, Array] | None = None) -> MonitorResult:
+                   params: Mapping[str, Array] | None = None, at: int | None = None) -> MonitorResult:
         """Values (*batch, T, N) and team value (*batch, T) of the spec on these arrays; with
         ``time`` (T,) sampling times, intervals are read in its units (docs/semantics.md).
 
         ``params``: for a spec compiled with ``array_params``, each such parameter's values, a number
         or an array of shape (*pbatch,) that broadcasts against the trace's batch (one compilation
-        serves a sweep; jax and torch differentiate through it)."""
+        serves a sweep; jax and torch differentiate through it).
+
+        ``at``: only the values at t = 0..at are wanted (synthesis asks for t = 0): the trace is read
+        up to the last sample they depend on (:mod:`strelc.lower.needed`), and values and team come
+        back with ``at + 1`` steps, equal to those of the whole trace."""
         if self._B.host_arrays:
             self._refuse_gradients(signals, adjacency, edges or {})
+        if at is not None:
+            signals, adjacency, edges, time = self._cut(at, signals, adjacency, edges or {}, time)
         signals = self._with_params(signals, adjacency, params)
         shape, inp = self._inputs(signals, attributes, adjacency, edges or {})
         hints = self._hints(attributes, shape[-3], shape[-1])
@@ -131,9 +137,28 @@ class Monitor:
                                  hints=hints, windows=windows)
         if inp.agents_first:
             values, team = restore(self._B, values, team, shape[:-3])
+        if at is not None:
+            values, team = values[..., : at + 1, :], team[..., : at + 1]
         if self.params.semantics == "boolean":
             return MonitorResult(values > 0, team > 0)
         return MonitorResult(values, team)
+
+    def _cut(self, at: int, signals: Mapping[str, Array], adjacency: Array, edges: Mapping[str, Array],
+             time: Any) -> tuple[Mapping[str, Array], Array, Mapping[str, Array], Any]:
+        """The arrays up to the last sample the values at t <= at read (all of them for a trace with
+        sampling times, whose windows are in its units)."""
+        from strelc.lower.needed import samples_needed
+
+        req = self.requirements  # the shapes are checked whole: a cut would hide a wrong length
+        T = check_structure(self._B, signals, {}, adjacency, edges,
+                            req.signals, {}, req.edges)[-3]
+        if not isinstance(at, int) or isinstance(at, bool) or not 0 <= at < T:
+            raise TraceError(f"spec '{self.spec.shown}': at={at!r} is not a time step of the trace (0..{T - 1})")
+        L = T if time is not None else samples_needed(self.ir, at, T)
+        if L == T:
+            return signals, adjacency, edges, time
+        return ({k: v[..., :L, :] for k, v in signals.items()}, adjacency[..., :L, :, :],
+                {k: v[..., :L, :, :] for k, v in edges.items()}, time)
 
     def _refuse_gradients(self, signals: Mapping[str, Array], adjacency: Array, edges: Mapping[str, Array]) -> None:
         """A host-array monitor cannot read a torch tensor that requires grad or a jax tracer: say which

@@ -72,6 +72,16 @@ def _windows(B: Any, x: Array, lo: int, hi: int, past: bool, reduce: str, beta: 
     return smax(B, win, -2, beta) if reduce == "max" else smin(B, win, -2, beta)
 
 
+def _sliding(B: Any, x: Array, lo: int, hi: int, past: bool, reduce: str, beta: float | None) -> Array:
+    """Exact windows as one sliding max (``B.sliding_max``, torch's max_pool1d) over the trace with its
+    edge sample held (one gather of T + hi - lo samples): no (T, W) window array."""
+    T = B.shape(x)[-2]
+    held = B.take(x, np.clip(np.arange(-hi, T - lo) if past else np.arange(lo, T + hi), 0, T - 1), -2)
+    if reduce == "max":
+        return B.sliding_max(held, hi - lo + 1)
+    return -B.sliding_max(-held, hi - lo + 1)
+
+
 def _count_matrix(B: Any, x: Array, lo: int, hi: int, past: bool, reduce: str, beta: float | None) -> Array:
     """Smooth windows as one (T, T) count-matrix product (:func:`_window_lse`), guarded: where a
     window's largest term is not a normal number the dense windows run instead (``B.guarded``)."""
@@ -84,6 +94,7 @@ def _count_matrix(B: Any, x: Array, lo: int, hi: int, past: bool, reduce: str, b
 TEMPORAL_FORMS: tuple[Form, ...] = (
     Form("one_sample", lambda p, B: p.lo == p.hi, _one_sample),
     Form("count_matrix", lambda p, B: p.beta is not None, _count_matrix),
+    Form("sliding", lambda p, B: p.beta is None and B.sliding_windows, _sliding),
     Form("windows", always, _windows),
 )
 

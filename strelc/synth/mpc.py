@@ -53,7 +53,7 @@ class TailObjective:
             ahead = team_positions(B, s.dynamics, past[k], jnp.roll(u, -k, axis=0), s.controlled, rest)
             positions = jnp.where((steps <= k)[:, None, None], past, ahead[jnp.clip(steps - k, 0, H)])
             tr = trace_of(s, positions, B)
-            team = monitor.robustness(tr.signals, s.attribute_arrays, tr.adjacency, tr.edges).team
+            team = monitor.robustness(tr.signals, s.attribute_arrays, tr.adjacency, tr.edges, at=0).team
             return team[0] - s.cost(u * (steps[:H] >= k)[:, None, None], backend=B)
 
         from strelc.backends.jax_cache import jit_cached

@@ -68,7 +68,7 @@ class Objective:
     def _value(self, u: Any, q0: Any) -> Any:
         s = self.scenario
         r = s.rollout(u, backend=self._B, initial=q0)
-        team = self.monitor.robustness(r.signals, s.attribute_arrays, r.adjacency, r.edges).team
+        team = self.monitor.robustness(r.signals, s.attribute_arrays, r.adjacency, r.edges, at=0).team
         return team[..., 0] - s.cost(u, backend=self._B, states=r.states)
 
     def _timed(self, kind: str, size: int, run: Any) -> Any:
