@@ -16,6 +16,9 @@ Experiments:
   evaluation time.
 * ``naive``: PSO on the original robustness with the naive team minimum against PSO on the
   counting robustness (the paper: 0 vs 69 satisfied out of 100).
+* ``regime``: the naive experiment in the paper's likely set-up (rho_max = 1 and a uniform,
+  random-walk swarm initialisation), then each of the two changes alone, against ours
+  (``--only regime``; not in the default run).
 * ``sweep``: PSO+SQP success and time against beta, k_R and rho_max on the first 20 seeds.
 
 A start is *certainly infeasible* when an endDevice cannot come within range 2 of any router
@@ -82,7 +85,7 @@ def baseline(scenario: Any, q0: np.ndarray) -> dict[str, Any]:
             "cpu_seconds": cpu}
 
 
-def run_method(scenario: Any, method: str, seed: int) -> dict[str, Any]:
+def run_method(scenario: Any, method: Any, seed: int) -> dict[str, Any]:
     r = solve(Problem.from_scenario(scenario, seed=seed), method, seed=seed)
     return {k: v for k, v in r.summary().items() if k != "history"}
 
@@ -140,6 +143,30 @@ def naive(n: int, layouts: list[str]) -> dict[str, Any]:
     return out
 
 
+REGIMES = {"ours (rho_max 4, straight-line swarm)": (4.0, "headings"), "rho_max 1 alone": (1.0, "headings"),
+           "uniform swarm alone": (4.0, "uniform"),
+           "the paper's likely regime (rho_max 1, uniform swarm)": (1.0, "uniform")}
+
+
+def regime(n: int, layouts: list[str]) -> dict[str, Any]:
+    """The naive experiment in the paper's likely set-up, then each of its two changes alone: PSO on the original
+    robustness (naive team min) against counting, under rho_max and the swarm initialisation of each regime."""
+    from strelc.synth import PSO
+
+    out: dict[str, Any] = {}
+    for name in layouts:
+        s = load_scenario(LAYOUTS[name])
+        res: dict[str, Any] = {}
+        for label, (rho_max, init) in REGIMES.items():
+            for sem, sc in (("original (naive team min)", variant(s, semantics="robust", rho_max=rho_max)),
+                            ("counting", variant(s, rho_max=rho_max))):
+                rows = [run_method(sc, PSO(init=init), seed)
+                        for seed in tqdm(range(n), desc=f"regime {name} {label} {sem}", file=sys.stderr)]
+                res[f"{label} | {sem}"] = rows
+        out[name] = res
+    return out
+
+
 def sweep(n: int, layouts: list[str]) -> dict[str, Any]:
     grid = [{"beta": b, "k_R": k} for b in (10.0, 20.0, 50.0) for k in (0.5, 1.0, 2.0)]
     grid += [{"rho_max": 1.0}, {"rho_max": 2.0}]
@@ -184,6 +211,15 @@ def report(results: dict[str, Any]) -> str:
             lines.append(f"| {label} | {sum(r['satisfied'] for r in rows)} / {len(rows)} | "
                          f"{sum(r['robustness'] >= EPS_MIN for r in rows)} / {len(rows)} | "
                          f"{statistics.mean(r['robustness'] for r in rows):.4f} |")
+    for name, res in results.get("regime", {}).items():
+        lines += [f"\n### PSO, original vs counting robustness by regime, {name} layout", "",
+                  "| regime | objective | satisfied (strict) | smooth >= 0.001 | mean smooth robustness |",
+                  "|---|---|---|---|---|"]
+        for key, rows in res.items():
+            label, sem = key.split(" | ")
+            lines.append(f"| {label} | {sem} | {sum(r['satisfied'] for r in rows)} / {len(rows)} | "
+                         f"{sum(r['robustness'] >= EPS_MIN for r in rows)} / {len(rows)} | "
+                         f"{statistics.mean(r['robustness'] for r in rows):.4f} |")
     for name, res in results.get("sweep", {}).items():
         lines += [f"\n### PSO+SQP sensitivity, {name} layout (first {len(res[0]['rows'])} seeds)", "",
                   "| parameters | strict success % | smooth success % | mean robustness | s per run |",
@@ -215,6 +251,8 @@ def main() -> None:
         results["table"] = table(args.n, layouts, args.methods.split(","))
     if "naive" in which:
         results["naive"] = naive(args.n, layouts)
+    if "regime" in which:
+        results["regime"] = regime(args.n, layouts)
     if "sweep" in which:
         results["sweep"] = sweep(args.sweep_n, layouts)
     results["wall_seconds"] = time.perf_counter() - t0

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from strelc.agents import AllOf, Proximity, Voronoi, load_scenario
-from strelc.diagnostics import ScenarioError
+from strelc.diagnostics import ScenarioError, StrelError
 
 ROOT = Path(__file__).resolve().parents[1]
 MANET = ROOT / "examples" / "manet" / "scenario.toml"
@@ -165,7 +165,10 @@ search_box = [-2.0, 2.0]
         want += 0.2 * v @ v + 0.3 * np.sum((q - [1.0, 1.0]) ** 2)
         q, v = q + v, v + u[0, 0]
     want += 2.0 * np.sum((q - [7.5, 8.5]) ** 2)
-    assert float(s.cost(u)) == pytest.approx(want, abs=1e-12)
+    assert float(s.cost(u, initial=s.initial)) == pytest.approx(want, abs=1e-12)
+    assert float(s.cost(u, states=s.rollout(u).states)) == pytest.approx(want, abs=1e-12)
+    with pytest.raises(StrelError, match="this scenario's cost has state terms"):
+        s.cost(u)
     np.testing.assert_allclose(s.rollout(u).positions[-1, 0], q)
 
 

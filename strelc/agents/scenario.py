@@ -192,7 +192,7 @@ class Scenario:
         """The ``[cost]`` of the admissible controls (*batch,): control, velocity, position and terminal
         terms (:mod:`strelc.agents.costs`), in the controls' array library unless ``backend`` is named (a
         torch tensor keeps its graph).  The state terms read ``states`` (*batch, H+1, nc, S) (a rollout's),
-        or roll the controlled agents out from ``initial`` (default: the scenario's)."""
+        or roll the controlled agents out from the team's ``initial`` positions (N, 2)."""
         from strelc.backends import backend_of, get_backend
 
         B = get_backend(backend or backend_of(controls))
@@ -200,7 +200,10 @@ class Scenario:
             controls = np.asarray(controls, dtype=np.float64)
         u = self.dynamics.admissible(B, controls)
         if states is None and self.costs.needs_states:
-            q0 = B.asarray(np.asarray(self.initial if initial is None else initial, dtype=np.float64), like=u)
+            if initial is None:
+                raise StrelError("this scenario's cost has state terms (velocity, position or terminal): pass the "
+                                 "rollout's states= or the team's initial= positions")
+            q0 = B.asarray(np.asarray(initial, dtype=np.float64), like=u)
             states = self.dynamics.states(B, self.initial_state(B, q0), controls)
         return self.costs(B, self.dynamics.model, u, states)
 
