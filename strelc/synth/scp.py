@@ -27,7 +27,7 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -50,7 +50,9 @@ class SCP:
     hessian: str = "bfgs"  # "bfgs": a damped BFGS model of the rest's curvature in each subproblem; "none": linear
     verbose: bool = False
     name: str = "scp"
-    _built: tuple[Any, Any] | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self._built: tuple[Any, Any] | None = None  # (structure key, subproblem): not a field, so asdict skips it
 
     # ---------------------------------------------------------------- the parametrised subproblem
     def _key(self, problem: Any) -> Any:
