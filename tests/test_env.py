@@ -21,6 +21,7 @@ from strelc.learn.closed_loop import closed_loop, initial_states, score
 ROOT = Path(__file__).resolve().parents[1]
 HARD = ROOT / "examples" / "manet" / "hard.toml"
 SHIPPED = ROOT / "examples" / "manet" / "scenario.toml"
+SHIPPED_MODEL = ROOT / "examples" / "manet" / "rnn.pt"
 
 
 @pytest.fixture(scope="module")
@@ -142,30 +143,23 @@ def test_actions_outside_the_bounds_are_clipped(scenario) -> None:  # type: igno
     assert not moved[2:].any()
 
 
-def test_the_lstm_acts_in_the_env_as_in_closed_loop(tmp_path: Path) -> None:
+def test_the_lstm_acts_in_the_env_as_in_closed_loop() -> None:
     """With a model, the observation is exactly the network's input: its actions in the env give the
-    closed loop's trajectory."""
+    closed loop's trajectory (the shipped controller of the shipped layout)."""
     import torch
 
-    from strelc.learn.controller import load_controller, train_controller
-    from strelc.learn.settings import FitSettings, ModelSettings, TrainSettings
-    from tests.tiny_learning import straight_line_dataset
+    from strelc.learn.controller import load_controller
 
-    data = straight_line_dataset(tmp_path / "data", n=8)
-    train_controller(data, tmp_path / "m.pt", TrainSettings(
-        ModelSettings(hidden=8, layers=1), FitSettings(epochs=2, val_fraction=0.25)))
-    ctl = load_controller(tmp_path / "m.pt")
+    ctl = load_controller(SHIPPED_MODEL)
     s = load_scenario(SHIPPED)
-    env = strelc.env.make(s, model=tmp_path / "m.pt")
+    env = strelc.env.make(s, model=SHIPPED_MODEL)
     obs, _ = env.reset(seed=1000000)
     positions, _ = closed_loop(s, ctl, initial_states(s, [1000000]))
     net, state = ctl.torch_model, None
-    scale = ctl.normalizer.u_scale
     for _ in range(s.horizon):
         with torch.no_grad():
-            y, state = net.lstm(torch.as_tensor(obs, dtype=torch.float32)[None, None], state)
-            y = net.head(y)[0, 0].numpy().reshape(-1, 2) * scale
-        obs, *_ = env.step(y)
+            y, state = net(torch.as_tensor(obs, dtype=torch.float32)[None, None], state)
+        obs, *_ = env.step(y[0, 0].numpy().reshape(-1, 2) * ctl.normalizer.u_scale)
     np.testing.assert_allclose(env.teams.positions[0], positions[0], atol=1e-5)
     assert score(s, positions)["robustness"][0] == pytest.approx(env.teams.value(env.teams.positions)[0], abs=1e-4)
 
@@ -190,18 +184,10 @@ def test_bad_input_is_one_line(scenario, tmp_path: Path) -> None:  # type: ignor
         env.step(np.zeros((2, 2)))
 
 
-def test_a_model_for_another_scenario_is_refused(tmp_path: Path) -> None:
-    from strelc.learn.controller import train_controller
-    from strelc.learn.settings import FitSettings, ModelSettings, TrainSettings
-    from tests.tiny_learning import straight_line_dataset
-
-    data = straight_line_dataset(tmp_path / "data", n=4)
-    train_controller(data, tmp_path / "m.pt", TrainSettings(
-        ModelSettings(hidden=4, layers=1), FitSettings(epochs=1, val_fraction=0.25)))
-    s = load_scenario(SHIPPED)
-    other = dataclasses.replace(s, horizon=10, _monitors={})
+def test_a_model_for_another_scenario_is_refused() -> None:
+    other = dataclasses.replace(load_scenario(SHIPPED), horizon=10, _monitors={})
     with pytest.raises(EnvError) as e:
-        strelc.env.make(other, model=tmp_path / "m.pt")
+        strelc.env.make(other, model=SHIPPED_MODEL)
     assert "\n" not in str(e.value) and "trained for scenario 'manet'" in str(e.value) and "horizon 13 there, 10 here" \
         in str(e.value)
 

@@ -55,11 +55,13 @@ def encoder(scenario: Scenario, model: Any = None) -> Normalizer:
     (mean 0 and std 1 for every position and distance)."""
     from strelc.learn.features import Normalizer, control_scale, distance_pairs
 
+    n_features = scenario.dynamics.spec.n_features * len(scenario.controlled)  # the state's (0: single integrator)
     if model is None:
         n = scenario.n_agents
         d = len(distance_pairs(n, scenario.controlled)[0])
+        e = {"e_mean": np.zeros(n_features), "e_std": np.ones(n_features)} if n_features else {}
         return Normalizer(np.zeros((n, 2)), np.ones((n, 2)), control_scale(scenario), scenario.horizon,
-                          tuple(scenario.controlled), np.zeros(d), np.ones(d))
+                          tuple(scenario.controlled), np.zeros(d), np.ones(d), **e)
     from strelc.learn.closed_loop import check_fits
     from strelc.learn.controller import load_controller
 
@@ -68,6 +70,9 @@ def encoder(scenario: Scenario, model: Any = None) -> Normalizer:
         check_fits(scenario, ctl, str(model) if isinstance(model, str | os.PathLike) else "the model")
     except StrelError as e:
         raise EnvError(e.message) from None
+    if ctl.normalizer.n_features != n_features:
+        raise EnvError(f"the model reads {ctl.normalizer.n_features} state features, the scenario's "
+                       f"{scenario.dynamics.model} dynamics give {n_features}")
     return ctl.normalizer
 
 
@@ -134,8 +139,10 @@ class Teams:
         return self.observe()
 
     def observe(self) -> np.ndarray:
-        """The LSTM's input z[k] of every team, (B, F) float32."""
-        return self.encoder.inputs(self.positions[:, self.k], self.k).astype(np.float32)
+        """The LSTM's input z[k] of every team, (B, F) float32 (with the dynamics' state features, such as
+        the unicycle's heading, where the model has them)."""
+        features = self.scenario.dynamics.spec.observe(_numpy(), self._state)  # None for the single integrator
+        return np.asarray(self.encoder.inputs(self.positions[:, self.k], self.k, features), dtype=np.float32)
 
     def check_action(self, u: Any, batched: bool = True) -> np.ndarray:
         """``u`` as a float64 array (B, nc, 2) (or (nc, 2) when not ``batched``, for one team), or a

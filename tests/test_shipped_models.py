@@ -1,0 +1,55 @@
+"""The shipped controllers (examples/manet/hard-rnn.pt, rnn.pt) load, fit their layouts and reproduce
+the numbers docs/results.md gives for them ("The shipped controllers")."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from strelc.agents import load_scenario
+from strelc.learn.closed_loop import check_fits, closed_loop, initial_states, rates, score
+from strelc.learn.controller import load_controller
+from strelc.seeds import HELD_OUT
+
+ROOT = Path(__file__).resolve().parents[1]
+MANET = ROOT / "examples" / "manet"
+
+# model, layout, strict successes of the 275 held-out starts, exact robustness of the first three
+DOCUMENTED = [
+    ("hard-rnn.pt", "hard.toml", 212, (-0.071463, -0.009334, 0.1058)),
+    ("rnn.pt", "scenario.toml", 192, (0.122742, -0.038538, 0.053609)),
+]
+
+
+@pytest.mark.parametrize(("model", "layout", "successes", "first"), DOCUMENTED)
+def test_shipped_model_reproduces_its_documented_numbers(model: str, layout: str, successes: int,
+                                                         first: tuple[float, float, float]) -> None:
+    s = load_scenario(MANET / layout)
+    ctl = load_controller(MANET / model)
+    check_fits(s, ctl, model)
+    q0 = initial_states(s, HELD_OUT.take(275))
+    sc = score(s, closed_loop(s, ctl, q0)[0])
+    np.testing.assert_allclose(sc["exact_robustness"][:3], first, atol=1e-5)
+    assert int(np.sum(sc["exact_robustness"] > 0)) == successes
+    assert rates(sc["robustness"], sc["exact_robustness"], sc["satisfied"])["success_rate"] == successes / 275
+
+
+def test_shipped_models_are_small() -> None:
+    for model, *_ in DOCUMENTED:
+        assert (MANET / model).stat().st_size < 1_500_000
+
+
+@pytest.mark.parametrize("model", ["hard-rnn", "rnn"])
+def test_each_shipped_model_was_trained_with_its_recipe(model: str) -> None:
+    import torch
+
+    from strelc.learn.settings import load_recipe
+
+    recipe = load_recipe(MANET / f"{model}.toml")
+    ran = torch.load(MANET / f"{model}.pt", weights_only=True)["train"]
+    assert (ran["epochs"], ran["finetune_steps"], ran["finetune_explore"]) == \
+        (recipe.fit.epochs, recipe.finetune.steps, recipe.finetune.explore) == (200, 1000, 0.03)
+    assert (ran["hidden"], ran["layers"], ran["distances"], ran["lr"]) == \
+        (recipe.model.hidden, recipe.model.layers, recipe.model.distances, recipe.fit.lr)
