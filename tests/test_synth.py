@@ -246,7 +246,7 @@ def test_cli_synth_writes_every_file_and_the_trace_rechecks(tmp_path: Path, caps
     assert main(["synth", str(MANET), "--seed", "2", "--particles", "32", "--iterations", "40", "--out", str(out),
                  "--quiet"]) == 0
     line = capsys.readouterr().out.splitlines()[0]
-    assert line.startswith("manet [pso+sqp, seed 2]: satisfied; robustness ")
+    assert line.startswith("manet [auto: pso+sqp, seed 2]: satisfied; robustness ")
     assert sorted(p.name for p in out.iterdir()) == ["controls.npz", "summary.json", "trace.npz", "trajectory.png"]
     summary = json.loads((out / "summary.json").read_text())
     for key in ("method", "seed", "robustness", "exact_robustness", "satisfied", "cost", "seconds", "compile_seconds"):
@@ -266,9 +266,11 @@ def test_cli_synth_writes_every_file_and_the_trace_rechecks(tmp_path: Path, caps
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["--method", "bfgs"], "unknown method 'bfgs' (expected one of: pso, sqp, pso+sqp, scp, pso+scp, lbfgs)"),
+    (["--method", "bfgs"],
+     "unknown method 'bfgs' (expected one of: auto, pso, sqp, pso+sqp, scp, pso+scp, lbfgs, pso-knots+lbfgs)"),
     (["--particles", "0"], "--particles must be a positive integer, got 0"),
-    (["--method", "sqp", "--particles", "8"], "--particles applies to pso, pso+sqp and pso+scp, not to sqp"),
+    (["--method", "sqp", "--particles", "8"],
+     "--particles applies to pso, pso+sqp, pso+scp and pso-knots+lbfgs, not to sqp"),
 ])
 def test_cli_synth_usage_errors_are_one_line(tmp_path: Path, capsys, argv, message) -> None:  # type: ignore[no-untyped-def]
     assert main(["synth", str(MANET), "--out", str(tmp_path / "o"), *argv]) == 1

@@ -97,6 +97,10 @@ def test_heading_start_aims_at_the_goal_box_the_spec_states() -> None:
 
 def test_cli_start_is_for_local_methods(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     assert main(["synth", str(_files(tmp_path)), "--start", "heading", "--out", str(tmp_path / "o")]) == 1
+    assert capsys.readouterr().err.strip() == ("error: --start applies to sqp, scp and lbfgs, not to auto "
+                                               "(name one with --method)")
+    assert main(["synth", str(_files(tmp_path)), "--method", "pso+sqp", "--start", "heading", "--out",
+                 str(tmp_path / "o")]) == 1
     assert capsys.readouterr().err.strip() == ("error: --start applies to sqp, scp and lbfgs, not to pso+sqp "
                                                "(PSO draws its own swarm)")
 

@@ -50,3 +50,80 @@ def test_ring_layouts_keep_their_agents_apart() -> None:
         assert r[:c].min() > r[c:].max() and r[c:].min() >= ring.goal + ring.gap - 1e-12
     np.testing.assert_array_equal(Ring(14, 6).starts(1), Ring(14, 6).starts(1))
     assert Ring(7, 2).goal == 0.4 and Ring(100, 50).goal == pytest.approx(0.4 * np.sqrt(50 / 12))
+
+
+# ----------------------------------------------------------------------------- knots
+
+def test_the_hat_basis_interpolates_between_knots_by_hand() -> None:
+    from strelc.synth.knots import hat_basis
+
+    # 5 steps, 3 knots at t = 0, 2, 4: the odd steps are halfway between two knots
+    np.testing.assert_array_equal(hat_basis(5, 3), [[1, 0, 0], [0.5, 0.5, 0], [0, 1, 0], [0, 0.5, 0.5], [0, 0, 1]])
+    np.testing.assert_array_equal(hat_basis(3, 1), [[1], [1], [1]])  # one knot: the control held
+    np.testing.assert_array_equal(hat_basis(3, 3), np.eye(3))  # a knot per step: the controls themselves
+    with pytest.raises(ValueError, match=r"knots must be in 1\.\.3"):
+        hat_basis(3, 4)
+
+
+def test_the_knot_view_maps_controls_gradients_and_bounds_exactly() -> None:
+    from strelc.synth.knots import KnotProblem
+    from strelc.synth.optimize import FunctionProblem
+
+    H, n = 5, 2  # decision = controls (5, 2, 2) flattened; loss = a . x, gradient a
+    a = np.arange(H * n * 2, dtype=np.float64)
+    base = FunctionProblem(lambda x: float(a @ x), lambda x: a, np.full(H * n * 2, -1.0), np.full(H * n * 2, 2.0))
+    base_shape = (H, n, 2)
+    view = KnotProblem(type("P", (), {"shape": base_shape, "dim": base.dim, "bounds": base.bounds,
+                                      "f": base.f, "f_and_grad": base.f_and_grad})(), knots=3)
+    assert view.shape == (3, n, 2) and view.dim == 12
+    z = np.arange(12, dtype=np.float64)  # knot j of agent i, component c: 4 j + 2 i + c
+    u = view.expand(z).reshape(H, n, 2)
+    np.testing.assert_array_equal(u[0], [[0, 1], [2, 3]])  # step 0 = knot 0
+    np.testing.assert_array_equal(u[1], [[2, 3], [4, 5]])  # step 1 = (knot 0 + knot 1) / 2
+    np.testing.assert_array_equal(u[4], [[8, 9], [10, 11]])  # step 4 = knot 2
+    f, g = view.f_and_grad(z)
+    assert f == pytest.approx(a @ view.expand(z))
+    # W^T a: knot 0 collects step 0 and half of step 1, knot 1 half of 1 and 3 and all of 2, ...
+    A = a.reshape(H, 4)
+    np.testing.assert_allclose(g.reshape(3, 4), [A[0] + A[1] / 2, A[1] / 2 + A[2] + A[3] / 2, A[3] / 2 + A[4]])
+    np.testing.assert_array_equal(view.bounds[0], np.full(12, -1.0))
+    np.testing.assert_allclose(view.project(view.expand(z) / 20), z / 20, atol=1e-12)  # exact on the span
+
+
+# ----------------------------------------------------------------------------- auto
+
+def test_auto_picks_by_the_decision_vector_and_says_so() -> None:
+    from strelc.synth import choose
+    from strelc.synth.auto import AUTO_MAX_DIM
+
+    assert choose(52) == ("pso+sqp", f"52 decision variables <= {AUTO_MAX_DIM}")  # the case study
+    assert choose(AUTO_MAX_DIM)[0] == "pso+sqp" and choose(AUTO_MAX_DIM + 1)[0] == "pso-knots+lbfgs"
+    assert choose(624) == ("pso-knots+lbfgs", f"624 decision variables > {AUTO_MAX_DIM}")  # 24 agents x 13 steps
+
+
+def test_auto_on_the_case_study_is_pso_sqp_with_the_same_controls(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from strelc.cli import main
+
+    outs = []
+    for method in ("auto", "pso+sqp"):
+        out = tmp_path / method.replace("+", "_")
+        assert main(["synth", str(CASE), "--method", method, "--seed", "4", "--no-plot", "--quiet",
+                     "--out", str(out)]) == 0
+        outs.append(out)
+    line = capsys.readouterr().out.splitlines()[0]
+    assert line.startswith("manet [auto: pso+sqp, seed 4]: satisfied")
+    auto, plain = (json.loads((o / "summary.json").read_text()) for o in outs)
+    assert auto["method"] == "pso+sqp" and auto["auto"] == "52 decision variables <= 128" and "auto" not in plain
+    a, b = (np.load(o / "controls.npz")["controls"] for o in outs)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_a_small_ring_is_solved_by_auto() -> None:
+    from strelc.synth import Problem, solve
+
+    s = Ring(14, 6).scenario(SCALED, seed=0)
+    r = solve(Problem.from_scenario(s), "auto", seed=0)
+    assert r.method == "pso-knots+lbfgs" and r.info["auto"] == "156 decision variables > 128"
+    assert r.satisfied and r.exact_robustness > 0

@@ -17,11 +17,13 @@ HELP = "synthesise controls that satisfy the scenario's spec (PSO, SQP, SCP, the
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from strelc.synth import METHODS
+    from strelc.synth import AUTO, METHODS
+    from strelc.synth.auto import AUTO_MAX_DIM
 
     p.add_argument("scenario", metavar="SCENARIO", help="a scenario .toml file")
-    p.add_argument("--method", default="pso+sqp", metavar="|".join(METHODS),
-                   help="optimiser (default: pso+sqp, the paper's two-stage method)")
+    p.add_argument("--method", default=AUTO, metavar="|".join((AUTO, *METHODS)),
+                   help=f"optimiser (default: auto, which picks pso+sqp, the paper's two-stage method, up to "
+                        f"{AUTO_MAX_DIM} decision variables and pso-knots+lbfgs above, and says which)")
     p.add_argument("--seed", type=int, default=None,
                    help="draw the initial state from the scenario's [initial.random] sampler with this seed, when it "
                         "has one (otherwise the fixed start is kept); also the optimiser's seed by default")
@@ -43,7 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="DIR", required=True, help="output directory (created if needed)")
 
 
-def _options(args: argparse.Namespace) -> dict[str, Any]:
+def _options(args: argparse.Namespace, method: str) -> dict[str, Any]:
     from strelc.synth import PSO, SCP, SQP
     from strelc.synth.problem import SynthError
 
@@ -58,14 +60,16 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
         pso["particles"] = args.particles
     if args.iterations is not None:
         pso["iterations"] = args.iterations
-    if args.method == "pso":
+    if method == "pso":
         return pso
-    if args.method == "pso+sqp":
+    if method == "pso+sqp":
         return {"pso": PSO(**pso), "sqp": SQP()} if pso else {}
-    if args.method == "pso+scp":
+    if method == "pso+scp":
         return {"pso": PSO(**pso), "scp": SCP(verbose=args.verbose)} if pso or args.verbose else {}
+    if method == "pso-knots+lbfgs":
+        return {"pso": PSO(**pso)} if pso else {}
     if args.particles is not None:
-        raise SynthError(f"--particles applies to pso, pso+sqp and pso+scp, not to {args.method}")
+        raise SynthError(f"--particles applies to pso, pso+sqp, pso+scp and pso-knots+lbfgs, not to {method}")
     out: dict[str, Any] = {"iterations": args.iterations} if args.iterations is not None else {}
     return out | ({"verbose": True} if args.verbose else {})
 
@@ -74,20 +78,22 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from strelc.agents.scenario import load_scenario
-    from strelc.synth import METHODS, Problem, get_method, solve
+    from strelc.synth import AUTO, METHODS, Problem, choose, get_method, solve
     from strelc.synth.problem import SynthError
     from strelc.synth.starts import start_point
     from strelc.traces import atomic_write, save_npz
 
-    if args.method not in METHODS:
-        raise SynthError(f"unknown method '{args.method}' (expected one of: {', '.join(METHODS)})")
+    if args.method not in METHODS and args.method != AUTO:
+        raise SynthError(f"unknown method '{args.method}' (expected one of: {', '.join((AUTO, *METHODS))})")
     if args.start is not None and args.method not in ("sqp", "scp", "lbfgs"):
-        raise SynthError(f"--start applies to sqp, scp and lbfgs, not to {args.method} (PSO draws its own swarm)")
+        why = "name one with --method" if args.method == AUTO else "PSO draws its own swarm"
+        raise SynthError(f"--start applies to sqp, scp and lbfgs, not to {args.method} ({why})")
     scenario = load_scenario(args.scenario)
     draw = args.seed is not None and scenario.sampler is not None
     problem = Problem.from_scenario(scenario, seed=args.seed if draw else None, backend=args.backend)
     opt_seed = args.optimizer_seed if args.optimizer_seed is not None else args.seed
-    opt = get_method(args.method, **_options(args))
+    method, why = choose(problem.dim) if args.method == AUTO else (args.method, None)
+    opt = get_method(method, **_options(args, method))
     x0 = None if args.start is None else start_point(problem, args.start, opt_seed)
     out = Path(args.out)
     try:
@@ -97,8 +103,8 @@ def run(args: argparse.Namespace) -> int:
 
     quiet = args.quiet
     if not quiet:
-        print(f"{scenario.name}: {opt.name}, {problem.dim} decision variables, backend {args.backend} "
-              "(compiling ...)", file=sys.stderr)
+        picked = f" (auto: {why})" if why else f", {problem.dim} decision variables"
+        print(f"{scenario.name}: {opt.name}{picked}, backend {args.backend} (compiling ...)", file=sys.stderr)
     bar, callback = _progress(opt, quiet)
     try:
         result = solve(problem, opt, seed=opt_seed, callback=callback, x0=x0)
@@ -113,12 +119,13 @@ def run(args: argparse.Namespace) -> int:
     start = "fixed start" if result.seed is None else f"seed {result.seed}"
     if opt_seed is not None and opt_seed != result.seed:
         start += f", optimiser seed {opt_seed}"
-    print(f"{scenario.name} [{result.method}, {start}]: {verdict}; robustness {fixed(result.robustness)} "
+    name = result.method if why is None else f"auto: {result.method}"
+    print(f"{scenario.name} [{name}, {start}]: {verdict}; robustness {fixed(result.robustness)} "
           f"(smooth), {fixed(result.exact_robustness)} (exact); cost {fixed(result.cost)}; {result.seconds:.3f} s "
           f"(+ {result.compile_seconds:.1f} s compile)")
     summary = result.summary() | {"scenario": str(scenario.path), "backend": args.backend,
                                   "initial": problem.initial.tolist(), "optimizer_seed": opt_seed,
-                                  "start": args.start or "zero"}
+                                  "start": args.start or "zero"} | ({"auto": why} if why else {})
     atomic_write(out / "controls.npz", lambda f: np.savez(f, controls=result.controls, initial=problem.initial,
                                                           states=np.asarray(result.trace.states)))
     save_npz(out / "trace.npz", result.trace.as_trace())
@@ -145,7 +152,7 @@ def _progress(opt: Any, quiet: bool) -> tuple[Any, Any]:
     from tqdm import tqdm
 
     stages = (opt, getattr(opt, "pso", None), getattr(opt, "sqp", None), getattr(opt, "scp", None),
-              *getattr(opt, "stages", ()))
+              getattr(opt, "lbfgs", None), *getattr(opt, "stages", ()))
     total = sum(getattr(m, "iterations", 0) for m in stages if m is not None) or None
     bar = tqdm(total=total, desc=opt.name, unit="it", file=sys.stderr, leave=False, dynamic_ncols=True,
                disable=None)  # None: off when stderr is not a terminal

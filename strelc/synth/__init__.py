@@ -7,7 +7,9 @@
 >>> r.satisfied, r.robustness, r.seconds
 
 Methods: ``pso``, ``sqp``, ``pso+sqp`` (the paper's), ``scp`` (cvxpy), ``pso+scp``, ``lbfgs``
-(first order, for large decision vectors), any composition ``Chain(PSO(), SCP())``, and any
+(first order, for large decision vectors), ``pso-knots+lbfgs`` (PSO over a few knots per agent,
+then L-BFGS: large teams, long horizons), ``auto`` (one of pso+sqp and pso-knots+lbfgs by the
+size of the decision vector, :mod:`strelc.synth.auto`), any composition ``Chain(PSO(), SCP())``, and any
 object with a ``name`` and ``minimize(problem, seed=, callback=, x0=)`` returning an
 :class:`OptimizeResult` (the :class:`Optimizer` protocol of :mod:`strelc.synth.optimize`, which
 knows nothing of scenarios: a :class:`Problem` is one problem that follows it).
@@ -20,8 +22,10 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from strelc.synth.auto import PSOKnotsLBFGS, choose
 from strelc.synth.errors import SynthError
 from strelc.synth.hybrid import PSOSCP, PSOSQP
+from strelc.synth.knots import KnotProblem, OnKnots
 from strelc.synth.lbfgs import LBFGS
 from strelc.synth.optimize import (
     Callback,
@@ -40,11 +44,12 @@ from strelc.synth.scp import SCP
 from strelc.synth.sqp import SQP
 
 METHODS: dict[str, Callable[..., Any]] = {"pso": PSO, "sqp": SQP, "pso+sqp": PSOSQP, "scp": SCP, "pso+scp": PSOSCP,
-                                          "lbfgs": LBFGS}
+                                          "lbfgs": LBFGS, "pso-knots+lbfgs": PSOKnotsLBFGS}
+AUTO = "auto"  # a method name: one of METHODS by the problem's size (strelc.synth.auto.choose)
 
-__all__ = ["EPS_MIN", "LBFGS", "METHODS", "PSO", "PSOSCP", "PSOSQP", "SCP", "SQP", "Callback", "Chain", "Constraint",
-           "FunctionProblem", "Minimizable", "Objective", "OptimizeResult", "Optimizer", "Problem", "Progress",
-           "Result", "SynthError", "get_method", "solve"]
+__all__ = ["AUTO", "EPS_MIN", "LBFGS", "METHODS", "PSO", "PSOSCP", "PSOSQP", "SCP", "SQP", "Callback", "Chain",
+           "Constraint", "FunctionProblem", "KnotProblem", "Minimizable", "Objective", "OnKnots", "OptimizeResult",
+           "Optimizer", "PSOKnotsLBFGS", "Problem", "Progress", "Result", "SynthError", "choose", "get_method", "solve"]
 
 
 def get_method(method: str | Optimizer, **options: Any) -> Optimizer:
@@ -78,7 +83,11 @@ def _prepare(opt: Any, problem: Problem) -> None:
 def solve(problem: Problem, method: str | Optimizer = "pso+sqp", seed: int | None = None,
           callback: Callback | None = None, x0: Any = None, **options: Any) -> Result:
     """Compile the objective (and the method's own set-up, e.g. SCP's subproblem) apart from the timed
-    run, start the clock, run ``method``; its end lifted to a synthesis :class:`Result`."""
+    run, start the clock, run ``method``; its end lifted to a synthesis :class:`Result`.  ``"auto"`` picks
+    the method by ``problem.dim`` and says so in the result's ``info["auto"]`` (summary.json's ``auto``)."""
+    why = None
+    if method == AUTO:
+        method, why = choose(problem.dim)
     opt = get_method(method, **options)
     problem.compile(batch=_batch(opt))
     t0 = time.perf_counter()
@@ -86,6 +95,7 @@ def solve(problem: Problem, method: str | Optimizer = "pso+sqp", seed: int | Non
     problem.objective.compile_seconds += time.perf_counter() - t0
     problem.begin()
     end = opt.minimize(problem, seed=seed, callback=callback, x0=x0)
-    if isinstance(end, Result):  # an optimiser that lifted its own end
-        return end
-    return lift(problem, end)
+    result = end if isinstance(end, Result) else lift(problem, end)  # an optimiser may lift its own end
+    if why is not None:
+        result.info["auto"] = why
+    return result

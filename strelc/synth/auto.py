@@ -1,0 +1,46 @@
+"""``method="auto"`` (the default of ``strelc synth``): the method by the size of the decision vector.
+
+Up to ``AUTO_MAX_DIM`` decision variables, the paper's PSO+SQP (the case study has 52: its results
+do not move).  Above it, a 64-particle swarm in hundreds of dimensions stalls and SLSQP's dense QP
+grows with the cube of the decision vector, so ``pso-knots+lbfgs`` runs instead: PSO over 4 knots
+per agent (:mod:`strelc.synth.knots`), then L-BFGS-B on the full controls from the swarm's best.
+The threshold and the stages' sizes were set by ``benchmarks/synth_scale.py`` (docs/results.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from strelc.synth.knots import OnKnots
+from strelc.synth.lbfgs import LBFGS
+from strelc.synth.optimize import Callback, Chain, OptimizeResult
+from strelc.synth.pso import PSO
+
+AUTO_MAX_DIM = 128  # pso+sqp up to this many decision variables, pso-knots+lbfgs above
+
+
+@dataclass
+class PSOKnotsLBFGS:
+    """Stage I: ``pso`` on ``knots`` knots per agent and component; stage II: ``lbfgs`` on the full controls
+    from the swarm's best (the better end is kept): ``Chain(OnKnots(PSO(), 4), LBFGS())`` with its stages
+    set by name."""
+
+    pso: PSO = field(default_factory=PSO)
+    knots: int = 4
+    lbfgs: LBFGS = field(default_factory=LBFGS)
+    name: str = "pso-knots+lbfgs"
+
+    def minimize(self, problem: Any, seed: int | None = None, callback: Callback | None = None,
+                 x0: np.ndarray | None = None) -> OptimizeResult:
+        stages = (OnKnots(self.pso, self.knots, name="pso-knots"), self.lbfgs)
+        return Chain(*stages, name=self.name).minimize(problem, seed, callback, x0)
+
+
+def choose(dim: int) -> tuple[str, str]:
+    """The method ``auto`` picks for ``dim`` decision variables, and why (one phrase)."""
+    if dim <= AUTO_MAX_DIM:
+        return "pso+sqp", f"{dim} decision variables <= {AUTO_MAX_DIM}"
+    return "pso-knots+lbfgs", f"{dim} decision variables > {AUTO_MAX_DIM}"
