@@ -86,13 +86,15 @@ def run(args: argparse.Namespace) -> int:
     if args.method not in METHODS and args.method != AUTO:
         raise SynthError(f"unknown method '{args.method}' (expected one of: {', '.join((AUTO, *METHODS))})")
     if args.start is not None and args.method not in ("sqp", "scp", "lbfgs"):
-        why = "name one with --method" if args.method == AUTO else "PSO draws its own swarm"
-        raise SynthError(f"--start applies to sqp, scp and lbfgs, not to {args.method} ({why})")
+        hint = "name one with --method" if args.method == AUTO else "PSO draws its own swarm"
+        raise SynthError(f"--start applies to sqp, scp and lbfgs, not to {args.method} ({hint})")
     scenario = load_scenario(args.scenario)
     draw = args.seed is not None and scenario.sampler is not None
     problem = Problem.from_scenario(scenario, seed=args.seed if draw else None, backend=args.backend)
     opt_seed = args.optimizer_seed if args.optimizer_seed is not None else args.seed
-    method, why = choose(problem.dim) if args.method == AUTO else (args.method, None)
+    method, why = args.method, None
+    if method == AUTO:
+        method, why = choose(problem.dim)
     opt = get_method(method, **_options(args, method))
     x0 = None if args.start is None else start_point(problem, args.start, opt_seed)
     out = Path(args.out)
