@@ -100,3 +100,32 @@ def _exported(jitted: Any, key: str, sig: tuple[Any, ...]) -> Callable[..., Any]
         return jitted  # type: ignore[no-any-return]  # a real error surfaces from the plain jit, at the caller
     cache.store("export", name, data)
     return jax.jit(exp.call)
+
+
+def prune_damaged() -> int:
+    """Remove the entries of jax's cache that do not decompress (jax warns about one and compiles
+    afresh, but never overwrites it, so it would warn in every later process); under jax's own
+    lock, so a half-written entry of another process is never taken for a damaged one.  The number
+    removed."""
+    root = cache.directory()
+    if root is None or not (root / "jax").is_dir():
+        return 0
+    try:
+        import filelock
+        from jax._src.compilation_cache import decompress_executable
+    except ImportError:
+        return 0
+    gone = 0
+    try:
+        with filelock.FileLock(str(root / "jax" / ".lockfile"), timeout=10):
+            for entry in (root / "jax").glob("*-cache"):
+                try:
+                    decompress_executable(entry.read_bytes())
+                except OSError:
+                    continue
+                except Exception:
+                    entry.unlink(missing_ok=True)
+                    gone += 1
+    except (OSError, filelock.Timeout):
+        return gone
+    return gone

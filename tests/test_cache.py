@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -189,3 +190,25 @@ def test_processes_filling_the_cache_at_once_agree(tmp_path: Path, cache_dir: Pa
     ref = _reference(f)
     for r in (*got, warm):
         _close(r, ref)
+
+
+def test_damaged_jax_entries_warn_one_line_and_are_written_anew(tmp_path: Path, cache_dir: Path) -> None:
+    from jax._src.compilation_cache import decompress_executable
+
+    f = _scenario(tmp_path)
+    _values(f)  # fills the cache in this process
+    entries = sorted((cache_dir / "jax").glob("*-cache"))
+    assert entries
+    for e in entries:
+        e.write_bytes(b"garbage")
+    shutil.rmtree(cache_dir / "export")  # so the next process compiles (and reads jax's entries)
+    env = os.environ | {"PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+                        "OMP_NUM_THREADS": "1"}
+    run = subprocess.run([sys.executable, "-c", "import sys; from strelc.cli import main; sys.exit(main())", "synth",
+                          str(f), "--method", "pso", "--particles", "4", "--iterations", "2", "--quiet", "--no-plot",
+                          "--out", str(tmp_path / "out")], env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("strelc: warning: Error reading persistent compilation cache"), lines
+    for e in sorted((cache_dir / "jax").glob("*-cache")):
+        decompress_executable(e.read_bytes())  # every entry is whole again

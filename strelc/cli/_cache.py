@@ -22,6 +22,7 @@ def configure(args: argparse.Namespace) -> None:
 
 
 _HOOKED: list[bool] = []
+_PRUNED: set[str] = set()
 
 
 def _one_line_cache_warnings() -> None:
@@ -37,8 +38,13 @@ def _one_line_cache_warnings() -> None:
         text = str(message)
         if "persistent compilation cache" in text:
             from strelc import cache
+            from strelc.backends.jax_cache import prune_damaged
 
-            cache.warn(text.splitlines()[0] + " (compiled afresh; delete the cache directory to clear it)")
+            first = text.splitlines()[0]
+            if first not in _PRUNED:  # once per message: the damaged entries go, the next process writes them anew
+                _PRUNED.add(first)
+                prune_damaged()
+            cache.warn(first + " (compiled afresh; the damaged entry is removed)")
             return
         shown(message, category, filename, lineno, file, line)
 
