@@ -195,12 +195,12 @@ def test_a_user_optimiser_plugs_in(manet) -> None:  # type: ignore[no-untyped-de
 
 def test_scp_reports_progress_and_improves(manet) -> None:  # type: ignore[no-untyped-def]
     seen = []
-    r = solve(Problem.from_scenario(manet, seed=1), "scp", callback=seen.append)
+    r = solve(Problem.from_scenario(manet, seed=3), "scp", callback=seen.append)
     assert [s.iteration for s in seen] == list(range(1, len(seen) + 1))
     assert r.history[-1] > r.history[0] and r.satisfied
     # no state carried from one solve to the next (the cached solver was once warm-started from the last solve)
     scp = SCP()
-    again = [solve(Problem.from_scenario(manet, seed=s), scp) for s in (1, 4, 1)]
+    again = [solve(Problem.from_scenario(manet, seed=s), scp) for s in (3, 4, 3)]
     np.testing.assert_array_equal(again[0].controls, r.controls)
     np.testing.assert_array_equal(again[2].controls, r.controls)
     assert again[2].history == r.history

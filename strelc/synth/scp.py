@@ -40,8 +40,8 @@ from strelc.synth.optimize import Callback, OptimizeResult, box_of, finite, repo
 class SCP:
     """Trust-region SCP on cvxpy subproblems (see the module doc for the step and the radius rule)."""
 
-    iterations: int = 60
-    radius: float = 0.25  # initial trust radius, a fraction of the search box's width
+    iterations: int = 100
+    radius: float = 0.1  # initial trust radius, in the decision's units (the case study's box is 0.4 wide)
     min_radius: float = 1e-5
     accept: float = 0.1
     solver: str | None = None  # None: OSQP for a QP, Clarabel with cones (norm bounds, user constraints)
@@ -169,8 +169,8 @@ class SCP:
         x = np.clip(np.asarray(x0, dtype=np.float64), lo, hi)
         f, grad = problem.f_and_grad(x)
         phi = merit(x, f)
-        hess = np.zeros((problem.dim, problem.dim))
-        radius = self.radius * float(np.max(bhi - blo))
+        hess = np.zeros((problem.dim, problem.dim)) if self.hessian != "bfgs" else np.eye(problem.dim)
+        radius = self.radius
         history = [f]
         it = 0
         for it in range(1, self.iterations + 1):
@@ -204,8 +204,8 @@ class SCP:
 
 
 def _bfgs(B: np.ndarray, s: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Powell's damped BFGS update of the curvature model B with the step s and the gradient change y (B stays
-    positive semidefinite, so the subproblem stays convex); the first update scales the identity."""
+    """Powell's damped BFGS update of the curvature model B (the identity at the start, as SLSQP's) with the
+    step s and the gradient change y; B stays positive definite, so the subproblem stays convex."""
     if not np.any(B):
         sy, yy = float(s @ y), float(y @ y)
         if sy <= 0 or yy <= 0:
