@@ -79,8 +79,11 @@ def test_identity_fixture_lines_print_back_unchanged() -> None:
 
 
 def _doc_blocks() -> list[str]:
+    """The strel blocks of language.md, less the error examples: a block whose next block is a console
+    run that reports errors is meant not to parse (tests/test_docs_run.py checks that output)."""
     text = (ROOT / "docs" / "language.md").read_text()
-    return re.findall(r"```strel\n(.*?)```", text, flags=re.S)
+    found = re.finditer(r"```strel\n(.*?)```\s*(```console\n(.*?)```)?", text, flags=re.S)
+    return [m.group(1) for m in found if "error:" not in (m.group(3) or "")]
 
 
 def test_docs_have_strel_blocks() -> None:
