@@ -49,7 +49,7 @@ def test_ring_layouts_keep_their_agents_apart() -> None:
         r = np.linalg.norm(q, axis=-1)
         assert r[:c].min() > r[c:].max() and r[c:].min() >= ring.goal + ring.gap - 1e-12
     np.testing.assert_array_equal(Ring(14, 6).starts(1), Ring(14, 6).starts(1))
-    assert Ring(7, 2).goal == 0.4 and Ring(100, 50).goal == pytest.approx(0.4 * np.sqrt(50 / 12))
+    assert Ring(7, 2).goal == 0.4 and Ring(100, 50).goal == pytest.approx(0.2 * np.sqrt(50) - 0.075)
 
 
 # ----------------------------------------------------------------------------- knots

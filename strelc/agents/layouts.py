@@ -5,7 +5,8 @@ endDevices start outside a ring (for large teams, a few staggered rings) of rout
 coordinators and must reach the goal disc in the middle by the end, connected to a router from
 step 3 and never closer than 0.15 to anybody (``examples/ring/scaled.strel``, the case-study spec
 with its windows and goal radius as parameters).  The goal disc grows with the controlled team
-so that its agents fit (about a third of the disc's area covered by their 0.15-wide discs);
+so that its agents fit with room to spare (about a seventh of the disc covered by their 0.15-wide
+discs);
 routers and coordinators sit ``spacing`` apart along a ring, so that an endDevice passes between
 two of them with room to spare.  ``RING_TEAMS`` are the sizes ``benchmarks/synth_scale.py`` runs.
 
@@ -58,8 +59,9 @@ class Ring:
 
     @property
     def goal(self) -> float:
-        """The goal disc's radius: the case study's 0.4 up to 12 endDevices, then growing as sqrt(n_controlled)."""
-        return 0.4 * math.sqrt(max(1.0, self.n_controlled / 12))
+        """The goal disc's radius: the case study's 0.4 up to 6 endDevices, then growing with sqrt(n_controlled)
+        so that their 0.15-wide discs cover about a seventh of it."""
+        return max(0.4, 0.2 * math.sqrt(self.n_controlled) - 0.075)
 
     def infrastructure(self) -> np.ndarray:
         """The routers' and coordinators' positions (n_agents - n_controlled, 2): rings gap apart from the

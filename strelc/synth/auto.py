@@ -2,8 +2,9 @@
 
 Up to ``AUTO_MAX_DIM`` decision variables, the paper's PSO+SQP (the case study has 52: its results
 do not move).  Above it, a 64-particle swarm in hundreds of dimensions stalls and SLSQP's dense QP
-grows with the cube of the decision vector, so ``pso-knots+lbfgs`` runs instead: PSO over 4 knots
-per agent (:mod:`strelc.synth.knots`), then L-BFGS-B on the full controls from the swarm's best.
+grows with the cube of the decision vector, so ``pso-knots+lbfgs`` runs instead: PSO (32 particles,
+at most 15 iterations: a batched evaluation of a large team costs a large part of a second) over 4
+knots per agent (:mod:`strelc.synth.knots`), then L-BFGS-B on the full controls from the swarm's best.
 The threshold and the stages' sizes were set by ``benchmarks/synth_scale.py`` (docs/results.md).
 """
 
@@ -28,7 +29,7 @@ class PSOKnotsLBFGS:
     from the swarm's best (the better end is kept): ``Chain(OnKnots(PSO(), 4), LBFGS())`` with its stages
     set by name."""
 
-    pso: PSO = field(default_factory=PSO)
+    pso: PSO = field(default_factory=lambda: PSO(particles=32, iterations=15))
     knots: int = 4
     lbfgs: LBFGS = field(default_factory=LBFGS)
     name: str = "pso-knots+lbfgs"
