@@ -276,3 +276,42 @@ def test_compile_names_the_spec_it_picks_among_several(tmp_path: Path, capsys: p
     assert f"note: {f} has specs a, b; compiling 'b' (choose with --spec)" in captured.err
     assert main(["compile", str(f), "--spec", "a"]) == 0
     assert "note:" not in capsys.readouterr().err
+
+
+SWEEP = """attribute role: {router, endDevice}; signal x, y; edge dist;
+let above(c) = x > c;
+spec sweep(th, d) = F[0, 2] above(th) & (router reach[dist <= d] y < 2 * th);"""
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch"])
+def test_module_takes_array_parameters_as_the_monitor_does(tmp_path: Path, backend: str) -> None:
+    """A threshold left as an array argument: ``robustness(..., params={"th": ...})`` on a batched
+    trace and a (3, 1) sweep gives the embedding's (3, 2, T, N) values; the errors are the monitor's."""
+    from generated import load_source
+
+    from strelc.diagnostics import TraceError
+
+    m = compile_monitor(SWEEP, backend=backend, beta=4.0, params={"d": 1.5}, array_params=["th"])
+    mod = load_source(generate(m), tmp_path / f"sweep_{backend}.py")
+    assert "array parameters: th" in mod.__doc__ and "signals x, y;" in mod.__doc__
+    tr = random_trace()
+    if backend == "torch":
+        import torch
+
+        conv: Any = torch.as_tensor
+        tr = Trace({k: conv(v) for k, v in tr.signals.items()}, tr.attributes, conv(tr.adjacency),
+                   {k: conv(v) for k, v in tr.edges.items()})
+    else:
+        conv = np.asarray
+    ths = conv(np.array([[-0.5], [0.2], [1.1]]))
+    want = m(tr, params={"th": ths})
+    values, team = mod.robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges, params={"th": ths})
+    assert tuple(values.shape) == (3, 2, 4, 5)
+    np.testing.assert_array_equal(as_np(values), as_np(want.values))
+    np.testing.assert_array_equal(as_np(team), as_np(want.team))
+    one = compile_monitor(SWEEP, backend=backend, beta=4.0, params={"d": 1.5, "th": 1.1})(tr)
+    np.testing.assert_allclose(as_np(values[2]), as_np(one.values), rtol=0, atol=1e-12)
+    with pytest.raises(TraceError, match="missing the values of array parameter 'th'"):
+        m(tr)
+    with pytest.raises(mod.TraceError, match="spec 'sweep': missing the values of array parameter 'th'"):
+        mod.robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges)

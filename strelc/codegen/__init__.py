@@ -50,15 +50,17 @@ def generate(monitor: Any, max_agents: int | None = None) -> str:
     program = getattr(monitor, "program", None)
     doc = spec_document(program, monitor.spec.name) if program is not None else ""
     return generate_module(monitor.ir, monitor.params, monitor.backend, monitor.spec.name,
-                           doc or f"spec {monitor.spec.name} = {spec_text(monitor.spec.formula)};", max_agents)
+                           doc or f"spec {monitor.spec.name} = {spec_text(monitor.spec.formula)};", max_agents,
+                           tuple(monitor.spec.arrays))
 
 
 def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: str = "phi",
-                    document: str = "", max_agents: int | None = None) -> str:
+                    document: str = "", max_agents: int | None = None, arrays: Sequence[str] = ()) -> str:
     """The module text: ``document`` (the spec as written) heads its docstring.
 
     ``max_agents``: the module takes teams of at most that many agents and carries only the forms
-    those sizes pick (None: any size, every form the spec may pick)."""
+    those sizes pick (None: any size, every form the spec may pick).  ``arrays``: the spec's array
+    parameters, which ``robustness`` takes as the monitor does (``params={name: values}``)."""
     from strelc.backends import backend_class
 
     if max_agents is not None and (isinstance(max_agents, bool) or not isinstance(max_agents, int)
@@ -84,7 +86,8 @@ def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: st
     names = _names(graph)
     hints = _hints_code(graph, boolean, kp)
     tail = "\n\n".join([_formula_code(graph, kp, boolean, names, bool(B.agents_first)), hints,
-                        _entry_code(graph, params, cls.__name__, bool(B.agents_first), "HB" in hints, max_agents)])
+                        _entry_code(graph, params, cls.__name__, bool(B.agents_first), "HB" in hints, max_agents,
+                                    tuple(arrays), spec_name)])
     packages = tuple(dict.fromkeys(["strelc", *(c.__module__.split(".")[0] for c in chain)]))
     pool = shake.build_pool([*(c.__module__ for c in chain), _ENTRY_MODULE], packages)
     single = _filter_forms(pool, graph, B, kp, boolean, forms.team_sizes(max_agents))
@@ -96,7 +99,8 @@ def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: st
         where = "; ".join(f"{k} in {', '.join(u.module for u in us)}" for k, us in clash.items())
         raise AssertionError(f"codegen: copied modules define the same name differently: {where}")
     imports, bodies = _copied(pool, kept, attrs, instances)
-    parts = [_docstring(graph, params, backend, spec_name, document, max_agents), "from __future__ import annotations",
+    parts = [_docstring(graph, params, backend, spec_name, document, max_agents, tuple(arrays)),
+             "from __future__ import annotations",
              "\n".join(dict.fromkeys(["import math", *imports, *_SUPPORT_IMPORTS])),
              _support(used), *bodies, tail]
     return "\n\n".join(p.strip("\n") for p in parts if p.strip()) + "\n"  # one blank line: a compact document
@@ -388,7 +392,7 @@ def _params_repr(p: Params) -> str:
 
 
 def _entry_code(graph: ir.Graph, params: Params, cls_name: str, agents_first: bool, uses_host: bool,
-                max_agents: int | None) -> str:
+                max_agents: int | None, arrays: tuple[str, ...] = (), spec_name: str = "phi") -> str:
     hinted = bool(hinted_reaches(graph))
     verdict = "values > 0, team > 0" if params.semantics == "boolean" else "values, team"
     host = "HB = NumpyBackend()  # host-side label arithmetic (_hints)\n" if uses_host else ""
@@ -400,6 +404,13 @@ def _entry_code(graph: ir.Graph, params: Params, cls_name: str, agents_first: bo
                   "                         f\"--max-agents); the arrays have {shape[-1]}\")\n"
                   if max_agents is not None else "")
     limit = f"MAX_AGENTS = {max_agents}\n" if max_agents is not None else ""
+    if arrays:  # the array parameters: signals constant over time and agents, given per call
+        limit += f"ARRAYS = {arrays!r}\n"
+    signature = ", params=None" if arrays else ""
+    where = f"spec '{spec_name}'"
+    with_params = (f"    signals = with_array_params(B, signals, adjacency, ARRAYS, params, {where!r})\n"
+                   if arrays else "")
+    given = "\n    params[name]: a number or (*pbatch,) array per array parameter (ARRAYS)." if arrays else ""
     return f'''# {'-' * 20} entry point
 B = {cls_name}()
 {host}SIGNALS = {graph.signals()!r}
@@ -415,14 +426,14 @@ def _core(signals, signs, adjacency, edges, zero, hints=()):
 _run = B.jit(_core, static_argnames=("hints",))
 
 
-def robustness(signals, attributes, adjacency, edges=None):
+def robustness(signals, attributes, adjacency, edges=None{signature}):
     """(values (*batch, T, N), team (*batch, T)) of the spec; arrays of the backend's type.
 
     signals[name]: (*batch, T, N) float; attributes[name]: (N,) label strings;
-    adjacency: (*batch, T, N, N) bool; edges[name]: (*batch, T, N, N) float.
+    adjacency: (*batch, T, N, N) bool; edges[name]: (*batch, T, N, N) float.{given}
     """
     edges = edges or {{}}
-    shape = input_shape(B, signals, adjacency, edges, SIGNALS, EDGES)
+{with_params}    shape = input_shape(B, signals, adjacency, edges, SIGNALS, EDGES)
 {team_check}    inp = prepare(B, shape, signal_names=SIGNALS, edge_names=EDGES, attribute_keys=ATTRIBUTES,
                   signals=signals, attributes=attributes, adjacency=adjacency, edges=edges,
                   agents_first={agents_first!r})
@@ -464,9 +475,14 @@ def _mentions(text: str, name: str) -> bool:
 
 
 def _docstring(graph: ir.Graph, params: Params, backend: str, name: str, document: str,
-               max_agents: int | None) -> str:
+               max_agents: int | None, arrays: tuple[str, ...] = ()) -> str:
     p = ", ".join(f"{f.name}={getattr(params, f.name)!r}" for f in dataclasses.fields(Params))
     team = f"\nteams: at most {max_agents} agents (strelc compile --max-agents)" if max_agents is not None else ""
+    signals = [s for s in graph.signals() if s not in arrays]
+    call = "robustness(signals, attributes, adjacency, edges, params)" if arrays else \
+        "robustness(signals, attributes, adjacency, edges)"
+    if arrays:
+        team += f"\narray parameters: {', '.join(arrays)} (params={{name: a number or a (*pbatch,) array}})"
     doc = "\n".join(textwrap.fill(line, 96, subsequent_indent="    ", break_on_hyphens=False)
                     for line in (document or f"spec {name}").splitlines())
     return f'''"""{doc}
@@ -475,10 +491,10 @@ STREL monitor of spec {name}, generated by strelc ({backend} backend); regenerat
 
 semantics: {params.semantics}
 parameters: {p}
-inputs: signals {', '.join(graph.signals()) or '-'}; edge attributes {', '.join(graph.edge_functions()) or '-'};
+inputs: signals {', '.join(signals) or '-'}; edge attributes {', '.join(graph.edge_functions()) or '-'};
         attributes {', '.join(sorted({a for a, _ in graph.attributes()})) or '-'}{team}
 
-Call ``robustness(signals, attributes, adjacency, edges)`` -> (values (*batch, T, N), team (*batch, T)).
+Call ``{call}`` -> (values (*batch, T, N), team (*batch, T)).
 ``_formula`` computes the spec, one line per node of its lowered formula; above it is what that
 code calls, copied from strelc.
 """'''

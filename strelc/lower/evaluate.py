@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from strelc.diagnostics import TraceError
 from strelc.lower import ir, kernels
 from strelc.lower.config import Params
 from strelc.lower.definitions import default_empty
@@ -48,6 +49,35 @@ def input_shape(B: Any, signals: Mapping[str, Array], adjacency: Array, edges: M
     batches += [tuple(B.shape(signals[n]))[:-2] for n in signal_names]
     batches += [tuple(B.shape(edges[n]))[:-3] for n in edge_names]
     return (*np.broadcast_shapes(*batches), *ashape[-3:])
+
+
+def with_array_params(B: Any, signals: Mapping[str, Array], adjacency: Array, arrays: Sequence[str],
+                      params: Mapping[str, Array] | None, where: str) -> Mapping[str, Array]:
+    """The signals and, for each array parameter, its values broadcast to (*pbatch, T, N): a
+    parameter is a signal constant over time and agents (its name cannot be a signal's)."""
+    given = dict(params or {})
+    if not arrays and not given:
+        return signals
+    for name in given:
+        if name not in arrays:
+            theirs = ", ".join(arrays) if arrays else "none"
+            raise TraceError(f"{where}: '{name}' is not an array parameter of this monitor (its array "
+                             f"parameters: {theirs}; give the others when compiling, params={{...}})")
+    T, N = tuple(B.shape(adjacency))[-3], tuple(B.shape(adjacency))[-1]
+    out = dict(signals)
+    like = next(iter(signals.values()), None)
+    for name in arrays:
+        if name not in given:
+            raise TraceError(f"{where}: missing the values of array parameter '{name}' "
+                             f"(params={{'{name}': a number or an array of shape (*batch,)}})")
+        try:
+            x = B.asarray(given[name], like=like)
+        except (TypeError, ValueError) as e:
+            raise TraceError(f"{where}: array parameter '{name}' must be a number or an array of numbers "
+                             f"({e})") from None
+        pshape = tuple(B.shape(x))
+        out[name] = B.broadcast_to(B.reshape(x, (*pshape, 1, 1)), (*pshape, T, N))
+    return out
 
 
 def prepare(B: Any, shape: tuple[int, ...], signal_names: Sequence[str], edge_names: Sequence[str],

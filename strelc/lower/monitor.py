@@ -20,7 +20,16 @@ from strelc.checker.model import CheckedProgram, CheckedSpec, Declarations
 from strelc.diagnostics import StrelError, TraceError
 from strelc.lower import ir
 from strelc.lower.config import Params
-from strelc.lower.evaluate import Hints, Inputs, Windows, evaluate, hinted_reaches, prepare, reach_hints
+from strelc.lower.evaluate import (
+    Hints,
+    Inputs,
+    Windows,
+    evaluate,
+    hinted_reaches,
+    prepare,
+    reach_hints,
+    with_array_params,
+)
 from strelc.lower.layout import restore
 from strelc.lower.lower import lower_spec
 from strelc.lower.sampled import sample_windows
@@ -174,34 +183,7 @@ class Monitor:
 
     def _with_params(self, signals: Mapping[str, Array], adjacency: Array,
                      params: Mapping[str, Array] | None) -> Mapping[str, Array]:
-        """The signals and, for each array parameter, its values broadcast to (*pbatch, T, N): a
-        parameter is a signal constant over time and agents (its name cannot be a signal's)."""
-        arrays, given = self.spec.arrays, dict(params or {})
-        if not arrays and not given:
-            return signals
-        where = f"spec '{self.spec.shown}'"
-        for name in given:
-            if name not in arrays:
-                theirs = ", ".join(arrays) if arrays else "none"
-                raise TraceError(f"{where}: '{name}' is not an array parameter of this monitor (its array "
-                                 f"parameters: {theirs}; give the others when compiling, params={{...}})")
-        B = self._B
-        T, N = tuple(B.shape(adjacency))[-3], tuple(B.shape(adjacency))[-1]
-        out = dict(signals)
-        like = next(iter(signals.values()), None)
-        for name in arrays:
-            if name not in given:
-                raise TraceError(f"{where}: missing the values of array parameter '{name}' "
-                                 f"(params={{'{name}': a number or an array of shape (*batch,)}})")
-            v = given[name]
-            try:
-                x = B.asarray(v, like=like)
-            except (TypeError, ValueError) as e:
-                raise TraceError(f"{where}: array parameter '{name}' must be a number or an array of numbers "
-                                 f"({e})") from None
-            pshape = tuple(B.shape(x))
-            out[name] = B.broadcast_to(B.reshape(x, (*pshape, 1, 1)), (*pshape, T, N))
-        return out
+        return with_array_params(self._B, signals, adjacency, self.spec.arrays, params, f"spec '{self.spec.shown}'")
 
     def _hints(self, attributes: Mapping[str, Any], T: int, N: int) -> Hints:
         """Host-known reach operands (pivot orders), computed before the call; cached per labels and T."""
