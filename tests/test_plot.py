@@ -236,3 +236,28 @@ def test_cli_plot_trace_and_animation(tmp_path: Path, capsys) -> None:  # type: 
     assert main(["plot", str(MANET), "--animate", str(tmp_path / "a.png")]) == 1
     assert "expected a name ending in .gif" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.gif", "t.png"]  # nothing half-written
+
+
+def test_cli_plot_trace_of_a_parametric_spec(tmp_path: Path, capsys, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """``--param`` binds a parametric spec as ``strelc monitor``'s does: the title counts the agents
+    that satisfy it with that value."""
+    import strelc
+    import strelc.agents.plot as plot
+
+    spec = tmp_path / "near.strel"
+    spec.write_text("signal x, y;\nspec near(th) = F[0, 3] (x > th);\n")
+    drawn = []
+    monkeypatch.setattr(plot, "save_figure", lambda fig, path: drawn.append(fig._suptitle.get_text()))
+    tr = load_npz(TRACE)
+    counts = []
+    for th in ("-0.5", "1.5"):
+        assert main(["plot", str(TRACE), "--spec", str(spec), "--param", f"th={th}", "-o",
+                     str(tmp_path / "t.png")]) == 0
+        held = int(np.sum(np.asarray(strelc.compile(str(spec), params={"th": float(th)})(tr).values)[0] > 0))
+        counts.append(held)
+        assert drawn[-1] == f"near(th={th}): satisfied by {held} of 7 agents at k = 0"
+    assert counts[0] != counts[1]  # the value matters
+    assert main(["plot", str(TRACE), "--spec", str(spec), "-o", str(tmp_path / "t.png")]) == 1
+    assert "spec 'near': parameter 'th' has no value" in capsys.readouterr().err
+    assert main(["plot", str(MANET), "--param", "th=1", "-o", str(tmp_path / "t.png")]) == 1
+    assert "--param is for a recorded trace" in capsys.readouterr().err

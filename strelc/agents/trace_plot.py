@@ -43,7 +43,7 @@ def trace_figures(trace: Trace, monitor: Any, steps: Sequence[int] | None = None
                   xy: tuple[str, str] = ("x", "y")) -> Any:
     """Snapshots of the trace (or, with ``robustness``, each agent's value of the spec over time)."""
     team, result = trace_team(trace, monitor, xy)
-    name = monitor.spec.name
+    name = monitor.spec.shown  # a parametric spec with its values: phi(LB=0, UB=2)
     if robustness:
         return plot_robustness(np.asarray(result.values, dtype=np.float64), team.labels,
                                np.asarray(result.team, dtype=np.float64),
@@ -57,6 +57,6 @@ def trace_figures(trace: Trace, monitor: Any, steps: Sequence[int] | None = None
 def trace_animation(trace: Trace, monitor: Any, xy: tuple[str, str] = ("x", "y")) -> Any:
     """The trace as an animation, one frame per step, agents coloured by their verdict at t = 0."""
     team, _ = trace_team(trace, monitor, xy)
-    return animate_snapshots(team, f"{monitor.spec.name}: {int(np.sum(team.verdict))} of {len(team.labels)} "  # type: ignore[arg-type]
+    return animate_snapshots(team, f"{monitor.spec.shown}: {int(np.sum(team.verdict))} of {len(team.labels)} "  # type: ignore[arg-type]
                                    "agents satisfy it at k = 0")
 

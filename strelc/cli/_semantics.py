@@ -22,15 +22,20 @@ def add_semantics_arguments(p: argparse.ArgumentParser,
                             spec_help: str = "which spec of the file (default: the last one)") -> None:
     """--spec, --semantics, --beta and the parameters of docs/semantics.md."""
     p.add_argument("--spec", dest="spec_name", metavar="NAME", default=None, help=spec_help)
-    p.add_argument("--param", dest="params", action="append", default=[], metavar="NAME=VALUE",
-                   help="the value of a parameter of a parametric spec ('spec phi(LB, UB) = ...'); repeat it for "
-                        "each parameter")
+    add_param_argument(p)
     p.add_argument("--semantics", choices=SEMANTICS, default=None, help="default: robust (or the scenario's)")
     p.add_argument("--beta", type=float, default=None, help="smooth max/min temperature (default: exact)")
     for flag, _, help_ in _FLOAT_PARAMS:
         p.add_argument(f"--{flag}", type=float, default=None, help=help_)
     p.add_argument("--route-count", choices=("targets", "simple"), default=None,
                    help="what R+/R- count in the counting semantics (default: targets)")
+
+
+def add_param_argument(p: argparse.ArgumentParser) -> None:
+    """--param NAME=VALUE, repeated: the values of a parametric spec's parameters (:func:`chosen_specs`)."""
+    p.add_argument("--param", dest="params", action="append", default=[], metavar="NAME=VALUE",
+                   help="the value of a parameter of a parametric spec ('spec phi(LB, UB) = ...'); repeat it for "
+                        "each parameter")
 
 
 def chosen_specs(program: CheckedProgram, args: argparse.Namespace, every: bool = True) -> list[CheckedSpec]:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from strelc.cli._semantics import add_param_argument
+
 HELP = "plot a scenario rollout or a recorded trace: team snapshots, robustness over time, or an animation"
 
 
@@ -21,6 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--spec", metavar="SPEC", default=None, help="the .strel file whose verdict colours a trace's "
                    "agents (needed for a trace)")
     p.add_argument("--spec-name", metavar="NAME", default=None, help="which spec of the file (default: the last)")
+    add_param_argument(p)
     p.add_argument("--xy", metavar="A,B", default="x,y", help="the two signals of a trace that give the positions "
                    "(default x,y)")
     p.add_argument("--steps", metavar="K,K,...", default=None, help="time steps to draw (default: 4 evenly spaced)")
@@ -61,8 +64,9 @@ def _scenario(args: argparse.Namespace, steps: list[int] | None) -> tuple[Any, A
     from strelc.agents.scenario import load_scenario
     from strelc.diagnostics import StrelError
 
-    if args.spec is not None:
-        raise StrelError("--spec is for a recorded trace; a scenario names its spec in [spec]")
+    if args.spec is not None or args.params:
+        raise StrelError(f"{'--spec' if args.spec is not None else '--param'} is for a recorded trace; a scenario "
+                         "names its spec and the spec's parameters in [spec]")
     scenario = load_scenario(args.input)
     controls, initial = (None, None) if args.controls is None else _controls(args.controls, scenario)
     return (lambda: rollout_figures(scenario, controls, steps, robustness=args.robustness, initial=initial),
@@ -72,6 +76,7 @@ def _scenario(args: argparse.Namespace, steps: list[int] | None) -> tuple[Any, A
 def _trace(args: argparse.Namespace, steps: list[int] | None) -> tuple[Any, Any]:
     from strelc.agents.trace_plot import trace_animation, trace_figures
     from strelc.checker import load
+    from strelc.cli._semantics import chosen_specs
     from strelc.diagnostics import StrelError
     from strelc.lower.monitor import compile_monitor
     from strelc.traces import load_npz, trace_error
@@ -84,8 +89,8 @@ def _trace(args: argparse.Namespace, steps: list[int] | None) -> tuple[Any, Any]
     if len(xy) != 2 or not all(xy):
         raise StrelError(f"--xy expects two signal names, A,B, got '{args.xy}'")
     program = load(args.spec)
-    spec = program.spec(args.spec_name)
-    monitor = compile_monitor(program, spec=spec.name)
+    spec = chosen_specs(program, args, every=False)[0]
+    monitor = compile_monitor(program, spec=spec.name, params=dict(spec.args) if spec.params else None)
     trace = load_npz(args.input, program.decls, monitor.requirements)
     try:
         monitor(trace)
