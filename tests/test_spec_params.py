@@ -256,3 +256,23 @@ def test_scenario_spec_params(tmp_path: Path) -> None:
         load_scenario(f)
     assert e.value.diagnostics[0].message == "key 'spec.params.UB': expected a number (the value of the spec's " \
                                              "parameter), got 'x'"
+
+
+def test_cli_monitor_lets_shows_the_lets_the_parameters_reach(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """``--lets`` of ``sweep(th) = F[0, 2] above(th) & ...`` with th = 0.5 reports ``above(0.5)``
+    (a let use that exists only once the value is known), and no horizon warning where the trace
+    is long enough."""
+    import json
+
+    spec, npz = tmp_path / "p.strel", tmp_path / "t.npz"
+    spec.write_text(SRC)
+    save_npz(npz, _trace())
+    assert main(["monitor", str(spec), str(npz), "--spec", "sweep", "--param", "th=0.5", "--lets", "--json"]) == 0
+    out = capsys.readouterr()
+    row = json.loads(out.out)
+    assert list(row["lets"]) == ["above(0.5)"] and "looks" not in out.err
+    want = strelc.compile(SRC + "spec w = x > 0.5;\n", spec="w")(_trace())
+    np.testing.assert_array_equal(row["lets"]["above(0.5)"]["values"], want.values[0])
+    assert main(["monitor", str(spec), str(npz), "--spec", "sweep", "--param", "th=0.5", "--lets"]) == 0
+    assert "above(0.5)" in capsys.readouterr().out.splitlines()[1]

@@ -72,9 +72,10 @@ class CheckedProgram:
     specs: tuple[CheckedSpec, ...]
     lets: tuple[CheckedSpec, ...] = ()
 
-    def lets_of(self, name: str | None = None) -> tuple[CheckedSpec, ...]:
+    def lets_of(self, name: str | None = None, lets: Sequence[CheckedSpec] | None = None) -> tuple[CheckedSpec, ...]:
         """The lets spec ``name`` uses, directly or through other lets and specs, in the order the
-        checker resolved them."""
+        checker resolved them; ``lets``: the let uses to pick from (default: the program's; a bound
+        parametric spec's, :func:`strelc.checker.params.bound_lets`)."""
         spec = self.find_spec(name)
         bodies = {d.name: d.body for d in self.program.decls if isinstance(d, ast.LetDecl | ast.SpecDecl)}
         used: set[str] = set()
@@ -84,7 +85,8 @@ class CheckedProgram:
                 if ref in bodies and ref not in used:  # a let, or an earlier spec used by name
                     used.add(ref)
                     todo.append(bodies[ref])
-        return tuple(let for let in self.lets if let.name.split("(")[0] in used)  # near(0.3): let 'near'
+        return tuple(let for let in (self.lets if lets is None else lets)
+                     if let.name.split("(")[0] in used)  # near(0.3): let 'near'
 
     def spec(self, name: str | None = None, params: Mapping[str, object] | None = None,
              arrays: Sequence[str] = ()) -> CheckedSpec:

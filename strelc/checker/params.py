@@ -45,16 +45,7 @@ def bind(program: CheckedProgram, spec: CheckedSpec, params: Mapping[str, object
         p = missing[0]
         raise StrelError(f"{where}: parameter '{p}' has no value (give it: params={{'{p}': ...}}, "
                          f"--param {p}=..., or {p} = ... under [spec.params] of a scenario)")
-    r = Resolver(program.source, program.program)
-    decl = next(d for d in program.program.decls if isinstance(d, ast.SpecDecl) and d.name == spec.name)
-    for d in program.program.decls:  # the specs above it, which it may use by name
-        if d is decl:
-            break
-        if isinstance(d, ast.SpecDecl):
-            r.spec_body(d)
-    r.diags.clear()
-    given: tuple[Value, ...] = tuple(ast.Name(p) if p in arrays else _whole(values[p]) for p in decl.params)
-    body = r.spec_body(decl, given)
+    r, body = _resolved(program, spec.name, values, arrays)
     bound = CheckedSpec(spec.name, ast.BoolConst(True), math.nan, math.nan, spec.span, spec.params,
                         tuple((p, values[p]) for p in spec.params if p in values),
                         tuple(p for p in spec.params if p in arrays))
@@ -65,6 +56,34 @@ def bind(program: CheckedProgram, spec: CheckedSpec, params: Mapping[str, object
         raise StrelCheckError(render_all(diags), diags)
     fut, past = horizons(body)
     return CheckedSpec(spec.name, body, fut, past, spec.span, spec.params, bound.args, bound.arrays)
+
+
+def _resolved(program: CheckedProgram, name: str, values: Mapping[str, float],
+              arrays: Sequence[str]) -> tuple[Resolver, ast.Formula | None]:
+    """The spec's body resolved again with its values in scope (and the resolver, which holds the
+    let uses those values reach)."""
+    r = Resolver(program.source, program.program)
+    decl = next(d for d in program.program.decls if isinstance(d, ast.SpecDecl) and d.name == name)
+    for d in program.program.decls:  # the specs above it, which it may use by name
+        if d is decl:
+            break
+        if isinstance(d, ast.SpecDecl):
+            r.spec_body(d)
+    r.diags.clear()
+    given: tuple[Value, ...] = tuple(ast.Name(p) if p in arrays else _whole(values[p]) for p in decl.params)
+    return r, r.spec_body(decl, given)
+
+
+def bound_lets(program: CheckedProgram, spec: CheckedSpec) -> tuple[CheckedSpec, ...]:
+    """The program's let uses and those a bound parametric spec's values reach (``above(0.5)`` for
+    ``spec s(th) = ... above(th)`` with th = 0.5), in the order they were resolved."""
+    if not spec.args:
+        return program.lets
+    r, _ = _resolved(program, spec.name, dict(spec.args), spec.arrays)
+    known = {let.name for let in program.lets}
+    extra = [CheckedSpec(name, body, *horizons(body), r.lets[name.split("(")[0]].span)
+             for name, body in r.let_uses() if name not in known]
+    return (*program.lets, *extra)
 
 
 def _whole(v: float) -> float:

@@ -58,6 +58,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from strelc.checker.params import bound_lets
     from strelc.diagnostics import StrelError
     from strelc.traces import atomic_write, load_npz
 
@@ -71,9 +72,9 @@ def run(args: argparse.Namespace) -> int:
     arrays: dict[str, Any] = {}
     for n, spec in enumerate(specs):
         values, team = _evaluate(program, spec, trace, args)
-        lets = {let.name: _evaluate(program, let, trace, args) for let in program.lets_of(spec.name)} if args.lets \
-            else {}
-        T = values.shape[-2]
+        lets = {let.name: _evaluate(program, let, trace, args)
+                for let in program.lets_of(spec.name, bound_lets(program, spec))} if args.lets else {}
+        T = np.shape(trace.adjacency)[-3]  # the values may stop at --at (only t <= at computed)
         if not 0 <= args.at < T:
             raise StrelError(f"--at {args.at} is outside the trace (time steps 0..{T - 1})")
         if trace.time is None and spec.horizon and not math.isinf(spec.horizon) and args.at + spec.horizon > T - 1:
