@@ -6,7 +6,8 @@
   spatial operator accepts.  With ``checked=False`` they also contain bare labels and
   references to ``lets`` (what the parser returns).
 * :func:`terms` draws arithmetic terms; :func:`programs` whole programs whose declarations
-  match the formulas, so that ``check(program)`` succeeds.
+  match the formulas, so that ``check(program)`` succeeds (with ``parametric``, its spec may
+  have parameters, ``spec phi(k0, k1) = ...``, which check once bound to :data:`PARAM_VALUE`).
 
 Numbers are multiples of 1/4 in [0, 4], so they print exactly and re-parse to equal values.
 """
@@ -24,6 +25,9 @@ from strelc.syntax import ast
 DEFAULT_SIGNALS: tuple[str, ...] = ("x", "y")
 DEFAULT_ATTRIBUTES: Mapping[str, tuple[str, ...]] = {"role": ("coordinator", "router", "endDevice")}
 DEFAULT_EDGES: tuple[str, ...] = ("dist",)
+#: The value a parametric program's spec parameters are bound to: a whole number, so it is a valid
+#: interval end in steps, hop count, distance bound and threshold wherever the strategies put it.
+PARAM_VALUE = 2
 
 
 
@@ -67,8 +71,17 @@ def intervals(max_step: int = 4, unbounded: bool = False) -> st.SearchStrategy[a
     return bounded | st.integers(0, max_step).map(lambda a: ast.Interval(a, "inf")) | st.just(ast.Interval(0, "inf"))
 
 
-def bounds(op: str, edges: Sequence[str] = DEFAULT_EDGES) -> st.SearchStrategy[ast.DistBound]:
-    """A distance bound ``spatial operator op`` accepts, over hops or one of ``edges``."""
+def param_intervals(params: Sequence[str]) -> st.SearchStrategy[ast.Interval]:
+    """``[a, k]`` and ``[k, b]`` with a parameter end, non-empty once it is :data:`PARAM_VALUE`."""
+    names = st.sampled_from(list(params))
+    return (st.builds(ast.Interval, st.integers(0, PARAM_VALUE), names)
+            | st.builds(ast.Interval, names, st.integers(PARAM_VALUE, 2 * PARAM_VALUE)))
+
+
+def bounds(op: str, edges: Sequence[str] = DEFAULT_EDGES,
+           params: Sequence[str] = ()) -> st.SearchStrategy[ast.DistBound]:
+    """A distance bound ``spatial operator op`` accepts, over hops or one of ``edges`` (with
+    ``params``, also ``f op k`` for a parameter ``k``)."""
     functions = st.sampled_from(["hops", *edges])
 
     def make(fn: str, bop: str, a: ast.Num, b: ast.Num) -> ast.DistBound:
@@ -79,7 +92,12 @@ def bounds(op: str, edges: Sequence[str] = DEFAULT_EDGES) -> st.SearchStrategy[a
             return ast.DistBound(fn, "in", hi, lo)
         return ast.DistBound(fn, bop, b)  # type: ignore[arg-type]
 
-    return st.builds(make, functions, st.sampled_from(BOUND_OPS[op]), numbers(), numbers())
+    made = st.builds(make, functions, st.sampled_from(BOUND_OPS[op]), numbers(), numbers())
+    if not params:
+        return made
+    ops = [o for o in BOUND_OPS[op] if o != "in"]
+    return made | st.builds(ast.DistBound, functions, st.sampled_from(ops),
+                            st.sampled_from([ast.Name(k) for k in params]))
 
 
 def formulas(
@@ -95,16 +113,20 @@ def formulas(
     max_step: int = 4,
     checked: bool = True,
     lets: Sequence[str] = (),
+    params: Sequence[str] = (),
 ) -> st.SearchStrategy[ast.Formula]:
     """Random formulas; see the module docstring for what ``checked`` means.
 
     ``arithmetic=False`` keeps comparisons to ``signal op number``; turn families of operators
-    off with ``temporal``, ``past`` and ``spatial``.
+    off with ``temporal``, ``past`` and ``spatial``.  ``params``: a spec's parameters, which
+    then also stand as thresholds, interval ends and distance bounds (as the parser writes them).
     """
     atoms: list[st.SearchStrategy[ast.Formula]] = [st.builds(ast.BoolConst, st.booleans())]
     if signals:
         left = terms(signals, arithmetic) if arithmetic else st.sampled_from([ast.Name(s) for s in signals])
-        right = terms(signals, arithmetic) if arithmetic else numbers()
+        right = terms((*signals, *params), arithmetic) if arithmetic else numbers()
+        if params and not arithmetic:
+            right = right | st.sampled_from([ast.Name(k) for k in params])
         atoms.append(st.builds(ast.Compare, st.sampled_from(["<", "<=", ">", ">="]), left, right))
     tests = [(a, lab) for a, labs in attributes.items() for lab in labs]
     if tests:
@@ -124,19 +146,20 @@ def formulas(
             st.builds(ast.Iff, inner, inner),
         ]
         ops = (["F", "G"] if temporal else []) + (["O", "H"] if past else [])
+        spans = intervals(max_step, not checked) | param_intervals(params) if params else \
+            intervals(max_step, not checked)
         if ops:
-            options.append(st.builds(ast.Temporal, st.sampled_from(ops), intervals(max_step, not checked), inner))
+            options.append(st.builds(ast.Temporal, st.sampled_from(ops), spans, inner))
         bops = (["U"] if temporal else []) + (["S"] if past else [])
         if bops:
-            options.append(st.builds(ast.TemporalBinary, st.sampled_from(bops), intervals(max_step, not checked),
-                                      inner, inner))
+            options.append(st.builds(ast.TemporalBinary, st.sampled_from(bops), spans, inner, inner))
         if spatial:
             options += [
-                st.builds(ast.Reach, bounds("reach", edges), inner, inner),
-                st.builds(ast.Surround, bounds("surround", edges), inner, inner),
-                st.builds(ast.Escape, bounds("escape", edges), inner),
-                st.builds(ast.Spatial, st.just("somewhere"), bounds("somewhere", edges), inner),
-                st.builds(ast.Spatial, st.just("everywhere"), bounds("everywhere", edges), inner),
+                st.builds(ast.Reach, bounds("reach", edges, params), inner, inner),
+                st.builds(ast.Surround, bounds("surround", edges, params), inner, inner),
+                st.builds(ast.Escape, bounds("escape", edges, params), inner),
+                st.builds(ast.Spatial, st.just("somewhere"), bounds("somewhere", edges, params), inner),
+                st.builds(ast.Spatial, st.just("everywhere"), bounds("everywhere", edges, params), inner),
             ]
         return st.one_of(options)
 
@@ -158,18 +181,21 @@ def declarations(
 
 
 @lru_cache(maxsize=64)
-def _program_formulas(checked: bool, arithmetic: bool, max_leaves: int, lets: tuple[str, ...]) -> st.SearchStrategy:
+def _program_formulas(checked: bool, arithmetic: bool, max_leaves: int, lets: tuple[str, ...],
+                      params: tuple[str, ...] = ()) -> st.SearchStrategy:
     """Building a recursive strategy is slow, so :func:`programs` reuses one per argument set."""
     return formulas(DEFAULT_SIGNALS, DEFAULT_ATTRIBUTES, DEFAULT_EDGES, max_leaves, arithmetic=arithmetic,
-                    checked=checked, lets=lets)
+                    checked=checked, lets=lets, params=params)
 
 
 @st.composite
-def programs(draw: st.DrawFn, checked: bool = False, max_leaves: int = 6, arithmetic: bool = False) -> ast.Program:
+def programs(draw: st.DrawFn, checked: bool = False, max_leaves: int = 6, arithmetic: bool = False,
+             parametric: bool = False) -> ast.Program:
     """A program: declarations, a constant, up to two lets, and a spec (names may refer to lets).
 
     With ``arithmetic=False`` every program passes :func:`strelc.check`; with it, terms may
-    divide by zero, which only the parser tolerates.
+    divide by zero, which only the parser tolerates.  With ``parametric``, the spec has up to two
+    parameters ``k0, k1`` (:func:`formulas`' ``params``).
     """
     n_lets = draw(st.integers(0, 2))
     lets = tuple(f"q{i}" for i in range(n_lets))
@@ -178,7 +204,8 @@ def programs(draw: st.DrawFn, checked: bool = False, max_leaves: int = 6, arithm
     for i, name in enumerate(lets):
         # a let may refer to the lets before it only, so the program has no cycle
         decls.append(ast.LetDecl(name, draw(_program_formulas(checked, arithmetic, max_leaves, lets[:i]))))
-    decls.append(ast.SpecDecl("phi", draw(_program_formulas(checked, arithmetic, max_leaves, lets))))
+    params = tuple(f"k{i}" for i in range(draw(st.integers(0, 2)))) if parametric else ()
+    decls.append(ast.SpecDecl("phi", draw(_program_formulas(checked, arithmetic, max_leaves, lets, params)), params))
     return ast.Program(tuple(decls))
 
 

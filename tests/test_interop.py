@@ -141,7 +141,7 @@ def _used(prog: ast.Program) -> bool:
 
 
 @settings(max_examples=60, deadline=None)
-@given(programs())
+@given(programs(parametric=True))
 def test_round_trip_keeps_the_ast(prog: ast.Program) -> None:
     prog = _for_moonlight(prog)  # type: ignore[assignment]
     if not _used(prog):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
-from strategies import formulas, programs, terms
+from strategies import PARAM_VALUE, formulas, programs, terms
 
 import strelc
 from strelc.syntax import ast
@@ -42,7 +42,7 @@ def test_term_round_trip(t: ast.Term) -> None:
 
 
 @settings(max_examples=40, deadline=None)
-@given(programs(arithmetic=True))
+@given(programs(arithmetic=True, parametric=True))
 def test_program_round_trip(p: ast.Program) -> None:
     text = format_program(p)
     assert parse(text) == p
@@ -50,12 +50,31 @@ def test_program_round_trip(p: ast.Program) -> None:
 
 
 @settings(max_examples=30, deadline=None)
-@given(programs())
+@given(programs(parametric=True))
 def test_random_programs_check_and_keep_their_horizon(p: ast.Program) -> None:
+    """Checked from the AST and from its text, the spec is the same (a parametric one bound to
+    PARAM_VALUE: its parameters become that number wherever they stand)."""
     text = format_program(p)
     a, b = strelc.check(p), strelc.check(text)
-    assert a.specs[0].formula == b.specs[0].formula
-    assert a.specs[0].horizon == b.specs[0].horizon
+    values = {k: PARAM_VALUE for k in a.specs[0].params}
+    bound = a.spec("phi", values)
+    assert bound.formula == b.spec("phi", values).formula
+    assert bound.horizon == b.spec("phi", values).horizon
+    assert not any(isinstance(t, ast.Name) and t.name in values for t in _walk(bound.formula))
+
+
+def _walk(x: object) -> list[object]:
+    """Every node below ``x`` (dataclass fields, tuples)."""
+    out: list[object] = []
+    todo = [x]
+    while todo:
+        n = todo.pop()
+        out.append(n)
+        if isinstance(n, tuple):
+            todo.extend(n)
+        else:
+            todo.extend(getattr(n, f) for f in getattr(n, "__dataclass_fields__", {}))
+    return out
 
 
 def _files() -> list[Path]:
