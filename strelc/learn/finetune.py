@@ -41,12 +41,14 @@ if TYPE_CHECKING:
 
 class Loop(NamedTuple):
     """A torch closed loop: positions (B, T, N, 2), admissible controls (B, H, nc, 2), the network's
-    inputs (B, H, F) and the exploration noise added to its controls (B, H, nc, 2; zeros without)."""
+    inputs (B, H, F), the exploration noise added to its controls (B, H, nc, 2; zeros without) and the
+    controlled agents' states (B, T, nc, S)."""
 
     positions: torch.Tensor
     controls: torch.Tensor
     inputs: torch.Tensor
     noise: torch.Tensor
+    states: torch.Tensor
 
 
 def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalizer,
@@ -98,7 +100,7 @@ def run_loop(scenario: Scenario, model: LSTMController, norm: Normalizer, q0: to
     policy = TorchLSTMPolicy(scenario, model, norm, sigma, generator)
     run = simulate(scenario, policy, q0, backend="torch")
     noise = torch.stack(policy.noise, dim=1) if policy.noise else torch.zeros_like(run.controls)
-    return Loop(run.positions, run.controls, torch.stack(policy.inputs, dim=1), noise)
+    return Loop(run.positions, run.controls, torch.stack(policy.inputs, dim=1), noise, run.states)
 
 
 def score_function_objective(rewards: torch.Tensor, noise: torch.Tensor, mean: torch.Tensor,
@@ -149,7 +151,6 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
     Every ``settings.every`` steps the closed loop is scored on ``settings.validate`` fixed starts
     (the validation seeds 900000..) and the weights with the highest strict success are the ones returned;
     the state is saved to ``checkpoint`` then, so an interrupted run resumes where it was."""
-    from strelc.agents.rollout import trace_of
     from strelc.learn.closed_loop import initial_states
     from strelc.learn.trainer import TrainError
     from strelc.synth import EPS_MIN
@@ -195,10 +196,7 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
 
     for step in range(begin, cfg.steps):
         rng = np.random.default_rng([seed, step])
-        positions, u = torch_closed_loop(scenario, model, norm, draw(rng, cfg.batch))
-        rob = monitor(trace_of(scenario, positions, "torch")).team[..., 0]
-        cost = scenario.cost(u, backend="torch")
-        objective = (torch.clamp(rob, max=cfg.margin) - cost).mean()
+        objective, rob = tuning_objective(scenario, model, norm, monitor, draw(rng, cfg.batch), cfg.margin)
         total = objective
         if cfg.explore > 0:
             noise = torch.Generator().manual_seed(int(rng.integers(2 ** 62)))
@@ -230,6 +228,19 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
         model.load_state_dict(best)
     model.eval()
     return history
+
+
+def tuning_objective(scenario: Scenario, model: LSTMController, norm: Normalizer, monitor: Any, q0: torch.Tensor,
+                     margin: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The fine-tuning objective (differentiable) of the closed loop from ``q0`` (B, N, 2): the mean of the
+    smooth team robustness capped at ``margin`` minus the scenario's ``[cost]`` of each run (its controls
+    and, for the state terms, its states), and the robustness (B,)."""
+    from strelc.agents.rollout import trace_of
+
+    loop = run_loop(scenario, model, norm, q0)
+    rob = monitor(trace_of(scenario, loop.positions, "torch")).team[..., 0]
+    cost = scenario.cost(loop.controls, backend="torch", states=loop.states)
+    return (torch.clamp(rob, max=margin) - cost).mean(), rob
 
 
 def validation_success(scenario: Scenario, model: LSTMController, norm: Normalizer, starts: np.ndarray) -> float:

@@ -42,12 +42,13 @@ class Receding:
         assert run.open_loop_positions is not None and blind[0] is not None and blind[1] is not None
         if not np.isfinite(smooth) or np.isnan(exact):
             return failed(seed, "non-finite robustness", seconds)
+        cost = float(scenario.cost(run.controls, states=run.states))
         return {"seed": seed, "status": "ok", "error": "", "method": self.name,
                 "initial": np.asarray(run.positions[0], dtype=np.float64),
                 "positions": np.asarray(run.positions, dtype=np.float64),
                 "controls": np.asarray(run.controls, dtype=np.float64),
                 "robustness": float(smooth), "exact_robustness": float(exact), "satisfied": bool(verdict),
-                "kept": bool(smooth >= EPS_MIN), "cost": float(scenario.cost(run.controls)), "seconds": seconds,
+                "kept": bool(smooth >= EPS_MIN), "cost": cost, "seconds": seconds,
                 "compile_seconds": 0.0, "first_seconds": float(run.first_seconds),
                 "replan_seconds": float(np.mean(run.step_seconds)) if run.step_seconds else 0.0,
                 "open_loop_robustness": float(blind[0]), "open_loop_exact_robustness": float(blind[1]),

@@ -15,14 +15,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from strelc.synth.hybrid import PSOSQP
-from strelc.synth.problem import Problem, SynthError
+from strelc.synth.optimize import Constraint
+from strelc.synth.problem import PENALTY, Decisions, Problem, SynthError
 from strelc.synth.result import team_values
 from strelc.synth.sqp import SQP
+from strelc.synth.states import StateMap
+from strelc.synth.states import constraints as state_constraints
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
@@ -30,7 +34,11 @@ if TYPE_CHECKING:
 
 @dataclass
 class TailObjective:
-    """J over the plan's tail u[k..H-1] given the positions so far (jax, compiled once per scenario)."""
+    """J over the plan's tail u[k..H-1], given the positions, the controlled agents' states and the controls
+    so far (jax, compiled once per scenario): the spec's robustness of the whole trajectory minus the
+    ``[cost]``: the control term of u[k..H-1] (what is still to spend) and the state terms (velocity,
+    position, terminal) of the whole trajectory's states, the past ones a constant.  At k = 0 it is the
+    synthesis problem's J."""
 
     scenario: Scenario
     _vg: Any = field(default=None, repr=False)
@@ -40,7 +48,7 @@ class TailObjective:
         import jax
         import jax.numpy as jnp
 
-        from strelc.agents.dynamics import team_positions
+        from strelc.agents.dynamics import place_controlled
         from strelc.agents.rollout import trace_of
 
         s = self.scenario
@@ -48,13 +56,15 @@ class TailObjective:
         B = monitor._B
         H = s.horizon
 
-        def value(u: Any, past: Any, k: Any, rest: Any) -> Any:
+        def value(u: Any, past: Any, states: Any, k: Any) -> Any:
             steps = jnp.arange(H + 1)
-            ahead = team_positions(B, s.dynamics, past[k], jnp.roll(u, -k, axis=0), s.controlled, rest)
-            positions = jnp.where((steps <= k)[:, None, None], past, ahead[jnp.clip(steps - k, 0, H)])
+            ahead = s.dynamics.states(B, states[k], jnp.roll(u, -k, axis=0))
+            full = jnp.where((steps <= k)[:, None, None], states, ahead[jnp.clip(steps - k, 0, H)])
+            moved = place_controlled(B, past[k], s.dynamics.positions(full), s.controlled)
+            positions = jnp.where((steps <= k)[:, None, None], past, moved)
             tr = trace_of(s, positions, B)
             team = monitor.robustness(tr.signals, s.attribute_arrays, tr.adjacency, tr.edges, at=0).team
-            return team[0] - s.cost(u * (steps[:H] >= k)[:, None, None], backend=B)
+            return team[0] - s.cost(u * (steps[:H] >= k)[:, None, None], backend=B, states=full)
 
         from strelc.backends.jax_cache import jit_cached
         from strelc.cache import digest
@@ -63,35 +73,66 @@ class TailObjective:
         self._float64 = B.float64
 
     def loss_and_grad(self, tail: np.ndarray, past: np.ndarray, k: int,
-                      rest: np.ndarray | None = None) -> tuple[float, np.ndarray]:
-        """-J and its gradient in the tail; ``rest`` (nc, S - 2): the state at k beyond the positions."""
+                      states: np.ndarray) -> tuple[float, np.ndarray]:
+        """-J and its gradient in the tail; ``past`` (H+1, N, 2) the team's positions and ``states``
+        (H+1, nc, S) the controlled agents' states up to k (padding after)."""
         H, nc = self.scenario.horizon, self.scenario.n_controlled
         u = np.zeros((H, nc, 2))
         u[k:] = tail.reshape(H - k, nc, 2)
         with self._float64():  # float64 whatever the user's jax setting
-            v, g = self._vg(u, past, k, rest)
+            v, g = self._vg(u, past, states, k)
             return -float(v), -np.asarray(g)[k:].ravel()
 
 
+class TailStates(StateMap):
+    """The tail decision u[k..H-1] -> the controlled agents' states k..H, from the state reached at k."""
+
+    def start(self, B: Any) -> Any:
+        tail: _Tail = self.problem  # type: ignore[assignment]
+        return B.asarray(tail.states[tail.k])
+
+
 @dataclass
-class _Tail:
-    """The optimiser protocol (what SQP.refine reads of it), for the tail problem at step k."""
+class _Tail(Decisions):
+    """The optimiser protocol (what SQP.refine reads of it) for the tail problem at step k: the tail
+    objective, and the scenario's ``[constraints]`` on the states from k on (those of the synthesis
+    problem, :func:`strelc.synth.states.constraints`, on :class:`TailStates`)."""
 
     objective: TailObjective
     past: np.ndarray
     k: int
     lower: np.ndarray
     upper: np.ndarray
-    rest: np.ndarray | None = None
+    states: np.ndarray
     evaluations: int = 0
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.objective.scenario
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return (self.scenario.horizon - self.k, self.scenario.n_controlled, 2)
+
+    @property
+    def dim(self) -> int:
+        return int(np.prod(self.shape))
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return self.lower, self.upper
 
+    @property
+    def penalty(self) -> float:
+        return PENALTY
+
+    @cached_property
+    def constraints(self) -> tuple[Constraint, ...]:
+        return state_constraints(self, TailStates(self))  # type: ignore[arg-type]
+
     def f_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         self.evaluations += 1
-        return self.objective.loss_and_grad(x, self.past, self.k, self.rest)
+        return self.objective.loss_and_grad(x, self.past, self.k, self.states)
 
 
 @dataclass
@@ -110,6 +151,7 @@ class MPCRun:
     robustness: float = float("nan")  # the smooth team value of the realised trajectory
     open_loop_robustness: float | None = None  # smooth and exact values of the blind run
     open_loop_exact_robustness: float | None = None
+    states: np.ndarray | None = None  # (H+1, n_controlled, S): the controlled agents' realised states
 
 
 @dataclass
@@ -141,7 +183,8 @@ class RecedingHorizon:
         past, applied = np.asarray(run.positions[0]), np.asarray(run.controls[0])
         smooth, exact, verdict = _values(scenario, past)
         team = policy.teams[0]
-        out = MPCRun(past, applied, exact, verdict, team.first_seconds, team.step_seconds, robustness=smooth)
+        out = MPCRun(past, applied, exact, verdict, team.first_seconds, team.step_seconds, robustness=smooth,
+                     states=np.asarray(run.states[0]))
         if open_loop:
             plan = team.first_plan
             blind = np.asarray(simulate(scenario, OpenLoop(plan[None]), q0[None], push[None]).positions[0])
@@ -162,11 +205,12 @@ class RecedingHorizon:
 
 @dataclass
 class _Team:
-    """One team's re-planning: its plan, the positions it reached, its search box and timings."""
+    """One team's re-planning: its plan, the positions and states it reached, its search box and timings."""
 
     plan: np.ndarray  # (H, nc, 2), re-planned from each step on
     first_plan: np.ndarray  # the step-0 plan
     past: np.ndarray  # (H+1, N, 2): the positions reached so far (the rest padding)
+    states: np.ndarray  # (H+1, nc, S): the controlled agents' states reached so far (the rest padding)
     lower: np.ndarray  # (H, nc, 2)
     upper: np.ndarray
     first_seconds: float
@@ -195,23 +239,25 @@ class RecedingHorizonPolicy:
             plan = solve(problem, self.controller.first, seed=seed)
             lo, hi = problem.bounds
             u = np.asarray(plan.controls, dtype=np.float64)
+            s0 = np.asarray(initial.state, dtype=np.float64)[len(self.teams)]
             self.teams.append(_Team(u.copy(), u, np.repeat(problem.initial[None], H + 1, axis=0),
-                                    problem.controls(lo), problem.controls(hi), plan.seconds))
+                                    np.repeat(s0[None], H + 1, axis=0), problem.controls(lo), problem.controls(hi),
+                                    plan.seconds))
 
     def act(self, observation: Any, k: int) -> np.ndarray:
-        H, nc, S = self.scenario.horizon, self.scenario.n_controlled, self.scenario.dynamics.state_size
+        H, nc = self.scenario.horizon, self.scenario.n_controlled
         out = []
         for team, q, state in zip(self.teams, np.asarray(observation.positions), np.asarray(observation.state),
                                   strict=True):
-            team.past[k] = q
+            team.past[k], team.states[k] = q, state
             if k > 0:
                 t0 = time.perf_counter()
-                sub = _Tail(self.tail, team.past, k, team.lower[k:].ravel(), team.upper[k:].ravel(),
-                            None if S == 2 else state[:, 2:])
+                sub = _Tail(self.tail, team.past, k, team.lower[k:].ravel(), team.upper[k:].ravel(), team.states)
                 x, _, _, _ = self.controller.replan.refine(sub, team.plan[k:].ravel())  # type: ignore[arg-type]
                 team.plan[k:] = x.reshape(H - k, nc, 2)
                 team.step_seconds.append(time.perf_counter() - t0)
-            out.append(np.clip(team.plan[k], team.lower[k], team.upper[k]))
+            team.plan[k] = np.clip(team.plan[k], team.lower[k], team.upper[k])  # what step k applies (raw)
+            out.append(team.plan[k].copy())
         return np.stack(out)
 
 

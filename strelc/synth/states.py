@@ -40,6 +40,11 @@ class StateMap:
         b = s.dynamics.bounds
         return s.dynamics.model in AFFINE_MODELS and (b is None or b.mode == "clip")
 
+    def start(self, B: Any) -> Any:
+        """The controlled agents' state (nc, S) the decision moves from: the problem's initial state."""
+        p = self.problem
+        return p.scenario.initial_state(B, B.asarray(p.initial))
+
     def states(self, X: np.ndarray) -> np.ndarray:
         """States (P, T, nc, S) of decision rows X (P, dim), on NumPy."""
         from strelc.backends import get_backend
@@ -48,7 +53,7 @@ class StateMap:
         s = p.scenario
         B = get_backend("numpy")
         X = np.atleast_2d(np.asarray(X, dtype=np.float64))
-        return np.asarray(s.dynamics.states(B, s.initial_state(B, p.initial), p.controls(X)))
+        return np.asarray(s.dynamics.states(B, self.start(B), p.controls(X)))
 
     @cached_property
     def linear(self) -> tuple[np.ndarray, np.ndarray]:
@@ -95,8 +100,10 @@ class StateMap:
         p = self.problem
         s = p.scenario
         if self._jac is None:
+            start = self.start(B)
+
             def fn(z: Any) -> Any:
-                return s.dynamics.states(B, s.initial_state(B, B.asarray(p.initial)), z.reshape(p.shape))
+                return s.dynamics.states(B, start, z.reshape(p.shape))
 
             self._jac = jax.jit(lambda z: (fn(z), jax.jacfwd(fn)(z)))
         with B.float64():
