@@ -4,9 +4,11 @@ After imitation, the controller is rolled out in torch from a batch of initial s
 same closed loop as :mod:`strelc.learn.closed_loop`, differentiable), the trajectory scored by
 the scenario's smooth monitor, and the weights moved to raise
 
-    mean over teams of  min(rho~(team), margin) - gamma * sum ||u||^2
+    mean over teams of  min(rho~(team), margin) - cost(team)
 
-(the cap ``margin`` stops teams that already satisfy the spec with room from dominating).
+(the cost is the scenario's whole ``[cost]``, its state terms on the run's states:
+:func:`tuning_objective`; the cap ``margin`` stops teams that already satisfy the spec with
+room from dominating).
 With ``explore`` > 0 a score-function term is added (:func:`exploration_objective`): the gradient
 through the positions is zero wherever the robustness is set by which routes exist rather than
 by their lengths (a lost router link on the hard layout), and noisy runs give one there.
