@@ -276,3 +276,8 @@ def test_cli_monitor_lets_shows_the_lets_the_parameters_reach(tmp_path: Path,
     np.testing.assert_array_equal(row["lets"]["above(0.5)"]["values"], want.values[0])
     assert main(["monitor", str(spec), str(npz), "--spec", "sweep", "--param", "th=0.5", "--lets"]) == 0
     assert "above(0.5)" in capsys.readouterr().out.splitlines()[1]
+    from strelc.lets import monitor_lets
+
+    results = monitor_lets(strelc.check(SRC), _trace(), spec="sweep", params={"th": 0.5})
+    assert list(results) == ["sweep", "above(0.5)"]
+    np.testing.assert_array_equal(results["above(0.5)"].values, want.values)
