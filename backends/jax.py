@@ -25,6 +25,7 @@ class JaxBackend(NumpyBackend):
     xp = jnp  # the primitives NumpyBackend writes as self.xp.f(...) need no override
     host_arrays = False
     agents_first = True  # XLA vectorises along the innermost axis: the batch, not the team
+    traced_loops = True
 
     def jit(self, fn: Callable[..., Any], static_argnames: tuple[str, ...] = ()) -> Callable[..., Any]:
         return jax.jit(fn, static_argnames=static_argnames)  # eager jax re-traces every lax loop per call

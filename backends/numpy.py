@@ -22,6 +22,8 @@ class NumpyBackend:
     * ``host_arrays``: the arrays are NumPy ndarrays (the SciPy / exact-size-block forms apply);
     * :meth:`concrete`: the data of an array can be read during the call (data-sized blocks);
     * :meth:`may_need_grad`: could an array carry a gradient?
+    * ``traced_loops``: :meth:`loop` is traced once (jax's fori_loop), so a loop keeps the program
+      small (the until form ``loop``);
     * ``sliding_windows``: :meth:`sliding_max` is one library kernel (torch's max_pool1d), so exact
       temporal windows take it instead of gathering every window;
 
@@ -34,6 +36,7 @@ class NumpyBackend:
     host_arrays = True
     agents_first = False
     sliding_windows = False
+    traced_loops = False
 
     def jit(self, fn: Callable[..., Any], static_argnames: tuple[str, ...] = ()) -> Callable[..., Any]:
         """``fn`` compiled for repeated calls (the arguments ``static_argnames`` are hashable

@@ -236,6 +236,20 @@ def test_until_and_team_equal_their_definitions(backend: str) -> None:
               p in GRAD_PARAMS and backend != "jax")
 
 
+@pytest.mark.skipif("jax" not in BACKENDS, reason="jax is not installed")
+def test_until_loop_form_equals_the_definition() -> None:
+    """The folded until (jax: one fori_loop body) on windows from the loop's threshold, both directions,
+    exact and smooth: values, and the smooth gradients."""
+    from strelc.lower.temporal import UNTIL_LOOP_MIN, until
+
+    x1, x2 = np.random.default_rng(5).normal(size=(2, 2, 14, 3))
+    for lo, hi, past, beta in ((0, UNTIL_LOOP_MIN, False, None), (2, 11, False, 5.0), (0, INF, True, 5.0),
+                               (1, 9, True, None), (3, 12, False, None)):
+        check("jax", lambda B, a, b: until(B, a, b, lo, hi, past=past, beta=beta, force_form="loop"),
+              lambda B, a, b: definitions.until_definition(B, a, b, lo, hi, past=past, beta=beta), [x1, x2],
+              beta is not None)
+
+
 @pytest.mark.parametrize("backend", [b for b in BACKENDS if b != "jax"])  # jax runs the same form code (eager: slow)
 def test_every_form_follows_the_definitions_empty_set_value(backend: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """Patch the definition's empty-set value: every reach and escape form, and the definition, change

@@ -166,8 +166,7 @@ def tables_for(calls: Iterable[tuple[int, Any]], B: Any, kp: Any, hints: dict[in
             known = {"bound": e.args[4], "params": kp, "concrete": _concrete(B)}
             add(spatial.ESCAPE_FORMS, possible(spatial.ESCAPE_FORMS, _problems(spatial.EscapeProblem, known,
                                                                                 {"n": agents}), B))
-        elif e.fn == "temporal":
-            known = {"beta": kp.beta}
-            add(temporal.TEMPORAL_FORMS, possible(temporal.TEMPORAL_FORMS,
-                                                  _problems(temporal.WindowProblem, known, {}), B))
+        elif e.fn in ("temporal", "until"):
+            table = temporal.TEMPORAL_FORMS if e.fn == "temporal" else temporal.UNTIL_FORMS
+            add(table, possible(table, _problems(temporal.WindowProblem, {"beta": kp.beta}, {}), B))
     return out

@@ -128,14 +128,22 @@ def _counts(T: int, lo: int, hi: int, past: bool) -> np.ndarray:
     return C
 
 
-def until(B: Any, x1: Array, x2: Array, lo: int, hi: float, *, past: bool, beta: float | None) -> Array:
+def until(B: Any, x1: Array, x2: Array, lo: int, hi: float, *, past: bool, beta: float | None,
+          force_form: str | None = None) -> Array:
     """x1 U[lo,hi] x2 at t = max_{k in [lo,hi]} min(x2(t+k), min_{0<=j<k} x1(t+j)) (phi1 on [t, t'));
     since mirrors it with t-k, t-j (phi1 on (t', t]).  The smooth min over the growing prefix is
     kept exactly as one log-sum-exp over the set (running logaddexp), so the error bound is that
-    of one smin and one smax.  Python loop over the window length only.
+    of one smin and one smax.  The forms are ``UNTIL_FORMS``.
     """
     T = B.shape(x1)[-2]
     lo, hi = _offsets(T, lo, hi)
+    form = select(UNTIL_FORMS, WindowProblem(T, lo, hi, beta), B, force_form)
+    return form.run(B, x1, x2, lo, hi, past, beta)
+
+
+def _until_unrolled(B: Any, x1: Array, x2: Array, lo: int, hi: int, past: bool, beta: float | None) -> Array:
+    """Python loop over the window length; the candidates stacked and reduced once."""
+    T = B.shape(x1)[-2]
     t = B.arange(T, like=x1)
     cands = []
     pref = None  # exact: running min of x1; smooth: running log-sum-exp of -beta x1
@@ -158,3 +166,57 @@ def until(B: Any, x1: Array, x2: Array, lo: int, hi: float, *, past: bool, beta:
     if len(cands) == 1:
         return cands[0]
     return smax(B, B.stack(cands, -1), -1, beta)
+
+
+def _until_loop(B: Any, x1: Array, x2: Array, lo: int, hi: int, past: bool, beta: float | None) -> Array:
+    """The same terms folded in ``B.loop`` (jax: one fori_loop body), so the traced program does not
+    grow with the window: the prefix as a running min (smooth: log-sum-exp of -beta x1), the
+    candidates as a running max (smooth: log-sum-exp of beta c)."""
+    T = B.shape(x1)[-2]
+    t = B.arange(T, like=x1)
+
+    def at(x: Array, k: Any) -> Array:
+        return B.take(x, B.clip(t - k if past else t + k, 0, T - 1), -2)
+
+    def scaled(v: Array) -> Array:  # a prefix term
+        return v if beta is None else v * (-beta)
+
+    def fold(p: Array, v: Array) -> Array:
+        return B.minimum(p, v) if beta is None else logaddexp(B, p, v)
+
+    def cand(p: Array, v: Array) -> Array:  # min(x2k, prefix), in beta units when smooth
+        return B.minimum(v, p) if beta is None else -logaddexp(B, p, v * (-beta))
+
+    def best(a: Array, c: Array) -> Array:
+        return B.maximum(a, c) if beta is None else logaddexp(B, a, c)
+
+    pref = scaled(at(x1, 0))
+    if lo == 0:
+        acc = at(x2, 0) if beta is None else at(x2, 0) * beta
+        first = 1
+    else:
+        if lo > 1:
+            pref = B.loop(lo - 1, lambda i, p: fold(p, scaled(at(x1, i + 1))), pref)
+        acc = cand(pref, at(x2, lo))
+        pref = fold(pref, scaled(at(x1, lo)))
+        first = lo + 1
+
+    def step(i: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
+        p, a = carry
+        k = i + first
+        return fold(p, scaled(at(x1, k))), best(a, cand(p, at(x2, k)))
+
+    if hi >= first:
+        pref, acc = B.loop(hi - first + 1, step, (pref, acc))
+    return acc if beta is None else acc / beta
+
+
+#: From this window length a backend whose ``loop`` is traced once (``B.traced_loops``) folds until
+#: in a loop: the unrolled form's program (and compile) grows with the window.
+UNTIL_LOOP_MIN = 8
+
+#: The until forms, first match wins.
+UNTIL_FORMS: tuple[Form, ...] = (
+    Form("loop", lambda p, B: B.traced_loops and p.hi >= UNTIL_LOOP_MIN, _until_loop),
+    Form("unrolled", always, _until_unrolled),
+)
