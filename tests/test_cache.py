@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scenarios import write_scenario
 
 from strelc import cache
 from strelc.agents import load_scenario
@@ -26,26 +27,7 @@ Q0 = np.array([[0.0, 0.0], [1.0, 0.0]])
 
 
 def _scenario(tmp_path: Path, gamma: float = 0.0) -> Path:
-    (tmp_path / "s.strel").write_text(SPEC)
-    f = tmp_path / "s.toml"
-    f.write_text(f"""horizon = 3
-[spec]
-file = "s.strel"
-[semantics]
-name = "robust"
-beta = 20.0
-[agents]
-controlled = [1]
-[initial]
-positions = [[0.0, 0.0], [1.0, 0.0]]
-[graph]
-rules = [{{ kind = "proximity", radius = 2.0 }}]
-[signals]
-builtin = ["x", "y"]
-[cost]
-gamma = {gamma}
-""")
-    return f
+    return write_scenario(tmp_path, SPEC, horizon=3, beta=20.0, extra=f"[cost]\ngamma = {gamma}\n")
 
 
 def _values(path: Path) -> tuple[np.ndarray, float, np.ndarray]:

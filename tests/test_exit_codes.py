@@ -7,25 +7,11 @@ import re
 from pathlib import Path
 
 import pytest
+from scenarios import write_scenario
 
 from strelc.cli import ExitCode, main
 
 ROOT = Path(__file__).resolve().parents[1]
-
-SCENARIO = """horizon = 4
-[spec]
-file = "s.strel"
-[semantics]
-name = "robust"
-[agents]
-controlled = [1]
-[initial]
-positions = [[0.0, 0.0], [1.0, 0.0]]
-[graph]
-rules = [{ kind = "proximity", radius = 2.0 }]
-[signals]
-builtin = ["x", "y"]
-"""
 
 
 def test_the_readme_lists_every_exit_code() -> None:
@@ -42,8 +28,7 @@ def test_the_readme_lists_every_exit_code() -> None:
 ])
 def test_require_satisfied(tmp_path: Path, capsys: pytest.CaptureFixture[str], spec: str, require: bool,
                            code: int) -> None:
-    (tmp_path / "s.strel").write_text(f"signal x, y; spec p = {spec};")
-    (tmp_path / "s.toml").write_text(SCENARIO)
+    write_scenario(tmp_path, f"signal x, y; spec p = {spec};")
     out = tmp_path / "run"
     argv = ["synth", str(tmp_path / "s.toml"), "--method", "pso", "--particles", "8", "--iterations", "5",
             "--no-plot", "--quiet", "--out", str(out), *(["--require-satisfied"] if require else [])]

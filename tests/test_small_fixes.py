@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scenarios import scenario_text, write_scenario
 
 import strelc
 from strelc.agents import load_scenario
@@ -16,31 +17,13 @@ from strelc.cli.synth import fixed
 
 pytest.importorskip("matplotlib")
 
-SCENARIO = """horizon = {horizon}
-[spec]
-file = "s.strel"
-[semantics]
-name = "robust"
-[agents]
-controlled = [1]
-[initial]
-positions = [[0.0, 0.0], [1.0, 0.0]]
-[graph]
-rules = [{{ kind = "proximity", radius = 2.0 }}]
-[signals]
-builtin = ["x", "y"]
-"""
-
 
 def scenario(tmp_path: Path, spec: str, horizon: int = 4, text: str | None = None) -> Path:
-    (tmp_path / "s.strel").write_text(spec)
-    f = tmp_path / "s.toml"
-    f.write_text(SCENARIO.format(horizon=horizon) if text is None else text)
-    return f
+    return write_scenario(tmp_path, spec, text, horizon=horizon)
 
 
 def test_a_toml_syntax_error_has_its_line_column_and_caret(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    f = scenario(tmp_path, "signal x, y; spec p = x > 0;", text=SCENARIO.format(horizon=4).replace(
+    f = scenario(tmp_path, "signal x, y; spec p = x > 0;", text=scenario_text(horizon=4).replace(
         "[agents]", "[agents"))
     assert main(["synth", str(f), "--out", str(tmp_path / "o")]) == 1
     lines = capsys.readouterr().err.splitlines()

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scenarios import write_scenario
 
 from strelc.agents import load_scenario
 from strelc.cli import main
@@ -209,24 +210,7 @@ def test_scp_reports_progress_and_improves(manet) -> None:  # type: ignore[no-un
 # ----------------------------------------------------------------------------- errors
 
 def _scenario(tmp_path: Path, spec: str, horizon: int = 4, controlled: str = "[1]") -> Path:
-    (tmp_path / "s.strel").write_text(spec)
-    f = tmp_path / "s.toml"
-    f.write_text(f"""horizon = {horizon}
-[spec]
-file = "s.strel"
-[semantics]
-name = "robust"
-beta = 20.0
-[agents]
-controlled = {controlled}
-[initial]
-positions = [[0.0, 0.0], [1.0, 0.0]]
-[graph]
-rules = [{{ kind = "proximity", radius = 2.0 }}]
-[signals]
-builtin = ["x", "y"]
-""")
-    return f
+    return write_scenario(tmp_path, spec, horizon=horizon, controlled=controlled, beta=20.0)
 
 
 def test_an_unsatisfiable_spec_ends_unsatisfied_not_in_an_exception(tmp_path: Path) -> None:
