@@ -207,3 +207,60 @@ def test_other_dynamics_step_as_the_rollout(model: str) -> None:
     tr = s.rollout(u, initial=s.sample_initial(1, seed=3)[0])
     np.testing.assert_allclose(env.teams.positions[0], tr.positions, atol=1e-12)
     assert info["robustness"] == pytest.approx(float(s.monitor("numpy")(tr).team[0]), abs=1e-12)
+
+
+def costly(model: str):  # type: ignore[no-untyped-def]
+    """hard.toml on ``model`` with every cost term it allows: velocity (and a moving start) where the state
+    has a velocity, position and terminal terms everywhere."""
+    import tomllib
+
+    from strelc.agents import scenario_from_dict
+
+    data = tomllib.loads(HARD.read_text())
+    data["dynamics"]["model"] = model
+    data["cost"] = {"control": 0.3, "position": {"weight": 0.02, "target": [0.5, -0.25]},
+                    "terminal": {"weight": 0.7, "target": [0.0, 0.1]}}
+    if model == "double_integrator":
+        data["cost"]["velocity"] = 0.4
+        data["initial"]["velocities"] = [[0.15, -0.05], [-0.1, 0.2]]
+    return scenario_from_dict(data, str(HARD), base=HARD.parent)
+
+
+@pytest.mark.parametrize("model", ["single_integrator", "double_integrator", "unicycle"])
+def test_sparse_return_is_the_objective_with_the_full_cost(model: str) -> None:
+    s = costly(model)
+    u = np.random.default_rng(6).uniform(-0.3, 0.3, size=(s.horizon, 2, 2))
+    q0 = s.sample_initial(1, seed=8)[0]
+    tr = s.rollout(u, initial=q0)
+    rho = float(s.monitor("numpy")(tr).team[0])
+    cost = float(s.cost(u, states=tr.states))
+    # every term counts: without the state terms the cost is another number
+    assert abs(cost - float(s.gamma * np.sum(tr.controls**2))) > 0.1
+    env = strelc.env.make(s)
+    _, rewards, info = episode(env, 8, u)
+    np.testing.assert_allclose(env.teams.states[0], tr.states, atol=1e-12)
+    assert info["robustness"] == pytest.approx(rho, abs=1e-12)
+    assert np.sum(rewards) == pytest.approx(rho - cost, abs=1e-12)
+
+
+def test_dense_costs_add_up_to_the_full_cost() -> None:
+    """Each dense reward is Phi[k+1] - Phi[k] less step k's cost: the velocity and position terms of q_k, v_k
+    (worked by hand here), the terminal term at the last step only."""
+    s = costly("double_integrator")
+    u = np.random.default_rng(7).uniform(-0.3, 0.3, size=(s.horizon, 2, 2))
+    dense, sparse = strelc.env.make(s, reward="dense"), strelc.env.make(s)
+    _, rewards, info = episode(dense, 5, u)
+    _, sparse_rewards, _ = episode(sparse, 5, u)
+    tr = s.rollout(u, initial=s.sample_initial(1, seed=5)[0])
+    x = np.asarray(tr.states)  # (H+1, nc, 4): q, v
+    a = np.asarray(tr.controls)
+    assert np.array_equal(dense.teams.states[0], x)
+    by_hand = (0.3 * np.sum(a**2, axis=(1, 2)) + 0.4 * np.sum(x[:-1, :, 2:] ** 2, axis=(1, 2))
+               + 0.02 * np.sum((x[:-1, :, :2] - [0.5, -0.25]) ** 2, axis=(1, 2)))
+    by_hand[-1] += 0.7 * np.sum((x[-1, :, :2] - [0.0, 0.1]) ** 2)
+    np.testing.assert_allclose(-np.array(sparse_rewards[:-1]), by_hand[:-1], rtol=1e-13)
+    phi = [float(dense.teams.value(dense.teams.positions[:, : k + 1])[0]) for k in range(s.horizon + 1)]
+    np.testing.assert_allclose(np.array(rewards) + by_hand, np.diff(phi), atol=1e-12)
+    cost = float(s.cost(u, states=tr.states))
+    assert by_hand.sum() == pytest.approx(cost, abs=1e-12)
+    assert np.sum(rewards) == pytest.approx(info["robustness"] - phi[0] - cost, abs=1e-12)

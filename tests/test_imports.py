@@ -148,7 +148,7 @@ def test_the_compiler_stages_import_only_the_stages_before_them() -> None:
     assert stages["strelc.parts.lower"].isdisjoint({"strelc.parts.explain", "strelc.parts.codegen"})
 
 
-@pytest.mark.parametrize("package", ["learn", "synth", "lower", "cli", "explain", "codegen", "agents"])
+@pytest.mark.parametrize("package", ["learn", "synth", "lower", "cli", "explain", "codegen", "agents", "env"])
 def test_no_private_name_imported_from_another_module(package: str) -> None:
     bad = []
     for path in (ROOT / package).rglob("*.py"):

@@ -48,19 +48,44 @@ class Cost:
 
     def __call__(self, B: Any, model: str, u: Array, states: Array | None) -> Array:
         """The cost (*batch,) of admissible controls u (*batch, H, nc, 2) and states (*batch, H+1, nc, S)."""
-        total = self.control * _sq(B, u)
+        total = self._running(B, model, u, states, _sq)
+        if self.terminal is not None and self.terminal.weight:
+            total = total + self._terminal(B, u, states)
+        return total
+
+    def steps(self, B: Any, model: str, u: Array, states: Array | None, final: bool = True) -> Array:
+        """The cost of each step (*batch, K): controls u (*batch, K, nc, 2) of K consecutive steps and the
+        states (*batch, K+1, nc, S) from the first; step k's control, velocity and position terms, plus the
+        terminal term in the last step's when ``final`` (it is the horizon's).  Over the horizon they add up
+        to the cost; what a per-step reward subtracts."""
+        per = self._running(B, model, u, states, _sq_steps)
+        if final and self.terminal is not None and self.terminal.weight:
+            K = B.shape(u)[-3]
+            last = B.asarray((np.arange(K) == K - 1).astype(np.float64), like=per)
+            per = per + self._terminal(B, u, states)[..., None] * last
+        return per
+
+    def _running(self, B: Any, model: str, u: Array, states: Array | None, sq: Any) -> Array:
+        """The control, velocity and position terms, reduced over the steps by ``sq`` (or kept per step)."""
+        total = self.control * sq(B, u)
         if not self.needs_states:
             return total
         if states is None:
             raise ValueError("this cost reads the states (velocity, position or terminal terms)")
         H = B.shape(u)[-3]
         if self.velocity:
-            total = total + self.velocity * _sq(B, velocity(model, states)[..., :H, :, :])
+            total = total + self.velocity * sq(B, velocity(model, states)[..., :H, :, :])
         if self.position is not None and self.position.weight:
-            total = total + self.position.weight * _sq(B, states[..., :H, :, :2] - _point(B, self.position, states))
-        if self.terminal is not None and self.terminal.weight:
-            total = total + self.terminal.weight * _sq(B, states[..., H:, :, :2] - _point(B, self.terminal, states))
+            total = total + self.position.weight * sq(B, states[..., :H, :, :2] - _point(B, self.position, states))
         return total
+
+    def _terminal(self, B: Any, u: Array, states: Array | None) -> Array:
+        """The terminal term (*batch,) on the states after the controls' last step."""
+        assert self.terminal is not None
+        if states is None:
+            raise ValueError("this cost reads the states (velocity, position or terminal terms)")
+        H = B.shape(u)[-3]
+        return self.terminal.weight * _sq(B, states[..., H:, :, :2] - _point(B, self.terminal, states))
 
 
 @dataclass(frozen=True)
@@ -88,7 +113,12 @@ class Limits:
 
 def _sq(B: Any, x: Array) -> Array:
     """sum of squares over (H, n, 2), keeping the batch."""
-    return B.sum(B.sum(B.sum(x * x, axis=-1), axis=-1), axis=-1)
+    return B.sum(_sq_steps(B, x), axis=-1)
+
+
+def _sq_steps(B: Any, x: Array) -> Array:
+    """sum of squares over (n, 2), keeping the batch and the steps (*batch, H)."""
+    return B.sum(B.sum(x * x, axis=-1), axis=-1)
 
 
 def _point(B: Any, t: Target, like: Array) -> Array:

@@ -34,8 +34,9 @@ def make(scenario: Scenario | str | os.PathLike[str], reward: str = "sparse", mo
     """A ``gymnasium.Env`` for the whole team of ``scenario`` (a Scenario or a scenario file).
 
     ``reward``: ``"sparse"`` (the robustness at the horizon) or ``"dense"`` (the change in the
-    online monitor's value at each step); ``model``: a MODEL.pt (or loaded controller) whose input
-    normalisation the observations use (it must be trained for this scenario)."""
+    online monitor's value at each step), each less the step's share of the scenario's ``[cost]``;
+    ``model``: a MODEL.pt (or loaded controller) whose input normalisation the observations use (it
+    must be trained for this scenario)."""
     _need("gymnasium")
     from strelc.env.gym import TeamEnv
 

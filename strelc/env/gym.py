@@ -30,7 +30,7 @@ def observation_box(teams: Teams, shape: tuple[int, ...]) -> spaces.Box:
     return spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32)
 
 
-class _Seeds:
+class Seeds:
     """The start seeds: ``reset(seed=s)`` starts from seed s, each later reset from the next ones."""
 
     def __init__(self) -> None:
@@ -65,7 +65,7 @@ class TeamEnv(gym.Env[np.ndarray, np.ndarray]):
         t = self.teams
         self.action_space = action_box(t, (t.nc, 2))
         self.observation_space = observation_box(t, (t.n_obs,))
-        self._seeds = _Seeds()
+        self._seeds = Seeds()
 
     @property
     def scenario(self) -> Scenario:
@@ -107,7 +107,7 @@ class TeamVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.single_observation_space = observation_box(t, (t.n_obs,))
         self.action_space = action_box(t, (t.n, t.nc, 2))
         self.observation_space = observation_box(t, (t.n, t.n_obs))
-        self._seeds = _Seeds()
+        self._seeds = Seeds()
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:

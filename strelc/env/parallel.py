@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from strelc.env.gym import _Seeds, action_box, observation_box
+from strelc.env.gym import Seeds, action_box, observation_box
 from strelc.env.teams import EnvError, Teams
 
 if TYPE_CHECKING:
@@ -35,7 +35,7 @@ class TeamParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         self.agents: list[str] = []
         self._action = {a: action_box(t, (2,)) for a in self.possible_agents}
         self._obs = {a: observation_box(t, (t.n_obs,)) for a in self.possible_agents}
-        self._seeds = _Seeds()
+        self._seeds = Seeds()
         self._rng = np.random.default_rng()
 
     def observation_space(self, agent: str) -> spaces.Space[Any]:

@@ -84,8 +84,9 @@ class Teams:
     change Phi[k+1] - Phi[k] of the online monitor's value at t = 0 of the trajectory so far, as if
     it ended there (the last sample held, docs/online.md), with Phi[0] that of the start alone, so
     the rewards of an episode add up to rho~ - Phi[0] (Phi[0] depends on the start only).  Both
-    subtract the control cost gamma ||u[k]||^2 of each step, so a sparse episode's return is the
-    synthesis objective rho~ - gamma sum ||u||^2.
+    subtract each step's share of the scenario's ``[cost]`` (:meth:`strelc.agents.costs.Cost.steps`:
+    its control, velocity and position terms, and the terminal term at the last step), so a sparse
+    episode's return is the synthesis objective rho~ - cost.
     """
 
     def __init__(self, scenario: Scenario | str | os.PathLike[str], n: int = 1, reward: str = "sparse",
@@ -111,6 +112,7 @@ class Teams:
         self.controls = np.zeros((self.n, self.H, self.nc, 2))
         self.seeds = np.zeros(self.n, dtype=np.int64)
         self._phi = np.zeros(self.n)
+        self.states = np.zeros((self.n, self.H + 1, self.nc, self.scenario.dynamics.state_size))
         self._state = np.zeros((self.n, self.nc, self.scenario.dynamics.state_size))
 
     @property
@@ -132,6 +134,7 @@ class Teams:
         self.seeds = seeds
         self.positions[:] = initial_states(self.scenario, seeds)[:, None]
         self._state = self.scenario.initial_state(_numpy(), self.positions[:, 0])
+        self.states[:, 0] = self._state
         self.controls[:] = 0.0
         self.k = 0
         if self.reward_mode == "dense":
@@ -168,8 +171,8 @@ class Teams:
         self.controls[:, k] = a
         self.positions[:, k + 1] = self._advance(k)
         self.k = k + 1
-        cost = self.scenario.gamma * np.sum(a * a, axis=(-2, -1))
         done = self.k == self.H
+        cost = self.step_cost(k, done)
         scores = None
         if self.reward_mode == "dense":
             phi = self.value(self.positions[:, : k + 2])
@@ -184,10 +187,17 @@ class Teams:
                 reward = scores["robustness"].copy()
         return Outcome(self.observe(), reward - cost, done, scores)
 
+    def step_cost(self, k: int, final: bool) -> np.ndarray:
+        """Step k's share (B,) of the scenario's ``[cost]``, from its controls and the states at k and k + 1."""
+        s = self.scenario
+        return np.asarray(s.costs.steps(_numpy(), s.dynamics.model, self.controls[:, k : k + 1],
+                                        self.states[:, k : k + 2], final=final))[:, 0]
+
     def _advance(self, k: int) -> np.ndarray:
         """Team positions (B, N, 2) at k + 1: one step of the dynamics from the controlled agents' state."""
         dyn = self.scenario.dynamics
         self._state = dyn.step(_numpy(), self._state, self.controls[:, k])
+        self.states[:, k + 1] = self._state
         q = self.positions[:, k].copy()
         q[:, self.ctrl] = dyn.positions(self._state)
         return q
