@@ -2,6 +2,7 @@
 
     python benchmarks/stl_benchmarks.py                     # 5 optimiser seeds per strelc method
     python benchmarks/stl_benchmarks.py --seeds 2 --no-peers
+    python benchmarks/stl_benchmarks.py --min-robustness 0.05   # every problem with [synth] min_robustness
 
 The problems are the scenario files of examples/stl/ (reach-avoid, either-or, narrow passage,
 multi-target: one 2-D double integrator, dt = 1, unbounded controls, stlpy's examples' running
@@ -28,6 +29,7 @@ Writes benchmarks/results/stl_benchmarks.json.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -110,6 +112,8 @@ def main() -> int:
     ap.add_argument("--methods", default=",".join(METHODS), help="strelc methods, comma-separated")
     ap.add_argument("--only", default=",".join(BENCHMARKS), help="benchmarks, comma-separated")
     ap.add_argument("--no-peers", action="store_true", help="skip stlpy's solver")
+    ap.add_argument("--min-robustness", type=float, default=None,
+                    help="solve every problem with [synth] min_robustness = this (strelc's methods only)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/stl_benchmarks.json"))
     args = ap.parse_args()
     peers = not args.no_peers
@@ -122,6 +126,8 @@ def main() -> int:
     results: list[dict[str, Any]] = []
     for name in args.only.split(","):
         s = load_scenario(ROOT / "examples" / "stl" / f"{name}.toml")
+        if args.min_robustness is not None:
+            s = dataclasses.replace(s, min_robustness=args.min_robustness)
         p = Problem.from_scenario(s)
         t0 = time.perf_counter()
         p.compile()
@@ -132,6 +138,8 @@ def main() -> int:
                         "success": int(verdict), "exact_mean": exact, "seconds": 0.0, "cpu_seconds": 0.0})
         for m in args.methods.split(","):
             row = run_strelc(name, s, m, args.seeds)
+            if args.min_robustness is not None:
+                row["solver"] += f" (min_robustness {args.min_robustness:g})"
             row["compile_seconds"] = compile_s
             row["with_compile"] = compile_s + row["rows"][0]["seconds"]
             results.append(row)

@@ -102,6 +102,8 @@ def test_minimal_scenario_defaults(tmp_path: Path) -> None:
                          "velocities = [[0.0, 0.0], [1.0, 1.0]]") + "[dynamics]\nmodel = 'double_integrator'\n",
      "initial.velocities", "a list of 1 [x, y] number pairs"),
     (lambda t: t + "[synth]\nsearch_box = [1.0, -1.0]\n", "synth.search_box", "[lo, hi] with lo < hi"),
+    (lambda t: t + "[synth]\nmin_robustness = -0.1\n", "synth.min_robustness", "a finite number >= 0"),
+    (lambda t: t + "[synth]\nmin_robustness = 'satisfied'\n", "synth.min_robustness", "a number"),
     (lambda t: t + "[dynamics]\nbounds = 'off'\n", "dynamics.bounds", '"none" (unbounded controls)'),
     (lambda t: t + "[signals.points]\ngoal = [0.0]\n", "signals.points.goal", "[x, y]"),
     (lambda t: t + "[cost]\ngamma = -1\n", "cost.gamma", ">= 0"),

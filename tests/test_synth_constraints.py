@@ -110,3 +110,39 @@ def test_straight_line_particles_hold_a_velocity_on_a_double_integrator(tmp_path
     p = Problem.from_scenario(s)
     w = np.random.default_rng(0).uniform(-1, 1, (6, 1, 2))
     np.testing.assert_allclose(np.asarray(s.rollout(p.straight_lines(w)).states)[1:, :, 2:], w, atol=1e-15)
+
+
+CHEAP = """horizon = 2
+[spec]
+file = "reach.strel"
+[semantics]
+name = "robust"
+[agents]
+count = 1
+[initial]
+positions = [[0.0, 0.0]]
+[dynamics]
+model = "single_integrator"
+dt = 1.0
+bounds = "none"
+[cost]
+control = 10.0
+"""
+
+
+@pytest.mark.parametrize("method", ["sqp", "pso+sqp", "scp", "lbfgs"])
+def test_min_robustness_returns_a_satisfying_end_the_cost_would_not_buy(tmp_path: Path, method: str) -> None:
+    """max (x_2 - 1) - 10 |u|^2 with x_2 = u_0 + u_1: the optimum u = (0.05, 0.05) ends at x_2 = 0.1, rho = -0.9.
+    With min_robustness = 0.1 the cheapest end with rho >= 0.1 is u = (0.55, 0.55): rho = 0.1, cost 6.05."""
+    (tmp_path / "reach.strel").write_text("signal x, y;\nspec arrive = F[2, 2] (x >= 1);\n")
+    f = tmp_path / "reach.toml"
+    f.write_text(CHEAP)
+    free = solve(Problem.from_scenario(load_scenario(f)), method, seed=0)
+    assert not free.satisfied and free.exact_robustness == pytest.approx(-0.9, abs=1e-4)
+    f.write_text(CHEAP + "[synth]\nmin_robustness = 0.1\n")
+    s = load_scenario(f)
+    assert s.min_robustness == 0.1
+    r = solve(Problem.from_scenario(s), method, seed=0)
+    assert r.satisfied and r.exact_robustness == pytest.approx(0.1, abs=1e-4)
+    np.testing.assert_allclose(r.controls[:, 0, 0], [0.55, 0.55], atol=1e-3)
+    assert r.cost == pytest.approx(6.05, abs=1e-2) and r.constraints_satisfied

@@ -8,6 +8,7 @@ Agent labels in files are 1-based, as in the paper; in Python they are 0-based i
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from collections.abc import Callable, Hashable, Mapping
@@ -114,6 +115,7 @@ class Scenario:
     velocities: np.ndarray | None = None  # (n_controlled, 2) initial velocities (models with one); None: zeros
     path: Path | None = None
     search_box: tuple[tuple[float, float], tuple[float, float]] = ((-1.0, -1.0), (1.0, 1.0))  # (lo, hi) per component
+    min_robustness: float | None = None  # [synth] min_robustness: smooth robustness >= this as a hard constraint
     _monitors: dict[tuple[str, tuple[tuple[str, Any], ...]], Any] = field(default_factory=dict, repr=False,
                                                                           compare=False)
     # what consumers compile for this scenario (see ``cached``); not an init field, so that
@@ -567,7 +569,7 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
 
     costs = _cost(r, data, model)
     limits = _limits(r, data, model)
-    synth = r.table(data, "synth", ("search_box",))
+    synth = r.table(data, "synth", ("search_box", "min_robustness"))
     search = ((-1.0, -1.0), (1.0, 1.0))
     if "search_box" in synth:
         box = _box2(synth["search_box"])
@@ -575,6 +577,9 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
             raise r.fail("synth.search_box", "[lo, hi] with lo < hi for both components, or [[lo1, hi1], [lo2, hi2]]",
                          synth["search_box"])
         search = box
+    margin = r.number(synth, "min_robustness", "synth.min_robustness", default=None)
+    if margin is not None and not (math.isfinite(margin) and margin >= 0):
+        raise r.fail("synth.min_robustness", "a finite number >= 0", synth["min_robustness"])
 
     signals = SignalSpec(tuple(builtin), points, nearest_beta)
     if reads is not None:
@@ -584,7 +589,8 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
                     dynamics=Dynamics(model, bounds_obj, dt), graph=rule, edges=tuple(edges),
                     signals=signals, horizon=horizon, params=params, costs=costs, limits=limits,
                     spec_file=spec_file, spec_name=spec_name, spec_params=spec_params, sampler=sampler,
-                    headings=headings, velocities=velocities, path=path, search_box=search)
+                    headings=headings, velocities=velocities, path=path, search_box=search,
+                    min_robustness=margin)
 
 
 def _cost(r: _Reader, data: Mapping[str, Any], model: str) -> Cost:

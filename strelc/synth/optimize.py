@@ -12,7 +12,8 @@ Nothing here knows about scenarios, robustness or controls.  An optimiser takes 
   penalty that methods without constraint handling add (PSO);
 * optionally ``quadratic``: (L, c) when the loss contains the exact term ||L x + c||^2 (SCP keeps it
   exact in its subproblems and linearises the rest), ``shape``: a (H, n, c) view of x (PSO's
-  straight-line initialisation), ``evaluations``: a counter the optimiser reports;
+  straight-line initialisation), ``evaluations``: a counter the optimiser reports, ``cost(X)``: the
+  cost part of each row's loss (loss = cost - robustness; PSO's early stop reads the robustness);
 
 and returns an :class:`OptimizeResult`.  ``strelc.synth.solve`` lifts it to a synthesis
 ``Result`` (the trajectory, the exact robustness, the verdict); :class:`FunctionProblem` is the

@@ -181,6 +181,8 @@ class Problem(Decisions):
     gradients: int = 0
     _t0: float | None = field(default=None, repr=False)
     _c0: float = field(default=0.0, repr=False)
+    _last: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)  # (X, loss), with min_robustness
+    _last_grad: tuple[np.ndarray, float, np.ndarray] | None = field(default=None, repr=False)  # (x, loss, gradient)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, seed: int | None = None, initial: np.ndarray | None = None,
@@ -226,7 +228,47 @@ class Problem(Decisions):
     @cached_property
     def constraints(self) -> tuple[Constraint, ...]:
         """The scenario's ``[constraints]`` on the controlled agents' trajectory (:mod:`strelc.synth.states`)."""
-        return state_constraints(self, self.state_map)
+        cons = state_constraints(self, self.state_map)
+        margin = self.scenario.min_robustness
+        return cons if margin is None else (*cons, self._robustness_constraint(margin))
+
+    def _robustness_constraint(self, margin: float) -> Constraint:
+        """``[synth] min_robustness``: rho~(x) = J(x) + cost(x) >= margin, a hard constraint (SQP, SCP, L-BFGS)
+        or an exact penalty (PSO), so that the cost cannot buy an unsatisfying end."""
+        s = self.scenario
+        if self.quadratic is None and (s.costs.control > 0 or s.costs.needs_states):
+            raise SynthError(f"{s._where()}: error: synth.min_robustness needs a cost that is quadratic in the "
+                             "controls (clip bounds or none, and state costs only on the integrators)")
+
+        def values(X: np.ndarray) -> np.ndarray:
+            X = np.atleast_2d(X)
+            hit, one = self._last, self._last_grad  # the methods ask the loss, then the violation, of the same X
+            if hit is not None and hit[0].shape == X.shape and np.array_equal(hit[0], X):
+                loss = hit[1]
+            elif one is not None and len(X) == 1 and np.array_equal(one[0], X[0]):
+                loss = np.array([one[1]])
+            else:
+                loss = self.f(X)
+            return (-loss + self.cost(X))[:, None, None]  # type: ignore[no-any-return]
+
+        def jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            one = self._last_grad  # SLSQP asks the constraint and its Jacobian where it asked the loss
+            loss, g = (one[1], one[2]) if one is not None and np.array_equal(one[0], x) else self.f_and_grad(x)
+            q = self.quadratic
+            dc = np.zeros_like(g) if q is None else 2.0 * q[0].T @ (q[0] @ x + q[1])
+            return np.array([[-loss + float(self.cost(x[None])[0])]]), (dc - g)[None, None, :]
+
+        return Constraint("robustness", (1, 1), values, jacobian, np.array(margin), np.array(np.inf))
+
+    def cost(self, X: np.ndarray) -> np.ndarray:
+        """The scenario's cost of each row of X (P, dim) -> (P,) where it is ||L x + c||^2 (``quadratic``),
+        else zeros: J = robustness - cost, so -loss + cost is the robustness (PSO's stop test reads it)."""
+        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+        q = self.quadratic
+        if q is None:
+            return np.zeros(len(X))
+        r = X @ q[0].T + q[1]
+        return np.sum(r * r, axis=1)  # type: ignore[no-any-return]
 
     @property
     def penalty(self) -> float:
@@ -253,8 +295,10 @@ class Problem(Decisions):
         return 0.0 if self._t0 is None else time.process_time() - self._c0
 
     def compile(self, batch: int = 64) -> float:
-        """Compile the batched (``batch`` rows) and gradient forms; seconds spent."""
-        return self.objective.warm_up(batch, self.initial)
+        """Compile the batched (``batch`` rows) and gradient forms (and one row, which the robustness
+        constraint of ``min_robustness`` scores an end by); seconds spent."""
+        one = self.objective.warm_up(1, self.initial) if self.scenario.min_robustness is not None else 0.0
+        return one + self.objective.warm_up(batch, self.initial)
 
     def f(self, X: np.ndarray) -> np.ndarray:
         """The loss -J for each row of X (P, dim) -> (P,); one batched monitor call."""
@@ -262,7 +306,10 @@ class Problem(Decisions):
             self.begin()
         X = np.atleast_2d(np.asarray(X, dtype=np.float64))
         self.evaluations += len(X)
-        return -self.objective.values(self.controls(X), self.initial)
+        loss = -self.objective.values(self.controls(X), self.initial)
+        if self.scenario.min_robustness is not None:
+            self._last = (X.copy(), loss)
+        return loss
 
     def f_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """The loss -J and its exact gradient (dim,) at one decision vector."""
@@ -271,6 +318,8 @@ class Problem(Decisions):
         self.evaluations += 1
         self.gradients += 1
         v, g = self.objective.value_and_grad(self.controls(x), self.initial)
+        if self.scenario.min_robustness is not None:
+            self._last_grad = (np.array(x, dtype=np.float64), -v, -g.ravel())
         return -v, -g.ravel()
 
     def straight_lines(self, w: np.ndarray) -> np.ndarray:

@@ -8,7 +8,8 @@ with r1, r2 ~ U(0, 1) per component.  Defaults: 64 particles (the paper), w = 0.
 c1 = c2 = 1.49 (Clerc's constriction values), v_max = 0.25 x the box width, at most 30
 iterations, stopping early after ``patience`` = 5 iterations without an improvement of
 ``tol`` = 0.001
-once the objective is positive (a swarm on a plateau of violation keeps exploring).
+once the best particle's robustness (the objective plus its cost, where the problem has a
+``cost``) is positive (a swarm on a plateau of violation keeps exploring).
 Seeded with NumPy's PCG64: the same seed gives the same swarm.
 
 Written here rather than taken from pyswarms / evosax / nevergrad: the loop is 30 lines, the
@@ -100,9 +101,16 @@ class PSO:
             g = g_new
             history.append(-float(pf[g]))
             report(callback, name, it, pf[g], problem)
-            if stale >= self.patience and history[-1] > 0:  # on a plateau of violation, keep exploring
-                break
+            if stale >= self.patience and self._robust(problem, pbest[g], pf[g]) > 0:  # on a plateau of
+                break  # violation, keep exploring
         return pbest[g].copy(), float(pf[g]), history, it
+
+    @staticmethod
+    def _robust(problem: Any, x: np.ndarray, loss: float) -> float:
+        """The robustness of the best particle, -loss + its cost where the problem splits one off
+        (``cost(X)``; J = robustness - cost), else -loss: a large cost keeps J below 0 on satisfying points."""
+        cost = getattr(problem, "cost", None)
+        return -float(loss) + (0.0 if cost is None else float(cost(x[None])[0]))
 
     def minimize(self, problem: Any, seed: int | None = None, callback: Callback | None = None,
                  x0: np.ndarray | None = None) -> OptimizeResult:
