@@ -253,10 +253,32 @@ def _offset(callback: Callback | None, name: str, done: int) -> Callback | None:
     return lambda p: callback(Progress(name, done + p.iteration, p.best, p.evaluations))
 
 
+class Decisions:
+    """The flat decision vector <-> controls (H, n_controlled, 2) map, from ``shape`` and ``dim``."""
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        raise NotImplementedError
+
+    @property
+    def dim(self) -> int:
+        raise NotImplementedError
+
+    def controls(self, x: np.ndarray) -> np.ndarray:
+        """Decision vector(s) (..., dim) -> controls (..., H, n_controlled, 2)."""
+        x = np.asarray(x, dtype=np.float64)
+        return x.reshape(*x.shape[:-1], *self.shape)
+
+    def vector(self, controls: np.ndarray) -> np.ndarray:
+        """Controls (..., H, n_controlled, 2) -> decision vector(s) (..., dim)."""
+        u = np.asarray(controls, dtype=np.float64)
+        return u.reshape(*u.shape[:-3], self.dim)
+
+
 # ----------------------------------------------------------------------------- a plain function
 
 @dataclass
-class FunctionProblem:
+class FunctionProblem(Decisions):
     """The protocol on a plain function ``fun(x) -> float`` with gradient ``grad(x)``, for trying an
     optimiser on a known landscape (tests, tuning).  ``lower``/``upper`` may hold infinities (then give
     ``box``, the finite box population methods draw from)."""
@@ -298,10 +320,3 @@ class FunctionProblem:
         self.gradients += 1
         return float(self.fun(x)), np.asarray(self.grad(x), dtype=np.float64)
 
-    def controls(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=np.float64)
-        return x.reshape(*x.shape[:-1], *self.shape)
-
-    def vector(self, u: np.ndarray) -> np.ndarray:
-        u = np.asarray(u, dtype=np.float64)
-        return u.reshape(*u.shape[:-3], self.dim)

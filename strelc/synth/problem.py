@@ -26,7 +26,7 @@ import numpy as np
 
 from strelc.checker.horizon import unbounded_future
 from strelc.synth.errors import SynthError, non_finite
-from strelc.synth.optimize import Constraint, FunctionProblem, OptimizeResult, result_at
+from strelc.synth.optimize import Constraint, Decisions, FunctionProblem, OptimizeResult, result_at
 from strelc.synth.states import StateMap
 from strelc.synth.states import constraints as state_constraints
 from strelc.synth.states import quadratic as state_quadratic
@@ -141,28 +141,6 @@ def control_box(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray,
         mid, half = (lo + hi) / 2, (hi - lo) / 2
         lo, hi = mid - 3 * half, mid + 3 * half
     return lo, hi, lo, hi
-
-
-class Decisions:
-    """The flat decision vector <-> controls (H, n_controlled, 2) map, from ``shape`` and ``dim``."""
-
-    @property
-    def shape(self) -> tuple[int, int, int]:
-        raise NotImplementedError
-
-    @property
-    def dim(self) -> int:
-        raise NotImplementedError
-
-    def controls(self, x: np.ndarray) -> np.ndarray:
-        """Decision vector(s) (..., dim) -> controls (..., H, n_controlled, 2)."""
-        x = np.asarray(x, dtype=np.float64)
-        return x.reshape(*x.shape[:-1], *self.shape)
-
-    def vector(self, controls: np.ndarray) -> np.ndarray:
-        """Controls (..., H, n_controlled, 2) -> decision vector(s) (..., dim)."""
-        u = np.asarray(controls, dtype=np.float64)
-        return u.reshape(*u.shape[:-3], self.dim)
 
 
 @dataclass
