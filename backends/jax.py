@@ -84,6 +84,13 @@ class JaxBackend(NumpyBackend):
     def loop(self, n: int, body: Callable[[int, Any], Any], init: Any) -> Any:
         return lax.fori_loop(0, n, body, init)
 
+    def scan(self, step: Callable[[Any, Array], Any], init: Any, xs: Array, axis: int) -> Array:
+        def body(carry: Any, x: Array) -> tuple[Any, Any]:
+            new = step(carry, x)
+            return new, new
+
+        return jnp.moveaxis(lax.scan(body, init, jnp.moveaxis(xs, axis, 0))[1], 0, axis)
+
     def update_at(self, x: Array, index: tuple[Array, ...], values: Array) -> Array:
         return self.set_at(x, index, values)
 

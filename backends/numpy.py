@@ -190,6 +190,18 @@ class NumpyBackend:
             init = body(i, init)
         return init
 
+    def scan(self, step: Callable[[Any, Array], Any], init: Any, xs: Array, axis: int) -> Array:
+        """The carries ``init = step(init, x)`` after each slice ``x`` of ``xs`` along ``axis`` (negative),
+        stacked along that axis (jax overrides with lax.scan: traced once, so a rollout over H steps is
+        one step of program, not H)."""
+        n = self.shape(xs)[axis]
+        at = (Ellipsis,) + (slice(None),) * (-axis - 1)
+        out = []
+        for k in range(n):
+            init = step(init, xs[(*at[:1], k, *at[1:])])
+            out.append(init)
+        return self.stack(out, axis=axis)
+
     # -- added for the kernels (strelc.lower.spatial / temporal) ---------------------------
     def clip(self, x: Array, lo: float, hi: float) -> Array:
         """Clamp ``x`` (integer index arrays included) into [lo, hi]."""

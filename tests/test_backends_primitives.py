@@ -37,6 +37,9 @@ def test_primitives_match_numpy(name):
     assert X.dynamic_size(X.asarray([1.0, 3.0]), -1) in (3, -1)
     total = X.loop(4, lambda i, c: c + i, 0)
     assert int(total) == 6
+    # scan along axis -2 of (2, 3, 4): carries c_k = 2 c_{k-1} + x[:, k, :], stacked on that axis
+    want = np.stack([x[:, 0], 2 * x[:, 0] + x[:, 1], 2 * (2 * x[:, 0] + x[:, 1]) + x[:, 2]], axis=1)
+    np.testing.assert_allclose(n(X.scan(lambda c, xk: 2 * c + xk, X.asarray(np.zeros((2, 4))), a, axis=-2)), want)
 
 
 def test_torch_follows_dtype():

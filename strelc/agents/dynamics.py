@@ -3,8 +3,8 @@
 Shapes: controls ``u`` are (*batch, H, n_controlled, 2); initial positions ``q0`` are
 (N, 2) or (*batch, N, 2); the result is positions (*batch, H+1, N, 2).  Only the agents
 listed in ``controlled`` move; the others keep their initial position (the paper's case
-study controls agents 1 and 2 only).  The loop is over time steps only (H is small and
-static, so it unrolls under ``jax.jit``); agents and batch are array dimensions.
+study controls agents 1 and 2 only).  The loop is over time steps only (a ``lax.scan`` under
+jax, so the traced program does not grow with H); agents and batch are array dimensions.
 """
 
 from __future__ import annotations
@@ -291,13 +291,9 @@ class Dynamics:
         """States (*batch, H+1, n, S) from ``s0`` (*batch, n, S) under raw controls u (*batch, H, n, 2)
         (``applied``: u is admissible already, as stored runs' controls are)."""
         u = u if applied else self.admissible(B, u)
-        H = B.shape(u)[-3]
         s = s0 + 0.0 * (u[..., 0, :, :] if self.state_size == 2 else u[..., 0, :, :1])  # s0 to u's batch
-        out = [s]
-        for k in range(H):
-            s = self.step(B, s, u[..., k, :, :])
-            out.append(s)
-        return B.stack(out, axis=-3)
+        steps = B.scan(lambda state, uk: self.step(B, state, uk), s, u, axis=-3)  # (*batch, H, n, S)
+        return B.concat([B.expand_dims(s, -3), steps], axis=-3)
 
     def integrate(self, B: Any, q0: Array, u: Array, rest: Array | None = None) -> Array:
         """Positions (*batch, H+1, n, 2) of agents starting at q0 (*batch, n, 2) under u (*batch, H, n, 2);
