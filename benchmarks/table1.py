@@ -2,6 +2,7 @@
 
     python benchmarks/table1.py                      # everything, 100 seeds (about 10 min on one core)
     python benchmarks/table1.py --n 20 --only table  # a quick look
+    python benchmarks/table1.py --n 20 --only table --methods pso+sqp --k-link 1   # with link margins
     taskset -c 0 python benchmarks/table1.py         # one core, as docs/results.md reports
 
 For every seed i, the initial state is ``scenario.sample_initial(1, seed=i)`` (endDevices
@@ -110,10 +111,12 @@ def batch_ms(scenario: Any, particles: int = 64, repeat: int = 30) -> float:
     return 1e3 * statistics.median(times)
 
 
-def table(n: int, layouts: list[str], methods: list[str]) -> dict[str, Any]:
+def table(n: int, layouts: list[str], methods: list[str], k_link: float | None = None) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name in layouts:
         s = load_scenario(LAYOUTS[name])
+        if k_link is not None:  # the counting reach's link margins (docs/semantics.md, "Link margins")
+            s = variant(s, k_link=k_link)
         t0 = time.perf_counter()
         Problem.from_scenario(s, seed=0).compile(64)
         compile_s = time.perf_counter() - t0
@@ -240,15 +243,17 @@ def main() -> None:
     ap.add_argument("--layouts", default="shipped,hard")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--only", default="table,naive,sweep", help="which experiments (comma-separated)")
+    ap.add_argument("--k-link", type=float, default=None,
+                    help="table: optimise with the counting reach's link margins, weight K (default: off, the paper)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/table1.json"))
     args = ap.parse_args()
     layouts, which = args.layouts.split(","), args.only.split(",")
     results: dict[str, Any] = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
                                            "cpus": len(os.sched_getaffinity(0)), "python": platform.python_version()},
-                               "n": args.n}
+                               "n": args.n, "k_link": args.k_link}
     t0 = time.perf_counter()
     if "table" in which:
-        results["table"] = table(args.n, layouts, args.methods.split(","))
+        results["table"] = table(args.n, layouts, args.methods.split(","), args.k_link)
     if "naive" in which:
         results["naive"] = naive(args.n, layouts)
     if "regime" in which:

@@ -16,6 +16,11 @@ one of two ways:
   jit; ``detach`` for torch), dropping zero-length ridges; a Python loop over steps, so it
   pays off only for large teams.  ``auto`` picks ``bisector`` up to 24 agents.
 
+Link margins (``Rule.margin``, read by the counting reach under ``k_link``; docs/semantics.md, "Link
+margins") are differentiable, signed, and > 0 exactly where the rule connects: proximity r - d_ij,
+Voronoi the length (hi - lo) |p_j - p_i| of the bisector segment the bisector test computes (negative
+when the feasible interval is empty: how far the cells are from touching), a conjunction the min.
+
 Delaunay edges come from ``scipy.spatial.Delaunay``; for points in general position they
 equal Voronoi adjacency, but for co-circular points (a square) Delaunay adds one diagonal
 and Voronoi adjacency does not.  Collinear or too few points fall back to the bisector rule.
@@ -30,11 +35,16 @@ from typing import Any, Literal
 import numpy as np
 
 from strelc.diagnostics import StrelError
+from strelc.lower.config import LINK_EDGE
 
 Array = Any
 VoronoiMethod = Literal["auto", "bisector", "scipy"]
 AUTO_BISECTOR_MAX_AGENTS = 24
 EDGE_ATTRIBUTES: tuple[str, ...] = ("dist", "hops")
+#: The largest positive margin (an unbounded shared Voronoi ridge): finite, so that no gradient meets
+#: inf * 0.  Only negative margins ever carry a gradient into the counting reach (its link term is
+#: clipped at 0), so the cap changes no value there.
+MARGIN_CAP = 1e6
 
 
 class Rule:
@@ -47,6 +57,12 @@ class Rule:
 
     def adjacency(self, B: Any, positions: Array) -> Array:
         raise NotImplementedError
+
+    def margin(self, B: Any, positions: Array) -> Array:
+        """Signed link margin (*batch, T, N, N), differentiable in the positions, > 0 exactly where
+        :meth:`adjacency` connects (the diagonal is 0)."""
+        raise StrelError(f"the {type(self).__name__.lower()} rule has no link margin (k_link reads the margins "
+                         "of proximity and voronoi rules)")
 
 
 @dataclass(frozen=True)
@@ -62,6 +78,11 @@ class Proximity(Rule):
     def adjacency(self, B: Any, positions: Array) -> Array:
         d = distances(B, B.stop_gradient(positions))
         return _no_self(B, d <= self.radius)
+
+    def margin(self, B: Any, positions: Array) -> Array:
+        """r - d_ij (d_ij <= r connects; a tie d = r is an edge of margin 0, measure zero)."""
+        d = distances(B, positions)
+        return _zero_self(B, self.radius - d)
 
 
 @dataclass(frozen=True)
@@ -81,6 +102,10 @@ class Voronoi(Rule):
         if method == "scipy":
             return host_bool(B, _voronoi_numpy, p)
         raise StrelError(f"unknown Voronoi method '{method}' (expected auto, bisector or scipy)")
+
+    def margin(self, B: Any, positions: Array) -> Array:
+        """The signed length of the shared bisector segment (bisector test, any ``method``)."""
+        return voronoi_bisector(B, positions, margin=True)
 
 
 @dataclass(frozen=True)
@@ -114,6 +139,15 @@ class AllOf(Rule):
             out = B.logical_and(out, r.adjacency(B, positions))
         return out
 
+    def margin(self, B: Any, positions: Array) -> Array:
+        """The min of the rules' margins: > 0 exactly where every rule connects."""
+        if not self.rules:
+            raise StrelError("a conjunction of connection rules needs at least one rule")
+        out = self.rules[0].margin(B, positions)
+        for r in self.rules[1:]:
+            out = B.minimum(out, r.margin(B, positions))
+        return out
+
 
 # ----------------------------------------------------------------------------- geometry
 
@@ -142,8 +176,15 @@ def _no_self(B: Any, adj: Array) -> Array:
     return B.logical_and(adj, B.logical_not(eye_like(B, n, adj)))
 
 
-def voronoi_bisector(B: Any, p: Array) -> Array:
-    """Exact Voronoi adjacency (*batch, T, N, N) by the bisector test (see module doc).
+def _zero_self(B: Any, m: Array) -> Array:
+    n = B.shape(m)[-1]
+    return B.where(eye_like(B, n, m), m * 0.0, m)
+
+
+def voronoi_bisector(B: Any, p: Array, margin: bool = False) -> Array:
+    """Exact Voronoi adjacency (*batch, T, N, N) by the bisector test (see module doc); ``margin``:
+    the signed segment length min(hi - lo, cap) |p_j - p_i| instead (<= 0 where a third agent on the
+    line between them blocks the pair; MARGIN_CAP for coincident agents).
 
     The arithmetic runs with the flattened batch x time axis last, (i, j, k, M): the N^3
     per-step terms are small (N = 7 in the case study), and putting the long axis last lets
@@ -177,9 +218,15 @@ def voronoi_bisector(B: Any, p: Array) -> Array:
     hi = B.min(B.where(up, ratio, inf), axis=2)  # (i, j, M)
     lo = B.max(B.where(down, ratio, -inf), axis=2)
     blocked = B.any(B.logical_and(flat, b <= eps), axis=2)
-    dnorm = B.sqrt(dx * dx + dy * dy)[:, :, 0]  # |p_j - p_i|, (i, j, M)
-    apart = dnorm > 0
+    d2 = (dx * dx + dy * dy)[:, :, 0]
+    apart = d2 > 0
+    dnorm = B.where(apart, B.sqrt(B.where(apart, d2, B.full_like(d2, 1.0))), d2 * 0.0)  # |p_j - p_i|, safe at 0
     tol = 1e-9 * scale  # a length
+    if margin:
+        seg = B.minimum(hi - lo, B.full_like(hi, MARGIN_CAP)) * dnorm
+        seg = B.where(apart, B.where(blocked, B.minimum(seg, seg * 0.0), seg), B.full_like(seg, MARGIN_CAP))
+        seg = B.minimum(seg, B.swapaxes(seg, 0, 1))
+        return _zero_self(B, B.reshape(B.transpose(seg, (2, 0, 1)), (*shape[:-2], n, n)))
     long_enough = (hi - lo) > tol / B.where(apart, dnorm, B.full_like(dnorm, 1.0))  # segment length (hi-lo)|d| > tol
     adj = B.logical_and(B.logical_or(long_enough, B.logical_not(apart)), B.logical_not(blocked))
     adj = B.logical_and(adj, B.swapaxes(adj, 0, 1))
@@ -262,10 +309,17 @@ def host_bool(B: Any, fn: Callable[[np.ndarray], np.ndarray], p: Array) -> Array
 
 # ----------------------------------------------------------------------------- edge attributes
 
-def edge_attributes(B: Any, positions: Array, names: Sequence[str], dist: Array | None = None) -> dict[str, Array]:
-    """The edge attributes called ``names`` (``dist``: Euclidean distance; ``hops``: 1 per edge)."""
+def edge_attributes(B: Any, positions: Array, names: Sequence[str], dist: Array | None = None,
+                    graph: Rule | None = None) -> dict[str, Array]:
+    """The edge attributes called ``names`` (``dist``: Euclidean distance; ``hops``: 1 per edge;
+    ``margin``: ``graph``'s signed link margins), on every pair of agents."""
     out: dict[str, Array] = {}
     for name in names:
+        if name == LINK_EDGE:
+            if graph is None:
+                raise StrelError(f"the edge attribute '{LINK_EDGE}' needs the connection rule (graph=...)")
+            out[name] = graph.margin(B, positions)
+            continue
         if name not in EDGE_ATTRIBUTES:
             raise StrelError(f"unknown edge attribute '{name}' (expected one of: {', '.join(EDGE_ATTRIBUTES)})")
         if dist is None:

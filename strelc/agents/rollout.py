@@ -118,7 +118,7 @@ def trace_of(scenario: Scenario, positions: Array, backend: Any = "numpy", contr
         motion = {k: place_controlled(B, zeros, B.expand_dims(v, -1), scenario.controlled)[..., 0]
                   for k, v in own.items()}
     return trace_from_positions(positions, scenario.graph, scenario.attribute_arrays, scenario.signals,
-                                scenario.edges, B, controls=controls, motion=motion, states=states)
+                                scenario.trace_edges, B, controls=controls, motion=motion, states=states)
 
 
 def trace_from_positions(positions: Array, graph: Rule, attributes: Mapping[str, Any] | None = None,
@@ -133,7 +133,8 @@ def trace_from_positions(positions: Array, graph: Rule, attributes: Mapping[str,
     ``graph``: a rule of :mod:`strelc.agents.graphs` (``Proximity(r)``, ``Voronoi()``,
     ``Delaunay()``, combined with ``&``); ``signals``: built-in names (``x``, ``y``,
     ``nearest``) or a :class:`SignalSpec`, and ``points`` adds distance-to-point signals by
-    name; ``edges``: edge attributes (``dist``, ``hops``); ``attributes``: one label per agent.
+    name; ``edges``: edge attributes (``dist``, ``hops``, and ``margin``: each pair's signed link margin,
+    :meth:`strelc.agents.graphs.Rule.margin`); ``attributes``: one label per agent.
     Differentiable in the positions on torch and jax, as a rollout is.
     """
     B = get_backend(backend)
@@ -153,5 +154,5 @@ def trace_from_positions(positions: Array, graph: Rule, attributes: Mapping[str,
     dist = distances(B, positions)
     return Rollout(signals=spec.compute(B, positions, dist, motion), attributes=labels,
                    adjacency=graph.adjacency(B, positions),
-                   edges=edge_attributes(B, positions, tuple(edges), dist=dist),
+                   edges=edge_attributes(B, positions, tuple(edges), dist=dist, graph=graph),
                    positions=positions, controls=controls, states=states)

@@ -25,7 +25,7 @@ from strelc.agents.graphs import EDGE_ATTRIBUTES, AllOf, Delaunay, NoEdges, Prox
 from strelc.agents.motion import MOTION_SIGNALS, VELOCITY_MODELS, has_velocity, motion_signals
 from strelc.agents.signals import BUILTIN_SIGNALS, POSITION_SIGNALS, SignalSpec
 from strelc.diagnostics import Diagnostic, ScenarioError, StrelCheckError, StrelError
-from strelc.lower.config import SEMANTICS, Params
+from strelc.lower.config import LINK_EDGE, SEMANTICS, Params
 from strelc.lower.ir import Escape, Reach
 from strelc.source import Source, Span
 from strelc.suggest import did_you_mean
@@ -175,6 +175,8 @@ class Scenario:
             import strelc
 
             kwargs = self.semantics_kwargs() | overrides
+            if kwargs.get("semantics") != "counting":
+                kwargs.pop("k_link", None)  # an option of the counting semantics (the verdict never reads it)
             self._monitors[key] = strelc.compile(str(self.spec_file), backend=backend, spec=self.spec_name,
                                                  params=dict(self.spec_params), **kwargs)
         return self._monitors[key]
@@ -182,7 +184,13 @@ class Scenario:
     def semantics_kwargs(self) -> dict[str, Any]:
         p = self.params
         return {"semantics": p.semantics, "beta": p.beta, "rho_max": p.rho_max, "k_d": p.k_d, "k_R": p.k_R,
-                "k_ag": p.k_ag, "route_count": p.route_count}
+                "k_ag": p.k_ag, "route_count": p.route_count, "k_link": p.k_link}
+
+    @property
+    def trace_edges(self) -> tuple[str, ...]:
+        """The edge attributes a rollout carries: ``[graph] edges``, and the link margins when the
+        semantics reads them (``[semantics] k_link``)."""
+        return (*self.edges, LINK_EDGE) if self.params.k_link is not None else tuple(self.edges)
 
     @property
     def gamma(self) -> float:
@@ -505,7 +513,7 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
         if not _num(v):
             raise r.fail(f"spec.params.{k}", "a number (the value of the spec's parameter)", v)
     reads = None if spec_file is None else _read_spec(r, spec_file, spec_name, spec_params)
-    sem = r.table(data, "semantics", ("name", "beta", "rho_max", "k_d", "k_R", "k_ag", "route_count"))
+    sem = r.table(data, "semantics", ("name", "beta", "rho_max", "k_d", "k_R", "k_ag", "route_count", "k_link"))
     try:
         params = Params(
             semantics=r.string(sem, "name", "semantics.name", default="robust", choices=SEMANTICS),
@@ -515,7 +523,8 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
             k_R=r.number(sem, "k_R", "semantics.k_R", default=1.0, positive=True),
             k_ag=r.number(sem, "k_ag", "semantics.k_ag", default=1.0, positive=True),
             route_count=r.string(sem, "route_count", "semantics.route_count", default="targets",
-                                 choices=("targets", "simple")))
+                                 choices=("targets", "simple")),
+            k_link=r.number(sem, "k_link", "semantics.k_link", default=None, positive=True))
     except ScenarioError:
         raise
     except StrelError as e:

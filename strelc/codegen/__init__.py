@@ -67,6 +67,9 @@ def generate_module(graph: ir.Graph, params: Params, backend: str, spec_name: st
                                    or max_agents < 1):
         raise StrelError(f"max_agents must be a positive integer, not {max_agents!r}")
 
+    if params.k_link is not None:
+        raise UnsupportedError("k_link (the counting reach's link margins) is a semantics option of the embedded "
+                               "monitor (strelc.compile); a generated module has no link margins")
     for n in graph:  # a generated module reads intervals in steps: time units need the embedding
         if isinstance(n, ir.Temporal | ir.Until) and any(v != int(v) for v in (n.lo, n.hi) if not math.isinf(v)):
             raise UnsupportedError(f"interval [{n.lo:g}, {n.hi:g}] is in time units; a generated module reads "

@@ -11,6 +11,9 @@ SemanticsName = Literal["boolean", "robust", "counting"]
 RouteCount = Literal["targets", "simple"]
 EmptySet = Literal["definition", "finite"]
 SEMANTICS: tuple[str, ...] = ("boolean", "robust", "counting")
+#: The edge attribute holding each pair's signed link margin (> 0 exactly on the edges of the step),
+#: read by the counting reach when ``Params.k_link`` is set (strelc.agents.graphs computes it).
+LINK_EDGE = "margin"
 
 
 @dataclass(frozen=True)
@@ -31,6 +34,11 @@ class Params:
       negative E of docs/semantics.md, "Empty sets", which keeps a gradient for optimisation).
       ``None`` picks per semantics (:func:`default_empty`): ``definition`` for the exact boolean
       and robust semantics, ``finite`` for smooth (beta set) and counting.
+    * ``k_link``: weight of the link-margin term of the counting reach (beyond the paper,
+      docs/semantics.md, "Link margins"): a violated reach is lifted to its best route over the
+      pairs of agents, a missing link scoring k_link times its rule's signed margin; ``None``
+      (the default) is the paper's counting reach.  The trace then carries the edge attribute
+      :data:`LINK_EDGE`.
     """
 
     semantics: SemanticsName = "robust"
@@ -41,6 +49,7 @@ class Params:
     k_ag: float = 1.0
     route_count: RouteCount = "targets"
     empty: EmptySet | None = None
+    k_link: float | None = None
 
     def __post_init__(self) -> None:
         if self.semantics not in SEMANTICS:
@@ -54,6 +63,11 @@ class Params:
                 raise StrelError(f"{k} must be positive, got {getattr(self, k)!r}")
         if self.route_count not in ("targets", "simple"):
             raise StrelError(f"route_count must be 'targets' or 'simple', got {self.route_count!r}")
+        if self.k_link is not None:
+            if not self.k_link > 0:
+                raise StrelError(f"k_link must be a positive number or None, got {self.k_link!r}")
+            if self.semantics != "counting":
+                raise StrelError(f"k_link is an option of the counting semantics, not of '{self.semantics}'")
         if self.empty not in (None, "definition", "finite"):
             raise StrelError(f"empty must be 'definition' or 'finite', got {self.empty!r}")
 

@@ -20,8 +20,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from strelc.diagnostics import UnsupportedError
-from strelc.lower.config import Params
+from strelc.diagnostics import StrelError, UnsupportedError
+from strelc.lower.config import LINK_EDGE, Params
 from strelc.lower.smooth import (
     BIG,
     HALF,
@@ -71,6 +71,14 @@ def empty_value(B: Any, params: Params, axis: int, *operands: Array | None) -> A
     for x in lows[1:]:
         e = B.minimum(e, x)
     return B.minimum(e, e * 0.0 - params.rho_max)
+
+
+def need_margin(margin: Array | None) -> Array:
+    """The link margins ``Params.k_link`` reads, or the one-line error saying where they come from."""
+    if margin is None:
+        raise StrelError(f"k_link needs each pair's link margin: the edge attribute '{LINK_EDGE}' (a scenario's "
+                         "rollouts carry it when [semantics] k_link is set; strelc.agents.edge_attributes computes it)")
+    return margin
 
 
 def check_reach(bound: Any, hops: bool) -> None:
@@ -182,7 +190,7 @@ def bottleneck_definition(B: Any, r1: Array, D0: Array, bound: Any, hops: bool) 
 
 
 def reach_definition(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
-                     bound: Any, params: Params) -> Array:
+                     bound: Any, params: Params, margin: Array | None = None) -> Array:
     """rho1 reach[bound] rho2 (rho1 None: somewhere), (*batch, T, N), batch-first.
 
     reach(l) = max over l' with an admissible route of min(Bt[l, l'], rho2(l')) (smooth: smax_beta
@@ -205,6 +213,10 @@ def reach_definition(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, 
         if params.route_count == "simple":
             from strelc.lower.routes import reach_route_counts
             counts = reach_route_counts(B, rho1, rho2, adjacency, weights, bound)
+        if params.k_link is not None:
+            lengths = B.broadcast_to(D0 * 0.0 + 1.0 if weights is None else weights, full)
+            value = lifted(B, value, link_definition(B, r1, r2, lengths, B.broadcast_to(need_margin(margin), full),
+                                                     bound, params.k_link, weights is None))
         value = counted_definition(B, value, exact, mask, D0, bound.reach_scale(weights is None), sigma_dist_le,
                                    params, counts)
     return leave(B, params, value)
@@ -256,6 +268,84 @@ def counted_definition(B: Any, value: Array, exact: Array, mask: Array, D0: Arra
     f = B.take_along_axis(D, best[..., None], -1)[..., 0]
     d_norm = B.where(B.any(mask, -1), B.minimum(f, f * 0.0 + HALF) / scale, f * 0.0 + 2.0)
     return smin2(B, out, sigma_dist(B, d_norm, params.k_d), params.beta)
+
+
+def link_definition(B: Any, r1: Array, r2: Array, lengths: Array, margin: Array, bound: Any, k_link: float,
+                    hops: bool) -> Array:
+    """The link term of the counting reach (beyond the paper; docs/semantics.md, "Link margins"),
+    (..., N), batch-first: the best route over *every* pair of agents, a pair scoring k_link x its
+    signed margin (> 0 on the step's edges, < 0 on a missing link, graded by its rule), lengths in
+    the bound:
+
+        link(l) = max_{tau from l, d_tau[i] in bound} min( rho2(tau[i]), min_{j<i} rho1(tau[j]),
+                                                           min_{j<i} k_link m(tau[j], tau[j+1]) )
+
+    ``r1`` (..., N) rho1 (+BIG for somewhere), ``r2`` rho2, ``lengths`` (..., N, N) the edge weight
+    of every pair (ones for ``hops``), ``margin`` (..., N, N).  -BIG where no route is admissible.
+
+    One sweep over the items (agents, by rho1; pairs, by k_link m) in decreasing value: after the
+    items of value >= v, D holds the shortest non-empty route using only those pairs and, as
+    interior, only those agents, so a pair (l, l') first admissible at value v has best bottleneck
+    min(rho1(l), v) (the node-only form is the reach's sorted sweep).  An agent enters as a
+    Floyd-Warshall pivot; a pair (a, b) by D = min(D, to_a + w(a, b) + from_b), to_a the routes
+    ending at a (empty when l = a; else a must be an admitted interior agent), from_b likewise.
+    O(N^2) items of O(N^2) work per step: meant for small teams (the case study's 7 agents).
+    """
+    if bound.needs_walks(hops):
+        raise UnsupportedError("error: k_link supports reach with a lower distance bound of 0 only")
+    shape = B.shape(margin)
+    n = shape[-1]
+    eye = B.eye(n, like=margin)
+    big = margin * 0.0 + BIG
+    pair_v = B.where(eye, -big, margin * k_link)  # no self pairs
+    w = B.where(eye, big, B.stop_gradient(lengths))  # lengths only decide admissibility
+    head = shape[:-2]
+    items = B.concat([r1, B.reshape(pair_v, (*head, n * n))], -1)
+    order = B.argsort(B.stop_gradient(items), -1, descending=True)
+    vals = B.take_along_axis(items, order, -1)
+    w_flat = B.reshape(w, (*head, n * n))
+    ar = B.arange(n, like=margin)
+    zero_node = r1 * 0.0
+
+    def col(D: Array, j: Array) -> Array:  # D[..., :, j] per batch entry, (..., N)
+        return B.take_along_axis(D, B.broadcast_to(j[..., None, None], (*head, n, 1)), -1)[..., 0]
+
+    def row(D: Array, j: Array) -> Array:  # D[..., j, :], (..., N)
+        return B.take_along_axis(D, B.broadcast_to(j[..., None, None], (*head, 1, n)), -2)[..., 0, :]
+
+    def body(m: Any, carry: tuple[Array, Array, Array]) -> tuple[Array, Array, Array]:
+        D, S, Bt = carry
+        idx, v = order[..., m], vals[..., m]
+        node = idx < n
+        k = B.where(node, idx, idx * 0)
+        e = B.where(node, idx * 0, idx - n)
+        a, b = e // n, e % n
+        Dk = B.minimum(D, col(D, k)[..., :, None] + row(D, k)[..., None, :])
+        ina = B.take_along_axis(S, a[..., None], -1) > 0.5  # (..., 1)
+        inb = B.take_along_axis(S, b[..., None], -1) > 0.5
+        to_a = B.where(ar == a[..., None], zero_node, B.where(ina, col(D, a), zero_node + BIG))
+        from_b = B.where(ar == b[..., None], zero_node, B.where(inb, row(D, b), zero_node + BIG))
+        wab = B.take_along_axis(w_flat, e[..., None], -1)  # (..., 1)
+        De = B.minimum(D, to_a[..., :, None] + wab[..., None] + from_b[..., None, :])
+        D = B.where(node[..., None, None], Dk, De)
+        S = B.where(B.logical_and(node[..., None], ar == k[..., None]), zero_node + 1.0, S)
+        gain = B.minimum(r1[..., :, None], v[..., None, None] + D * 0.0)
+        return D, S, B.maximum(Bt, B.where(bound.admits(D), gain, D * 0.0 - BIG))
+
+    _, _, Bt = B.loop(n + n * n, body, (big, zero_node, big * 0.0 - BIG))
+    if bound.zero_ok:
+        Bt = B.where(eye, big, Bt)
+    mask = Bt > -HALF
+    return B.max(B.where(mask, B.minimum(Bt, r2[..., None, :]), big * 0.0 - BIG), -1)
+
+
+def lifted(B: Any, value: Array, link: Array | None) -> Array:
+    """The reach value the counting finish multiplies by sigma_routes: max(value, min(link, 0)) with
+    the link term, ``value`` itself without.  A satisfied reach keeps its value, a violated one can
+    only rise and stays <= 0, so the sign (and the verdict) never changes."""
+    if link is None:
+        return value
+    return B.maximum(value, B.minimum(link, link * 0.0))
 
 
 def window_definition(T: int, t: int, k: int, past: bool) -> int:

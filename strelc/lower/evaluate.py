@@ -17,7 +17,7 @@ import numpy as np
 
 from strelc.diagnostics import TraceError
 from strelc.lower import ir, kernels
-from strelc.lower.config import Params
+from strelc.lower.config import LINK_EDGE, Params
 from strelc.lower.definitions import default_empty
 from strelc.lower.layout import to_agents
 
@@ -192,6 +192,11 @@ def _host_backend() -> Any:
     return NumpyBackend()
 
 
+def links(params: Params) -> bool:
+    """Does a reach read the link margins (counting with ``k_link``)?"""
+    return params.semantics == "counting" and params.k_link is not None
+
+
 @functools.lru_cache(maxsize=64)
 def kernel_params(params: Params) -> Params:
     """Params the kernels see: boolean semantics runs the exact robust kernels on +-1 atoms."""
@@ -219,7 +224,7 @@ def run_nodes(graph: ir.Graph, order: Sequence[int], B: Any, params: Params, inp
     env = _env(B, kernel_params(params), inputs, hints)
     vals: dict[int, Any] = {}
     sampled = dict(windows)
-    for i, call in node_calls(graph, order, params.semantics == "boolean"):
+    for i, call in node_calls(graph, order, params.semantics == "boolean", links(params)):
         vals[i] = run(sampled_call(graph[i], sampled[i]) if i in sampled else call, vals, env)
     return {i: vals[i] for i in wanted}
 
@@ -306,8 +311,9 @@ OPERATORS: dict[str, tuple[Callable[..., Any], str]] = {
 _ARITH_OPERATORS = {"+": "add", "-": "sub", "*": "mul", "/": "div", "neg": "neg"}
 
 
-def node_call(i: int, n: ir.Node, boolean: bool) -> Any:
-    """The expression computing node ``i``: what :func:`run` evaluates and strelc.codegen writes."""
+def node_call(i: int, n: ir.Node, boolean: bool, link: bool = False) -> Any:
+    """The expression computing node ``i``: what :func:`run` evaluates and strelc.codegen writes;
+    ``link``: a reach also reads the link margins (``Params.k_link``)."""
     zero, B = Env("zero"), Env("B")
     if isinstance(n, ir.Signal):
         return Item("signals", n.name)
@@ -343,7 +349,8 @@ def node_call(i: int, n: ir.Node, boolean: bool) -> Any:
         w = None if n.fn is None else Item("edges", n.fn)
         x1 = None if n.x1 is None else Val(n.x1)
         return Call("reach", (B, x1, Val(n.x2), Env("adjacency"), w, n.bound, Env("PARAMS"),
-                              Call("hint", (Env("hints"), i)), Env("AGENTS_FIRST")))
+                              Call("hint", (Env("hints"), i)), Env("AGENTS_FIRST")),
+                    (("margin", Item("edges", LINK_EDGE)),) if link else ())
     if isinstance(n, ir.Escape):
         w = None if n.fn is None else Item("edges", n.fn)
         return Call("escape", (B, Val(n.x), Env("adjacency"), w, n.bound, Env("PARAMS"), Env("AGENTS_FIRST")))
@@ -360,12 +367,12 @@ def sampled_call(n: ir.Node, w: tuple[tuple[int, ...], tuple[int, ...], tuple[bo
     return Call("until_sampled", (B, Val(n.x1), Val(n.x2), *w), (("past", n.past), beta))
 
 
-def node_calls(graph: ir.Graph, order: Sequence[int], boolean: bool) -> list[tuple[int, Any]]:
+def node_calls(graph: ir.Graph, order: Sequence[int], boolean: bool, link: bool = False) -> list[tuple[int, Any]]:
     """(node, its expression) for the nodes ``order``, in that order (kept with the graph: a node
     never changes once added)."""
-    key = ("node_calls", tuple(order), boolean)
+    key = ("node_calls", tuple(order), boolean, link)
     if key not in graph.cache:
-        graph.cache[key] = [(i, node_call(i, graph[i], boolean)) for i in order]
+        graph.cache[key] = [(i, node_call(i, graph[i], boolean, link)) for i in order]
     return graph.cache[key]  # type: ignore[return-value]
 
 

@@ -19,13 +19,14 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 from strelc.checker.model import CheckedProgram, CheckedSpec, Declarations
 from strelc.diagnostics import StrelError, TraceError
 from strelc.lower import ir
-from strelc.lower.config import Params
+from strelc.lower.config import LINK_EDGE, Params
 from strelc.lower.evaluate import (
     Hints,
     Inputs,
     Windows,
     evaluate,
     hinted_reaches,
+    links,
     prepare,
     reach_hints,
     with_array_params,
@@ -116,6 +117,9 @@ class Monitor:
         """This spec fed one time step at a time, in constant memory (:mod:`strelc.lower.online`)."""
         from strelc.lower.online import OnlineMonitor
 
+        if links(self.params):
+            raise StrelError(f"spec '{self.spec.shown}': the online monitor has no link margins (k_link); compile "
+                             "it without k_link")
         if self.spec.arrays:
             raise StrelError(f"spec '{self.spec.shown}': the online monitor takes no array parameters; compile it "
                              f"with their values (params={{'{self.spec.arrays[0]}': ...}})")
@@ -244,7 +248,7 @@ class Monitor:
         req, g = self.requirements, self.ir
         shape = check_structure(self._B, signals, attributes, adjacency, edges, (*req.signals, *self.spec.arrays),
                                 req.attributes, req.edges)
-        return shape, prepare(self._B, shape, g.signals(), g.edge_functions(), g.attributes(), signals, attributes,
+        return shape, prepare(self._B, shape, g.signals(), req.edges, g.attributes(), signals, attributes,
                               adjacency, edges, self._agents_first)
 
 
@@ -269,7 +273,7 @@ def compile_monitor(source_or_spec: Any, backend: str = "numpy", semantics: str 
     checked_spec, program = _resolve(source_or_spec, spec, params, array_params)
     decls = None if program is None else program.decls
     graph = lower_spec(checked_spec, decls, () if program is None else program.lets)
-    req = requirements(graph, decls)
+    req = requirements(graph, decls, p)
     req = Requirements(tuple(s for s in req.signals if s not in checked_spec.arrays), req.attributes, req.edges)
     return Monitor(checked_spec, p, backend, graph, req, decls, program)
 
@@ -298,12 +302,16 @@ def _resolve(obj: Any, name: str | None, params: Mapping[str, float] | None = No
                      "a CheckedProgram or a CheckedSpec")
 
 
-def requirements(graph: ir.Graph, decls: Declarations | None) -> Requirements:
-    """The monitor asks only for what the spec reads (labels checked when declared)."""
+def requirements(graph: ir.Graph, decls: Declarations | None, params: Params | None = None) -> Requirements:
+    """The monitor asks only for what the spec reads (labels checked when declared); with
+    ``params.k_link`` a spec with a reach reads the link margins too (edge attribute LINK_EDGE)."""
     attrs: dict[str, tuple[str, ...] | None] = {}
     for name, _ in graph.attributes():
         attrs[name] = tuple(decls.attributes[name]) if decls is not None and name in decls.attributes else None
-    return Requirements(graph.signals(), attrs, graph.edge_functions())
+    edges = graph.edge_functions()
+    if params is not None and links(params) and any(isinstance(n, ir.Reach) for n in graph.nodes):
+        edges = tuple(sorted({*edges, LINK_EDGE}))
+    return Requirements(graph.signals(), attrs, edges)
 
 
 def exact_robust_note(p: Params) -> str:

@@ -25,7 +25,16 @@ import numpy as np
 
 from strelc.lower.bound import Bound
 from strelc.lower.config import Params
-from strelc.lower.definitions import check_reach, empty_value, enter, leave, sentinel_free
+from strelc.lower.definitions import (
+    check_reach,
+    empty_value,
+    enter,
+    leave,
+    lifted,
+    link_definition,
+    need_margin,
+    sentinel_free,
+)
 from strelc.lower.forms import Form, always, select
 from strelc.lower.layout import from_agents, from_batch, to_agents, to_batch
 from strelc.lower.reach_const import groups_fit
@@ -116,13 +125,14 @@ class ReachArgs:
 
 def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Array | None,
           bound: Bound, params: Params, hint: ReachHint | None = None, agents_first: bool = False,
-          force_form: str | None = None) -> Array:
+          force_form: str | None = None, margin: Array | None = None) -> Array:
     """rho1 reach[bound] rho2 at every (t, l); ``rho1=None`` means no constraint (somewhere).
 
     ``hint``: (rho1, rho2) per agent where known before the call (they read only attribute labels
     and constants; :func:`strelc.lower.evaluate.reach_hints`; rho2 may be None).  ``agents_first``:
     the arrays are in the layout of :mod:`strelc.lower.layout`, (N, T, K) and (N, N, T, K).
-    ``force_form``: the name of a form of ``REACH_FORMS`` to use (tests).
+    ``force_form``: the name of a form of ``REACH_FORMS`` to use (tests).  ``margin``: each pair's
+    signed link margin, read under counting with ``params.k_link`` (:func:`_link`).
     """
     check_reach(bound, weights is None)
     mapped = not sentinel_free(B, params, rho1, rho2)
@@ -150,10 +160,28 @@ def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Ar
     parts = form.run(B, args, problem)
     axis = 0 if form.layout == "agents" else -1
     empty = empty_value(B, params, axis, args.rho1, args.r2)
+    link = None
+    if params.semantics == "counting" and params.k_link is not None:
+        link = _move(B, _link(B, r1, r2, weights, margin, full, bound, params, agents_first), "batch", form.layout,
+                     False)
     val = _finish(B, parts, empty, params, bound.reach_scale(weights is None), sigma_dist_le,
-                  _layout(B, counts, "batch", form.layout))
+                  _layout(B, counts, "batch", form.layout), link)
     val = _to_caller(B, val, form.layout, here, full[:-3])
     return leave(B, params, val) if mapped else val
+
+
+def _link(B: Any, r1: Array, r2: Array, weights: Array | None, margin: Array | None, full: tuple[int, ...],
+          bound: Bound, params: Params, agents_first: bool) -> Array:
+    """The link term (:func:`strelc.lower.definitions.link_definition`, the one form) batch-first:
+    its sweep reads the agent axes as the last ones.  ``weights`` are read on every pair."""
+    ones = B.full_like(r2, 1.0)
+    lengths = B.broadcast_to((ones[None] if agents_first else ones[..., None]) if weights is None else weights, full)
+    m = B.broadcast_to(need_margin(margin), full)
+    if agents_first:
+        r1, r2 = to_batch(B, r1, False), to_batch(B, r2, False)
+        lengths, m = to_batch(B, lengths, True), to_batch(B, m, True)
+    assert params.k_link is not None
+    return link_definition(B, r1, r2, lengths, m, bound, params.k_link, weights is None)
 
 
 def _move(B: Any, x: Array | None, have: str, want: str, pair: bool) -> Array | None:
@@ -179,13 +207,15 @@ def _to_caller(B: Any, val: Array, have: str, want: str, head: tuple[int, ...] |
 
 
 def _finish(B: Any, parts: Parts, empty: Array, params: Params, scale: float, sigma_dist: Any,
-            counts: tuple[Array, Array] | None) -> Array:
+            counts: tuple[Array, Array] | None, link: Array | None = None) -> Array:
     """The value of a spatial operator from a form's parts: the empty-set value where nothing is
     admissible; counting: min(sigma_routes(R+, R-) * value, sigma_dist(d_S(l, l*) / scale)),
-    R+ / R- from ``counts`` where given (route_count='simple')."""
+    R+ / R- from ``counts`` where given (route_count='simple'), value lifted by the ``link`` term
+    where given (:func:`strelc.lower.definitions.lifted`)."""
     val = B.where(parts.anyok, parts.value, empty)
     if params.semantics != "counting":
         return val
+    val = lifted(B, val, link)
     r_plus, r_minus = counts if counts is not None else (parts.r_plus, parts.r_minus)
     out = sigma_routes(B, r_plus, r_minus, params.k_R) * val
     f = parts.dist
