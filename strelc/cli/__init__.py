@@ -51,7 +51,15 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(ExitCode.USAGE)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command(argv: Sequence[str] | None) -> str | None:
+    """The subcommand ``argv`` names (its first word, the top-level options being flags), or None."""
+    words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
+    return words[0] if words and words[0] in SUBCOMMANDS else None
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser; given ``command``, only that subcommand gets its options (another's
+    ``add_arguments`` may import what it lists, e.g. synth's methods: a process pays only for its own)."""
     from strelc import __version__
 
     parser = _Parser(prog="strelc", description="STREL compiler: check, format, compile and monitor specs.")
@@ -59,6 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, mod in _available().items():
         p = sub.add_parser(name, help=getattr(mod, "HELP", None), description=getattr(mod, "HELP", None))
+        if command is not None and name != command:
+            continue
         mod.add_arguments(p)  # type: ignore[attr-defined]
         if name in COMPILING:
             from strelc.cli._cache import add_cache_argument
@@ -71,7 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     from strelc.diagnostics import StrelError
 
-    parser = build_parser()
+    parser = build_parser(_command(argv))
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:
@@ -101,5 +111,21 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def entry() -> None:
-    """Console-script entry point."""
-    sys.exit(main())
+    """Console-script entry point.  Once the command is done (its exit handlers run, its output flushed, no
+    other thread left), the process ends without tearing the interpreter down: freeing every object of
+    jax and SciPy one by one cost a synthesis a quarter of a CPU second for memory the system reclaims
+    at once."""
+    import atexit
+    import os
+    import threading
+
+    code = main()
+    if any(t is not threading.main_thread() and t.is_alive() and not t.daemon for t in threading.enumerate()):
+        sys.exit(code)  # a thread still working: the ordinary exit waits for it
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing left to write to
+            pass
+    os._exit(code)
