@@ -58,13 +58,24 @@ def jit_cached(fn: Callable[..., Any], key: str | None) -> Callable[..., Any]:
     if key is None or cache.directory() is None:
         return jitted
     programs: dict[tuple[Any, ...], Callable[..., Any]] = {}
+    seen: dict[tuple[Any, ...], Callable[..., Any]] = {}  # by the arrays' own shapes and dtypes: no canonicalising
 
     def run(*args: Any) -> Any:
-        sig = (_x64(), *((np.shape(a), _dtype(a)) for a in args))
+        x64 = _x64()
+        if all(isinstance(a, np.ndarray) for a in args):  # the common case (an optimiser's numpy arrays), a
+            fast = (x64, *((a.shape, a.dtype) for a in args))  # few microseconds cheaper per call
+            f = seen.get(fast)
+            if f is None:
+                f = seen[fast] = program(x64, args)
+            return f(*args)
+        return program(x64, args)(*args)
+
+    def program(x64: bool, args: tuple[Any, ...]) -> Callable[..., Any]:
+        sig = (x64, *((np.shape(a), _dtype(a)) for a in args))
         f = programs.get(sig)
         if f is None:
             f = programs[sig] = _exported(jitted, key, sig)
-        return f(*args)
+        return f
 
     return run
 

@@ -192,6 +192,16 @@ def validate(trace: Trace, decls: Any, reads: Any | None = None) -> Trace:
     return trace
 
 
+def check_no_nan(signals: Any, names: Any) -> None:
+    """The named NumPy signals of an in-memory trace hold no NaN (a monitor would return NaN unsaid); inf,
+    which some builtin signals take (no neighbour), and tensors (a check would sync them) pass."""
+    for name in names:
+        s = signals.get(name)
+        if isinstance(s, np.ndarray) and s.dtype.kind in "fc" and np.isnan(s).any():
+            where = tuple(int(i) for i in np.argwhere(np.isnan(s))[0])
+            raise TraceError(f"signal/{name} has a non-finite value (NaN) at index {where}")
+
+
 def check_values(trace: Trace, signals: Any, edges: Any) -> None:
     """The named signals are finite, the named weights finite and >= 0 on present edges (NumPy arrays
     only; an edge array whose shape does not broadcast with the adjacency is left to the structure

@@ -123,3 +123,31 @@ def test_monitor_rejects_bad_inputs() -> None:
 
 
 # ------------------------------------------------------------ brute-force reference
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch"])
+def test_a_nan_in_an_in_memory_trace_is_an_error_naming_the_signal(backend: str) -> None:
+    if backend == "torch":
+        pytest.importorskip("torch")
+    t = line_trace()
+    x = t.signals["x"].copy()
+    x[1, 2] = np.nan
+    bad = Trace({"x": x, "y": t.signals["y"]}, t.attributes, t.adjacency, t.edges)
+    m = compile_monitor(DECLS + "spec phi = x > 0;", backend=backend)
+    with pytest.raises(TraceError, match=r"^error: signal/x has a non-finite value \(NaN\) at index \(1, 2\)$"):
+        m(bad)
+    # a signal the spec does not read may hold anything
+    assert compile_monitor(DECLS + "spec phi = y > 0;", backend=backend)(bad).team.shape == (2,)
+
+
+def test_numpy_arrays_on_a_torch_monitor_mix_no_array_types() -> None:
+    """NumPy inputs become tensors first: numpy would otherwise wrap its results through torch's
+    __array_wrap__ (a NumPy 2 DeprecationWarning) and the values would be the same."""
+    pytest.importorskip("torch")
+    import warnings
+
+    spec = DECLS + "spec phi = x > 0.5 & y < 1;"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = compile_monitor(spec, backend="torch")(line_trace()).values
+    np.testing.assert_array_equal(np.asarray(got), compile_monitor(spec)(line_trace()).values)

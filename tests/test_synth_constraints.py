@@ -146,3 +146,35 @@ def test_min_robustness_returns_a_satisfying_end_the_cost_would_not_buy(tmp_path
     assert r.satisfied and r.exact_robustness == pytest.approx(0.1, abs=1e-4)
     np.testing.assert_allclose(r.controls[:, 0, 0], [0.55, 0.55], atol=1e-3)
     assert r.cost == pytest.approx(6.05, abs=1e-2) and r.constraints_satisfied
+
+
+def test_pso_sqp_repairs_an_end_the_cost_bought(tmp_path: Path) -> None:
+    """max (x_2 - 1) - 4 |u|^2 with x_2 = u_0 + u_1: the optimum u = (0.125, 0.125) ends at x_2 = 0.25, rho = -0.75,
+    cost 0.125 (a shortfall within 10 x the cost), so PSO+SQP's repair runs: the cheapest end with rho >= 0.05 is
+    u = (0.525, 0.525), cost 4 x 2 x 0.525^2 = 2.205 (exact semantics: the smooth robustness is the exact one)."""
+    from strelc.synth import PSOSQP
+
+    (tmp_path / "reach.strel").write_text("signal x, y;\nspec arrive = F[2, 2] (x >= 1);\n")
+    f = tmp_path / "reach.toml"
+    f.write_text(CHEAP.replace("control = 10.0", "control = 4.0"))
+    s = load_scenario(f)
+    off = solve(Problem.from_scenario(s), PSOSQP(repair=None), seed=0)
+    assert not off.satisfied and off.exact_robustness == pytest.approx(-0.75, abs=1e-4) and "repair" not in off.info
+    r = solve(Problem.from_scenario(s), "pso+sqp", seed=0)
+    assert r.satisfied and r.exact_robustness == pytest.approx(0.05, abs=1e-4)
+    np.testing.assert_allclose(r.controls[:, 0, 0], [0.525, 0.525], atol=1e-3)
+    assert r.cost == pytest.approx(2.205, abs=1e-2) and r.summary()["repair"] == "satisfied"
+    # a shortfall far above the cost (10 |u|^2: rho = -0.9 against cost 0.05) is left alone, and said so
+    f.write_text(CHEAP)
+    left = solve(Problem.from_scenario(load_scenario(f)), "pso+sqp", seed=0)
+    assert not left.satisfied and left.info["repair"] == "skipped"
+
+
+def test_pso_sqp_leaves_a_satisfying_end_as_it_is(tmp_path: Path) -> None:
+    from strelc.synth import PSOSQP
+
+    s = load_scenario(_files(tmp_path, limits=""))
+    a = solve(Problem.from_scenario(s), PSOSQP(repair=None), seed=1)
+    b = solve(Problem.from_scenario(s), "pso+sqp", seed=1)
+    assert a.satisfied and "repair" not in b.info
+    np.testing.assert_array_equal(a.controls, b.controls)

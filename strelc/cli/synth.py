@@ -33,7 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="where sqp, scp and lbfgs start: zero controls (default), straight lines towards the goal "
                         "region the spec states, or a draw from the search box")
     p.add_argument("--backend", choices=("jax", "torch"), default="jax", help="autodiff backend (default: jax)")
-    p.add_argument("--particles", type=int, default=None, help="PSO swarm size (default: 64)")
+    p.add_argument("--particles", type=int, default=None,
+                   help="PSO swarm size (default: 64; 32 below 32 decision variables)")
     p.add_argument("--iterations", type=int, default=None, help="iterations of the (first-stage) method")
     p.add_argument("--no-plot", action="store_true", help="skip DIR/trajectory.png")
     p.add_argument("--quiet", action="store_true", help="no progress display")

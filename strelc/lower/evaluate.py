@@ -87,8 +87,9 @@ def prepare(B: Any, shape: tuple[int, ...], signal_names: Sequence[str], edge_na
     ``agents_first``: then move them to the layout of :mod:`strelc.lower.layout` (the jax evaluator's)."""
     node_shape = shape[:-1]
 
-    def bcast(x: Array, to: tuple[int, ...]) -> Array:
-        return x if tuple(B.shape(x)) == to else B.broadcast_to(x, to)
+    def bcast(x: Array, to: tuple[int, ...]) -> Array:  # NumPy input to a torch/jax monitor becomes the backend's
+        own = B.host_arrays or not isinstance(x, np.ndarray)  # array here (else numpy ops on a mix of the two)
+        return x if own and tuple(B.shape(x)) == to else B.broadcast_to(x, to)
 
     sig = {n: bcast(signals[n], node_shape) for n in signal_names}
     edg = {n: bcast(edges[n], shape) for n in edge_names}

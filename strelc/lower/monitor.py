@@ -35,7 +35,7 @@ from strelc.lower.layout import restore
 from strelc.lower.lower import lower_spec
 from strelc.lower.sampled import sample_windows
 from strelc.syntax import ast
-from strelc.traces import Trace, check_structure, check_time
+from strelc.traces import Trace, check_no_nan, check_structure, check_time
 
 if TYPE_CHECKING:
     from strelc.lower.online import OnlineMonitor
@@ -140,6 +140,7 @@ class Monitor:
         back with ``at + 1`` steps, equal to those of the whole trace."""
         if self._B.host_arrays:
             self._refuse_gradients(signals, adjacency, edges or {})
+        check_no_nan(signals, self.requirements.signals)
         if at is not None:
             signals, adjacency, edges, time = self._cut(at, signals, adjacency, edges or {}, time)
         signals = self._with_params(signals, adjacency, params)

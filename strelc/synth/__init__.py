@@ -63,12 +63,13 @@ def get_method(method: str | Optimizer, **options: Any) -> Optimizer:
     return METHODS[method](**options)  # type: ignore[no-any-return]
 
 
-def _batch(opt: Any) -> int:
-    """The batch size the optimiser evaluates (a PSO stage's swarm), for compiling that form first."""
+def _batch(opt: Any, dim: int) -> int:
+    """The batch size the optimiser evaluates (a PSO stage's swarm on ``dim`` variables), for compiling that
+    form first."""
     if isinstance(opt, PSO):
-        return opt.particles
+        return opt.size(dim)
     for inner in (*getattr(opt, "stages", ()), getattr(opt, "pso", None)):
-        if inner is not None and (b := _batch(inner)) != 64:
+        if inner is not None and (b := _batch(inner, dim)) != 64:
             return b
     return 64
 
@@ -89,7 +90,7 @@ def solve(problem: Problem, method: str | Optimizer = "pso+sqp", seed: int | Non
     if method == AUTO:
         method, why = choose(problem.dim)
     opt = get_method(method, **options)
-    problem.compile(batch=_batch(opt))
+    problem.compile(batch=_batch(opt, problem.dim))
     t0 = time.perf_counter()
     _prepare(opt, problem)
     problem.objective.compile_seconds += time.perf_counter() - t0

@@ -247,6 +247,18 @@ class Chain:
                               best.violation, best.penalty, best.info | info)
 
 
+class Constrained:
+    """``problem`` with ``extra`` constraints after its own; everything else is the problem's (its counters
+    included), so an optimiser run on it is a run on the problem."""
+
+    def __init__(self, problem: Any, extra: Sequence[Constraint]) -> None:
+        self.problem = problem
+        self.constraints = (*getattr(problem, "constraints", ()), *extra)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.problem, name)
+
+
 def _offset(callback: Callback | None, name: str, done: int) -> Callback | None:
     if callback is None:
         return None

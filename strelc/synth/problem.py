@@ -161,6 +161,7 @@ class Problem(Decisions):
     _c0: float = field(default=0.0, repr=False)
     _last: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)  # (X, loss), with min_robustness
     _last_grad: tuple[np.ndarray, float, np.ndarray] | None = field(default=None, repr=False)  # (x, loss, gradient)
+    _track: bool = field(default=False, repr=False)  # keep _last and _last_grad (a robustness constraint reads them)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, seed: int | None = None, initial: np.ndarray | None = None,
@@ -173,7 +174,7 @@ class Problem(Decisions):
         q0 = np.asarray(initial, dtype=np.float64)
         if q0.shape != (scenario.n_agents, 2):
             raise SynthError(f"initial positions must have shape ({scenario.n_agents}, 2), got {q0.shape}")
-        return cls(scenario, q0, objective_for(scenario, backend), seed)
+        return cls(scenario, q0, objective_for(scenario, backend), seed, _track=scenario.min_robustness is not None)
 
     # ---------------------------------------------------------------- the decision vector
     @property
@@ -208,15 +209,32 @@ class Problem(Decisions):
         """The scenario's ``[constraints]`` on the controlled agents' trajectory (:mod:`strelc.synth.states`)."""
         cons = state_constraints(self, self.state_map)
         margin = self.scenario.min_robustness
+        if margin is not None:
+            self._track = True
         return cons if margin is None else (*cons, self._robustness_constraint(margin))
 
     def _robustness_constraint(self, margin: float) -> Constraint:
         """``[synth] min_robustness``: rho~(x) = J(x) + cost(x) >= margin, a hard constraint (SQP, SCP, L-BFGS)
         or an exact penalty (PSO), so that the cost cannot buy an unsatisfying end."""
+        con = self.robustness_constraint(margin)
+        if con is None:
+            raise SynthError(f"{self.scenario._where()}: error: synth.min_robustness needs a cost that is quadratic "
+                             "in the controls (clip bounds or none, and state costs only on the integrators)")
+        return con
+
+    @property
+    def splits_cost(self) -> bool:
+        """Whether ``cost(X)`` is the whole cost of the loss (the exact quadratic, or no cost at all), so that
+        -loss + cost is the smooth robustness."""
         s = self.scenario
-        if self.quadratic is None and (s.costs.control > 0 or s.costs.needs_states):
-            raise SynthError(f"{s._where()}: error: synth.min_robustness needs a cost that is quadratic in the "
-                             "controls (clip bounds or none, and state costs only on the integrators)")
+        return self.quadratic is not None or not (s.costs.control > 0 or s.costs.needs_states)
+
+    def robustness_constraint(self, margin: float) -> Constraint | None:
+        """The constraint rho~(x) = J(x) + cost(x) >= margin on the smooth robustness (its gradient is the
+        objective's plus the cost's, so nothing new is compiled); None where the cost does not split off."""
+        if not self.splits_cost:
+            return None
+        self._track = True  # the loss of the last X, which the constraint asks for next, is kept
 
         def values(X: np.ndarray) -> np.ndarray:
             X = np.atleast_2d(X)
@@ -225,6 +243,8 @@ class Problem(Decisions):
                 loss = hit[1]
             elif one is not None and len(X) == 1 and np.array_equal(one[0], X[0]):
                 loss = np.array([one[1]])
+            elif len(X) == 1 and self.scenario.min_robustness is None:  # the gradient form: compiled already
+                loss = np.array([self.f_and_grad(X[0])[0]])
             else:
                 loss = self.f(X)
             return (-loss + self.cost(X))[:, None, None]  # type: ignore[no-any-return]
@@ -237,6 +257,15 @@ class Problem(Decisions):
             return np.array([[-loss + float(self.cost(x[None])[0])]]), (dc - g)[None, None, :]
 
         return Constraint("robustness", (1, 1), values, jacobian, np.array(margin), np.array(np.inf))
+
+    def satisfied(self, x: np.ndarray) -> bool:
+        """The boolean verdict (exact semantics, on NumPy) of decision ``x``'s trajectory: what ``Result.satisfied``
+        reports, for methods that act on it (PSO+SQP's repair)."""
+        from strelc.synth.result import verdict
+
+        s = self.scenario
+        u = s.dynamics.admissible(_numpy(), self.controls(x))
+        return verdict(s, s.rollout(u, backend="numpy", initial=self.initial))
 
     def cost(self, X: np.ndarray) -> np.ndarray:
         """The scenario's cost of each row of X (P, dim) -> (P,) where it is ||L x + c||^2 (``quadratic``),
@@ -275,6 +304,7 @@ class Problem(Decisions):
     def compile(self, batch: int = 64) -> float:
         """Compile the batched (``batch`` rows) and gradient forms (and one row, which the robustness
         constraint of ``min_robustness`` scores an end by); seconds spent."""
+        self.scenario.monitor("numpy", semantics="boolean", beta=None)  # the verdict (satisfied) reads it
         one = self.objective.warm_up(1, self.initial) if self.scenario.min_robustness is not None else 0.0
         return one + self.objective.warm_up(batch, self.initial)
 
@@ -285,7 +315,7 @@ class Problem(Decisions):
         X = np.atleast_2d(np.asarray(X, dtype=np.float64))
         self.evaluations += len(X)
         loss = -self.objective.values(self.controls(X), self.initial)
-        if self.scenario.min_robustness is not None:
+        if self._track:
             self._last = (X.copy(), loss)
         return loss
 
@@ -296,7 +326,7 @@ class Problem(Decisions):
         self.evaluations += 1
         self.gradients += 1
         v, g = self.objective.value_and_grad(self.controls(x), self.initial)
-        if self.scenario.min_robustness is not None:
+        if self._track:
             self._last_grad = (np.array(x, dtype=np.float64), -v, -g.ravel())
         return -v, -g.ravel()
 
@@ -346,3 +376,9 @@ def check_scenario(scenario: Scenario) -> None:
         raise SynthError(f"{scenario._where()}: error: horizon {scenario.horizon} is shorter than the horizon of "
                          f"spec '{spec.name}', hrz({spec.name}) = {hrz}; the robustness at time 0 would read past "
                          "the plan")
+
+
+def _numpy() -> Any:
+    from strelc.backends import get_backend
+
+    return get_backend("numpy")

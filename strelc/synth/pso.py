@@ -4,7 +4,9 @@ Global-best PSO (Kennedy & Eberhart 1995) with inertia (Shi & Eberhart 1998):
 
     v <- w v + c1 r1 (p_best - x) + c2 r2 (g_best - x),   |v_i| <= v_max_i,   x <- clip(x + v, box)
 
-with r1, r2 ~ U(0, 1) per component.  Defaults: 64 particles (the paper), w = 0.72,
+with r1, r2 ~ U(0, 1) per component.  Defaults: 64 particles (the paper; 32 below
+``SMALL_DIM`` = 32 decision variables, where the batched evaluation of the swarm is most of
+a solve and half the swarm keeps its successes), w = 0.72,
 c1 = c2 = 1.49 (Clerc's constriction values), v_max = 0.25 x the box width, at most 30
 iterations, stopping early after ``patience`` = 5 iterations without an improvement of
 ``tol`` = 0.001
@@ -28,6 +30,8 @@ import numpy as np
 
 from strelc.synth.optimize import Callback, OptimizeResult, box_of, finite, penalised, report, result_at
 
+SMALL_DIM = 32  # below this many decision variables the default swarm has 32 particles, not 64
+
 
 @dataclass
 class PSO:
@@ -37,7 +41,7 @@ class PSO:
     ``problem.penalty`` x their violation (so a feasible particle beats an infeasible one unless the
     latter's loss is lower by more than that)."""
 
-    particles: int = 64
+    particles: int | None = None  # None: 64, or 32 below SMALL_DIM decision variables (size())
     iterations: int = 30
     inertia: float = 0.72
     cognitive: float = 1.49
@@ -48,6 +52,12 @@ class PSO:
     init: str = "headings"
     name: str = "pso"
 
+    def size(self, dim: int) -> int:
+        """The swarm's size on ``dim`` decision variables: ``particles`` when set, else 64 (32 below SMALL_DIM)."""
+        if self.particles is not None:
+            return self.particles
+        return 64 if dim >= SMALL_DIM else 32
+
     def initial_swarm(self, problem: Any, rng: np.random.Generator) -> np.ndarray:
         """Particles (P, dim).  ``uniform``: every component uniform in the box (a random walk of
         the agents, which stays near the start: displacement ~ sqrt(H) x step).  ``headings``
@@ -57,11 +67,12 @@ class PSO:
         motion w (k, H, nc, c) to its own controls (a double integrator's accelerations that hold
         the velocity w)."""
         lo, hi = box_of(problem)
-        x = rng.uniform(lo, hi, size=(self.particles, problem.dim))
+        n = self.size(problem.dim)
+        x = rng.uniform(lo, hi, size=(n, problem.dim))
         if self.init == "uniform":
             return x
         H, nc, c = getattr(problem, "shape", (1, 1, problem.dim))
-        k = self.particles // 2
+        k = n // 2
         lo3, hi3 = lo.reshape(H, nc, c)[0], hi.reshape(H, nc, c)[0]  # (nc, c)
         held = rng.uniform(lo3, hi3, size=(k, 1, nc, c)) + 0.1 * (hi3 - lo3) * rng.uniform(-1, 1, size=(k, H, nc, c))
         lines = getattr(problem, "straight_lines", None)  # a model's own controls for a held motion

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 
 EPS_MIN = 0.001  # the paper's eps_min: a run is kept (smooth success) when rho~_c >= eps_min
 CONSTRAINT_TOL = 1e-6  # a constraint holds on a trace when violated by at most this (a distance)
-__all__ = ["EPS_MIN", "Progress", "Result", "evaluate", "lift", "team_values"]
+__all__ = ["EPS_MIN", "Progress", "Result", "evaluate", "lift", "team_values", "verdict"]
 
 
 @dataclass
@@ -70,7 +70,12 @@ def team_values(scenario: Any, trace: Any) -> tuple[float, float, bool]:
     """(smooth, exact, boolean) team values at t = 0 of a trace under the scenario's semantics, on NumPy."""
     smooth = float(scenario.monitor("numpy")(trace).team[0])
     exact = float(scenario.monitor("numpy", beta=None)(trace).team[0])
-    return smooth, exact, bool(scenario.monitor("numpy", semantics="boolean", beta=None)(trace).team[0])
+    return smooth, exact, verdict(scenario, trace)
+
+
+def verdict(scenario: Any, trace: Any) -> bool:
+    """The boolean semantics of the scenario's spec at t = 0 on a trace (the team's), on NumPy."""
+    return bool(scenario.monitor("numpy", semantics="boolean", beta=None)(trace).team[0])
 
 
 def lift(problem: Problem, r: OptimizeResult) -> Result:

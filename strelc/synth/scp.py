@@ -140,12 +140,16 @@ class SCP:
         for (y0, J), con in zip(lin, problem.constraints, strict=True):
             gv, Jv = con.jacobian(x)
             y0.value, J.value = gv.ravel(), Jv.reshape(-1, len(x))
-        with _quiet(self.verbose):
-            try:
-                qp.solve(solver=solver, warm_start=not cold, verbose=self.verbose)
-            except Exception as e:  # cvxpy's SolverError: a failed subproblem, reported as such
-                raise SynthError(f"{self.name}: the convex subproblem failed ({e})") from e
-        return (None if d.value is None else np.asarray(d.value)), str(qp.status)  # type: ignore[return-value]
+        for warm in ((False,) if cold else (True, False)):
+            with _quiet(self.verbose):
+                try:
+                    qp.solve(solver=solver, warm_start=warm, verbose=self.verbose)
+                except Exception as e:  # cvxpy's SolverError: a failed subproblem, reported as such
+                    raise SynthError(f"{self.name}: the convex subproblem failed ({e})") from e
+            step = None if d.value is None else np.asarray(d.value)
+            if step is None or _inside(step, x, radius, problem.bounds):
+                break
+        return step, str(qp.status)  # type: ignore[return-value]
 
     # ---------------------------------------------------------------- the iteration
     def minimize(self, problem: Any, seed: int | None = None, callback: Callback | None = None,
@@ -201,6 +205,16 @@ class SCP:
             if radius < self.min_radius:
                 break
         return result_at(problem, self.name, x, f, history, it)
+
+
+def _inside(step: np.ndarray, x: np.ndarray, radius: float, bounds: tuple[np.ndarray, np.ndarray]) -> bool:
+    """Whether a subproblem's step keeps to the trust region and the bounds: a warm-started OSQP re-solve
+    (through cvxpy 1.9, OSQP 1.1) has been seen to return a step of the previous, larger radius after the
+    curvature model changed, so a step outside them is solved again cold."""
+    tol = 1e-6 * max(radius, 1e-9) + 1e-9
+    lo, hi = bounds
+    return bool(np.max(np.abs(step), initial=0.0) <= radius + tol and np.all(x + step >= lo - 1e-7)
+                and np.all(x + step <= hi + 1e-7))
 
 
 def _bfgs(B: np.ndarray, s: np.ndarray, y: np.ndarray) -> np.ndarray:
