@@ -94,9 +94,10 @@ def run_rows(label: str, size: int, s: Scenario, starts: list[np.ndarray], goal:
             compile_s = max(compile_s, r.compile_seconds)
             picked = r.method
             runs.append({"seed": seed, "satisfied": r.satisfied, "exact": r.exact_robustness, "wall": r.seconds,
-                         "cpu": r.info["cpu_seconds"], "auto": r.info.get("auto")})
+                         "cpu": r.info["cpu_seconds"], "auto": r.info.get("auto"), "satisfy": r.info.get("satisfy")})
             print(f"  {label} {size:>4} {method:>8} seed {seed}: {'ok ' if r.satisfied else 'NOT'} exact "
-                  f"{r.exact_robustness:+.4f}, {r.seconds:.1f} s wall, {r.info['cpu_seconds']:.1f} s cpu", flush=True)
+                  f"{r.exact_robustness:+.4f}, {r.seconds:.1f} s wall, {r.info['cpu_seconds']:.1f} s cpu"
+                  + (f", satisfy stage {r.info['satisfy']}" if "satisfy" in r.info else ""), flush=True)
         ok = sum(x["satisfied"] for x in runs)
         rows.append({"family": label, "size": size, "controlled": s.n_controlled,
                      "dim": s.horizon * s.n_controlled * 2, "horizon": s.horizon, "method": method, "ran": picked,

@@ -126,4 +126,84 @@ def test_a_small_ring_is_solved_by_auto() -> None:
     s = Ring(14, 6).scenario(SCALED, seed=0)
     r = solve(Problem.from_scenario(s), "auto", seed=0)
     assert r.method == "pso-knots+lbfgs" and r.info["auto"] == "156 decision variables > 128"
-    assert r.satisfied and r.exact_robustness > 0
+    assert r.satisfied and r.exact_robustness > 0 and r.info["satisfy"] == "not needed"
+
+
+# ----------------------------------------------------------------------------- the satisfy stage
+
+def test_the_cost_scaled_view_drops_the_share_of_the_cost_by_hand() -> None:
+    from strelc.synth.optimize import FunctionProblem
+    from strelc.synth.satisfy import CostScaled
+
+    a = np.array([1.0, -2.0, 0.5])  # loss = ||x||^2 - a . x: the cost ||I x + 0||^2, the robustness a . x
+    base = FunctionProblem(lambda x: float(x @ x - a @ x), lambda x: 2 * x - a, np.full(3, -5.0), np.full(3, 5.0),
+                           quadratic=(np.eye(3), np.zeros(3)))
+    view = CostScaled(base, 0.25)
+    x = np.array([0.5, 1.0, -2.0])
+    f, g = view.f_and_grad(x)
+    assert f == pytest.approx(0.25 * 5.25 - (0.5 - 2.0 - 1.0))  # alpha ||x||^2 - a . x
+    np.testing.assert_allclose(g, 0.5 * x - a)
+    np.testing.assert_allclose(view.f(np.stack([x, 2 * x])), [f, 0.25 * 21.0 - 2 * (a @ x)])
+    np.testing.assert_allclose(view.cost(x), [0.25 * 5.25])
+    L, c = view.quadratic  # type: ignore[misc]
+    assert np.sum((L @ x + c) ** 2) == pytest.approx(0.25 * 5.25)
+
+
+def test_lbfgs_stops_at_the_first_iterate_where_until_holds() -> None:
+    from strelc.synth import LBFGS
+    from strelc.synth.optimize import FunctionProblem
+
+    p = FunctionProblem(lambda x: float(np.sum((x - 3.0) ** 2)), lambda x: 2 * (x - 3.0), np.full(4, -9.0),
+                        np.full(4, 9.0))
+    full = LBFGS().minimize(p, x0=np.zeros(4))
+    np.testing.assert_allclose(full.x, 3.0, atol=1e-6)
+    seen: list[float] = []
+    early = LBFGS(until=lambda x: seen.append(float(x[0])) is None and x[0] > 1.0).minimize(p, x0=np.zeros(4))
+    assert early.nit == len(seen) and seen[-1] == early.x[0] > 1.0 and all(v <= 1.0 for v in seen[:-1])
+
+
+def _pull(tmp_path: Path, gamma: float):  # type: ignore[no-untyped-def]
+    """Agent 1 (controlled, from x = 0, at most 0.2 a step) must reach x >= 0.5 at step 3 or 4; agent 2 (x = 1)
+    holds it. J = (x_4 - 0.5) - gamma sum_k |u_k|^2 is largest at u_k = (1 / (2 gamma), 0): x_4 = 2 / gamma."""
+    from scenarios import write_scenario
+
+    from strelc.agents import load_scenario
+    from strelc.synth import Problem
+
+    f = write_scenario(tmp_path, "signal x, y; spec p = F[3, 4] (x >= 0.5);", extra=f"[cost]\ncontrol = {gamma}\n")
+    return Problem.from_scenario(load_scenario(f))
+
+
+def test_satisfy_trades_the_cost_for_the_verdict_by_hand(tmp_path: Path) -> None:
+    from strelc.synth import LBFGS, solve
+    from strelc.synth.satisfy import Satisfy
+
+    p = _pull(tmp_path, 20.0)
+    plain = solve(p, LBFGS())
+    assert not plain.satisfied and plain.exact_robustness == pytest.approx(0.1 - 0.5, abs=1e-5)  # x_4 = 2 / 20
+    # half the cost: the optimum moves to x_4 = 2 / 10, still short: that end is dropped, the first stands
+    half = solve(p, Satisfy(cost=0.5, inner=LBFGS()))
+    assert half.info["satisfy"] == "failed" and half.info["satisfy_iterations"] > 0
+    np.testing.assert_array_equal(half.controls, plain.controls)
+    # no cost: L-BFGS climbs the robustness and stops at the first satisfying iterate it checks
+    alone = solve(p, Satisfy(inner=LBFGS(), every=1))
+    assert alone.satisfied and alone.info["satisfy"] == "kept" and alone.exact_robustness >= 0
+    assert alone.cost > plain.cost and alone.iterations == plain.iterations + alone.info["satisfy_iterations"]
+    # a satisfied end is left alone; a problem without a scenario has no verdict to consult
+    easy = solve(_pull(tmp_path, 0.01), Satisfy(inner=LBFGS()))
+    assert easy.satisfied and easy.info["satisfy"] == "not needed"
+    with pytest.raises(ValueError, match=r"cost weight must be in \[0, 1\]"):
+        Satisfy(cost=2.0)
+
+
+def test_satisfy_at_another_beta_compiles_a_second_objective_once(tmp_path: Path) -> None:
+    from strelc.synth import LBFGS, solve
+    from strelc.synth.satisfy import Satisfy
+
+    p = _pull(tmp_path, 20.0)
+    st = Satisfy(beta=50.0, inner=LBFGS(), every=1)
+    sharp = st._sharper(p)
+    assert p.scenario.params.beta is None and sharp.scenario.params.beta == 50.0
+    assert st._sharper(p).objective is sharp.objective and sharp.initial is p.initial
+    r = solve(p, st)
+    assert r.satisfied and r.info["satisfy"] == "kept" and r.evaluations > r.iterations

@@ -8,7 +8,8 @@
 
 Methods: ``pso``, ``sqp``, ``pso+sqp`` (the paper's), ``scp`` (cvxpy), ``pso+scp``, ``lbfgs``
 (first order, for large decision vectors), ``pso-knots+lbfgs`` (PSO over a few knots per agent,
-then L-BFGS: large teams, long horizons), ``auto`` (one of pso+sqp and pso-knots+lbfgs by the
+then L-BFGS, then L-BFGS on the robustness alone where that end is not satisfied (``Satisfy``):
+large teams, long horizons), ``auto`` (one of pso+sqp and pso-knots+lbfgs by the
 size of the decision vector, :mod:`strelc.synth.auto`), any composition ``Chain(PSO(), SCP())``, and any
 object with a ``name`` and ``minimize(problem, seed=, callback=, x0=)`` returning an
 :class:`OptimizeResult` (the :class:`Optimizer` protocol of :mod:`strelc.synth.optimize`, which
@@ -40,6 +41,7 @@ from strelc.synth.optimize import (
 from strelc.synth.problem import Objective, Problem
 from strelc.synth.pso import PSO
 from strelc.synth.result import EPS_MIN, Result, lift
+from strelc.synth.satisfy import Satisfy
 from strelc.synth.scp import SCP
 from strelc.synth.sqp import SQP
 
@@ -49,7 +51,8 @@ AUTO = "auto"  # a method name: one of METHODS by the problem's size (strelc.syn
 
 __all__ = ["AUTO", "EPS_MIN", "LBFGS", "METHODS", "PSO", "PSOSCP", "PSOSQP", "SCP", "SQP", "Callback", "Chain",
            "Constraint", "FunctionProblem", "KnotProblem", "Minimizable", "Objective", "OnKnots", "OptimizeResult",
-           "Optimizer", "PSOKnotsLBFGS", "Problem", "Progress", "Result", "SynthError", "choose", "get_method", "solve"]
+           "Optimizer", "PSOKnotsLBFGS", "Problem", "Progress", "Result", "Satisfy", "SynthError", "choose",
+           "get_method", "solve"]
 
 
 def get_method(method: str | Optimizer, **options: Any) -> Optimizer:

@@ -10,11 +10,14 @@ problem's constraints h(x) <= 0 enter through an augmented Lagrangian,
 minimised again from the last point after each multiplier update lambda_i <- max(0, lambda_i +
 w h_i) (at most ``rounds`` times, the weight w x 10 when the violation did not halve), which
 reaches the constrained optimum with a bounded weight where a plain quadratic penalty would
-stop short of it by lambda / w.
+stop short of it by lambda / w.  A run stops at ``iterations``, when the loss's relative decrease
+falls to ``ftol`` or the projected gradient to ``gtol`` (scipy's tests), or at the first iterate
+where ``until(x)`` holds (e.g. the exact verdict; :mod:`strelc.synth.satisfy`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,6 +34,8 @@ class LBFGS:
     iterations: int = 200
     memory: int = 10
     gtol: float = 1e-9
+    ftol: float = 2.220446049250313e-09  # scipy's default
+    until: Callable[[np.ndarray], bool] | None = None
     weight: float = 10.0
     rounds: int = 12
     name: str = "lbfgs"
@@ -46,6 +51,7 @@ class LBFGS:
         lam = [np.zeros(len(signed(c, x)[0])) for c in cons]
         last = {"f": np.inf}
         before = np.inf
+        stopped = False
         for _ in range(self.rounds if cons else 1):
             def fun(z: np.ndarray, w: float = w, lam: list[np.ndarray] = lam) -> tuple[float, np.ndarray]:
                 f, g = problem.f_and_grad(z)
@@ -59,17 +65,21 @@ class LBFGS:
                 return f, g
 
             def step(z: np.ndarray) -> None:
-                nonlocal it
+                nonlocal it, stopped
                 it += 1
                 f = float(last["f"])  # the loss at the point the line search accepted
                 history.append(min(f, history[-1]) if history else f)
                 report(callback, self.name, it, history[-1], problem)
+                if self.until is not None and self.until(z):
+                    stopped = True
+                    raise StopIteration
 
             res = minimize(fun, x, jac=True, method="L-BFGS-B", bounds=Bounds(lo, hi), callback=step,
-                           options={"maxiter": self.iterations, "maxcor": self.memory, "gtol": self.gtol})
+                           options={"maxiter": self.iterations, "maxcor": self.memory, "gtol": self.gtol,
+                                    "ftol": self.ftol})
             x = np.asarray(res.x, dtype=np.float64)
             v = float(violation(problem, x)[0]) if cons else 0.0
-            if v <= 0.1 * TOL:
+            if v <= 0.1 * TOL or stopped:
                 break
             lam = [np.maximum(0.0, m + w * signed(c, x)[0]) for c, m in zip(cons, lam, strict=True)]
             w = w if v <= 0.5 * before else 10.0 * w
