@@ -7,7 +7,7 @@ command line) asks for it inside its own calls with :meth:`JaxBackend.float64`.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import jax
@@ -105,6 +105,11 @@ class JaxBackend(NumpyBackend):
     def guarded(self, fast: Callable[[], tuple[Array, Array]], slow: Callable[[], Array]) -> Array:
         value, ok = fast()
         return lax.cond(jnp.all(ok), lambda: value, slow)
+
+    def host(self, fn: Callable[..., tuple[np.ndarray, ...]], *args: Array | None,
+             shapes: Sequence[tuple[tuple[int, ...], Any]] = ()) -> tuple[Array, ...]:
+        specs = tuple(jax.ShapeDtypeStruct(s, d) for s, d in shapes)  # static: a jit needs them
+        return tuple(jax.pure_callback(fn, specs, *args, vmap_method="broadcast_all"))
 
     def to_numpy(self, x: Array) -> np.ndarray:
         return np.asarray(x)

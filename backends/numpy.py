@@ -256,6 +256,14 @@ class NumpyBackend:
             value, ok = fast()
         return value if bool(self.xp.all(ok)) else slow()
 
+    def host(self, fn: Callable[..., tuple[np.ndarray, ...]], *args: Array | None,
+             shapes: Sequence[tuple[tuple[int, ...], Any]] = ()) -> tuple[Array, ...]:
+        """``fn(*args)`` on host ndarrays, outside any gradient: integer structure a form reads (the
+        ball reach's pairs), as this backend's arrays.  ``shapes``: the (shape, dtype) of each
+        result, which a traced backend (jax) must know before the call; the arguments must not
+        need a gradient (pass them through :meth:`stop_gradient`)."""
+        return fn(*args)
+
     def to_numpy(self, x: Array) -> np.ndarray:
         return np.asarray(x)
 

@@ -181,7 +181,7 @@ class TorchBackend(NumpyBackend):
         return out.reshape(tuple(x.shape[:ax]) + tuple(idx.shape) + tuple(x.shape[ax + 1:]))
 
     def take_along_axis(self, x: Array, index: Array, axis: int) -> Array:
-        return torch.take_along_dim(x, index.to(x.device), dim=axis)
+        return torch.take_along_dim(x, index.to(device=x.device, dtype=torch.long), dim=axis)
 
     def arange(self, n: int, like: Array | None = None) -> Array:
         return torch.arange(n, device=_device(like))
@@ -229,6 +229,12 @@ class TorchBackend(NumpyBackend):
         if ok.device.type == "meta":
             return value  # shapes only: both branches have the same
         return value if bool(torch.all(ok)) else slow()
+
+    def host(self, fn: Callable[..., tuple[np.ndarray, ...]], *args: Array | None,
+             shapes: Sequence[tuple[tuple[int, ...], Any]] = ()) -> tuple[Array, ...]:
+        device = next(a.device for a in args if isinstance(a, torch.Tensor))
+        out = fn(*[None if a is None else self.to_numpy(a) for a in args])
+        return tuple(torch.as_tensor(o, device=device) for o in out)
 
     def to_numpy(self, x: Array) -> np.ndarray:
         return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)

@@ -39,6 +39,11 @@ class Params:
       pairs of agents, a missing link scoring k_link times its rule's signed margin; ``None``
       (the default) is the paper's counting reach.  The trace then carries the edge attribute
       :data:`LINK_EDGE`.
+    * ``ball``: not semantics but a form's size: the most agents within a reach's distance bound
+      of one agent at one step (itself included).  Given, a traced backend (jax) takes the ball
+      form of reach, somewhere and everywhere, whose memory grows with this capacity instead of
+      with the team squared (docs/lowering.md); a row that needs more is an error naming the
+      capacity it needs.  None: jax keeps the dense forms (eager torch sizes the ball by the data).
     """
 
     semantics: SemanticsName = "robust"
@@ -50,6 +55,7 @@ class Params:
     route_count: RouteCount = "targets"
     empty: EmptySet | None = None
     k_link: float | None = None
+    ball: int | None = None
 
     def __post_init__(self) -> None:
         if self.semantics not in SEMANTICS:
@@ -68,6 +74,8 @@ class Params:
                 raise StrelError(f"k_link must be a positive number or None, got {self.k_link!r}")
             if self.semantics != "counting":
                 raise StrelError(f"k_link is an option of the counting semantics, not of '{self.semantics}'")
+        if self.ball is not None and (isinstance(self.ball, bool) or not isinstance(self.ball, int) or self.ball < 1):
+            raise StrelError(f"ball must be a positive whole number of agents or None, got {self.ball!r}")
         if self.empty not in (None, "definition", "finite"):
             raise StrelError(f"empty must be 'definition' or 'finite', got {self.empty!r}")
 

@@ -17,6 +17,7 @@ Notation (per batch entry and time step t):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -52,12 +53,14 @@ from strelc.lower.smooth import (
     smin2,
 )
 from strelc.lower.spatial_sparse import (
+    EMPTY_ROUTE,
     np_ball,
     np_ball_diagonal,
     np_ball_rows,
     np_capped_closure,
     np_chain,
     np_escape_far,
+    np_reach_ball,
     np_reach_capped,
     np_shortest,
     np_sweep_ball,
@@ -108,6 +111,7 @@ class ReachProblem:
     hint: ReachHint | None
     concrete: bool  # B.concrete(...): the data can be read during the call
     tiny: float  # smallest normal number of the dtype (the host-table form's underflow test)
+    grad_lengths: bool = False  # d_S(l, l*) must carry the gradient of the edge lengths (ReachArgs.want_lengths)
 
 
 @dataclass(frozen=True)
@@ -139,7 +143,9 @@ def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Ar
     if mapped:
         rho1, rho2 = enter(B, params, rho1), enter(B, params, rho2)
     n = B.shape(adjacency)[0 if agents_first else -1]
-    problem = ReachProblem(n, rho1 is None, weights is None, bound, params, hint, B.concrete(rho2), B.tiny(rho2))
+    want = params.semantics == "counting" and weights is not None and B.may_need_grad(weights)
+    problem = ReachProblem(n, rho1 is None, weights is None, bound, params, hint, B.concrete(rho2), B.tiny(rho2),
+                           want)
     form = select(REACH_FORMS, problem, B, force_form)
     counts = None
     if params.semantics == "counting" and params.route_count == "simple":
@@ -153,7 +159,6 @@ def reach(B: Any, rho1: Array | None, rho2: Array, adjacency: Array, weights: Ar
     D0 = _lengths(B, adjacency, weights, rho2, full)
     r1 = B.broadcast_to(rho2 * 0.0 + BIG if rho1 is None else rho1, node)
     r2 = B.broadcast_to(rho2, node)
-    want = params.semantics == "counting" and weights is not None and B.may_need_grad(weights)
     here = "agents" if agents_first else "batch"
     r1m, r2m, D0m = (_move(B, x, here, form.layout, pair) for x, pair in ((r1, False), (r2, False), (D0, True)))
     args = ReachArgs(r1m, None if rho1 is None else r1m, r2m, D0m, want)
@@ -314,6 +319,52 @@ def _reach_np_ball(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
     return Parts(value.reshape(*head, n), anyok.reshape(*head, n))
 
 
+def _reach_ball(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
+    """Finite upper end, any backend: the reach on the pairs within the cap only, K per agent.
+
+    The pairs and, per pair, the agent whose rho1 bounds its best admissible route are integer
+    structure without gradient, found on the host (:func:`np_reach_ball`: SciPy's Dijkstra and
+    the capped sweep on those pairs, the pivots of the dense sweep); the values are then gathers
+    of rho1 and rho2 at them and reductions over the K slots, so value and gradient are the dense
+    form's with (..., N, K) arrays in place of (..., N, N) ones.  K: ``Params.ball`` where given
+    (a traced backend needs it before the call), else the largest ball of the data.
+    """
+    head, n = B.shape(a.D0)[:-2], p.n
+    counting = _counting(p.params)
+    r1 = B.broadcast_to(a.r1, (*head, n))
+    r2 = B.broadcast_to(a.r2, (*head, n))
+    K = p.params.ball
+    shapes = () if K is None else ((((*head, n, K), np.int32),) * 2
+                                   + ((((*head, n, K), a.D0.dtype),) if counting else ()))
+    fn = functools.partial(np_reach_ball, bound=p.bound, capacity=K, counting=counting)
+    out = B.host(fn, None if a.rho1 is None else B.stop_gradient(r1), B.stop_gradient(a.D0),
+                 shapes=shapes)
+    tgt, piv = out[0], out[1]
+    K = B.shape(tgt)[-1]
+
+    def at(x: Array, idx: Array) -> Array:  # x[..., idx[..., l, k]] per batch entry
+        return B.reshape(B.take_along_axis(x, B.reshape(idx, (*head, n * K)), -1), (*head, n, K))
+
+    some = piv >= 0
+    zero = r1[..., :, None] * 0.0
+    Bt = B.where(some, B.minimum(r1[..., :, None], at(r1, B.where(some, piv, piv * 0))), zero - BIG)
+    Bt = B.where(piv == EMPTY_ROUTE, zero + BIG, Bt)
+    mask = Bt > -HALF
+    target = at(r2, tgt)
+    value = masked_smax_smin2(B, Bt, target, mask, p.params.beta, None)
+    anyok = B.any(mask, -1)
+    if not counting:
+        return Parts(value, anyok)
+    exact = B.minimum(Bt, target)
+    me = tgt == B.reshape(B.arange(n, like=tgt), (n, 1))
+    r_plus, r_minus = route_counts(B, exact, mask, me, -1)
+    f = None
+    if p.bound.reach_scale(p.hops) != 0.0:
+        best = B.argmax(B.where(mask, exact, exact * 0.0 - BIG), -1)
+        f = B.take_along_axis(out[2], best[..., None], -1)[..., 0]
+    return Parts(value, anyok, r_plus, r_minus, f)
+
+
 def _reach_closure(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
     """somewhere (no rho1): admissible iff the shortest route is; Bt = +BIG there."""
     D = closure(B, a.D0)
@@ -369,6 +420,13 @@ def _sparse(p: ReachProblem) -> bool:
     return _routes(p) and p.bound.finite and p.n > BLOCK_MIN_N
 
 
+def _ball_ok(p: ReachProblem, B: Any) -> bool:
+    """The ball form: arrays that are not the host's, a capacity given or data to size it by, and d_S
+    without the gradient of the edge lengths (the dense form's route_lengths has no ball form yet)."""
+    return (not B.host_arrays and _routes(p) and p.bound.finite and not p.grad_lengths
+            and (p.params.ball is not None or (p.concrete and p.n >= BALL_MIN_N)))
+
+
 #: The reach forms, first match wins.  Shapes and capabilities only: the host-known operands
 #: (``hint``) are static arguments of the call, not data.
 REACH_FORMS: tuple[Form, ...] = (
@@ -376,6 +434,7 @@ REACH_FORMS: tuple[Form, ...] = (
     Form("np_capped", lambda p, B: B.host_arrays and _sparse(p) and (p.n < BALL_MIN_N or not _exact_reach(p)),
          _reach_np_capped),
     Form("np_ball", lambda p, B: B.host_arrays and _sparse(p) and _exact_reach(p), _reach_np_ball),
+    Form("ball", _ball_ok, _reach_ball),
     Form("closure", lambda p, B: _routes(p) and p.somewhere, _reach_closure),
     Form("blocks", lambda p, B: p.concrete and _sparse(p) and not p.somewhere, _reach_blocks),
     Form("dense_const", lambda p, B: _routes(p) and _const_ok(p, B), _dense("const"), "agents"),

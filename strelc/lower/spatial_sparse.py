@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from strelc.lower.smooth import BIG
+from strelc.lower.smooth import BIG, HALF
 
 Array = Any
 
@@ -469,3 +469,99 @@ def np_ball_rows(ball: Ball, x: np.ndarray, mask: np.ndarray) -> tuple[np.ndarra
     top = np.maximum.reduceat(filled, ball.start[:-1])
     anyok = np.logical_or.reduceat(mask, ball.start[:-1])
     return top.reshape(ball.M, ball.N), anyok.reshape(ball.M, ball.N)
+
+
+# ----------------------------------------------------------------------------------------------
+# the structure of the ball reach, for the differentiable backends (spatial._reach_ball)
+
+#: ``piv`` codes of :func:`np_reach_ball`: the empty route (bottleneck +BIG), no admissible route.
+EMPTY_ROUTE = -1
+NO_ROUTE = -2
+
+
+def np_reach_ball(r1: np.ndarray | None, D0: np.ndarray, bound: Any, capacity: int | None,
+                  counting: bool) -> tuple[np.ndarray, ...]:
+    """The integer structure of a reach on the pairs within the cap, K slots per (..., l): (tgt, piv[, dist]).
+
+    ``tgt[..., l, k]``: the k-th agent within the cap of l (agents in index order, l itself
+    included; padding slots hold l); ``piv``: the agent whose rho1 bounds the best admissible
+    route l -> tgt (l itself for a direct edge), :data:`EMPTY_ROUTE` for the empty route (zero_ok),
+    :data:`NO_ROUTE` where none is admissible or the slot is padding; ``dist`` (``counting``):
+    d_S(l, tgt), 0 on the diagonal.  The pivots come from the capped sorted-pivot sweep on the ball
+    pairs (:func:`np_sweep_ball`; the dense sweep, :func:`np_sweep_blocks`, for asymmetric lengths)
+    with each pair's bottleneck replaced by the rank of the pivot that first admits it, so ``piv``
+    is the pivot of the dense sweep (``reach_dense._sorted_sweep``): values and gradients taken
+    from rho1 and rho2 at these indices are the dense form's.  ``r1`` (..., N) or None (somewhere);
+    ``D0`` (..., N, N), BIG where there is no edge.  K = ``capacity`` (an error when some row needs
+    more), or the largest row where None.
+    """
+    dtype = np.asarray(D0).dtype
+    D0 = np.asarray(D0, dtype=np.float64)
+    n = D0.shape[-1]
+    head = np.broadcast_shapes(D0.shape[:-2], () if r1 is None else np.shape(r1)[:-1])
+    M = int(np.prod(head, dtype=np.int64))
+    flat = np.broadcast_to(D0, (*head, n, n)).reshape(M, n, n)
+    cap = max(float(bound.hi), 0.0)
+    ball = np_ball(flat, cap)
+    order = np.broadcast_to(np.arange(n), (M, n))
+    if r1 is not None:
+        order = np.argsort(-np.broadcast_to(r1, (*head, n)).reshape(M, n), axis=-1, kind="stable")
+    # the "bottleneck" of a pair: +1 for a direct edge, -m for the m-th pivot, -BIG for none
+    ranks = np.broadcast_to(-np.arange(n, dtype=np.float64), (M, n))
+    big = np.full((M, n), BIG)
+    if ball is not None:
+        keys, start = ball.keys, ball.start
+        D0v = flat.reshape(-1)[keys]
+        Bt0 = None if r1 is None else np.where(bound.admits(D0v), 1.0, -BIG)
+        Bv, Dv = np_sweep_ball(ball, D0v, order, ranks, big, Bt0, bound.admits, cap)
+    else:  # directed lengths: the sweep on every pair, then the pairs within the cap
+        Bt0 = None if r1 is None else np.where(bound.admits(flat), 1.0, -BIG)
+        Bf, Df = np_sweep_blocks(flat, order, ranks, big, Bt0, bound.admits, cap)
+        near = Df <= cap * (1.0 + 1e-9)
+        near.reshape(M, n * n)[:, :: n + 1] = True
+        keys = np.flatnonzero(near)
+        start = np.searchsorted(keys, np.arange(M * n + 1) * n)
+        Dv = Df.reshape(-1)[keys]
+        Bv = None if Bf is None else Bf.reshape(-1)[keys]
+    row = keys // n  # t * N + l
+    t, l, j = row // n, row % n, keys % n
+    if Bv is None:  # somewhere: admissible iff the shortest route is
+        piv = np.where(bound.admits(Dv), l, NO_ROUTE)
+    else:
+        m = np.clip(-Bv, 0, n - 1).astype(np.intp)
+        piv = np.where(Bv > 0.5, l, np.where(Bv > -HALF, order[t, m], NO_ROUTE))
+    diag = l == j
+    if bound.zero_ok:
+        piv = np.where(diag, EMPTY_ROUTE, piv)
+    count = np.diff(start)
+    need = int(count.max()) if len(count) else 1
+    K = need if capacity is None else int(capacity)
+    if need > K:
+        worst = int(np.argmax(count))
+        raise ValueError(f"ball capacity {K} is too small: agent {worst % n} has {need} agents within the reach's "
+                         f"bound {cap:g} (at flat step {worst // n}); compile with ball={need} or more")
+    slot = np.arange(len(keys)) - start[row]
+    at = row * K + slot
+    tgt = np.broadcast_to(np.arange(n, dtype=np.int32)[:, None], (M, n, K)).copy().reshape(-1)
+    tgt[at] = j
+    pv = np.full(M * n * K, NO_ROUTE, dtype=np.int32)
+    pv[at] = piv
+    out = [tgt.reshape(*head, n, K), pv.reshape(*head, n, K)]
+    if counting:
+        d = np.full(M * n * K, BIG)
+        d[at] = np.where(diag, 0.0, Dv)
+        out.append(d.astype(dtype).reshape(*head, n, K))
+    return tuple(out)
+
+
+def np_ball_capacity(D0: np.ndarray, cap: float) -> int:
+    """The most agents within ``cap`` of one agent at one step (itself included): the smallest
+    ``ball`` capacity :func:`np_reach_ball` accepts for these lengths (BIG: no edge)."""
+    n = D0.shape[-1]
+    flat = D0.reshape(-1, n, n)
+    ball = np_ball(flat, cap)
+    if ball is None:
+        D = np_capped_closure(flat, cap, zero_diag=True)
+        return int((D <= cap * (1.0 + 1e-9)).sum(-1).max())
+    return int(np.diff(ball.start).max())
+
