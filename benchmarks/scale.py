@@ -7,7 +7,11 @@ two agents are closer than 1 (mean degree about 7), weight ``dist`` = the distan
 bounds are 2 (two connection radii).  Exact robust semantics (the default), float64, one thread,
 CPU seconds of the process per call.
 ``value``: one evaluation; ``value+grad`` (torch, jax jitted): the gradient of the summed finite
-team values with respect to the signals.  MoonLight (``pip install -e '.[moonlight]'``) runs the
+team values with respect to the signals.  From ``BALL_MIN_N`` agents on, torch and jax take the
+ball form of reach, somewhere and everywhere (eager torch by itself; jax compiled with
+``ball=`` the largest ball of the trace, :func:`strelc.lower.spatial_sparse.np_ball_capacity`),
+and their cells run in a child process that reports its peak resident memory (the trace's own
+arrays included).  MoonLight (``pip install -e '.[moonlight]'``) runs the
 four operators (its min-max domain), value only.
 
 Each cell gets a time budget: a cell whose time, extrapolated from the smaller sizes of the same
@@ -64,6 +68,10 @@ MOONLIGHT = {
 }
 #: Dense kernels (torch, jax) hold a few (N, N, T) float64 pair arrays at once: skip above this.
 DENSE_BYTES = 6e9
+#: The distance cap of every spatial operator above (their bounds are 2): the ball the ball form sweeps.
+CAP = 2.0
+#: From this many agents, torch and jax cells run in a child process (their peak memory is measured).
+ISOLATE_N = 300
 
 
 def proximity_trace(n: int, steps: int = STEPS, seed: int = 0) -> Trace:
@@ -92,10 +100,27 @@ def source(op: str) -> tuple[str, str | None]:
     return HEADER + f"spec s = {OPS[op]};", "s"
 
 
+def has_ball(op: str) -> bool:
+    """Does the operator (or spec) take the ball form on torch and jax (a reach with a finite bound)?"""
+    return op != "escape"
+
+
+def ball_capacity(tr: Trace) -> int:
+    """The most agents within ``CAP`` of one agent at one step: jax's ``ball=`` for this trace."""
+    from strelc.lower.smooth import BIG
+    from strelc.lower.spatial_sparse import np_ball_capacity
+
+    return np_ball_capacity(np.where(tr.adjacency, tr.edges["dist"], BIG), CAP)
+
+
 def runner(backend: str, mode: str, op: str, tr: Trace) -> Callable[[], object]:
     """A zero-argument call doing one evaluation (``mode`` "value" or "value+grad") on ``backend``."""
+    from strelc.lower.spatial import BALL_MIN_N
+
     text, spec = source(op)
-    m = strelc.compile(text, backend=backend, spec=spec)
+    n = tr.adjacency.shape[-1]
+    options = {"ball": ball_capacity(tr)} if backend == "jax" and has_ball(op) and n >= BALL_MIN_N else {}
+    m = strelc.compile(text, backend=backend, spec=spec, **options)
     names = m.requirements.signals
     sig = {k: tr.signals[k] for k in names}
     if backend == "numpy":
@@ -172,6 +197,27 @@ def moonlight_cell(op: str, n: int, steps: int, warm: bool, repeat: int, spend: 
     return float(out.strip().splitlines()[-1])
 
 
+def child_cell(backend: str, mode: str, op: str, n: int, steps: int, warm: bool, repeat: int,
+               spend: float) -> tuple[float, float]:
+    """:func:`measure` of one torch or jax cell in a child process: (CPU seconds, peak resident MB of
+    the child, the trace's arrays included)."""
+    cmd = [sys.executable, __file__, "--cell", backend, mode, op, str(n), str(steps), str(int(warm)), str(repeat),
+           str(spend)]
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    if run.returncode != 0:
+        tail = (run.stderr.strip().splitlines() or ["?"])[-1]
+        raise MemoryError(tail) if "MemoryError" in run.stderr or run.returncode in (-9, 137) else RuntimeError(tail)
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    return float(out["s"]), float(out["peak_mb"])
+
+
+def peak_mb() -> float:
+    """The peak resident memory of this process so far, in MB (Linux: ru_maxrss is in KB)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def measure(fn: Callable[[], object], warm: bool, repeat: int, spend: float) -> float:
     """Median CPU seconds of this process over up to ``repeat`` calls (fewer once ``spend`` seconds are
     used); one warm-up call first where ``warm`` (jit compilation, caches).  CPU time, not wall time:
@@ -200,7 +246,9 @@ def predict(points: list[tuple[int, float]], n: int, backend: str, op: str) -> f
     (n1, t1), (n2, t2) = points[-2:]
     k = math.log(max(t2, 1e-9) / max(t1, 1e-9)) / math.log(n2 / n1)
     # the dense kernels' N^3 T work shows only past the fixed costs of small teams: at least cubic
-    return t2 * (n / n2) ** max(k, 1.0 if backend in ("numpy", "moonlight") else 3.0)
+    # (the ball form, from BALL_MIN_N agents, grows like NumPy's)
+    sparse = backend in ("numpy", "moonlight") or (has_ball(op) and n1 >= 200)
+    return t2 * (n / n2) ** max(k, 1.0 if sparse else 3.0)
 
 
 def fitted_exponent(points: list[tuple[int, float]]) -> float | None:
@@ -252,6 +300,12 @@ def plot(rows: dict[str, dict[str, Any]], sizes: list[int], path: Path) -> None:
 
 
 def main() -> int:
+    if len(sys.argv) > 1 and sys.argv[1] == "--cell":  # the child of child_cell
+        backend, mode, op, n, steps, warm, repeat, spend = sys.argv[2:]
+        tr = proximity_trace(int(n), int(steps))
+        t = measure(runner(backend, mode, op, tr), warm == "1", int(repeat), float(spend))
+        print(json.dumps({"s": t, "peak_mb": peak_mb()}))
+        return 0
     if len(sys.argv) > 1 and sys.argv[1] == "--moonlight-cell":  # the child of moonlight_cell
         op, n, steps, warm, repeat, spend = sys.argv[2:]
         fn = moonlight_runner(op, proximity_trace(int(n), int(steps)))
@@ -287,7 +341,8 @@ def main() -> int:
     rows: dict[str, dict[str, Any]] = {}
     for op in ops:
         for b, mode in columns + ([("moonlight", "value")] if have_ml and op in MOONLIGHT else []):
-            rows[f"{op}|{b}|{mode}"] = {"op": op, "backend": b, "mode": mode, "points": [], "cells": {}}
+            rows[f"{op}|{b}|{mode}"] = {"op": op, "backend": b, "mode": mode, "points": [], "cells": {},
+                                        "peak_mb": {}}
     start = time.perf_counter()
     info: dict[int, dict[str, float]] = {}
     for n in sizes:
@@ -301,7 +356,7 @@ def main() -> int:
             cell = r["cells"]
             guess = predict(r["points"], n, r["backend"], r["op"])
             dense = r["backend"] in ("torch", "jax") and 16 * n * n * steps * 8 > DENSE_BYTES
-            if dense:
+            if dense and not has_ball(r["op"]):
                 cell[n] = "skipped: dense pair arrays > 6 GB"
             elif time.perf_counter() - start > args.total:
                 cell[n] = "skipped: total time used"
@@ -312,14 +367,22 @@ def main() -> int:
                 try:
                     if r["backend"] == "moonlight":
                         t = moonlight_cell(r["op"], n, steps, warm, repeat, min(2.0, budget / 3))
+                    elif r["backend"] in ("torch", "jax") and n >= ISOLATE_N:
+                        t, r["peak_mb"][n] = child_cell(r["backend"], r["mode"], r["op"], n, steps, warm, repeat,
+                                                        min(2.0, budget / 3))
                     else:
                         t = measure(runner(r["backend"], r["mode"], r["op"], tr), warm, repeat, min(2.0, budget / 3))
                 except MemoryError:
                     cell[n] = "skipped: out of memory"
                     continue
+                except RuntimeError as e:
+                    cell[n] = f"failed: {e}"
+                    continue
                 r["points"].append((n, t))
                 cell[n] = t
             shown = cell[n] if isinstance(cell[n], str) else f"{cell[n]:.4g} s"
+            if n in r["peak_mb"]:
+                shown += f", peak {r['peak_mb'][n] / 1024:.2f} GB"
             print(f"   {r['op']:<16} {r['backend']:<9} {r['mode']:<10} {shown}", flush=True)
         del tr
     width = max(len(k) for k in ("operator", *ops))
@@ -339,6 +402,15 @@ def main() -> int:
         for n, v in r["cells"].items():
             if isinstance(v, str):
                 print(f"  {r['op']} {r['backend']} {r['mode']} at {n}: {v}")
+    for r in rows.values():
+        for n, mb in r["peak_mb"].items():
+            print(f"  {r['op']} {r['backend']} {r['mode']} at {n}: peak resident {mb / 1024:.2f} GB")
+    jrow = rows.get("reach|jax|value+grad")
+    if jrow is not None and not args.quick and 1000 in sizes:
+        t, mb = jrow["cells"].get(1000), jrow["peak_mb"].get(1000)
+        ok = isinstance(t, float) and t < 10.0 and mb is not None and mb < 8 * 1024
+        shown = t if isinstance(t, str) else f"{t:.2f} s, {mb / 1024:.2f} GB"
+        print(f"target: reach jax value+grad at 1000 agents < 10 s and < 8 GB: {shown} ({'met' if ok else 'NOT met'})")
     if not args.quick and "numpy" in wanted:
         for op in ops:
             t = rows[f"{op}|numpy|value"]["cells"].get(max(sizes))
@@ -350,7 +422,8 @@ def main() -> int:
     out.write_text(json.dumps({"machine": platform.platform(), "processor": platform.processor(),
                                "python": platform.python_version(), "numpy": np.__version__, "steps": steps,
                                "sizes": sizes, "graphs": info, "budget_s": budget,
-                               "rows": [{**r, "cells": {str(k): v for k, v in r["cells"].items()}}
+                               "rows": [{**r, "cells": {str(k): v for k, v in r["cells"].items()},
+                                         "peak_mb": {str(k): v for k, v in r["peak_mb"].items()}}
                                         for r in rows.values()]}, indent=2) + "\n")
     print(f"wrote {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}")
     if not args.quick:

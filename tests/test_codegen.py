@@ -162,8 +162,9 @@ def defs_unreachable(text: str, root: str = "robustness") -> set[str]:
 
 #: Line limits of the case study's module for a team of any size.  jax meets the 800 target; NumPy
 #: and torch also carry the forms of teams above 8 agents (NumPy's exact-size blocks and, from 200
-#: agents, the ball sweep; torch's padded blocks), which ``--max-agents 8`` leaves out (below 800).
-ANY_TEAM = {"numpy": 1100, "numpy32": 1100, "torch": 950, "jax": 800}
+#: agents, the ball sweep; torch's padded blocks and, from 200 agents, the ball form with the NumPy
+#: ball sweep it runs on the host), which ``--max-agents 8`` leaves out (below 830).
+ANY_TEAM = {"numpy": 1100, "numpy32": 1100, "torch": 1300, "jax": 800}
 
 
 @pytest.mark.parametrize("backend", ["numpy", "torch", "jax", "numpy32"])

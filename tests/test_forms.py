@@ -280,10 +280,104 @@ def test_every_form_follows_the_definitions_empty_set_value(backend: str, monkey
                 seen.append(form.name)
     d = definitions.reach_definition(get_backend("numpy"), r1, r2, adj, dist, Bound(0, 0.45, lo_open=True), Params())
     assert (d[..., 0] == -7.25).all()
-    expected = {f.name for f in REACH_FORMS + ESCAPE_FORMS} - {"closure"}  # closure: somewhere (rho1 None)
+    # closure: somewhere (rho1 None); ball: a capacity or 200 agents (test_reach_ball_form_equals_the_definition)
+    expected = {f.name for f in REACH_FORMS + ESCAPE_FORMS} - {"closure", "ball"}
     if backend != "numpy":
         expected -= {"np_ball", "np_capped", "np_chain", "np_chain_ball", "np_spanning", "sorted_np_blocks"}
     if backend == "jax":
         expected -= {"blocks", "sorted_blocks"}
 
     assert set(seen) == expected
+
+
+BALL_CASES = [(b, hops, p, s) for b, hops in REACH_BOUNDS if b.finite and not b.needs_walks(hops) for p in PARAMS
+              for s in (False, True)]
+
+
+def ball_case(n: int, k: int, b: Bound, hops: bool, p: Params, s: bool, sized: str) -> tuple[Any, Any, list[Any]]:
+    """The ball form and the definition of one case, and its arrays; ``sized`` "capacity": ``Params.ball``
+    is the largest ball exactly (padding slots in the other rows)."""
+    from strelc.lower.smooth import BIG
+    from strelc.lower.spatial_sparse import np_ball_capacity
+
+    r1, r2, adj, dist = graph(n, 200 + k, False)
+    w = None if hops else dist
+    cap = np_ball_capacity(np.where(adj, 1.0 if hops else dist, BIG), b.hi)
+    assert cap < n or n < 9  # padding is exercised
+    pk = p.with_(ball=cap) if sized == "capacity" else p
+
+    def run(B: Any, r1: Any, r2: Any, adj: Any, *w: Any) -> Any:
+        return reach(B, None if s else r1, r2, adj, w[0] if w else None, b, pk, force_form="ball")
+
+    def define(B: Any, r1: Any, r2: Any, adj: Any, *w: Any) -> Any:
+        return definitions.reach_definition(B, None if s else r1, r2, adj, w[0] if w else None, b, p)
+
+    return run, define, [r1, r2, adj] + ([] if w is None else [w])
+
+
+@pytest.mark.skipif("torch" not in BACKENDS, reason="torch is not installed")
+@pytest.mark.parametrize("sized", ["capacity", "data"])
+def test_reach_ball_form_equals_the_definition(sized: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The ball form (reach, somewhere; everywhere is its negation) against the definition on torch, on
+    every finite-bound problem it applies to: values, and the smooth gradients (rho1, rho2, and the
+    edge lengths through d_S under counting).  ``data``: eager torch sizes the ball by the data (its
+    200-agent threshold lowered to these teams).  jax: test_reach_ball_form_on_jax."""
+    from strelc.lower import spatial
+
+    if sized == "data":
+        monkeypatch.setattr(spatial, "BALL_MIN_N", 0)
+    B = get_backend("torch")
+    ball = next(f for f in REACH_FORMS if f.name == "ball")
+    for n in (5, 20):
+        for k, (b, hops, p, s) in enumerate(BALL_CASES):
+            run, define, arrays = ball_case(n, k, b, hops, p, s, sized)
+            pk = p.with_(ball=1) if sized == "capacity" else p
+            want = p.semantics == "counting" and not hops
+            assert ball.applies(ReachProblem(n, s, hops, b, pk, None, True, 2e-308, want), B)
+            check("torch", run, define, arrays, p in GRAD_PARAMS)
+
+
+@pytest.mark.skipif("jax" not in BACKENDS or "torch" not in BACKENDS, reason="jax or torch is not installed")
+def test_reach_ball_form_on_jax() -> None:
+    """jax's ball form (the host structure through ``pure_callback``, the route walk in a fori_loop
+    under a custom JVP), jitted value and gradient: values equal the definition, gradients torch's
+    (which equal the definition's, test_reach_ball_form_equals_the_definition).  Two cases (compile time)."""
+    import jax
+    import jax.numpy as jnp
+
+    jax.config.update("jax_enable_x64", True)
+    J, T = get_backend("jax"), get_backend("torch")
+    for k, (b, hops, p, s) in ((0, (Bound(0, 0.45), False, Params(semantics="counting", beta=6.0), False)),
+                               (1, (Bound(0, 2), True, Params(), True))):
+        run, define, arrays = ball_case(9, k, b, hops, p, s, "capacity")
+        floats = [i for i, a in enumerate(arrays) if a.dtype != bool]
+
+        def loss(*fs: Any) -> Any:
+            xs = [jnp.asarray(a) for a in arrays]
+            for i, x in zip(floats, fs, strict=True):
+                xs[i] = x
+            v = run(J, *xs)
+            return jnp.sum(jnp.where(jnp.isfinite(v), v, 0.0)), v
+
+        (_, v), g = jax.jit(jax.value_and_grad(loss, argnums=tuple(range(len(floats))), has_aux=True))(
+            *[jnp.asarray(arrays[i]) for i in floats])
+        np.testing.assert_allclose(np.asarray(v), define(get_backend("numpy"), *arrays), rtol=0, atol=1e-9)
+        for a, want in zip(g, grads("torch", T, run, arrays, floats), strict=True):
+            np.testing.assert_allclose(np.asarray(a), want, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("backend", [b for b in BACKENDS if b != "numpy"])
+def test_reach_ball_capacity_too_small_is_an_error(backend: str) -> None:
+    """A ball that needs more slots than ``Params.ball`` gives: an error naming the capacity it needs,
+    never a wrong value."""
+    B = get_backend(backend)
+    r1, r2, adj, dist = graph(20, 7, False)
+    from strelc.lower.smooth import BIG
+    from strelc.lower.spatial_sparse import np_ball_capacity
+
+    need = np_ball_capacity(np.where(adj, dist, BIG), 0.45)
+    p = Params(ball=need - 1)
+    with pytest.raises(Exception, match=f"ball capacity {need - 1} is too small.*ball={need} or more"):
+        v = reach(B, to(B, backend, r1), to(B, backend, r2), to(B, backend, adj), to(B, backend, dist),
+                  Bound(0, 0.45), p, force_form="ball")
+        B.to_numpy(v)

@@ -334,9 +334,11 @@ def _reach_ball(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
     r1 = B.broadcast_to(a.r1, (*head, n))
     r2 = B.broadcast_to(a.r2, (*head, n))
     K = p.params.ball
-    shapes = () if K is None else ((((*head, n, K), np.int32),) * 2
-                                   + ((((*head, n, K), a.D0.dtype),) if counting else ()))
-    fn = functools.partial(np_reach_ball, bound=p.bound, capacity=K, counting=counting)
+    routes = counting and a.want_lengths and p.bound.reach_scale(p.hops) != 0.0
+    slots = (*head, n, K)
+    shapes = () if K is None else ((slots, np.int32), (slots, np.int32), *([(slots, a.D0.dtype)] if counting else []),
+                                   *([(slots, np.int32)] * 2 if routes else []))
+    fn = functools.partial(np_reach_ball, bound=p.bound, capacity=K, counting=counting, routes=routes)
     out = B.host(fn, None if a.rho1 is None else B.stop_gradient(r1), B.stop_gradient(a.D0),
                  shapes=shapes)
     tgt, piv = out[0], out[1]
@@ -361,8 +363,39 @@ def _reach_ball(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
     f = None
     if p.bound.reach_scale(p.hops) != 0.0:
         best = B.argmax(B.where(mask, exact, exact * 0.0 - BIG), -1)
-        f = B.take_along_axis(out[2], best[..., None], -1)[..., 0]
+        f = _at_slot(B, out[2], best)
+        if routes:
+            f = B.linearized(lambda D0, f, best: f, _ball_route_length(B, tgt, me, out[3], out[4]), a.D0, f, best)
     return Parts(value, anyok, r_plus, r_minus, f)
+
+
+def _at_slot(B: Any, x: Array, slot: Array) -> Array:
+    """x[..., l, slot[..., l]]: one slot per row."""
+    return B.take_along_axis(x, B.expand_dims(slot, -1), -1)[..., 0]
+
+
+def _ball_route_length(B: Any, tgt: Array, me: Array, pred: Array, pslot: Array) -> Any:
+    """d_S(l, tgt at slot best(l)) with the gradient of the edge lengths on one shortest route: the
+    route walked back slot by slot (``pslot``), each edge pred -> tgt's length gathered from D0 and
+    their sum added as sum - stop_gradient(sum) (:func:`strelc.lower.route_grad.route_lengths`, on
+    the ball).  A route within the ball has at most K - 1 edges."""
+    head_n_k = B.shape(tgt)
+    n, K = head_n_k[-2], head_n_k[-1]
+    head = head_n_k[:-2]
+
+    def lin(D0: Array, f: Array, best: Array) -> Array:
+        e = B.take_along_axis(B.reshape(D0, (*head, n * n)), B.reshape(pred * n + tgt, (*head, n * K)), -1)
+        e = B.reshape(e, (*head, n, K))
+        e = B.where(me, e * 0.0, e)
+
+        def body(_: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
+            cur, total = carry
+            return _at_slot(B, pslot, cur), total + _at_slot(B, e, cur)
+
+        _, total = B.loop(K - 1, body, (best, f * 0.0))
+        return f + (total - B.stop_gradient(total))
+
+    return lin
 
 
 def _reach_closure(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
@@ -421,9 +454,9 @@ def _sparse(p: ReachProblem) -> bool:
 
 
 def _ball_ok(p: ReachProblem, B: Any) -> bool:
-    """The ball form: arrays that are not the host's, a capacity given or data to size it by, and d_S
-    without the gradient of the edge lengths (the dense form's route_lengths has no ball form yet)."""
-    return (not B.host_arrays and _routes(p) and p.bound.finite and not p.grad_lengths
+    """The ball form: arrays that are not the host's, a finite upper end, and a capacity given or data
+    to size it by."""
+    return (not B.host_arrays and _routes(p) and p.bound.finite
             and (p.params.ball is not None or (p.concrete and p.n >= BALL_MIN_N)))
 
 

@@ -480,18 +480,23 @@ NO_ROUTE = -2
 
 
 def np_reach_ball(r1: np.ndarray | None, D0: np.ndarray, bound: Any, capacity: int | None,
-                  counting: bool) -> tuple[np.ndarray, ...]:
-    """The integer structure of a reach on the pairs within the cap, K slots per (..., l): (tgt, piv[, dist]).
+                  counting: bool, routes: bool = False) -> tuple[np.ndarray, ...]:
+    """The integer structure of a reach on the pairs within the cap, K slots per (..., l):
+    (tgt, piv[, dist[, pred, pslot]]).
 
     ``tgt[..., l, k]``: the k-th agent within the cap of l (agents in index order, l itself
     included; padding slots hold l); ``piv``: the agent whose rho1 bounds the best admissible
     route l -> tgt (l itself for a direct edge), :data:`EMPTY_ROUTE` for the empty route (zero_ok),
     :data:`NO_ROUTE` where none is admissible or the slot is padding; ``dist`` (``counting``):
-    d_S(l, tgt), 0 on the diagonal.  The pivots come from the capped sorted-pivot sweep on the ball
-    pairs (:func:`np_sweep_ball`; the dense sweep, :func:`np_sweep_blocks`, for asymmetric lengths)
-    with each pair's bottleneck replaced by the rank of the pivot that first admits it, so ``piv``
-    is the pivot of the dense sweep (``reach_dense._sorted_sweep``): values and gradients taken
-    from rho1 and rho2 at these indices are the dense form's.  ``r1`` (..., N) or None (somewhere);
+    d_S(l, tgt), 0 on the diagonal; ``routes``: ``pred``, the agent before tgt on one shortest
+    route l -> tgt (SciPy's Dijkstra; l on the diagonal and in padding), and ``pslot``, its slot in
+    the row (the diagonal's slot there), which walk that route back.
+
+    The pivots come from the capped sorted-pivot sweep on the ball pairs (:func:`np_sweep_ball`;
+    :func:`np_sweep_blocks` on every pair for asymmetric lengths) with each pair's bottleneck
+    replaced by the rank of the pivot that first admits it, so ``piv`` is the pivot of the dense
+    sweep (``reach_dense._sorted_sweep``): values and gradients taken from rho1 and rho2 at these
+    indices are the dense form's.  ``r1`` (..., N) or None (somewhere);
     ``D0`` (..., N, N), BIG where there is no edge.  K = ``capacity`` (an error when some row needs
     more), or the largest row where None.
     """
@@ -551,7 +556,37 @@ def np_reach_ball(r1: np.ndarray | None, D0: np.ndarray, bound: Any, capacity: i
         d = np.full(M * n * K, BIG)
         d[at] = np.where(diag, 0.0, Dv)
         out.append(d.astype(dtype).reshape(*head, n, K))
+    if routes:
+        pred = np.where(diag, l, _predecessors(flat, cap)[t, l, j])
+        pred = np.where(pred < 0, l, pred)  # not found within the cap (rounding at its edge): no edge to credit
+        pk = row * n + pred
+        where = np.minimum(np.searchsorted(keys, pk), len(keys) - 1)
+        rows = np.arange(M * n)
+        dslot = np.searchsorted(keys, rows * n + rows % n) - start[:-1]  # the diagonal's slot (every row holds it)
+        ps = np.where(keys[where] == pk, where - start[row], dslot[row])
+        pr = np.broadcast_to(np.arange(n, dtype=np.int32)[:, None], (M, n, K)).copy().reshape(-1)
+        pr[at] = pred
+        pz = np.broadcast_to(dslot.astype(np.int32)[:, None], (M * n, K)).copy().reshape(-1)
+        pz[at] = ps
+        out += [pr.reshape(*head, n, K), pz.reshape(*head, n, K)]
     return tuple(out)
+
+
+def _predecessors(flat: np.ndarray, cap: float) -> np.ndarray:
+    """P[t, l, j]: the agent before j on one shortest route l -> j within the cap (-9999: none), SciPy's
+    Dijkstra per step (zero-length edges kept as edges)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    M, n, _ = flat.shape
+    out = np.empty((M, n, n), dtype=np.int32)
+    off = ~np.eye(n, dtype=bool)
+    for s in range(M):
+        i, j = np.nonzero((flat[s] < BIG / 2) & off)
+        g = csr_matrix((np.where(flat[s][i, j] == 0.0, 1e-300, flat[s][i, j]), (i, j)), shape=(n, n))
+        _, P = dijkstra(g, directed=True, limit=cap * (1.0 + 1e-9) + 1e-290, return_predecessors=True)
+        out[s] = P
+    return out
 
 
 def np_ball_capacity(D0: np.ndarray, cap: float) -> int:
