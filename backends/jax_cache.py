@@ -8,6 +8,7 @@ controller) call :func:`jit_cached`.  A cache directory the user gave jax is lef
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -23,6 +24,17 @@ MIN_COMPILE_SECONDS = 0.05
 MAX_BYTES = 1 << 30
 
 _OURS: list[str | None] = [None]  # the directory strelc gave jax, if any
+
+
+def inline_dispatch() -> None:
+    """Run jax's CPU computations on the calling thread (``jax_cpu_enable_async_dispatch`` off), unless
+    the environment sets it: strelc's optimisers make many small calls (an SQP step is one gradient of a
+    few hundred operations), where handing each to XLA's dispatch thread and waiting for it costs more
+    than the computation (a reach-avoid gradient: 75 -> 29 us of CPU; `benchmarks/stl_benchmarks.py`).
+    jax reads the flag when it creates its CPU client, so this acts only before the first jax computation
+    of the process; numbers are the same either way."""
+    if "JAX_CPU_ENABLE_ASYNC_DISPATCH" not in os.environ:
+        jax.config.update("jax_cpu_enable_async_dispatch", False)
 
 
 def use_compile_cache() -> None:
@@ -53,6 +65,7 @@ def jit_cached(fn: Callable[..., Any], key: str | None) -> Callable[..., Any]:
     """``jax.jit(fn)`` whose traced program is kept in the cache under ``key`` (a
     :func:`strelc.cache.digest` of everything ``fn`` depends on) and the argument shapes, so a later
     process loads it instead of tracing again; ``key`` None or the cache off: a plain jit."""
+    inline_dispatch()
     use_compile_cache()
     jitted = jax.jit(fn)
     if key is None or cache.directory() is None:

@@ -178,3 +178,19 @@ def test_pso_sqp_leaves_a_satisfying_end_as_it_is(tmp_path: Path) -> None:
     b = solve(Problem.from_scenario(s), "pso+sqp", seed=1)
     assert a.satisfied and "repair" not in b.info
     np.testing.assert_array_equal(a.controls, b.controls)
+
+
+def test_the_cost_of_tanh_bounded_controls_is_of_what_the_agents_applied(tmp_path: Path) -> None:
+    """tanh bounds are not idempotent: a Result's controls are applied already, so its cost is 10 sum |u|^2 of
+    them (``Scenario.cost(applied=True)``), not of tanh squashed twice."""
+    (tmp_path / "reach.strel").write_text("signal x, y;\nspec arrive = F[2, 2] (x >= 1);\n")
+    f = tmp_path / "reach.toml"
+    f.write_text(CHEAP.replace('bounds = "none"', 'bounds = [-0.4, 0.4]\nbound_mode = "tanh"'))
+    s = load_scenario(f)
+    r = solve(Problem.from_scenario(s), "sqp", seed=0)
+    u = r.controls
+    assert np.all(np.abs(u) < 0.4) and np.abs(u).max() > 0.01
+    assert r.cost == pytest.approx(10.0 * float(np.sum(u**2)), rel=1e-12)
+    assert float(s.cost(u, applied=True)) == pytest.approx(r.cost, rel=1e-12)
+    squashed = 0.4 * np.tanh(u / 0.4)
+    assert float(s.cost(u)) == pytest.approx(10.0 * float(np.sum(squashed**2)), rel=1e-12) and float(s.cost(u)) < r.cost

@@ -198,23 +198,25 @@ class Scenario:
         return self.costs.control
 
     def cost(self, controls: Array, backend: Any = None, states: Array | None = None,
-             initial: Array | None = None) -> Array:
+             initial: Array | None = None, applied: bool = False) -> Array:
         """The ``[cost]`` of the admissible controls (*batch,): control, velocity, position and terminal
         terms (:mod:`strelc.agents.costs`), in the controls' array library unless ``backend`` is named (a
         torch tensor keeps its graph).  The state terms read ``states`` (*batch, H+1, nc, S) (a rollout's),
-        or roll the controlled agents out from the team's ``initial`` positions (N, 2)."""
+        or roll the controlled agents out from the team's ``initial`` positions (N, 2).  ``controls`` are
+        the optimiser's, put through the bounds here, or with ``applied=True`` what the agents applied
+        (a Result's): tanh bounds are not idempotent, so those must not be squashed twice."""
         from strelc.backends import backend_of, get_backend
 
         B = get_backend(backend or backend_of(controls))
         if isinstance(controls, list | tuple):
             controls = np.asarray(controls, dtype=np.float64)
-        u = self.dynamics.admissible(B, controls)
+        u = controls if applied else self.dynamics.admissible(B, controls)
         if states is None and self.costs.needs_states:
             if initial is None:
                 raise StrelError("this scenario's cost has state terms (velocity, position or terminal): pass the "
                                  "rollout's states= or the team's initial= positions")
             q0 = B.asarray(np.asarray(initial, dtype=np.float64), like=u)
-            states = self.dynamics.states(B, self.initial_state(B, q0), controls)
+            states = self.dynamics.states(B, self.initial_state(B, q0), controls, applied=applied)
         return self.costs(B, self.dynamics.model, u, states)
 
     def _where(self) -> str:

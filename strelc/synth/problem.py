@@ -52,6 +52,10 @@ class Objective:
             raise SynthError(f"unknown synthesis backend '{backend}' (expected one of: {', '.join(SYNTH_BACKENDS)})")
         self.scenario = scenario
         self.backend = backend
+        if backend == "jax":
+            from strelc.backends.jax_cache import inline_dispatch
+
+            inline_dispatch()  # before the monitor's first jax computation creates jax's CPU client
         self.monitor = scenario.monitor(backend)
         self.compile_seconds = 0.0
         self._compiled: set[tuple[str, int]] = set()

@@ -92,7 +92,7 @@ def evaluate(problem: Problem, x: np.ndarray, method: str, history: list[float],
     u = s.dynamics.admissible(_np(), problem.controls(x))
     trace = s.rollout(u, backend="numpy", initial=problem.initial)
     smooth, exact, verdict = team_values(s, trace)
-    cost = float(s.cost(u, states=trace.states))
+    cost = float(s.cost(u, states=trace.states, applied=True))  # u is admissible already
     worst = s.limits.violation(s.dynamics.model, trace.states) if s.limits else 0.0
     return Result(method=method, seed=problem.seed, controls=np.asarray(u), trace=trace, robustness=smooth,
                   exact_robustness=exact, satisfied=verdict, cost=cost, objective=smooth - cost, seconds=seconds,
