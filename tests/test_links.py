@@ -38,7 +38,8 @@ LINK_BOUNDS = [(Bound(0, 0.9), False), (Bound(0, 0.9, lo_open=True), False), (Bo
 
 def brute_link(r1: np.ndarray, r2: np.ndarray, w: np.ndarray, m: np.ndarray, bound: Bound, k: float) -> np.ndarray:
     """link(l) straight from its equation, one step: every route of at most N edges over the complete
-    graph (a cycle back to l included, for the bounds that refuse the empty route), -BIG for none."""
+    graph (a cycle back to l included, for the bounds that refuse the empty route), the upper end
+    soft (k (hi - d) in the min), -BIG for none."""
     n = len(r1)
     out = np.full(n, -BIG)
     for l in range(n):
@@ -52,9 +53,11 @@ def brute_link(r1: np.ndarray, r2: np.ndarray, w: np.ndarray, m: np.ndarray, bou
                 if len(set(tau[:-1])) < len(tau) - 1:
                     continue  # repeated interior node: never better than the shorter route
                 d = sum(w[a, b] for a, b in itertools.pairwise(tau))
-                if not bound.admits(d):
+                if not bound.admits_lower(d):
                     continue
-                v = min([r2[tau[-1]], *(r1[x] for x in tau[:-1]), *(k * m[a, b] for a, b in itertools.pairwise(tau))])
+                soft = [k * (bound.hi - d)] if bound.finite else []
+                v = min([r2[tau[-1]], *(r1[x] for x in tau[:-1]), *(k * m[a, b] for a, b in itertools.pairwise(tau)),
+                         *soft])
                 out[l] = max(out[l], v)
     return out
 
@@ -90,6 +93,11 @@ def test_link_term_worked_example() -> None:
     m = np.array([[0, 0.5, -0.3], [0.5, 0, 0.4], [-0.3, 0.4, 0]])
     got = definitions.link_definition(NP, r1, r2, w, m, Bound(0, 2), 2.0, False)
     np.testing.assert_allclose(got, [-0.6, -1.0, 1.0])  # c starts every route: rho1(c) = -1; r: the empty route
+    # a link that exists but is too long for the bound (2.2 > 2): graded by the soft end, 2 x (2 - 2.2)
+    w[0, 2] = w[2, 0] = 2.2
+    m[0, 2] = m[2, 0] = 0.5
+    got = definitions.link_definition(NP, r1, r2, w, m, Bound(0, 2), 2.0, False)
+    np.testing.assert_allclose(got, [-0.4, -1.0, 1.0])
 
 
 def link_cases() -> list[tuple[Bound, bool, Params, bool]]:

@@ -274,22 +274,26 @@ def link_definition(B: Any, r1: Array, r2: Array, lengths: Array, margin: Array,
                     hops: bool) -> Array:
     """The link term of the counting reach (beyond the paper; docs/semantics.md, "Link margins"),
     (..., N), batch-first: the best route over *every* pair of agents, a pair scoring k_link x its
-    signed margin (> 0 on the step's edges, < 0 on a missing link, graded by its rule), lengths in
-    the bound:
+    signed margin (> 0 on the step's edges, < 0 on a missing link, graded by its rule), and the
+    bound's upper end scoring k_link x (hi - length) (soft: a route a little too long is graded too):
 
-        link(l) = max_{tau from l, d_tau[i] in bound} min( rho2(tau[i]), min_{j<i} rho1(tau[j]),
-                                                           min_{j<i} k_link m(tau[j], tau[j+1]) )
+        link(l) = max_{tau from l, d_tau[i] admitted by the lower end}
+                  min( rho2(tau[i]), min_{j<i} rho1(tau[j]), min_{j<i} k_link m(tau[j], tau[j+1]),
+                       k_link (hi - d_tau[i]) )
 
+    (no length term when hi = inf; the empty route, value rho2(l), where the bound admits 0).
     ``r1`` (..., N) rho1 (+BIG for somewhere), ``r2`` rho2, ``lengths`` (..., N, N) the edge weight
-    of every pair (ones for ``hops``), ``margin`` (..., N, N).  -BIG where no route is admissible.
+    of every pair (ones for ``hops``), ``margin`` (..., N, N).  -BIG where no route is admitted.
 
     One sweep over the items (agents, by rho1; pairs, by k_link m) in decreasing value: after the
     items of value >= v, D holds the shortest non-empty route using only those pairs and, as
-    interior, only those agents, so a pair (l, l') first admissible at value v has best bottleneck
-    min(rho1(l), v) (the node-only form is the reach's sorted sweep).  An agent enters as a
-    Floyd-Warshall pivot; a pair (a, b) by D = min(D, to_a + w(a, b) + from_b), to_a the routes
-    ending at a (empty when l = a; else a must be an admitted interior agent), from_b likewise.
-    O(N^2) items of O(N^2) work per step: meant for small teams (the case study's 7 agents).
+    interior, only those agents, and the best route whose items are all >= v is that shortest one,
+    so link is the max over the sweep of min(rho1(l), v, k_link (hi - D), rho2(l')) (the node-only
+    form is the reach's sorted sweep).  An agent enters as a Floyd-Warshall pivot; a pair (a, b) by
+    D = min(D, to_a + w(a, b) + from_b), to_a the routes ending at a (empty when l = a; else a must
+    be an admitted interior agent), from_b likewise.  The lengths carry their gradient through the
+    min-plus sums (to the edges of the shortest route).  O(N^2) items of O(N^2) work per step: meant
+    for small teams (the case study's 7 agents).
     """
     if bound.needs_walks(hops):
         raise UnsupportedError("error: k_link supports reach with a lower distance bound of 0 only")
@@ -298,7 +302,7 @@ def link_definition(B: Any, r1: Array, r2: Array, lengths: Array, margin: Array,
     eye = B.eye(n, like=margin)
     big = margin * 0.0 + BIG
     pair_v = B.where(eye, -big, margin * k_link)  # no self pairs
-    w = B.where(eye, big, B.stop_gradient(lengths))  # lengths only decide admissibility
+    w = B.where(eye, big, lengths)
     head = shape[:-2]
     items = B.concat([r1, B.reshape(pair_v, (*head, n * n))], -1)
     order = B.argsort(B.stop_gradient(items), -1, descending=True)
@@ -312,6 +316,12 @@ def link_definition(B: Any, r1: Array, r2: Array, lengths: Array, margin: Array,
 
     def row(D: Array, j: Array) -> Array:  # D[..., j, :], (..., N)
         return B.take_along_axis(D, B.broadcast_to(j[..., None, None], (*head, 1, n)), -2)[..., 0, :]
+
+    def score(D: Array, v: Array) -> Array:  # min(rho1(l), v, k_link (hi - D)) where admitted, else -BIG
+        gain = B.minimum(r1[..., :, None], v[..., None, None] + D * 0.0)
+        if bound.finite:
+            gain = B.minimum(gain, (float(bound.hi) - B.minimum(D, D * 0.0 + HALF)) * k_link)
+        return B.where(B.logical_and(D < HALF, bound.admits_lower(D)), gain, D * 0.0 - BIG)
 
     def body(m: Any, carry: tuple[Array, Array, Array]) -> tuple[Array, Array, Array]:
         D, S, Bt = carry
@@ -329,14 +339,12 @@ def link_definition(B: Any, r1: Array, r2: Array, lengths: Array, margin: Array,
         De = B.minimum(D, to_a[..., :, None] + wab[..., None] + from_b[..., None, :])
         D = B.where(node[..., None, None], Dk, De)
         S = B.where(B.logical_and(node[..., None], ar == k[..., None]), zero_node + 1.0, S)
-        gain = B.minimum(r1[..., :, None], v[..., None, None] + D * 0.0)
-        return D, S, B.maximum(Bt, B.where(bound.admits(D), gain, D * 0.0 - BIG))
+        return D, S, B.maximum(Bt, score(D, v))
 
     _, _, Bt = B.loop(n + n * n, body, (big, zero_node, big * 0.0 - BIG))
-    if bound.zero_ok:
-        Bt = B.where(eye, big, Bt)
     mask = Bt > -HALF
-    return B.max(B.where(mask, B.minimum(Bt, r2[..., None, :]), big * 0.0 - BIG), -1)
+    link = B.max(B.where(mask, B.minimum(Bt, r2[..., None, :]), big * 0.0 - BIG), -1)
+    return B.maximum(link, r2) if bound.zero_ok else link  # the empty route
 
 
 def lifted(B: Any, value: Array, link: Array | None) -> Array:
