@@ -97,6 +97,7 @@ PHASE_NAMES = ("import", "load", "objective", "compile", "solve")
 
 PROGRAM = """
 import os, sys, time, tomllib
+from pathlib import Path
 os.environ["STRELC_NO_CACHE"] = "1"
 import jax, jax.extend, numpy as np
 from strelc.agents import load_scenario
@@ -111,7 +112,7 @@ elif name == "drones3":
     s = load_scenario(drones)
 elif name.startswith("H"):
     s = scenario_from_dict(fine(tomllib.loads(open(case).read()), int(name[1:]), spec), case,
-                           base=os.path.dirname(case))
+                           base=Path(case).parent)
 else:
     s = Ring(int(name[4:]), RING_TEAMS[int(name[4:])]).scenario(spec)
 p = Problem.from_scenario(s)
@@ -167,7 +168,7 @@ def _synth(scenario: Path, cache_dir: Path, out: Path, no_cache: bool, root: Pat
            "--seed", "1", "--quiet", "--no-plot", "--out", str(out), *(["--no-cache"] if no_cache else [])]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    subprocess.run(cmd, env=_env(cache_dir, root), check=True, capture_output=True, text=True)
+    subprocess.run(cmd, env=_env(cache_dir, root), check=True, capture_output=True, text=True, cwd=root)
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
@@ -176,7 +177,7 @@ def _synth(scenario: Path, cache_dir: Path, out: Path, no_cache: bool, root: Pat
 
 
 def _phases(scenario: Path, cache_dir: Path, root: Path = ROOT) -> dict[str, float]:
-    r = subprocess.run([sys.executable, "-c", PHASES, str(scenario)], env=_env(cache_dir, root), check=True,
+    r = subprocess.run([sys.executable, "-c", PHASES, str(scenario)], env=_env(cache_dir, root), check=True, cwd=root,
                        capture_output=True, text=True)
     return dict(zip(PHASE_NAMES, map(float, r.stdout.split()), strict=True))
 
@@ -185,7 +186,7 @@ def _program(name: str, drones: Path, root: Path) -> dict[str, float]:
     """The traced objective of scenario ``name`` with checkout ``root``: size and compile seconds."""
     args = [str(root / "examples/manet/scenario.toml"), str(drones), str(root / "examples/ring/scaled.strel")]
     r = subprocess.run([sys.executable, "-c", PROGRAM, name, *args], env=_env(Path(os.devnull), root), check=True,
-                       capture_output=True, text=True)
+                       cwd=root, capture_output=True, text=True)
     return dict(ast.literal_eval(r.stdout.strip().splitlines()[-1]))
 
 

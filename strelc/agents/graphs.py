@@ -209,14 +209,15 @@ def voronoi_bisector(B: Any, p: Array, margin: bool = False) -> Array:
     eye = eye_like(B, n, p)
     other = B.logical_not(B.logical_or(eye[:, None, :], eye[None]))[..., None]  # k != i, k != j
     other = B.broadcast_to(other, B.shape(a))
-    inf = B.full_like(a, float("inf"))
-    one = B.full_like(a, 1.0)
     up = B.logical_and(other, a > eps)
     down = B.logical_and(other, a < -eps)
-    flat = B.logical_and(other, B.logical_not(B.logical_or(up, down)))
-    ratio = b / B.where(B.logical_or(up, down), a, one)
-    hi = B.min(B.where(up, ratio, inf), axis=2)  # (i, j, M)
-    lo = B.max(B.where(down, ratio, -inf), axis=2)
+    steep = B.logical_or(up, down)
+    flat = B.logical_and(other, B.logical_not(steep))
+    # Selections by adding 0 or inf, not B.where: a where on these unpredictable masks costs a CPU
+    # (NumPy, torch) about 8x an add, and this is the largest array of a rollout; x + 0.0 is x.
+    ratio = b / (a + B.asarray(B.logical_not(steep), like=a))  # b / a where steep, finite elsewhere
+    hi = B.min(ratio + _zero_or_inf(B, up, a), axis=2)  # (i, j, M)
+    lo = B.max(ratio - _zero_or_inf(B, down, a), axis=2)
     blocked = B.any(B.logical_and(flat, b <= eps), axis=2)
     d2 = (dx * dx + dy * dy)[:, :, 0]
     apart = d2 > 0
@@ -232,6 +233,12 @@ def voronoi_bisector(B: Any, p: Array, margin: bool = False) -> Array:
     adj = B.logical_and(adj, B.swapaxes(adj, 0, 1))
     adj = B.reshape(B.transpose(adj, (2, 0, 1)), (*shape[:-2], n, n))
     return _no_self(B, adj)
+
+
+def _zero_or_inf(B: Any, mask: Array, like: Array) -> Array:
+    """0.0 where ``mask`` holds, +inf elsewhere (1 / 1 - 1 and 1 / 0 - 1: no branch per element)."""
+    with np.errstate(divide="ignore"):
+        return 1.0 / B.asarray(mask, like=like) - 1.0
 
 
 def _steps(fn: Callable[[np.ndarray], np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:

@@ -80,6 +80,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     from strelc.diagnostics import StrelError
+    from strelc.memory import keep_freed_memory
+
+    keep_freed_memory()
 
     parser = build_parser(_command(argv))
     try:

@@ -50,6 +50,9 @@ class Objective:
     def __init__(self, scenario: Scenario, backend: str) -> None:
         if backend not in SYNTH_BACKENDS:
             raise SynthError(f"unknown synthesis backend '{backend}' (expected one of: {', '.join(SYNTH_BACKENDS)})")
+        from strelc.memory import keep_freed_memory
+
+        keep_freed_memory()  # the batched calls' temporaries stay in the process (torch: half its CPU time)
         self.scenario = scenario
         self.backend = backend
         if backend == "jax":

@@ -1,0 +1,39 @@
+"""Keep freed memory in the process instead of handing it back to the system at every free.
+
+glibc's malloc serves blocks above its mmap threshold (128 kB, adapting upwards) from fresh pages and
+trims the heap once more than twice that is free at its top: a batched objective on an eager backend
+(torch, NumPy), whose temporaries are a few MB each and freed at every call, then takes every page of
+them back from the kernel at the next call, zeroed.  On the case study's 64-particle torch objective
+that was 9,900 page faults and more system time than arithmetic per call (48 -> 22 ms CPU, loaded
+machine; ``python benchmarks/synth_backends.py``).  Raising both thresholds keeps those pages: the
+process holds its peak heap (blocks over 32 MB still go back at once).  Process-wide, so it is done
+by the compute entry points (the command line, a synthesis objective), never at import.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import platform
+import sys
+
+MMAP_THRESHOLD = 32 << 20  # glibc's largest (64-bit): blocks up to this come from the heap
+TRIM_THRESHOLD = 512 << 20  # free memory kept at the heap's top before it is given back
+
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # mallopt's parameter numbers (malloc.h)
+_done: list[bool] = []
+
+
+def keep_freed_memory() -> bool:
+    """Raise glibc's mmap and trim thresholds once per process; False where there is no glibc malloc."""
+    if _done:
+        return _done[0]
+    ok = False
+    if sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc":
+        try:
+            libc = ctypes.CDLL(None)
+            ok = bool(libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(
+                libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+        except (OSError, AttributeError):
+            ok = False
+    _done.append(ok)
+    return ok
