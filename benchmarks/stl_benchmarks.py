@@ -3,6 +3,7 @@
     python benchmarks/stl_benchmarks.py                     # 5 optimiser seeds per strelc method
     python benchmarks/stl_benchmarks.py --seeds 2 --no-peers
     python benchmarks/stl_benchmarks.py --min-robustness 0.05   # every problem with [synth] min_robustness
+    python benchmarks/stl_benchmarks.py --variants 3 --seeds 3 --methods pso+sqp,sqp,scp --no-peers
 
 The problems are the scenario files of examples/stl/ (reach-avoid, either-or, narrow passage,
 multi-target: one 2-D double integrator, dt = 1, unbounded controls, stlpy's examples' running
@@ -21,6 +22,11 @@ so the robustness stlpy reports never scores the final state; it is shown beside
 * baseline: the straight line towards the first goal region the spec states (``--start
   heading``'s controls), not optimised.
 
+``--variants K``: instances of the same families not tuned on: for k = 1..K every rectangle of a
+problem's spec is shifted by U(-0.5, 0.5) per axis and the start by U(-0.3, 0.3) (NumPy seed
+1000 k + the length of the problem's name), written to a temporary directory; strelc's methods
+only (an instance may be infeasible: compare the methods on it, not with 100%).
+
 stlpy's solver starts from ``np.random.seed(0)`` controls inside ``Solve``, so it has one run per
 problem.  Without stlpy (``pip install 'strelc[peers]'``) its rows are skipped with a note.
 Writes benchmarks/results/stl_benchmarks.json.
@@ -33,8 +39,10 @@ import dataclasses
 import json
 import os
 import platform
+import re
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -68,6 +76,30 @@ def stlpy_problem(name: str) -> tuple[Any, Any, np.ndarray, int, np.ndarray, np.
         b, x0, R = RandomMultitarget(1, 5, 2, 25, seed=0), (5.0, 2.0), 1e-3 * np.eye(2)
         q = 1e-2 * q
     return b.GetSpecification(), b.GetSystem(), np.array([*x0, 0.0, 0.0]), b.T, q, R
+
+
+RECT = re.compile(r"inside\(([-\d.]+), ([-\d.]+), ([-\d.]+), ([-\d.]+)\)")
+
+
+def variant(name: str, k: int, where: Path) -> Path:
+    """Instance k of a problem's family (see the module doc): its scenario file, written under ``where``."""
+    rng = np.random.default_rng(1000 * k + len(name))
+
+    def shift(m: re.Match[str]) -> str:
+        a, b, c, d = map(float, m.groups())
+        dx, dy = rng.uniform(-0.5, 0.5, 2)
+        return f"inside({a + dx:.3f}, {b + dx:.3f}, {c + dy:.3f}, {d + dy:.3f})"
+
+    spec = RECT.sub(shift, (ROOT / "examples" / "stl" / f"{name}.strel").read_text())
+    toml = (ROOT / "examples" / "stl" / f"{name}.toml").read_text()
+    m = re.search(r"positions = \[\[([-\d.]+), ([-\d.]+)\]\]", toml)
+    assert m is not None
+    x, y = float(m.group(1)) + rng.uniform(-0.3, 0.3), float(m.group(2)) + rng.uniform(-0.3, 0.3)
+    toml = toml.replace(m.group(0), f"positions = [[{x:.3f}, {y:.3f}]]")
+    toml = toml.replace(f'file = "{name}.strel"', f'file = "{name}_v{k}.strel"')
+    (where / f"{name}_v{k}.strel").write_text(spec)
+    (where / f"{name}_v{k}.toml").write_text(toml)
+    return where / f"{name}_v{k}.toml"
 
 
 def score(scenario: Any, controls: np.ndarray) -> tuple[float, bool]:
@@ -114,8 +146,12 @@ def main() -> int:
     ap.add_argument("--no-peers", action="store_true", help="skip stlpy's solver")
     ap.add_argument("--min-robustness", type=float, default=None,
                     help="solve every problem with [synth] min_robustness = this (strelc's methods only)")
+    ap.add_argument("--variants", type=int, default=0,
+                    help="instead of the problems, K shifted instances of each (strelc's methods only)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/stl_benchmarks.json"))
     args = ap.parse_args()
+    if args.variants:
+        return variants(args)
     peers = not args.no_peers
     if peers:
         try:
@@ -151,6 +187,35 @@ def main() -> int:
     print()
     _table(results)
     out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"command": " ".join(["python", "benchmarks/stl_benchmarks.py", *sys.argv[1:]]),
+            "machine": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()}
+    out.write_text(json.dumps({"meta": meta, "results": results}, indent=2, default=float) + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
+def variants(args: argparse.Namespace) -> int:
+    """``--variants K``: each method on K shifted instances of each problem (see the module doc)."""
+    results: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.only.split(","):
+            for k in range(1, args.variants + 1):
+                s = load_scenario(variant(name, k, Path(tmp)))
+                for m in args.methods.split(","):
+                    row = run_strelc(f"{name} v{k}", s, m, args.seeds)
+                    results.append(row)
+                    _print(row)
+    print()
+    print("| instance | " + " | ".join(args.methods.split(",")) + " |")
+    print("|---|" + "---|" * len(args.methods.split(",")))
+    for name in dict.fromkeys(r["benchmark"] for r in results):
+        rows = [r for r in results if r["benchmark"] == name]
+        print(f"| {name} | " + " | ".join(f"{r['success']}/{r['runs']}" for r in rows) + " |")
+    total = {m: sum(r["success"] for r in results if r["solver"] == f"strelc {m}") for m in args.methods.split(",")}
+    runs = {m: sum(r["runs"] for r in results if r["solver"] == f"strelc {m}") for m in args.methods.split(",")}
+    print("| all | " + " | ".join(f"{total[m]}/{runs[m]}" for m in total) + " |")
+    out = Path(args.out).with_name(Path(args.out).stem + "_variants.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"command": " ".join(["python", "benchmarks/stl_benchmarks.py", *sys.argv[1:]]),
             "machine": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()}
