@@ -308,3 +308,36 @@ def test_summary_is_strict_json_with_infinities() -> None:
     back = json.loads(text)
     assert back["exact_robustness"] == "-Infinity" and float(back["exact_robustness"]) == float("-inf")
     assert back["history"] == ["-Infinity", 0.2] and back["cpu_seconds"] == 0.9 and back["smooth_success"] is True
+
+
+def test_scp_solves_again_cold_a_warm_step_outside_the_trust_region() -> None:
+    """A warm-started re-solve that hands back a step of twice the radius (what OSQP through cvxpy was seen to
+    do) is solved again cold: every step SCP takes keeps to its radius, and the optimum is the same."""
+    opt = SCP(iterations=200)
+    p = quadratic()
+    opt.prepare(p)
+    qp, d, r_par = opt._subproblem(p)[0], opt._subproblem(p)[1], opt._subproblem(p)[4]
+    real = qp.solve
+    calls = {"warm": 0, "cold": 0}
+    radii: list[float] = []
+
+    def flaky(*args, warm_start=False, **kw):  # type: ignore[no-untyped-def]
+        out = real(*args, warm_start=warm_start, **kw)
+        calls["warm" if warm_start else "cold"] += 1
+        if warm_start:
+            d.value = np.full(len(d.value), 2.0 * r_par.value)  # a step of the previous radius: outside this one
+        return out
+
+    qp.solve = flaky
+    before = opt._solve
+
+    def record(problem, x, g, radius, hess, cold):  # type: ignore[no-untyped-def]
+        step, status = before(problem, x, g, radius, hess, cold)
+        assert step is not None and np.max(np.abs(step)) <= radius * (1 + 1e-6) + 1e-9
+        radii.append(radius)
+        return step, status
+
+    opt._solve = record  # type: ignore[method-assign]
+    r = opt.minimize(p)
+    assert calls["warm"] > 0 and calls["cold"] >= calls["warm"] and len(radii) > 1
+    np.testing.assert_allclose(r.x, OPTIMUM, atol=1e-4)
