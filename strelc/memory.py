@@ -1,4 +1,5 @@
-"""Keep freed memory in the process instead of handing it back to the system at every free.
+"""Keep freed memory in the process instead of handing it back to the system at every free, and
+collect reference cycles less often while a command runs.
 
 glibc's malloc serves blocks above its mmap threshold (128 kB, adapting upwards) from fresh pages and
 trims the heap once more than twice that is free at its top: a batched objective on an eager backend
@@ -8,11 +9,16 @@ that was 9,900 page faults and more system time than arithmetic per call (48 -> 
 machine; ``python benchmarks/synth_backends.py``).  Raising both thresholds keeps those pages: the
 process holds its peak heap (blocks over 32 MB still go back at once).  Process-wide, so it is done
 by the compute entry points (the command line, a synthesis objective), never at import.
+
+Python's cycle collector, at its default thresholds (700, 10, 10), ran 440 collections in a warm
+``strelc synth`` (most of them while jax and SciPy import: 0.26 of its 2.5 CPU s); the command
+line raises the first threshold to 10,000 (30 collections, 0.10 s; the same peak memory).
 """
 
 from __future__ import annotations
 
 import ctypes
+import gc
 import platform
 import sys
 
@@ -37,3 +43,13 @@ def keep_freed_memory() -> bool:
             ok = False
     _done.append(ok)
     return ok
+
+
+DEFAULT_GC = (700, 10, 10)  # CPython's
+COMMAND_GC = (10_000, 10, 10)
+
+
+def fewer_collections() -> None:
+    """The command line's cycle-collector thresholds (:data:`COMMAND_GC`), unless someone set their own."""
+    if gc.get_threshold() == DEFAULT_GC:
+        gc.set_threshold(*COMMAND_GC)

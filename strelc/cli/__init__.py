@@ -80,9 +80,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     from strelc.diagnostics import StrelError
-    from strelc.memory import keep_freed_memory
+    from strelc.memory import fewer_collections, keep_freed_memory
 
     keep_freed_memory()
+    fewer_collections()
 
     parser = build_parser(_command(argv))
     try:
