@@ -20,6 +20,7 @@ Prints a table, the fitted growth exponent of each row (time ~ agents^k over the
 writes benchmarks/results/scale.json and the log-log plot docs/img/scale.png.
 
     python benchmarks/scale.py [--quick] [--budget 30] [--total 1200] [--sizes 10,100] [--backends numpy,jax]
+        [--ops reach,case] [--out FILE.json] [--plot FILE.png | --plot ""]
 """
 
 from __future__ import annotations
@@ -84,7 +85,9 @@ def proximity_trace(n: int, steps: int = STEPS, seed: int = 0) -> Trace:
     for k in range(1, steps):
         step = np.abs(q[k - 1] + rng.normal(scale=0.05, size=(n, 2)))
         q[k] = side - np.abs(side - step)
-    dist = np.linalg.norm(q[:, :, None, :] - q[:, None, :, :], axis=-1)
+    dist = np.empty((steps, n, n))
+    for k in range(steps):  # one step at a time: no (T, N, N, 2) difference array (1.6 GB at 1000 agents)
+        dist[k] = np.linalg.norm(q[k, :, None, :] - q[k, None, :, :], axis=-1)
     eye = np.eye(n, dtype=bool)
     adj = (dist < 1.0) & ~eye
     nearest = np.where(eye, np.inf, dist).min(-1)
@@ -198,9 +201,9 @@ def moonlight_cell(op: str, n: int, steps: int, warm: bool, repeat: int, spend: 
 
 
 def child_cell(backend: str, mode: str, op: str, n: int, steps: int, warm: bool, repeat: int,
-               spend: float) -> tuple[float, float]:
+               spend: float) -> tuple[float, float, float]:
     """:func:`measure` of one torch or jax cell in a child process: (CPU seconds, peak resident MB of
-    the child, the trace's arrays included)."""
+    the child, the trace's arrays included; its peak once the trace was built, before the monitor)."""
     cmd = [sys.executable, __file__, "--cell", backend, mode, op, str(n), str(steps), str(int(warm)), str(repeat),
            str(spend)]
     run = subprocess.run(cmd, capture_output=True, text=True)
@@ -208,7 +211,7 @@ def child_cell(backend: str, mode: str, op: str, n: int, steps: int, warm: bool,
         tail = (run.stderr.strip().splitlines() or ["?"])[-1]
         raise MemoryError(tail) if "MemoryError" in run.stderr or run.returncode in (-9, 137) else RuntimeError(tail)
     out = json.loads(run.stdout.strip().splitlines()[-1])
-    return float(out["s"]), float(out["peak_mb"])
+    return float(out["s"]), float(out["peak_mb"]), float(out["trace_mb"])
 
 
 def peak_mb() -> float:
@@ -303,8 +306,9 @@ def main() -> int:
     if len(sys.argv) > 1 and sys.argv[1] == "--cell":  # the child of child_cell
         backend, mode, op, n, steps, warm, repeat, spend = sys.argv[2:]
         tr = proximity_trace(int(n), int(steps))
+        before = peak_mb()
         t = measure(runner(backend, mode, op, tr), warm == "1", int(repeat), float(spend))
-        print(json.dumps({"s": t, "peak_mb": peak_mb()}))
+        print(json.dumps({"s": t, "peak_mb": peak_mb(), "trace_mb": before}))
         return 0
     if len(sys.argv) > 1 and sys.argv[1] == "--moonlight-cell":  # the child of moonlight_cell
         op, n, steps, warm, repeat, spend = sys.argv[2:]
@@ -318,8 +322,9 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--sizes", type=lambda t: [int(x) for x in t.split(",")], help="agents, e.g. 10,100")
     ap.add_argument("--backends", default="numpy,torch,jax,moonlight", help="which of numpy,torch,jax,moonlight")
+    ap.add_argument("--ops", help=f"which of {','.join(OPS)},case (the case-study spec); all by default")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "scale.json"))
-    ap.add_argument("--plot", default=str(ROOT / "docs" / "img" / "scale.png"))
+    ap.add_argument("--plot", default=str(ROOT / "docs" / "img" / "scale.png"), help="'' for none")
     args = ap.parse_args()
     sizes, steps = ([10, 30], 20) if args.quick else ([10, 100, 300, 1000], STEPS)
     sizes = args.sizes or sizes
@@ -338,11 +343,13 @@ def main() -> int:
         elif b in wanted:
             print(f"{b} not installed: its rows are skipped")
     ops = [*OPS, CASE_STUDY]
+    if args.ops:
+        ops = [CASE_STUDY if o == "case" else o for o in args.ops.split(",")]
     rows: dict[str, dict[str, Any]] = {}
     for op in ops:
         for b, mode in columns + ([("moonlight", "value")] if have_ml and op in MOONLIGHT else []):
             rows[f"{op}|{b}|{mode}"] = {"op": op, "backend": b, "mode": mode, "points": [], "cells": {},
-                                        "peak_mb": {}}
+                                        "peak_mb": {}, "trace_mb": {}}
     start = time.perf_counter()
     info: dict[int, dict[str, float]] = {}
     for n in sizes:
@@ -368,8 +375,8 @@ def main() -> int:
                     if r["backend"] == "moonlight":
                         t = moonlight_cell(r["op"], n, steps, warm, repeat, min(2.0, budget / 3))
                     elif r["backend"] in ("torch", "jax") and n >= ISOLATE_N:
-                        t, r["peak_mb"][n] = child_cell(r["backend"], r["mode"], r["op"], n, steps, warm, repeat,
-                                                        min(2.0, budget / 3))
+                        t, r["peak_mb"][n], r["trace_mb"][n] = child_cell(
+                            r["backend"], r["mode"], r["op"], n, steps, warm, repeat, min(2.0, budget / 3))
                     else:
                         t = measure(runner(r["backend"], r["mode"], r["op"], tr), warm, repeat, min(2.0, budget / 3))
                 except MemoryError:
@@ -382,7 +389,7 @@ def main() -> int:
                 cell[n] = t
             shown = cell[n] if isinstance(cell[n], str) else f"{cell[n]:.4g} s"
             if n in r["peak_mb"]:
-                shown += f", peak {r['peak_mb'][n] / 1024:.2f} GB"
+                shown += f", peak {r['peak_mb'][n] / 1024:.2f} GB (trace {r['trace_mb'][n] / 1024:.2f})"
             print(f"   {r['op']:<16} {r['backend']:<9} {r['mode']:<10} {shown}", flush=True)
         del tr
     width = max(len(k) for k in ("operator", *ops))
@@ -404,7 +411,8 @@ def main() -> int:
                 print(f"  {r['op']} {r['backend']} {r['mode']} at {n}: {v}")
     for r in rows.values():
         for n, mb in r["peak_mb"].items():
-            print(f"  {r['op']} {r['backend']} {r['mode']} at {n}: peak resident {mb / 1024:.2f} GB")
+            print(f"  {r['op']} {r['backend']} {r['mode']} at {n}: peak resident {mb / 1024:.2f} GB "
+                  f"(after building the trace: {r['trace_mb'][n] / 1024:.2f} GB)")
     jrow = rows.get("reach|jax|value+grad")
     if jrow is not None and not args.quick and 1000 in sizes:
         t, mb = jrow["cells"].get(1000), jrow["peak_mb"].get(1000)
@@ -423,10 +431,11 @@ def main() -> int:
                                "python": platform.python_version(), "numpy": np.__version__, "steps": steps,
                                "sizes": sizes, "graphs": info, "budget_s": budget,
                                "rows": [{**r, "cells": {str(k): v for k, v in r["cells"].items()},
-                                         "peak_mb": {str(k): v for k, v in r["peak_mb"].items()}}
+                                         "peak_mb": {str(k): v for k, v in r["peak_mb"].items()},
+                                         "trace_mb": {str(k): v for k, v in r["trace_mb"].items()}}
                                         for r in rows.values()]}, indent=2) + "\n")
     print(f"wrote {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}")
-    if not args.quick:
+    if not args.quick and args.plot:
         plot(rows, sizes, Path(args.plot))
         print(f"wrote {args.plot}")
     return 0

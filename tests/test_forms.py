@@ -281,7 +281,8 @@ def test_every_form_follows_the_definitions_empty_set_value(backend: str, monkey
     d = definitions.reach_definition(get_backend("numpy"), r1, r2, adj, dist, Bound(0, 0.45, lo_open=True), Params())
     assert (d[..., 0] == -7.25).all()
     # closure: somewhere (rho1 None); ball: a capacity or 200 agents (test_reach_ball_form_equals_the_definition)
-    expected = {f.name for f in REACH_FORMS + ESCAPE_FORMS} - {"closure", "ball"}
+    # witness: 200 agents (test_escape_witness_form_equals_the_definition)
+    expected = {f.name for f in REACH_FORMS + ESCAPE_FORMS} - {"closure", "ball", "witness"}
     if backend != "numpy":
         expected -= {"np_ball", "np_capped", "np_chain", "np_chain_ball", "np_spanning", "sorted_np_blocks"}
     if backend == "jax":
@@ -381,3 +382,38 @@ def test_reach_ball_capacity_too_small_is_an_error(backend: str) -> None:
         v = reach(B, to(B, backend, r1), to(B, backend, r2), to(B, backend, adj), to(B, backend, dist),
                   Bound(0, 0.45), p, force_form="ball")
         B.to_numpy(v)
+
+
+@pytest.mark.parametrize("backend", [b for b in BACKENDS if b != "numpy"])
+def test_escape_witness_form_equals_the_definition(backend: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The witness form of escape (exact, no upper end; its 200-agent threshold lowered to these
+    teams): values equal the definition on undirected graphs (the chain) and directed ones (the
+    dense host fallback), and on torch the exact gradient too (rho's, all to the witness; the data
+    have no ties).  jax: one jitted call per graph kind (compile time)."""
+    from strelc.lower import spatial
+
+    monkeypatch.setattr(spatial, "BALL_MIN_N", 0)
+    B = get_backend(backend)
+    form = next(f for f in ESCAPE_FORMS if f.name == "witness")
+    bounds = [(b, hops) for b, hops in ESCAPE_BOUNDS if not b.finite]
+    ran = 0
+    for n in (9, 20):
+        for k, (b, hops) in enumerate(bounds):
+            for directed in (False, True):
+                if backend == "jax" and (n, k) != (20, 0):
+                    continue
+                rho, _, adj, dist = graph(n, 300 + k, False)
+                if directed:
+                    adj = adj & (np.random.default_rng(k).random(adj.shape) < 0.7)
+                w = None if hops else dist
+                assert form.applies(EscapeProblem(n, b, Params(), backend != "jax", None), B)
+
+                def run(B: Any, rho: Any, adj: Any, *w: Any) -> Any:
+                    return escape(B, rho, adj, w[0] if w else None, b, Params(), force_form="witness")
+
+                def define(B: Any, rho: Any, adj: Any, *w: Any) -> Any:
+                    return definitions.escape_definition(B, rho, adj, w[0] if w else None, b, Params())
+
+                check(backend, run, define, [rho, adj] + ([] if w is None else [w]), backend == "torch")
+                ran += 1
+    assert ran == (2 if backend == "jax" else 4 * len(bounds))

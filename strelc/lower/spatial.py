@@ -67,6 +67,7 @@ from strelc.lower.spatial_sparse import (
     np_sweep_blocks,
     np_symmetric,
     np_widest,
+    np_widest_witness,
 )
 
 Array = Any
@@ -555,11 +556,45 @@ def _escape_chain(ball: bool) -> Any:
         c = np_chain(a.r, a.adjacency)
         zero = bool(bound.admits_lower(0.0))
         near = np.zeros(0, dtype=np.intp) if zero else _near_pairs(a.D0, bound, ball)
-        value, ok = np_escape_far(c, near, zero)
+        value, ok, _ = np_escape_far(c, near, zero)
         return Parts(value.reshape(*c.head, p.n), ok.reshape(*c.head, p.n))
 
     run.__name__ = f"_escape_chain{'_ball' if ball else ''}"
     return run
+
+
+def _escape_witness(B: Any, a: EscapeArgs, p: EscapeProblem) -> Parts:
+    """Exact, no upper end, any backend: escape(l) = rho(w(l)) for the witness w(l), the node whose
+    value the best admissible target's widest path has (integer structure, found on the host by
+    :func:`_witness_host`: the spanning-forest chain and its scan, as ``np_chain_ball``); the value
+    is one gather of rho, so the gradient flows to that node.  (N,)-sized results per step: no
+    (N, N) array on the device."""
+    fn = functools.partial(_witness_host, bound=p.bound)
+    shape = B.shape(a.r)
+    (wit,) = B.host(fn, B.stop_gradient(a.r), a.adjacency, B.stop_gradient(a.D0), shapes=((shape, np.int32),))
+    some = wit >= 0
+    return Parts(B.take_along_axis(a.r, B.where(some, wit, wit * 0), -1), some)
+
+
+def _witness_host(r: np.ndarray, adjacency: np.ndarray, D0: np.ndarray, bound: Bound) -> tuple[np.ndarray]:
+    """The witness of :func:`_escape_witness` per (..., l), -1 where no target is admissible: on an
+    undirected graph from the chain (:func:`np_escape_far`), else from the dense widest paths with
+    witnesses (:func:`np_widest_witness`, N^3 per step) and d_S (:func:`np_shortest`)."""
+    n = r.shape[-1]
+    head = r.shape[:-1]
+    adjacency = np.asarray(adjacency, dtype=bool)
+    D0 = np.broadcast_to(np.asarray(D0, dtype=np.float64), (*head, n, n))
+    if np_symmetric(adjacency):
+        zero = bool(bound.admits_lower(0.0))
+        near = np.zeros(0, dtype=np.intp) if zero else _near_pairs(D0, bound, True)
+        _, ok, wit = np_escape_far(np_chain(np.asarray(r, dtype=np.float64), adjacency), near, zero)
+    else:
+        W, Wn = np_widest_witness(np.asarray(r, dtype=np.float64), adjacency)
+        mask = bound.admits(np_shortest(D0))
+        best = np.argmax(np.where(mask, W, -np.inf), -1)[..., None]
+        ok = mask.any(-1)
+        wit = np.take_along_axis(Wn, best, -1)[..., 0]
+    return (np.where(ok.reshape(*head, n), wit.reshape(*head, n), -1).astype(np.int32),)
 
 
 def _near_pairs(D0: Array, bound: Bound, on_ball: bool) -> Array:
@@ -632,6 +667,8 @@ ESCAPE_FORMS: tuple[Form, ...] = (
     Form("np_chain_ball", _chain_ok, _escape_chain(True)),
     Form("np_spanning", lambda p, B: B.host_arrays and p.n > BLOCK_MIN_N and bool(p.undirected), _escape_spanning),
     Form("sorted_np_blocks", lambda p, B: _exact(p) and B.host_arrays and p.n > BLOCK_MIN_N, _escape_sorted("np")),
+    Form("witness", lambda p, B: not B.host_arrays and _exact(p) and not p.bound.finite and p.n >= BALL_MIN_N,
+         _escape_witness),
     Form("sorted_blocks", lambda p, B: _exact(p) and p.concrete and p.n > BLOCK_MIN_N, _escape_sorted("generic")),
     Form("sorted", lambda p, B: _exact(p), _escape_sorted("dense")),
     Form("closures", always, _escape_closures),

@@ -128,7 +128,9 @@ class Chain(NamedTuple):
     ``pos`` (M, N): the node at each position; ``inv``: the position of each node; ``junction``
     (M, N): the value between positions j - 1 and j (+BIG at j = 0); ``linked`` (M, N): positions
     j - 1 and j are in one component (told apart from the values, which may be -inf); ``r`` (M, N):
-    the node values; ``head``: the batch shape the M steps flatten.
+    the node values; ``head``: the batch shape the M steps flatten; ``jnode`` (M, N): the node whose
+    value each junction is (an end of the forest edge merged there; -1 at j = 0 and between
+    components), the witness a gradient of W flows to.
     """
 
     pos: np.ndarray
@@ -137,6 +139,7 @@ class Chain(NamedTuple):
     linked: np.ndarray
     r: np.ndarray
     head: tuple[int, ...]
+    jnode: np.ndarray
 
 
 def np_chain(r: np.ndarray, adjacency: np.ndarray) -> Chain:
@@ -164,6 +167,7 @@ def np_chain(r: np.ndarray, adjacency: np.ndarray) -> Chain:
     headc, tailc = lab.copy(), lab.copy()
     nxt = np.full((M, n), -1)
     hj = np.full((M, n), -BIG)
+    hn = np.full((M, n), -1)
     merged = np.zeros((M, n), dtype=bool)
     if len(t):
         _, rank = np.unique(rf, return_inverse=True)
@@ -176,12 +180,13 @@ def np_chain(r: np.ndarray, adjacency: np.ndarray) -> Chain:
         u, v = tree.row.astype(np.intp), tree.col.astype(np.intp)
         tt, u, v = u // n, u % n, v % n
         val = np.minimum(rf[tt, u], rf[tt, v])
+        low = np.where(rf[tt, u] <= rf[tt, v], u, v)
         srt = np.lexsort((-val, tt))  # by step, then value decreasing
-        tt, u, v, val = tt[srt], u[srt], v[srt], val[srt]
+        tt, u, v, val, low = tt[srt], u[srt], v[srt], val[srt], low[srt]
         cnt = np.bincount(tt, minlength=M)
         kth = np.arange(len(tt)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
         rnd = np.argsort(kth, kind="stable")  # round k merges the k-th edge of every step: one slice each
-        tt, u, v, val = tt[rnd], u[rnd], v[rnd], val[rnd]
+        tt, u, v, val, low = tt[rnd], u[rnd], v[rnd], val[rnd], low[rnd]
         ends = np.cumsum(np.bincount(kth))
         # Kruskal on the forest edges, each component a linked list of its nodes: B's list is appended
         # to A's with the merge value on the junction.
@@ -192,6 +197,7 @@ def np_chain(r: np.ndarray, adjacency: np.ndarray) -> Chain:
             ta = tailc[ts, la]
             nxt[ts, ta] = headc[ts, lb]
             hj[ts, ta] = vk
+            hn[ts, ta] = low[sel]
             merged[ts, ta] = True
             tailc[ts, la] = tailc[ts, lb]
             L = lab[ts]
@@ -209,10 +215,11 @@ def np_chain(r: np.ndarray, adjacency: np.ndarray) -> Chain:
         pos[:, k] = nxt[ar, pos[:, k - 1]]
     hseq = hj[ar[:, None], pos]  # junction after position k
     junction = np.concatenate([np.full((M, 1), BIG), hseq[:, :-1]], 1)
+    jnode = np.concatenate([np.full((M, 1), -1), hn[ar[:, None], pos][:, :-1]], 1)
     linked = np.concatenate([np.zeros((M, 1), dtype=bool), merged[ar[:, None], pos][:, :-1]], 1)
     inv = np.empty_like(pos)
     inv[ar[:, None], pos] = np.arange(n)
-    return Chain(pos, inv, junction, linked, rf, tuple(head))
+    return Chain(pos, inv, junction, linked, rf, tuple(head), jnode)
 
 
 def np_widest(r: np.ndarray, adjacency: np.ndarray) -> np.ndarray:
@@ -234,9 +241,10 @@ def np_widest(r: np.ndarray, adjacency: np.ndarray) -> np.ndarray:
     return W.reshape(*c.head, n, n)
 
 
-def np_escape_far(c: Chain, near: np.ndarray, zero_admitted: bool) -> tuple[np.ndarray, np.ndarray]:
+def np_escape_far(c: Chain, near: np.ndarray, zero_admitted: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact escape with no upper end, from the :class:`Chain`, without the pair matrix W: (value,
-    admissible flag) per (step, node), (M, N).
+    admissible flag, witness: the node whose value it is, -1 where none is admissible) per (step,
+    node), (M, N).
 
     The admissible targets of l are the nodes of its component outside its *near set* (the nodes
     the bound's lower end refuses), and l itself where ``zero_admitted``.  Along the chain, W(l, .)
@@ -246,40 +254,50 @@ def np_escape_far(c: Chain, near: np.ndarray, zero_admitted: bool) -> tuple[np.n
     """
     M, n = c.pos.shape
     if zero_admitted:  # W(l, l) = r(l) is the largest value of the row
-        return c.r.copy(), np.ones((M, n), dtype=bool)
+        return c.r.copy(), np.ones((M, n), dtype=bool), np.broadcast_to(np.arange(n), (M, n)).copy()
     pos = c.pos.ravel()
     junction = c.junction.ravel()
+    jnode = c.jnode.ravel()
     linked = c.linked.ravel()
     row = np.arange(M * n) // n * n  # the flat index of each position's step start
     best = np.full(M * n, -np.inf)  # read only where found
     found = np.zeros(M * n, dtype=bool)
+    bestn = np.full(M * n, -1)
     for step in (1, -1):
         at = np.arange(M * n)  # the live scans, by their start position (flat), compacted as they end
         src = pos * n + row * n  # (t * N + l) * N: the start's row in the flat pair index
         w = np.full(M * n, BIG)
+        wn = np.full(M * n, -1)
         j = at % n
         while len(at):
             j = j + step
             inside = (j >= 0) & (j < n)
-            at, j, src, w = at[inside], j[inside], src[inside], w[inside]
+            at, j, src, w, wn = at[inside], j[inside], src[inside], w[inside], wn[inside]
             # the junction crossed between positions j - step and j
             crossed = row[at] + (j if step > 0 else j + 1)
-            w = np.minimum(w, junction[crossed])
+            lower = (junction[crossed] < w) | (wn < 0)
+            w = np.where(lower, junction[crossed], w)
+            wn = np.where(lower, jnode[crossed], wn)
             conn = linked[crossed]
-            at, j, src, w = at[conn], j[conn], src[conn], w[conn]
+            at, j, src, w, wn = at[conn], j[conn], src[conn], w[conn], wn[conn]
             key = src + pos[row[at] + j]
             k = np.minimum(np.searchsorted(near, key), max(len(near) - 1, 0))
             is_near = near[k] == key if len(near) else np.zeros(len(key), dtype=bool)
             hit = ~is_near
-            best[at[hit]] = np.maximum(best[at[hit]], w[hit])
-            found[at[hit]] = True
-            at, j, src, w = at[is_near], j[is_near], src[is_near], w[is_near]
+            ah = at[hit]
+            better = ~found[ah] | (w[hit] > best[ah])
+            best[ah[better]] = w[hit][better]
+            bestn[ah[better]] = wn[hit][better]
+            found[ah] = True
+            at, j, src, w, wn = at[is_near], j[is_near], src[is_near], w[is_near], wn[is_near]
     value = np.empty((M, n))
     ok = np.empty((M, n), dtype=bool)
+    witness = np.empty((M, n), dtype=np.intp)
     rows = np.arange(M)[:, None]
     value[rows, c.pos] = best.reshape(M, n)
     ok[rows, c.pos] = found.reshape(M, n)
-    return value, ok
+    witness[rows, c.pos] = bestn.reshape(M, n)
+    return value, ok, witness
 
 
 def np_shortest(D0: np.ndarray) -> np.ndarray:
@@ -600,3 +618,27 @@ def np_ball_capacity(D0: np.ndarray, cap: float) -> int:
         return int((D <= cap * (1.0 + 1e-9)).sum(-1).max())
     return int(np.diff(ball.start).max())
 
+
+
+def np_widest_witness(r: np.ndarray, adjacency: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(W, its witness) of any graph, (M, N, N): the max-min Floyd-Warshall closure of
+    ``spatial.widest_paths`` with, per pair, the node whose value W is.  N^3 work per step: the
+    host fallback of the witness escape for directed graphs (undirected ones take the chain)."""
+    n = r.shape[-1]
+    head = np.broadcast_shapes(r.shape[:-1], adjacency.shape[:-2])
+    M = int(np.prod(head, dtype=np.int64))
+    rf = np.broadcast_to(r, (*head, n)).reshape(M, n)
+    af = np.broadcast_to(adjacency, (*head, n, n)).reshape(M, n, n)
+    ri, rj = rf[:, :, None], rf[:, None, :]
+    idx = np.arange(n)
+    W = np.where(af, np.minimum(ri, rj), -BIG)
+    Wn = np.where(ri <= rj, idx[None, :, None], idx[None, None, :]) + np.zeros((M, 1, 1), dtype=np.intp)
+    W[:, idx, idx] = rf
+    Wn[:, idx, idx] = idx
+    for p in range(n):
+        a, b = W[:, :, p][:, :, None], W[:, p, :][:, None, :]
+        cand = np.minimum(a, b)
+        cn = np.where(a <= b, Wn[:, :, p][:, :, None], Wn[:, p, :][:, None, :])
+        up = cand > W
+        W, Wn = np.where(up, cand, W), np.where(up, cn, Wn)
+    return W.reshape(*head, n, n), Wn.reshape(*head, n, n)
