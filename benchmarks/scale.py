@@ -9,9 +9,9 @@ CPU seconds of the process per call.
 ``value``: one evaluation; ``value+grad`` (torch, jax jitted): the gradient of the summed finite
 team values with respect to the signals.  From ``BALL_MIN_N`` agents on, torch and jax take the
 ball form of reach, somewhere and everywhere (eager torch by itself; jax compiled with
-``ball=`` the largest ball of the trace, :func:`strelc.lower.spatial_sparse.np_ball_capacity`),
-and their cells run in a child process that reports its peak resident memory (the trace's own
-arrays included).  MoonLight (``pip install -e '.[moonlight]'``) runs the
+``ball=`` the largest ball of the trace, :func:`strelc.lower.spatial_sparse.np_ball_capacity`) and
+the witness form of escape, and their cells run in a child process that reports its peak
+resident memory (the trace's own arrays included).  MoonLight (``pip install -e '.[moonlight]'``) runs the
 four operators (its min-max domain), value only.
 
 Each cell gets a time budget: a cell whose time, extrapolated from the smaller sizes of the same
@@ -103,9 +103,13 @@ def source(op: str) -> tuple[str, str | None]:
     return HEADER + f"spec s = {OPS[op]};", "s"
 
 
-def has_ball(op: str) -> bool:
-    """Does the operator (or spec) take the ball form on torch and jax (a reach with a finite bound)?"""
-    return op != "escape"
+def sparse_form(n: int) -> bool:
+    """Do torch and jax take sparse forms here?  From BALL_MIN_N agents every operator of this
+    benchmark has one: the ball form of reach, somewhere and everywhere (finite bounds), the
+    witness form of the exact escape (no upper end)."""
+    from strelc.lower.spatial import BALL_MIN_N
+
+    return n >= BALL_MIN_N
 
 
 def ball_capacity(tr: Trace) -> int:
@@ -122,7 +126,7 @@ def runner(backend: str, mode: str, op: str, tr: Trace) -> Callable[[], object]:
 
     text, spec = source(op)
     n = tr.adjacency.shape[-1]
-    options = {"ball": ball_capacity(tr)} if backend == "jax" and has_ball(op) and n >= BALL_MIN_N else {}
+    options = {"ball": ball_capacity(tr)} if backend == "jax" and op != "escape" and n >= BALL_MIN_N else {}
     m = strelc.compile(text, backend=backend, spec=spec, **options)
     names = m.requirements.signals
     sig = {k: tr.signals[k] for k in names}
@@ -250,7 +254,7 @@ def predict(points: list[tuple[int, float]], n: int, backend: str, op: str) -> f
     k = math.log(max(t2, 1e-9) / max(t1, 1e-9)) / math.log(n2 / n1)
     # the dense kernels' N^3 T work shows only past the fixed costs of small teams: at least cubic
     # (the ball form, from BALL_MIN_N agents, grows like NumPy's)
-    sparse = backend in ("numpy", "moonlight") or (has_ball(op) and n1 >= 200)
+    sparse = backend in ("numpy", "moonlight") or sparse_form(n1)
     return t2 * (n / n2) ** max(k, 1.0 if sparse else 3.0)
 
 
@@ -363,7 +367,7 @@ def main() -> int:
             cell = r["cells"]
             guess = predict(r["points"], n, r["backend"], r["op"])
             dense = r["backend"] in ("torch", "jax") and 16 * n * n * steps * 8 > DENSE_BYTES
-            if dense and not has_ball(r["op"]):
+            if dense and not sparse_form(n):
                 cell[n] = "skipped: dense pair arrays > 6 GB"
             elif time.perf_counter() - start > args.total:
                 cell[n] = "skipped: total time used"
