@@ -2,7 +2,7 @@
 and the case study at H = 13, 52, 104 (control bound x 13/H, windows x H/13).
 
     python benchmarks/synth_scale.py [--seeds 10] [--sizes 7,14,26,46,100] [--horizons 13,52,104]
-                                     [--methods auto] [--horizon-methods auto,pso+sqp] [--quick]
+                                     [--methods auto] [--horizon-methods auto,pso+sqp] [--quick] [--append]
 
 Ring layouts: ``strelc.agents.layouts.Ring`` (controlled endDevices outside staggered rings of
 routers and coordinators, the goal disc in the middle, grown with the team; spec
@@ -30,6 +30,7 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_
 import argparse  # noqa: E402
 import json  # noqa: E402
 import statistics  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 import tomllib  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -154,6 +155,8 @@ def main() -> None:
     ap.add_argument("--horizon-methods", default="auto,pso+sqp", help="methods on the case study at each horizon")
     ap.add_argument("--quick", action="store_true", help="2 seeds, sizes 7,14,26, horizons 13,52")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "synth_scale.json"))
+    ap.add_argument("--append", action="store_true",
+                    help="keep the rows of --out that this run does not measure (the figure shows all)")
     ap.add_argument("--figure", default=str(ROOT / "docs" / "img" / "synth_scale.png"))
     args = ap.parse_args()
     if args.quick:
@@ -178,8 +181,14 @@ def main() -> None:
     print(f"load average (1 min) at the end: {load}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"seeds": args.seeds, "loadavg_1min": load, "cores": os.cpu_count(), "rows": rows},
-                              indent=1, default=float) + "\n")
+    runs = [{"argv": sys.argv[1:], "seeds": args.seeds, "loadavg_1min": load}]
+    if args.append and out.exists():
+        old = json.loads(out.read_text())
+        new = {(r["family"], r["size"], r["method"]) for r in rows}
+        rows = [r for r in old["rows"] if (r["family"], r["size"], r["method"]) not in new] + rows
+        runs = old.get("runs", []) + runs
+    rows.sort(key=lambda r: (r["family"] != "ring", r["size"]))
+    out.write_text(json.dumps({"runs": runs, "cores": os.cpu_count(), "rows": rows}, indent=1, default=float) + "\n")
     if any(r["family"] == "ring" for r in rows):
         figure(rows, Path(args.figure))
     print(f"wrote {out}" + (f", {args.figure}" if any(r["family"] == "ring" for r in rows) else ""))
