@@ -285,15 +285,15 @@ def link_definition(B: Any, r1: Array, r2: Array, lengths: Array, margin: Array,
     ``r1`` (..., N) rho1 (+BIG for somewhere), ``r2`` rho2, ``lengths`` (..., N, N) the edge weight
     of every pair (ones for ``hops``), ``margin`` (..., N, N).  -BIG where no route is admitted.
 
-    One sweep over the items (agents, by rho1; pairs, by k_link m) in decreasing value: after the
-    items of value >= v, D holds the shortest non-empty route using only those pairs and, as
-    interior, only those agents, and the best route whose items are all >= v is that shortest one,
-    so link is the max over the sweep of min(rho1(l), v, k_link (hi - D), rho2(l')) (the node-only
-    form is the reach's sorted sweep).  An agent enters as a Floyd-Warshall pivot; a pair (a, b) by
-    D = min(D, to_a + w(a, b) + from_b), to_a the routes ending at a (empty when l = a; else a must
-    be an admitted interior agent), from_b likewise.  The lengths carry their gradient through the
-    min-plus sums (to the edges of the shortest route).  O(N^2) items of O(N^2) work per step: meant
-    for small teams (the case study's 7 agents).
+    The start and every interior agent of a route are the tails of its pairs, so the rho1-min
+    folds into the pairs: e(a, b) = min(rho1(a), k_link m(a, b)).  One sweep inserts the pairs in
+    decreasing e: after those of value >= v, D holds the shortest non-empty route over them, which
+    is the best route whose pairs are all >= v (a shorter one only raises k_link (hi - d)), so
+    link is the max over the sweep of min(v, k_link (hi - D), rho2(l')).  A pair (a, b) enters by
+    D = min(D, Dz[l, a] + w(a, b) + Dz[b, l']), Dz = D with a zero diagonal (the empty prefix or
+    suffix).  The lengths carry their gradient through the min-plus sums (to the edges of the
+    shortest route).  N^2 insertions of O(N^2) work per step: meant for small teams (the case
+    study's 7 agents).
     """
     if bound.needs_walks(hops):
         raise UnsupportedError("error: k_link supports reach with a lower distance bound of 0 only")
@@ -301,12 +301,12 @@ def link_definition(B: Any, r1: Array, r2: Array, lengths: Array, margin: Array,
     n = shape[-1]
     eye = B.eye(n, like=margin)
     big = margin * 0.0 + BIG
-    pair_v = B.where(eye, -big, margin * k_link)  # no self pairs
+    pair_v = B.where(eye, -big, B.minimum(r1[..., :, None] + margin * 0.0, margin * k_link))  # no self pairs
     w = B.where(eye, big, lengths)
     head = shape[:-2]
-    items = B.concat([r1, B.reshape(pair_v, (*head, n * n))], -1)
-    order = B.argsort(B.stop_gradient(items), -1, descending=True)
-    vals = B.take_along_axis(items, order, -1)
+    flat = B.reshape(pair_v, (*head, n * n))
+    order = B.argsort(B.stop_gradient(flat), -1, descending=True)[..., : n * n - n]  # the self pairs sort last
+    vals = B.take_along_axis(flat, order, -1)
     w_flat = B.reshape(w, (*head, n * n))
     ar = B.arange(n, like=margin)
     zero_node = r1 * 0.0
@@ -317,33 +317,21 @@ def link_definition(B: Any, r1: Array, r2: Array, lengths: Array, margin: Array,
     def row(D: Array, j: Array) -> Array:  # D[..., j, :], (..., N)
         return B.take_along_axis(D, B.broadcast_to(j[..., None, None], (*head, 1, n)), -2)[..., 0, :]
 
-    def score(D: Array, v: Array) -> Array:  # min(rho1(l), v, k_link (hi - D)) where admitted, else -BIG
-        gain = B.minimum(r1[..., :, None], v[..., None, None] + D * 0.0)
+    def body(m: Any, carry: tuple[Array, Array]) -> tuple[Array, Array]:
+        D, best = carry
+        e, v = order[..., m], vals[..., m]
+        a, b = e // n, e % n
+        to_a = B.where(ar == a[..., None], zero_node, col(D, a))
+        from_b = B.where(ar == b[..., None], zero_node, row(D, b))
+        wab = B.take_along_axis(w_flat, e[..., None], -1)  # (..., 1)
+        D = B.minimum(D, to_a[..., :, None] + wab[..., None] + from_b[..., None, :])
+        gain = B.minimum(v[..., None, None] + D * 0.0, r2[..., None, :] + D * 0.0)
         if bound.finite:
             gain = B.minimum(gain, (float(bound.hi) - B.minimum(D, D * 0.0 + HALF)) * k_link)
-        return B.where(B.logical_and(D < HALF, bound.admits_lower(D)), gain, D * 0.0 - BIG)
+        ok = B.logical_and(D < HALF, bound.admits_lower(D))
+        return D, B.maximum(best, B.max(B.where(ok, gain, D * 0.0 - BIG), -1))
 
-    def body(m: Any, carry: tuple[Array, Array, Array]) -> tuple[Array, Array, Array]:
-        D, S, Bt = carry
-        idx, v = order[..., m], vals[..., m]
-        node = idx < n
-        k = B.where(node, idx, idx * 0)
-        e = B.where(node, idx * 0, idx - n)
-        a, b = e // n, e % n
-        Dk = B.minimum(D, col(D, k)[..., :, None] + row(D, k)[..., None, :])
-        ina = B.take_along_axis(S, a[..., None], -1) > 0.5  # (..., 1)
-        inb = B.take_along_axis(S, b[..., None], -1) > 0.5
-        to_a = B.where(ar == a[..., None], zero_node, B.where(ina, col(D, a), zero_node + BIG))
-        from_b = B.where(ar == b[..., None], zero_node, B.where(inb, row(D, b), zero_node + BIG))
-        wab = B.take_along_axis(w_flat, e[..., None], -1)  # (..., 1)
-        De = B.minimum(D, to_a[..., :, None] + wab[..., None] + from_b[..., None, :])
-        D = B.where(node[..., None, None], Dk, De)
-        S = B.where(B.logical_and(node[..., None], ar == k[..., None]), zero_node + 1.0, S)
-        return D, S, B.maximum(Bt, score(D, v))
-
-    _, _, Bt = B.loop(n + n * n, body, (big, zero_node, big * 0.0 - BIG))
-    mask = Bt > -HALF
-    link = B.max(B.where(mask, B.minimum(Bt, r2[..., None, :]), big * 0.0 - BIG), -1)
+    _, link = B.loop(n * n - n, body, (big, zero_node - BIG))
     return B.maximum(link, r2) if bound.zero_ok else link  # the empty route
 
 
