@@ -278,3 +278,27 @@ def test_generated_module_and_online_monitor_refuse_k_link() -> None:
 
     with pytest.raises(StrelError, match="k_link"):
         generate_module(mon.ir, mon.params, "numpy")
+
+
+def test_synthesis_objective_reads_the_scenario_k_link(tmp_path: Any) -> None:
+    """Problem.from_scenario takes k_link from [semantics]: on start 5's straight-line plan (the
+    Table I baseline), which loses a link on the way, the torch loss is lower (a lifted violation),
+    with a finite gradient that differs from the one without."""
+    from strelc.agents import heading_controls
+    from strelc.agents.scenario import load_scenario
+    from strelc.synth import Problem
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    text = open(os.path.join(root, "examples", "manet", "hard.toml")).read().replace(
+        'file = "../manet.strel"', f'file = "{os.path.join(root, "examples", "manet.strel")}"')
+    (tmp_path / "off.toml").write_text(text)
+    (tmp_path / "on.toml").write_text(text.replace("k_ag = 1.0", "k_ag = 1.0\nk_link = 1.0"))
+    off, on = (Problem.from_scenario(load_scenario(tmp_path / f"{k}.toml"), seed=5, backend="torch")
+               for k in ("off", "on"))
+    q0 = off.scenario.sample_initial(1, seed=5)[0]
+    c = q0[list(off.scenario.controlled)]
+    x = np.asarray(heading_controls(off.scenario, 0.2 * c / np.linalg.norm(c, axis=1, keepdims=True), 12,
+                                    initial=q0)).reshape(-1)
+    (f_off, g_off), (f_on, g_on) = off.f_and_grad(x), on.f_and_grad(x)
+    assert f_on < f_off - 1e-3  # f is the minimised loss: the lost link scores less badly (0.127 -> 0.112)
+    assert np.isfinite(g_on).all() and np.abs(g_on - g_off).max() > 1e-6
