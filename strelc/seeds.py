@@ -14,8 +14,8 @@ A stream that is not a start (the disturbance a start meets) is drawn from
 ``SeedSequence(i, spawn_key=(KEY,))``: the spawn key pads the entropy to five words, so such a
 stream is never one that an integer seed or a two-word list ``[seed, k]`` gives (the starts, the
 trainer's shuffles ``[seed, epoch]``, fine-tuning's ``[seed, step]``, DAgger's tracking noise
-``[seed, TRACKING_NOISE]``).  Dataset and fine-tuning starts share the training range on
-purpose: both are what the controller learns from.
+``[seed, TRACKING_NOISE]`` and its screening draw ``[seed, SCREENING]``).  Dataset and fine-tuning
+starts share the training range on purpose: both are what the controller learns from.
 """
 
 from __future__ import annotations
@@ -57,6 +57,7 @@ RANGES: tuple[SeedRange, ...] = (TRAINING, VALIDATION, HELD_OUT, RELABEL, HELD_O
 # purpose keys of the streams that are not starts (spawn keys and second words; see the module doc)
 DISTURBANCE = 0xD157  # the disturbance start i meets: SeedSequence(i, spawn_key=(DISTURBANCE,))
 TRACKING_NOISE = 0xDA66E  # DAgger's noisy tracking runs: default_rng([seed, TRACKING_NOISE])
+SCREENING = 0x5C4EE  # which of a DAgger round's satisfied starts are relabelled: default_rng([seed, SCREENING])
 
 
 def validation_starts(n: int) -> range:
@@ -79,3 +80,8 @@ def disturbance_rng(seed: int | None) -> np.random.Generator:
 def tracking_rng(seed: int) -> np.random.Generator:
     """The stream of DAgger's noisy tracking runs of the relabel set learnt with ``seed``."""
     return np.random.default_rng([seed, TRACKING_NOISE])
+
+
+def screening_rng(seed: int) -> np.random.Generator:
+    """The stream that draws which satisfied starts a DAgger round relabels (``[dagger] successes``)."""
+    return np.random.default_rng([seed, SCREENING])

@@ -9,13 +9,22 @@ import pytest
 
 pytest.importorskip("torch")
 
-from tiny_learning import SCENARIO, straight_line_dataset, straight_lines
+from tiny_learning import ROOT, SCENARIO, straight_line_dataset, straight_lines
 
 from strelc.agents import load_scenario
 from strelc.cli import main
-from strelc.learn.closed_loop import closed_loop, score
+from strelc.learn.closed_loop import closed_loop, initial_states, score
 from strelc.learn.controller import load_controller
-from strelc.learn.dagger import FIRST_SEED, dagger, learnt_folders, round_sequences, tracking_runs
+from strelc.learn.dagger import (
+    FIRST_SEED,
+    dagger,
+    learnt_folders,
+    relabelled_starts,
+    round_sequences,
+    round_settings,
+    tracking_runs,
+)
+from strelc.learn.modelfile import read_model
 from strelc.learn.settings import DaggerSettings, FitSettings, ModelSettings, TrainSettings, TuneSettings
 from strelc.learn.store import load_dataset
 
@@ -80,9 +89,34 @@ def test_focus_learns_the_failed_starts_more_often(tmp_path: Path, monkeypatch: 
     assert len({np.round(x, 9).tobytes() for x in noisy}) == 6
 
 
+def test_a_round_sets_its_own_batch_and_fine_tuning_steps() -> None:
+    base = TrainSettings(fit=FitSettings(batch_size=64), finetune=TuneSettings(steps=1000))
+    assert round_settings(base) == base  # unset: the [fit] and [finetune] values
+    mine = round_settings(base.but(dagger={"batch_size": 256, "finetune_steps": 50}))
+    assert (mine.fit.batch_size, mine.finetune.steps, mine.fit.epochs) == (256, 50, base.fit.epochs)
+
+
+def test_screening_relabels_every_failure_and_a_share_of_the_successes() -> None:
+    s = load_scenario(SCENARIO)
+    model = ROOT / "examples" / "manet" / "rnn.pt"
+    block = list(range(FIRST_SEED + 60, FIRST_SEED + 120))  # round 2's starts, 60 a round
+    q, _ = closed_loop(s, load_controller(model), initial_states(s, block))
+    ok = score(s, q)["satisfied"]
+    failed = [x for x, o in zip(block, ok, strict=True) if not o]
+    assert 5 < len(failed) < 55  # the shipped model fails some of them, not all
+    d = read_model(model)
+    assert relabelled_starts(s, d, 2, DaggerSettings(starts=60), seed=0) == (block, None)  # 1: every start, no screen
+    only, rate = relabelled_starts(s, d, 2, DaggerSettings(starts=60, successes=0.0), seed=0)
+    assert only == failed and rate == pytest.approx(ok.mean())
+    half, _ = relabelled_starts(s, d, 2, DaggerSettings(starts=60, successes=0.5), seed=0)
+    assert set(failed) < set(half) < set(block) and half == sorted(half)
+    assert 0.2 < (len(half) - len(failed)) / ok.sum() < 0.8
+    assert relabelled_starts(s, d, 2, DaggerSettings(starts=60, successes=0.5), seed=0)[0] == half  # seeded
+
+
 def test_a_round_relabels_the_controllers_runs_and_resumes(tmp_path: Path) -> None:
     ds = straight_line_dataset(tmp_path / "ds")
-    rounds = DaggerSettings(rounds=1, starts=3, epochs=3, copies=1, iterations=15, fallback="none")
+    rounds = DaggerSettings(rounds=1, starts=3, epochs=3, copies=1, iterations=15, fallback="none", finetune_steps=2)
     settings = TrainSettings(ModelSettings(hidden=16, layers=2), FitSettings(epochs=10, lr=1e-2),
                              TuneSettings(validate=8), rounds)
     out = dagger(ds, tmp_path / "m.pt", settings, progress=False)
@@ -111,6 +145,10 @@ def test_a_round_relabels_the_controllers_runs_and_resumes(tmp_path: Path) -> No
 
     stored = torch.load(work / "r1.pt", weights_only=True)  # the round keeps what it ran
     assert stored["dagger"]["epochs"] == 3 and stored["train"]["finetune"]["validate"] == 8
+    # the round fine-tuned for its own 2 steps; round 0 (finetune.steps = 0) did not
+    assert stored["train"]["finetune"]["steps"] == 2
+    assert stored["history"]["dagger_round"]["finetune_best_step"] in (0, 2)
+    assert "finetune" not in torch.load(work / "r0.pt", weights_only=True)["history"]
     assert (tmp_path / "m.dagger.png").stat().st_size > 1000
 
 

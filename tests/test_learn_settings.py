@@ -59,7 +59,7 @@ def test_a_recipe_of_settings_reads_back_as_them(tmp_path: Path) -> None:
     ("[dagger]\nrounds = 2\n  focus = 0\n", ":3:3:", "dagger.focus (--dagger-focus) must be >= 1, got 0"),
     ("[fit]\nepochs = \"many\"\n", ":2:1:", "fit.epochs (--epochs) must be an integer, got 'many'"),
     ("[fit]\nkeep = \"all\"\n", ":2:1:", "fit.keep (--keep) must be one of smooth, strict, got 'all'"),
-    ("[dagger]\nrounds = 2\nfocs = 3\n", ":3:1:", "noise, rounds, starts, window); did you mean 'focus'?"),
+    ("[dagger]\nrounds = 2\nfocs = 3\n", ":3:1:", "noise, rounds, starts, successes, window); did you mean 'focus'?"),
     ("[fit]\nepochs = \n", ":2:10: error: not valid TOML", "Invalid value"),
 ])
 def test_a_bad_recipe_is_a_one_line_error_at_its_key(tmp_path: Path, text: str, where: str, message: str) -> None:
@@ -95,7 +95,8 @@ def test_a_flag_per_setting_with_the_one_default() -> None:
     documented = ("--epochs --seed --hidden --layers --lr --batch-size --val-fraction --keep --finetune --finetune-lr "
                   "--finetune-starts --finetune-validate --finetune-batch --finetune-margin --finetune-explore "
                   "--finetune-explore-weight --dagger --dagger-starts --dagger-epochs --dagger-lr --dagger-copies "
-                  "--dagger-noise --dagger-window --dagger-focus --threads --start --workers --executor --scheduler "
+                  "--dagger-noise --dagger-window --dagger-focus --dagger-successes --dagger-batch-size "
+                  "--dagger-finetune-steps --threads --start --workers --executor --scheduler "
                   "--restart --quiet --recipe --out").split()
     assert set(documented) <= set(helps)
     assert "700" not in inspect.getsource(cli_train) and "2000" not in inspect.getsource(cli_train)

@@ -234,21 +234,22 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
         previous = (work / f"r{r - 1}.pt").read_bytes()
         spec = JobSpec(src["scenario_name"], src["scenario_text"], src["spec_text"],
                        Relabel(previous, iterations=rounds.iterations, fallback=rounds.fallback))
-        seeds = seeds_.relabel_starts(r, rounds.starts)
+        d = model_from_bytes(previous, str(work / f"r{r - 1}.pt"))
         t0 = time.perf_counter()
+        seeds, screened = relabelled_starts(scenario, d, r, rounds, settings.fit.seed)
         generate(spec, work / f"relabel-r{r}", seeds, executor, progress=progress, desc=f"relabel {r}")
         relabelled = time.perf_counter() - t0
-        d = model_from_bytes(previous, str(work / f"r{r - 1}.pt"))
         entry = _train_round(scenario, work, r, d, hashlib.sha256(previous).hexdigest(), settings, rounds,
                              callbacks, finetune_callback)
         recs = load_dataset(work / f"relabel-r{r}").records()
-        entry |= {"relabel_seconds": relabelled, "starts": len(recs),
-                  "policy_success": float(np.mean([x.get("policy_satisfied", False) for x in recs])),
+        own = float(np.mean([x.get("policy_satisfied", False) for x in recs])) if screened is None else screened
+        entry |= {"relabel_seconds": relabelled, "starts": rounds.starts, "relabelled": len(recs),
+                  "policy_success": own,
                   "label_success": float(np.mean([x["status"] == "ok" and x["satisfied"] for x in recs]))}
         d["history"] = {**d.get("history", {}), "dagger_round": entry}
         d["state_dict"] = entry.pop("_state_dict")
         d["dagger"] = asdict(rounds)  # what this round ran (the settings may change between runs)
-        d["train"] = tuned_train_settings(d, settings)
+        d["train"] = tuned_train_settings(d, round_settings(settings))
         write_model(model_path, d)
         log.append(entry)
     return _choose(work, out, log, scenario, settings)
@@ -266,6 +267,7 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
     base = controller_from_dict(previous)
     model, norm = _lstm(base), base.normalizer
     seed = settings.fit.seed + r
+    settings = round_settings(settings)
     q, u, ids, e = round_sequences(scenario, learnt_folders(work, r, rounds.window), rounds, seed)
     cfg = replace(settings.fit, epochs=rounds.epochs, seed=seed, keep_best=False)
     trainer = Trainer(lambda: model, optimizer=adam(rounds.lr), schedule=cosine, callbacks=callbacks, config=cfg)
@@ -292,6 +294,33 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
     (work / f"r{r}.pt.tune.ckpt").unlink(missing_ok=True)
     entry["_state_dict"] = model.state_dict()
     return entry
+
+
+def round_settings(settings: TrainSettings) -> TrainSettings:
+    """What a round's imitation and fine-tuning run: ``settings`` with the round's own batch size and
+    fine-tuning steps where ``settings.dagger`` sets them."""
+    rounds = settings.dagger
+    fit = {} if rounds.batch_size is None else {"batch_size": rounds.batch_size}
+    tune = {} if rounds.finetune_steps is None else {"steps": rounds.finetune_steps}
+    return settings.but(fit=fit, finetune=tune)
+
+
+def relabelled_starts(scenario: Scenario, previous: dict[str, Any], r: int, rounds: DaggerSettings,
+                      seed: int) -> tuple[list[int], float | None]:
+    """Round r's relabelled start seeds and, where not all are relabelled, the previous round's strict
+    success on all of them: with ``rounds.successes`` < 1, one batched closed loop of that controller
+    picks every start it fails and a seeded ``successes`` share of those it satisfies (the plan of a start
+    it already satisfies teaches less than one it fails)."""
+    from strelc.learn.closed_loop import closed_loop, initial_states, score
+    from strelc.learn.controller import controller_from_dict
+
+    seeds = list(seeds_.relabel_starts(r, rounds.starts))
+    if rounds.successes >= 1:
+        return seeds, None
+    q, _ = closed_loop(scenario, controller_from_dict(previous), initial_states(scenario, seeds))
+    ok = score(scenario, q)["satisfied"]
+    drawn = seeds_.screening_rng(seed + r).random(len(seeds)) < rounds.successes
+    return [s for s, o, d in zip(seeds, ok, drawn, strict=True) if not o or d], float(np.mean(ok))
 
 
 def learnt_folders(work: Path, r: int, window: int = 0) -> list[Path]:

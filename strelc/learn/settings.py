@@ -51,6 +51,7 @@ CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
     ">=1": (lambda v: v >= 1, ">= 1"),
     ">=2": (lambda v: v >= 2, ">= 2"),
     "[0,1)": (lambda v: 0 <= v < 1, "in [0, 1)"),
+    "[0,1]": (lambda v: 0 <= v <= 1, "in [0, 1]"),
 }
 
 
@@ -166,6 +167,13 @@ class DaggerSettings(_Section):
                           "far); caps a round's cost as the rounds add up", ">=0", metavar="W")
     focus: int = setting(1, "learn each relabelled start where the controller failed K times, each with fresh "
                          "noisy runs", ">=1", metavar="K")
+    successes: float = setting(1.0, "share of the starts the controller satisfies that are relabelled too (1: all, "
+                               "DAgger's; 0: only the failures); the others cost one batched closed loop", "[0,1]",
+                               metavar="P")
+    batch_size: int | None = setting(None, "sequences per step of a round's imitation; unset: [fit] batch_size",
+                                     ">=1")
+    finetune_steps: int | None = setting(None, "fine-tuning steps of each round; unset: [finetune] steps (which "
+                                         "round 0's training runs)", ">=0", metavar="STEPS")
 
 
 SECTIONS: dict[str, type[Any]] = {"model": ModelSettings, "fit": FitSettings, "finetune": TuneSettings,
@@ -266,11 +274,12 @@ def read_recipe(path: str | Path) -> tuple[dict[str, Any], str]:
 
 
 def recipe_text(settings: TrainSettings, only_changed: bool = True) -> str:
-    """A recipe file for ``settings`` (the fields that differ from the defaults, or all)."""
+    """A recipe file for ``settings`` (the fields that differ from the defaults, or all; an unset one is left
+    out, TOML having no null)."""
     default = TrainSettings().to_dict()
     out: list[str] = []
     for name, values in settings.to_dict().items():
-        rows = [(k, v) for k, v in values.items() if not only_changed or v != default[name][k]]
+        rows = [(k, v) for k, v in values.items() if v is not None and (not only_changed or v != default[name][k])]
         if rows:
             out += [*([""] if out else []), f"[{name}]", *(f"{k} = {_toml(v)}" for k, v in rows)]
     return "\n".join(out) + "\n"
@@ -308,7 +317,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _shown(v: Any) -> str:
-    return "on" if v is True else "off" if v is False else str(v)
+    return "on" if v is True else "off" if v is False else "unset" if v is None else str(v)
 
 
 def from_arguments(args: argparse.Namespace, recipe: str | Path | None = None) -> TrainSettings:
