@@ -38,6 +38,14 @@ def test_the_kept_models_recipe_file_is_its_flags() -> None:
     assert flags.fit.epochs == 700 and flags.model.hidden == 64 and flags.finetune.explore_weight == 0.3
 
 
+def test_the_hour_recipe_sets_cheap_rounds() -> None:
+    s = st.load_recipe(RECIPE.with_name("hard-dagger-fast.toml"))
+    assert s.dagger == DaggerSettings(rounds=8, starts=2000, successes=0.25, epochs=20, batch_size=256, window=3,
+                                      finetune_steps=100)
+    assert (s.fit.epochs, s.finetune.steps, s.finetune.validate) == (200, 300, 1024)
+    assert s.model == ModelSettings() and s.finetune.explore == 0.0
+
+
 def test_flags_override_the_recipe_and_the_rest_stands(tmp_path: Path) -> None:
     s = settings_of(["--recipe", str(RECIPE), "--dagger", "3", "--epochs", "5", "--no-distances"])
     assert (s.dagger.rounds, s.dagger.window, s.fit.epochs, s.model.distances) == (3, 3, 5, False)
