@@ -33,7 +33,10 @@ def session_processes(sid: int) -> list[int]:
 
 
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
-def test_ctrl_c_during_the_workers_compilation_ends_quickly_and_says_what_was_kept(tmp_path: Path) -> None:
+@pytest.mark.parametrize("how", ["ctrl-c", "kill"])
+def test_ctrl_c_during_the_workers_compilation_ends_quickly_and_says_what_was_kept(tmp_path: Path, how: str) -> None:
+    """Ctrl-C (SIGINT to the whole group) and ``kill PID`` (SIGTERM to the parent alone, as for a job
+    started with ``&``, which ignores SIGINT) both stop the workers and keep what is stored."""
     out = tmp_path / "ds"
     cmd = [sys.executable, "-c", "from strelc.cli import entry; entry()", "dataset", str(SCENARIO), "-n", "6",
            "--out", str(out), "--method", "pso", "--backend", "jax", "--option", "iterations=2",
@@ -42,26 +45,29 @@ def test_ctrl_c_during_the_workers_compilation_ends_quickly_and_says_what_was_ke
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env)
     try:
-        interrupt_and_check(proc, out)
+        interrupt_and_check(proc, out, how)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
 
 
-def interrupt_and_check(proc: subprocess.Popen[str], out: Path) -> None:
+def interrupt_and_check(proc: subprocess.Popen[str], out: Path, how: str = "ctrl-c") -> None:
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and len(session_processes(proc.pid)) < 3:  # the parent and its 2 workers
         time.sleep(0.05)
     assert len(session_processes(proc.pid)) >= 3, "the workers never started"
     time.sleep(1.0)  # into their imports and compilation (jax: seconds)
     assert not list(out.glob("jobs/seed-*.npz")), "too late: a job finished before the interrupt"
-    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole foreground group
+    if how == "ctrl-c":
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole foreground group
+    else:
+        os.kill(proc.pid, signal.SIGTERM)  # what `kill PID` does: the parent alone
     t0 = time.monotonic()
     _, err = proc.communicate(timeout=30)
     took = time.monotonic() - t0
     print(f"ended {took:.2f} s after Ctrl-C")  # -s shows it; seconds, where waiting for compilation took 12-30
-    assert proc.returncode == 130, err
+    assert proc.returncode == (130 if how == "ctrl-c" else 143), err
     assert "strelc dataset: stopped; 0 of 6 jobs are stored in" in err and "run the same command again" in err
     assert "Traceback" not in err
     time.sleep(0.2)

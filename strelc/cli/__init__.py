@@ -23,6 +23,36 @@ class ExitCode(IntEnum):
     NOT_SATISFIED = 3  # strelc synth --require-satisfied: the run does not satisfy the spec
     INTERNAL = 4  # a bug in strelc (a Python traceback is printed)
     INTERRUPTED = 130  # Ctrl-C (128 + SIGINT, as shells report it)
+    TERMINATED = 143  # SIGTERM, e.g. `kill PID` (128 + SIGTERM)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM raised in the main thread, so that a command ends as after Ctrl-C: worker processes
+    stopped, stored jobs kept, the same "run again to continue" message (a ``kill`` of a job started
+    with ``&``, whose shell ignores SIGINT for it, used to leave the workers running)."""
+
+
+class _TerminateAsInterrupt:
+    """While a command runs, SIGTERM raises :class:`Terminated`; the previous handler comes back after
+    (``main`` is also called in-process, by tests and embedders)."""
+
+    def __enter__(self) -> None:
+        import signal
+        import threading
+
+        self._previous: Any = None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._raise)
+
+    @staticmethod
+    def _raise(signum: int, frame: object) -> None:
+        raise Terminated
+
+    def __exit__(self, *exc: object) -> None:
+        import signal
+
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
 
 
 SUBCOMMANDS: tuple[str, ...] = ("check", "fmt", "compile", "monitor", "plot", "synth", "dataset", "train", "evaluate",
@@ -97,10 +127,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     configure(args)
     try:
-        return int(args._run(args))
+        with _TerminateAsInterrupt():
+            return int(args._run(args))
     except StrelError as e:
         print(e.render(), file=sys.stderr)
         return ExitCode.USER_ERROR
+    except Terminated:
+        print("strelc: terminated", file=sys.stderr)
+        return ExitCode.TERMINATED
     except KeyboardInterrupt:
         print("strelc: interrupted", file=sys.stderr)
         return ExitCode.INTERRUPTED
