@@ -186,13 +186,7 @@ def main() -> int:
             _print(row)
     print()
     _table(results)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    meta = {"command": " ".join(["python", "benchmarks/stl_benchmarks.py", *sys.argv[1:]]),
-            "machine": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()}
-    out.write_text(json.dumps({"meta": meta, "results": results}, indent=2, default=float) + "\n")
-    print(f"wrote {out}")
-    return 0
+    return _write(Path(args.out), results)
 
 
 def variants(args: argparse.Namespace) -> int:
@@ -215,7 +209,11 @@ def variants(args: argparse.Namespace) -> int:
     total = {m: sum(r["success"] for r in results if r["solver"] == f"strelc {m}") for m in args.methods.split(",")}
     runs = {m: sum(r["runs"] for r in results if r["solver"] == f"strelc {m}") for m in args.methods.split(",")}
     print("| all | " + " | ".join(f"{total[m]}/{runs[m]}" for m in total) + " |")
-    out = Path(args.out).with_name(Path(args.out).stem + "_variants.json")
+    return _write(Path(args.out).with_name(Path(args.out).stem + "_variants.json"), results)
+
+
+def _write(out: Path, results: list[dict[str, Any]]) -> int:
+    """The rows as JSON with the command and the machine that measured them."""
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"command": " ".join(["python", "benchmarks/stl_benchmarks.py", *sys.argv[1:]]),
             "machine": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()}
