@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ctypes
 import gc
+import os
 import platform
 import sys
 
@@ -29,12 +30,19 @@ _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # mallopt's parameter numbers (ma
 _done: list[bool] = []
 
 
+#: Set to 0 to leave glibc's thresholds alone (an embedding process that must give memory back).
+ENV = "STRELC_KEEP_FREED_MEMORY"
+
+
 def keep_freed_memory() -> bool:
-    """Raise glibc's mmap and trim thresholds once per process; False where there is no glibc malloc."""
+    """Raise glibc's mmap and trim thresholds once per process; False where there is no glibc malloc
+    or ``$STRELC_KEEP_FREED_MEMORY`` is 0."""
     if _done:
         return _done[0]
     ok = False
-    if sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc":
+    if os.environ.get(ENV, "1").strip() in ("0", "false", "no", "off"):
+        pass
+    elif sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc":
         try:
             libc = ctypes.CDLL(None)
             ok = bool(libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(

@@ -28,3 +28,12 @@ def test_freed_temporaries_stay_in_the_process() -> None:
         assert round_() == 6.0
     faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
     assert faults < 200  # 10 rounds x 6 x 1024 pages each if the heap were given back every round
+
+
+def test_the_environment_can_leave_the_thresholds_alone(monkeypatch: pytest.MonkeyPatch) -> None:
+    import strelc.memory as memory
+
+    monkeypatch.setattr(memory, "_done", [])
+    monkeypatch.setenv(memory.ENV, "0")
+    assert memory.keep_freed_memory() is False
+    assert memory._done == [False]  # decided once per process, like the setting itself
