@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from strelc.synth.lbfgs import LBFGS
-from strelc.synth.optimize import TOL, Callback, Constraint, OptimizeResult, result_at, violation
+from strelc.synth.optimize import TOL, Callback, OptimizeResult, result_at, violation
 
 
 @dataclass(eq=False)
@@ -40,33 +40,11 @@ class CostScaled:
     base: Any
     alpha: float
 
-    @property
-    def dim(self) -> int:
-        return int(self.base.dim)
-
-    @property
-    def shape(self) -> tuple[int, ...]:
-        return tuple(self.base.shape)
-
-    @property
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.base.bounds  # type: ignore[no-any-return]
-
-    @property
-    def search_box(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.base.search_box  # type: ignore[no-any-return]
-
-    @property
-    def constraints(self) -> tuple[Constraint, ...]:
-        return tuple(getattr(self.base, "constraints", ()))
-
-    @property
-    def penalty(self) -> float:
-        return float(getattr(self.base, "penalty", 0.0))
-
-    @property
-    def evaluations(self) -> int:
-        return int(getattr(self.base, "evaluations", 0))
+    def __getattr__(self, name: str) -> Any:
+        """dim, shape, bounds, search_box, constraints, penalty, evaluations...: the base's."""
+        if name in ("base", "alpha"):  # not set yet (copy, unpickling): no recursion through self.base
+            raise AttributeError(name)
+        return getattr(self.base, name)
 
     @property
     def quadratic(self) -> tuple[np.ndarray, np.ndarray] | None:
