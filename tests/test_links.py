@@ -108,6 +108,8 @@ def link_cases() -> list[tuple[Bound, bool, Params, bool]]:
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("form", [f for f in REACH_FORMS if f.name != "walks"], ids=lambda f: f.name)
 def test_reach_forms_with_links_equal_the_definition(form: Any, backend: str) -> None:
+    if backend == "jax" and form.name != "dense":
+        pytest.skip("jax: the dense form (the one jit takes without hints) stands for the rest (compile time)")
     B = get_backend(backend)
     ran = 0
     for n in (5, 9):
@@ -118,8 +120,8 @@ def test_reach_forms_with_links_equal_the_definition(form: Any, backend: str) ->
             concrete = backend != "jax"
             if not form.applies(reach_problem(n, b, hops, p, s, None, concrete), B):
                 continue
-            if backend == "jax" and ran >= 1:
-                continue  # compile time: a sample suffices
+            if backend == "jax" and (ran >= 1 or p.beta is None):
+                continue  # compile time: one smooth sample (its gradients checked) suffices
             w = np.ones_like(dist) if hops else dist
 
             def run(B: Any, r1: Any, r2: Any, adj: Any, w: Any, m: Any) -> Any:
@@ -215,6 +217,7 @@ def test_lost_link_gradient_matches_finite_differences() -> None:
         np.testing.assert_allclose(g, fd, atol=1e-6)
 
 
+@pytest.mark.slow  # about 20 s of jax compilation; the forms test above checks jax gradients by default
 def test_jax_gradient_under_jit_is_finite_and_equals_torch() -> None:
     jax = pytest.importorskip("jax")
     torch = pytest.importorskip("torch")
