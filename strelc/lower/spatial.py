@@ -80,6 +80,8 @@ BLOCK_MIN_N = 8
 #: (``np_ball``, ``np_chain_ball``): below it, the per-step Dijkstra that finds those pairs costs more
 #: than the dense sweep saves (benchmarks/monitor.py at 100 agents: reach 50 -> 88 ms; at 300
 #: agents the ball form is ahead, and at 1000 the dense (T, N, N) arrays no longer fit comfortably).
+#: Eager torch's ``ball`` reach and the torch/jax ``witness`` escape start here too (not tuned for
+#: them: at 300 agents torch's reach went from 7.3 s on ``blocks`` to 0.5 s, benchmarks/scale.py).
 BALL_MIN_N = 200
 
 
