@@ -97,6 +97,7 @@ def variant(name: str, k: int, where: Path) -> Path:
     x, y = float(m.group(1)) + rng.uniform(-0.3, 0.3), float(m.group(2)) + rng.uniform(-0.3, 0.3)
     toml = toml.replace(m.group(0), f"positions = [[{x:.3f}, {y:.3f}]]")
     toml = toml.replace(f'file = "{name}.strel"', f'file = "{name}_v{k}.strel"')
+    where.mkdir(parents=True, exist_ok=True)
     (where / f"{name}_v{k}.strel").write_text(spec)
     (where / f"{name}_v{k}.toml").write_text(toml)
     return where / f"{name}_v{k}.toml"

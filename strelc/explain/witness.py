@@ -65,8 +65,8 @@ class _Evaluator:
             m = compile_monitor(CheckedSpec("explained", f, 0.0, 0.0, getattr(f, "span", None)), backend="numpy",  # type: ignore[arg-type]
                                 semantics="robust", empty="definition")
             tr = self.trace
-            self._cache[f] = np.asarray(m.robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges).values,
-                                        dtype=np.float64)
+            r = m.robustness(tr.signals, tr.attributes, tr.adjacency, tr.edges, allow_nan=True)  # NaN: shown
+            self._cache[f] = np.asarray(r.values, dtype=np.float64)
         return self._cache[f]
 
     def term(self, x: ast.Term) -> np.ndarray:

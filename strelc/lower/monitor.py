@@ -127,7 +127,8 @@ class Monitor:
 
     def robustness(self, signals: Mapping[str, Array], attributes: Mapping[str, Any], adjacency: Array,
                    edges: Mapping[str, Array] | None = None, time: Any = None,
-                   params: Mapping[str, Array] | None = None, at: int | None = None) -> MonitorResult:
+                   params: Mapping[str, Array] | None = None, at: int | None = None,
+                   allow_nan: bool = False) -> MonitorResult:
         """Values (*batch, T, N) and team value (*batch, T) of the spec on these arrays; with
         ``time`` (T,) sampling times, intervals are read in its units (docs/semantics.md).
 
@@ -137,10 +138,14 @@ class Monitor:
 
         ``at``: only the values at t = 0..at are wanted (synthesis asks for t = 0): the trace is read
         up to the last sample they depend on (:mod:`strelc.lower.needed`), and values and team come
-        back with ``at + 1`` steps, equal to those of the whole trace."""
+        back with ``at + 1`` steps, equal to those of the whole trace.
+
+        A NaN in a NumPy signal the spec reads is an error (the values would be NaN unsaid), unless
+        ``allow_nan`` (``strelc.explain``, which shows where a NaN came from)."""
         if self._B.host_arrays:
             self._refuse_gradients(signals, adjacency, edges or {})
-        check_no_nan(signals, self.requirements.signals)
+        if not allow_nan:
+            check_no_nan(signals, self.requirements.signals)
         if at is not None:
             signals, adjacency, edges, time = self._cut(at, signals, adjacency, edges or {}, time)
         signals = self._with_params(signals, adjacency, params)
