@@ -47,9 +47,29 @@ def test_ring_layouts_keep_their_agents_apart() -> None:
         assert d.min() >= 0.3 - 1e-12
         # the endDevices start outside every router and coordinator, which stay clear of the goal disc
         r = np.linalg.norm(q, axis=-1)
-        assert r[:c].min() > r[c:].max() and r[c:].min() >= ring.goal + ring.gap - 1e-12
+        assert r[:c].min() > r[c:].max() and r[c:].min() >= ring.goal + ring.gap - 10 * ring.jitter
     np.testing.assert_array_equal(Ring(14, 6).starts(1), Ring(14, 6).starts(1))
     assert Ring(7, 2).goal == 0.4 and Ring(100, 50).goal == pytest.approx(0.2 * np.sqrt(50) - 0.075)
+
+
+def test_the_jitter_breaks_every_tie_between_distances_the_same_way_each_time() -> None:
+    def distances(ring: Ring) -> np.ndarray:
+        q = ring.infrastructure()
+        return np.sort(np.linalg.norm(q[:, None] - q[None], axis=-1)[np.triu_indices(len(q), 1)])
+
+    for n, c in RING_TEAMS.items():
+        exact, moved = Ring(n, c, jitter=0.0), Ring(n, c)
+        assert np.diff(distances(exact)).min() == 0.0  # exact circles: equal distances (ties on rule boundaries)
+        assert np.diff(distances(moved)).min() > 0.0
+        # the layout keeps its character: every agent within a few jitters of its place on the circle
+        shift = np.linalg.norm(moved.infrastructure() - exact.infrastructure(), axis=-1)
+        assert 0.0 < shift.max() < 5 * moved.jitter
+    # a fixed generator, not the start seed: pinned values
+    np.testing.assert_array_equal(Ring(14, 6).starts(1)[6:], Ring(14, 6).starts(2)[6:])
+    np.testing.assert_allclose(Ring(14, 6).infrastructure()[:3], [[0.8649105215787449, -1.321048632913019e-05],
+                                                                  [0.6116392467237751, 0.611585694470446],
+                                                                  [-5.3566937316058145e-05, 0.8649341080621266]],
+                               rtol=0, atol=1e-15)
 
 
 # ----------------------------------------------------------------------------- knots

@@ -8,7 +8,11 @@ with its windows and goal radius as parameters).  The goal disc grows with the c
 so that its agents fit with room to spare (about a seventh of the disc covered by their 0.15-wide
 discs);
 routers and coordinators sit ``spacing`` apart along a ring, so that an endDevice passes between
-two of them with room to spare.  ``RING_TEAMS`` are the sizes ``benchmarks/synth_scale.py`` runs.
+two of them with room to spare, each moved by ``jitter`` (1e-4) of seeded normal noise, the same for
+every start seed: on exact circles some Voronoi and proximity edges lie exactly on the rule's
+boundary, and the last bit of a distance, which each compiled program may round its own way,
+decided them, so the same seed gave other controls in another process.  ``RING_TEAMS`` are the
+sizes ``benchmarks/synth_scale.py`` runs.
 
 ``fine(scenario_dict, H)`` is the case study at horizon H instead of 13: the control bound scaled
 by 13 / H (the same distances reachable) and the spec's windows by H / 13.
@@ -44,7 +48,10 @@ def windows(horizon: int) -> dict[str, int]:
 @dataclass(frozen=True)
 class Ring:
     """The ring layout of ``n_agents`` agents, the first ``n_controlled`` of them the controlled
-    endDevices (see the module doc); positions in the plane around the goal at the origin."""
+    endDevices (see the module doc); positions in the plane around the goal at the origin.  ``jitter``
+    moves the routers and coordinators off their exact circles by a fixed draw so that no graph edge
+    sits exactly on its rule's boundary (0: the exact circles, whose ties make runs differ between
+    processes)."""
 
     n_agents: int
     n_controlled: int
@@ -52,6 +59,7 @@ class Ring:
     gap: float = 0.45  # from the goal disc to the first ring, and between rings
     separation: float = 0.3  # between the endDevices' drawn starts (twice the spec's 0.15)
     depth: float = 0.5  # width of the annulus the starts are drawn from
+    jitter: float = 1e-4  # std of the fixed noise on the routers/coordinators (breaks exact ties; 0: exact circles)
 
     def __post_init__(self) -> None:
         if not 1 <= self.n_controlled < self.n_agents:
@@ -66,7 +74,8 @@ class Ring:
     def infrastructure(self) -> np.ndarray:
         """The routers' and coordinators' positions (n_agents - n_controlled, 2): rings gap apart from the
         goal disc outwards, each holding as many as fit spacing apart (the last ring what is left), each
-        turned half a spacing against the one inside."""
+        turned half a spacing against the one inside, then each moved by ``jitter`` times a standard
+        normal draw from a generator of its own (seed 0), so no two distances tie exactly."""
         left, j, out = self.n_agents - self.n_controlled, 0, []
         while left:
             r = self.goal + self.gap * (j + 1)
@@ -74,7 +83,8 @@ class Ring:
             a = 2 * math.pi * (np.arange(m) + 0.5 * (j % 2)) / m
             out.append(r * np.stack([np.cos(a), np.sin(a)], axis=-1))
             left, j = left - m, j + 1
-        return np.concatenate(out)
+        exact = np.concatenate(out)
+        return exact + self.jitter * np.random.default_rng(0).standard_normal(exact.shape)
 
     @property
     def outer(self) -> float:
