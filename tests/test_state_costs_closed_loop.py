@@ -11,33 +11,16 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("jax")
 
+from scenarios import write_far  # noqa: E402
+
 from strelc.agents import load_scenario  # noqa: E402
 from strelc.agents.rollout import trace_of  # noqa: E402
 
-SPEC = "signal x, y;\nspec far = F[6, 6] (x + y >= 5);\n"
-SCENARIO = """horizon = 6
-[spec]
-file = "far.strel"
-[agents]
-count = 1
-[initial]
-positions = [[0.0, 0.0]]
-velocities = [[0.2, -0.1]]
-[dynamics]
-model = "double_integrator"
-dt = 0.5
-bounds = "none"
-[synth]
-search_box = [-1.0, 1.0]
-"""
 COST = '[cost]\ncontrol = 0.05\nvelocity = 0.1\nterminal = { weight = 0.5, target = [3.0, 2.0] }\n'
 
 
 def _scenario(tmp_path: Path, extra: str = COST):  # type: ignore[no-untyped-def]
-    (tmp_path / "far.strel").write_text(SPEC)
-    f = tmp_path / "far.toml"
-    f.write_text(SCENARIO + extra)
-    return load_scenario(f)
+    return load_scenario(write_far(tmp_path, velocities="[[0.2, -0.1]]", dt=0.5, extra=extra))
 
 
 def _by_hand(s, q: np.ndarray, v: np.ndarray, u: np.ndarray, since: int = 0) -> float:  # type: ignore[no-untyped-def]

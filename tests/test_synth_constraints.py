@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scenarios import write_far
 
 from strelc.agents import load_scenario
 from strelc.cli import main
@@ -15,29 +16,11 @@ from strelc.synth import Problem, solve
 
 pytest.importorskip("jax")
 
-SPEC = "signal x, y;\nspec far = F[6, 6] (x + y >= 5);\n"
-SCENARIO = """horizon = 6
-[spec]
-file = "far.strel"
-[agents]
-count = 1
-[initial]
-positions = [[0.0, 0.0]]
-velocities = [[0.0, 0.0]]
-[dynamics]
-model = "double_integrator"
-bounds = "none"
-[synth]
-search_box = [-1.0, 1.0]
-"""
 LIMITS = "[constraints]\nposition = [[-1.0, 10.0], [-1.0, 1.0]]\nspeed = 1.0\n"
 
 
 def _files(tmp_path: Path, limits: str = LIMITS) -> Path:
-    (tmp_path / "far.strel").write_text(SPEC)
-    f = tmp_path / "far.toml"
-    f.write_text(SCENARIO + limits)
-    return f
+    return write_far(tmp_path, extra=limits)
 
 
 @pytest.mark.parametrize("method", ["sqp", "scp", "pso+sqp"])
