@@ -11,6 +11,7 @@ pytest.importorskip("torch")
 
 from tiny_learning import ROOT, SCENARIO, straight_line_dataset, straight_lines
 
+from strelc import seeds as seeds_
 from strelc.agents import load_scenario
 from strelc.cli import main
 from strelc.learn.closed_loop import closed_loop, initial_states, score
@@ -150,6 +151,33 @@ def test_a_round_relabels_the_controllers_runs_and_resumes(tmp_path: Path) -> No
     assert stored["history"]["dagger_round"]["finetune_best_step"] in (0, 2)
     assert "finetune" not in torch.load(work / "r0.pt", weights_only=True)["history"]
     assert (tmp_path / "m.dagger.png").stat().st_size > 1000
+
+
+def test_a_screened_round_relabels_the_failures_and_a_drawn_share_of_the_successes(tmp_path: Path) -> None:
+    """``[dagger] successes`` < 1 end to end: the round's relabel set is round 0's failures on the
+    round's starts and the seeded draw of its successes, and the round records the screened rate."""
+    ds = straight_line_dataset(tmp_path / "ds")
+    rounds = DaggerSettings(rounds=1, starts=8, epochs=2, copies=1, iterations=10, fallback="none",
+                            successes=0.5, finetune_steps=0)
+    settings = TrainSettings(ModelSettings(hidden=16, layers=2), FitSettings(epochs=10, lr=1e-2, seed=3),
+                             TuneSettings(validate=4), rounds)
+    dagger(ds, tmp_path / "m.pt", settings, start=ROOT / "examples" / "manet" / "rnn.pt", progress=False)
+    work = tmp_path / "m.pt.dagger"
+    s = load_scenario(SCENARIO)
+    block = [FIRST_SEED + i for i in range(8)]
+    q, _ = closed_loop(s, load_controller(work / "r0.pt"), initial_states(s, block))
+    ok = score(s, q)["satisfied"]
+    drawn = seeds_.screening_rng(3 + 1).random(8) < 0.5  # the fit seed + the round
+    expected = [x for x, o, d in zip(block, ok, drawn, strict=True) if not o or d]
+    assert 0 < ok.sum() < 8 and any(o and d for o, d in zip(ok, drawn, strict=True))  # both kinds are tested
+    assert len(expected) < 8
+    recs = load_dataset(work / "relabel-r1").records()
+    assert [r["seed"] for r in recs] == expected
+    entry = read_model(work / "r1.pt")["history"]["dagger_round"]
+    assert entry["relabelled"] == len(expected) and entry["starts"] == 8
+    assert entry["policy_success"] == pytest.approx(ok.mean())
+    for r in recs:  # each relabelled run is round 0's closed loop from that start
+        assert r["policy_satisfied"] == bool(ok[block.index(r["seed"])])
 
 
 def test_dagger_cli_checks_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
