@@ -53,6 +53,9 @@ def cpu(f: Callable[[], Any], repeat: int = 1) -> tuple[float, Any]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=100, help="relabel jobs timed (after one that compiles)")
+    ap.add_argument("--iterations", type=int, default=Relabel.iterations, help="SQP iterations of a relabel job")
+    ap.add_argument("--fallback", default=Relabel.fallback, help="the method where SQP fails (none: keep SQP's end)")
+    ap.add_argument("--relabel-only", action="store_true", help="time the relabel jobs and stop")
     args = ap.parse_args()
     pin_process(1, torch=True)  # XLA, BLAS and torch on one thread, as in a relabel worker
     s = load_scenario(MANET / "hard.toml")
@@ -61,14 +64,25 @@ def main() -> None:
     t: dict[str, float] = {}
     q0 = initial_states(s, RELABEL.take(2000))
     t["screen_per_1000_starts"] = cpu(lambda: score(s, closed_loop(s, ctl, q0)[0]))[0] / 2
-    job = Relabel((MANET / "hard-rnn.pt").read_bytes())
+    job = Relabel((MANET / "hard-rnn.pt").read_bytes(), iterations=args.iterations, fallback=args.fallback)
     t["relabel_first_job"], _ = cpu(lambda: job.run(s, RELABEL.first))
-    recs = []
-    t0 = time.process_time()
+    recs, job_cpu = [], []
     for i in range(1, args.jobs + 1):
-        recs.append(job.run(s, RELABEL.first + i))
-    t["relabel_job"] = (time.process_time() - t0) / args.jobs
+        c, rec = cpu(lambda i=i: job.run(s, RELABEL.first + i))
+        recs.append(rec)
+        job_cpu.append(c)
+    t["relabel_job"] = float(np.mean(job_cpu))
     ok = [r for r in recs if r["status"] == "ok" and r["satisfied"]]
+    failed = [r for r in recs if not r.get("policy_satisfied", False)]
+    t["relabel_label_success"] = len(ok) / len(recs)
+    t["relabel_label_success_where_policy_failed"] = (
+        sum(r["status"] == "ok" and r["satisfied"] for r in failed) / len(failed) if failed else float("nan"))
+    t["relabel_job_where_policy_failed"] = float(np.mean([c for c, r in zip(job_cpu, recs, strict=True)
+                                                          if not r.get("policy_satisfied", False)]))
+    if args.relabel_only:
+        for k, v in t.items():
+            print(f"{k:42} {v:9.4f}")
+        return
     plans, own = np.stack([r["positions"] for r in ok]), np.stack([r["policy_positions"] for r in ok])
     plan_u = np.stack([r["controls"] for r in ok])
     t["sequences_per_start"], (tq, tu, te) = cpu(lambda: tracking_runs(s, plans, own, 2, 0.03, 0, plan_u))
