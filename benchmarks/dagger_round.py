@@ -30,7 +30,7 @@ from strelc.learn.closed_loop import closed_loop, initial_states, score
 from strelc.learn.controller import load_controller
 from strelc.learn.dagger import Relabel, round_settings, tracking_runs
 from strelc.learn.features import state_features
-from strelc.learn.finetune import exploration_objective, tuning_objective, validation_success
+from strelc.learn.finetune import Target, exploration_objective, tuning_objective, validation_success
 from strelc.learn.settings import TuneSettings, load_recipe
 from strelc.learn.trainer import SequenceData, Trainer, adam, cosine
 from strelc.seeds import RELABEL, TRAINING, validation_starts
@@ -97,15 +97,15 @@ def main() -> None:
         tr = Trainer(lambda: model, optimizer=adam(1e-4), schedule=cosine,
                      config=replace(fit, epochs=1, batch_size=b, keep_best=False))
         t[f"epoch_per_1000_sequences_batch_{b}"] = cpu(lambda tr=tr: tr.fit(data), 2)[0] * 1000 / len(data)
-    monitor, rng = s.monitor("torch"), np.random.default_rng(0)
+    target, rng = Target(s, "smooth", 0.1), np.random.default_rng(0)
 
     def step(batch: int, explore: float) -> None:
         start = torch.as_tensor(initial_states(s, rng.integers(TRAINING.first, TRAINING.stop, batch)))
-        obj, _ = tuning_objective(s, model, norm, monitor, start, 0.1)
+        obj, _ = tuning_objective(s, model, norm, target, start)
         if explore:
             cfg = TuneSettings(explore=explore)
             more = torch.as_tensor(initial_states(s, rng.integers(TRAINING.first, TRAINING.stop, cfg.explore_starts)))
-            obj = obj + cfg.explore_weight * exploration_objective(s, model, norm, monitor, more, cfg,
+            obj = obj + cfg.explore_weight * exploration_objective(s, model, norm, target, more, cfg,
                                                                    torch.Generator().manual_seed(0))
         (-obj).backward()
 

@@ -78,7 +78,7 @@ def test_the_receding_horizon_honours_the_speed_limit_on_every_replan(tmp_path: 
 
 def test_the_fine_tuning_objective_subtracts_the_state_cost_of_the_run(tmp_path: Path) -> None:
     from strelc.learn.features import Normalizer, control_scale, state_features
-    from strelc.learn.finetune import run_loop, tuning_objective
+    from strelc.learn.finetune import Target, run_loop, tuning_objective
     from strelc.learn.model import LSTMController
 
     s = _scenario(tmp_path)
@@ -90,7 +90,7 @@ def test_the_fine_tuning_objective_subtracts_the_state_cost_of_the_run(tmp_path:
     model = LSTMController(norm.n_inputs, 2, 8, 1)
     model.eval()
     q = torch.as_tensor(q0)
-    objective, rob = tuning_objective(s, model, norm, s.monitor("torch"), q, margin=10.0)
+    objective, rob = tuning_objective(s, model, norm, Target(s, margin=10.0), q)
     with torch.no_grad():
         loop = run_loop(s, model, norm, q)
     pos, ctl = loop.positions.numpy(), loop.controls.numpy()
@@ -98,4 +98,4 @@ def test_the_fine_tuning_objective_subtracts_the_state_cost_of_the_run(tmp_path:
     costs = [_by_hand(s, pos[i], vel[i], ctl[i]) for i in range(4)]
     assert min(costs) > 0.1
     np.testing.assert_allclose(costs, s.cost(loop.controls, states=loop.states).numpy(), rtol=1e-9)
-    assert float(objective.detach()) == pytest.approx(float(np.mean(rob.detach().numpy() - costs)), rel=1e-9)
+    assert float(objective.detach()) == pytest.approx(float(np.mean(rob["smooth"].detach().numpy() - costs)), rel=1e-9)

@@ -88,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
         tune.n = step
         if "val_success" in logs:
             last["val_strict"] = f"{logs['val_success']:.3f}"
-        post = {"objective": f"{logs['objective']:.4g}", "batch_success": f"{logs['smooth_success']:.2f}", **last}
+        batch = logs.get("exact_success", logs.get("smooth_success", 0.0))  # by the target's robustness
+        post = {"objective": f"{logs['objective']:.4g}", "batch_success": f"{batch:.2f}", **last}
         tune.set_postfix(post, refresh=False)
         tune.refresh()
 

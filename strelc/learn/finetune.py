@@ -2,13 +2,15 @@
 
 After imitation, the controller is rolled out in torch from a batch of initial states (the
 same closed loop as :mod:`strelc.learn.closed_loop`, differentiable), the trajectory scored by
-the scenario's smooth monitor, and the weights moved to raise
+the scenario's monitor, and the weights moved to raise
 
-    mean over teams of  min(rho~(team), margin) - cost(team)
+    mean over teams of  R(team) - cost(team),   R = min(rho~, margin) by default
 
 (the cost is the scenario's whole ``[cost]``, its state terms on the run's states:
 :func:`tuning_objective`; the cap ``margin`` stops teams that already satisfy the spec with
-room from dominating).
+room from dominating).  R is the :class:`Target`: the smooth robustness rho~ (the default), the
+exact one (the value strict success is judged by, whose gradient goes to the one term that
+decides it) or the mean of the two, each capped.
 With ``explore`` > 0 a score-function term is added (:func:`exploration_objective`): the gradient
 through the positions is zero wherever the robustness is set by which routes exist rather than
 by their lengths (a lost router link on the hard layout), and noisy runs give one there.
@@ -123,19 +125,50 @@ def score_function_objective(rewards: torch.Tensor, noise: torch.Tensor, mean: t
     return (advantage * inner).mean()
 
 
-def exploration_objective(scenario: Scenario, model: LSTMController, norm: Normalizer, monitor: Any,
+class Target:
+    """R, the capped robustness the fine-tuning raises (``[finetune] target``), of positions (B, T, N, 2):
+
+    * ``smooth``: min(rho~, margin), rho~ the scenario's smooth monitor (its beta);
+    * ``exact``: min(rho, exact_margin), rho the exact monitor (beta unset), whose sign is the
+      verdict; torch's gradient of its min and max is the subgradient, through the deciding term;
+    * ``mix``: the mean of the two.
+
+    ``exact_margin`` unset is ``margin``.  Calling it gives R (B,) and each robustness it computed
+    (``{"smooth": rho~, "exact": rho}``, (B,) each)."""
+
+    def __init__(self, scenario: Scenario, kind: str = "smooth", margin: float = 0.05,
+                 exact_margin: float | None = None) -> None:
+        if kind not in ("smooth", "exact", "mix"):
+            raise ValueError(f"the fine-tuning target must be smooth, exact or mix, got {kind!r}")
+        self.scenario, self.kind, self.margin = scenario, kind, margin
+        self.exact_margin = margin if exact_margin is None else exact_margin
+        self.monitors = {name: scenario.monitor("torch", **({"beta": None} if name == "exact" else {}))
+                         for name in (("smooth", "exact") if kind == "mix" else (kind,))}
+
+    @classmethod
+    def of(cls, scenario: Scenario, cfg: TuneSettings) -> Target:
+        """The target of a fine-tuning's settings."""
+        return cls(scenario, cfg.target, cfg.margin, cfg.exact_margin)
+
+    def __call__(self, positions: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        from strelc.agents.rollout import trace_of
+
+        tr = trace_of(self.scenario, positions, "torch")
+        rob = {name: m(tr).team[..., 0] for name, m in self.monitors.items()}
+        capped = [torch.clamp(r, max=self.margin if name == "smooth" else self.exact_margin) for name, r in rob.items()]
+        return sum(capped[1:], capped[0]) / len(capped), rob
+
+
+def exploration_objective(scenario: Scenario, model: LSTMController, norm: Normalizer, target: Target,
                           q0: torch.Tensor, cfg: TuneSettings, generator: torch.Generator) -> torch.Tensor:
     """The exploration term of the fine-tuning objective: ``cfg.explore_runs`` noisy closed loops from
-    each start of ``q0`` (std ``cfg.explore``), each rewarded with its capped smooth robustness, and
+    each start of ``q0`` (std ``cfg.explore``), each rewarded with its ``target`` R, and
     :func:`score_function_objective` of them.  Where the robustness is flat in the positions (a
     route that is missing, not short) the pathwise gradient is zero; this one is not."""
-    from strelc.agents.rollout import trace_of
-
     runs = cfg.explore_runs
     with torch.no_grad():
         loop = run_loop(scenario, model, norm, q0.repeat_interleave(runs, 0), cfg.explore, generator)
-        rob = monitor(trace_of(scenario, loop.positions, "torch")).team[..., 0]
-        rewards = torch.clamp(rob, max=cfg.margin).reshape(len(q0), runs)
+        rewards = target(loop.positions)[0].reshape(len(q0), runs)
     y, _ = model(loop.inputs.float())  # the same inputs, now with gradient
     scale = torch.as_tensor(norm.u_scale, dtype=torch.float64)
     mean = y.double().reshape(loop.noise.shape) * scale
@@ -155,19 +188,18 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
     the state is saved to ``checkpoint`` then, so an interrupted run resumes where it was."""
     from strelc.learn.closed_loop import initial_states
     from strelc.learn.trainer import TrainError
-    from strelc.synth import EPS_MIN
 
     cfg = settings or TuneSettings()
     if cfg.starts == "dataset" and seeds is None:  # (the settings themselves are valid: strelc.learn.settings)
         raise TrainError("fine-tuning from the dataset's starts needs the dataset's seeds")
-    monitor = scenario.monitor("torch")
+    target = Target.of(scenario, cfg)
     pool = None if cfg.starts == "fresh" else torch.as_tensor(initial_states(scenario, seeds), dtype=torch.float64)
     val = initial_states(scenario, seeds_.validation_starts(cfg.validate)) if cfg.validate else None
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.LambdaLR(opt,
         lambda i: 0.5 * (1 + math.cos(math.pi * min(i, cfg.steps) / cfg.steps)))
-    history: dict[str, Any] = {"objective": [], "smooth_success": [], "val_step": [], "val_success": [],
-                               "best_step": None, "settings": asdict(cfg) | {"seed": seed}}
+    history: dict[str, Any] = {"objective": [], **{f"{k}_success": [] for k in target.monitors}, "val_step": [],
+                               "val_success": [], "best_step": None, "settings": asdict(cfg) | {"seed": seed}}
     best: dict[str, torch.Tensor] | None = None
     ckpt = Path(checkpoint) if checkpoint else None
     begin = 0
@@ -198,18 +230,18 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
 
     for step in range(begin, cfg.steps):
         rng = np.random.default_rng([seed, step])
-        objective, rob = tuning_objective(scenario, model, norm, monitor, draw(rng, cfg.batch), cfg.margin)
+        objective, rob = tuning_objective(scenario, model, norm, target, draw(rng, cfg.batch))
         total = objective
         if cfg.explore > 0:
             noise = torch.Generator().manual_seed(int(rng.integers(2 ** 62)))
             total = total + cfg.explore_weight * exploration_objective(
-                scenario, model, norm, monitor, draw(rng, cfg.explore_starts), cfg, noise)
+                scenario, model, norm, target, draw(rng, cfg.explore_starts), cfg, noise)
         opt.zero_grad()
         (-total).backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
         sched.step()
-        logs = {"objective": float(objective.detach()), "smooth_success": float((rob >= EPS_MIN).double().mean())}
+        logs = {"objective": float(objective.detach()), **batch_success(rob)}
         for k, v in logs.items():
             history[k].append(v)
         done = step + 1
@@ -232,17 +264,28 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
     return history
 
 
-def tuning_objective(scenario: Scenario, model: LSTMController, norm: Normalizer, monitor: Any, q0: torch.Tensor,
-                     margin: float) -> tuple[torch.Tensor, torch.Tensor]:
+def tuning_objective(scenario: Scenario, model: LSTMController, norm: Normalizer, target: Target,
+                     q0: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The fine-tuning objective (differentiable) of the closed loop from ``q0`` (B, N, 2): the mean of the
-    smooth team robustness capped at ``margin`` minus the scenario's ``[cost]`` of each run (its controls
-    and, for the state terms, its states), and the robustness (B,)."""
-    from strelc.agents.rollout import trace_of
-
+    ``target``'s R minus the scenario's ``[cost]`` of each run (its controls and, for the state terms,
+    its states), and the robustness values (B,) the target computed."""
     loop = run_loop(scenario, model, norm, q0)
-    rob = monitor(trace_of(scenario, loop.positions, "torch")).team[..., 0]
+    reward, rob = target(loop.positions)
     cost = scenario.cost(loop.controls, backend="torch", states=loop.states)
-    return (torch.clamp(rob, max=margin) - cost).mean(), rob
+    return (reward - cost).mean(), rob
+
+
+def batch_success(rob: dict[str, torch.Tensor]) -> dict[str, float]:
+    """The shares of a batch that succeed by each robustness computed: smooth >= eps_min (the
+    paper's), exact > 0 (strict)."""
+    from strelc.synth import EPS_MIN
+
+    out = {}
+    if "smooth" in rob:
+        out["smooth_success"] = float((rob["smooth"] >= EPS_MIN).double().mean())
+    if "exact" in rob:
+        out["exact_success"] = float((rob["exact"] > 0).double().mean())
+    return out
 
 
 def validation_success(scenario: Scenario, model: LSTMController, norm: Normalizer, starts: np.ndarray) -> float:

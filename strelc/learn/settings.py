@@ -135,6 +135,12 @@ class TuneSettings(_Section):
     batch: int = setting(64, "teams rolled out per fine-tuning step", ">=1", metavar="B")
     lr: float = setting(1e-3, "Adam learning rate of the fine-tuning, cosine-annealed to 0 over the steps", ">0")
     margin: float = setting(0.05, "cap on each team's robustness in the fine-tuning objective", ">0", metavar="M")
+    target: str = setting("smooth", "the robustness the objective raises: the smooth monitor's (smooth), the exact "
+                          "one's (exact: beta unset, whose sign strict success is judged by; its subgradient goes to "
+                          "the deciding term), or the mean of the two capped (mix); the exploration term's reward too",
+                          choices=("smooth", "exact", "mix"))
+    exact_margin: float | None = setting(None, "cap on the exact robustness with target exact or mix; unset: margin",
+                                         ">0", metavar="M")
     starts: str = setting("fresh", "fine-tune from new sampler draws at every step (fresh) or from the dataset's "
                           "starts (dataset)", choices=("fresh", "dataset"))
     validate: int = setting(256, "score the closed loop on M fixed validation starts every EVERY steps and keep the "
