@@ -20,6 +20,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
                    help="add N(0, SIGMA^2) to each controlled position at every step, the same draw for every "
                         "controller from a start (default 0)")
+    p.add_argument("--filter-separation", type=float, default=None, metavar="D",
+                   help="pass the RNN's controls through the separation filter: the least change that keeps every "
+                        "controlled agent D (+ slack) from every other agent at the next step (single integrator; "
+                        "beyond the paper; the summary's filter key records it)")
+    p.add_argument("--filter-slack", type=float, default=1e-3, metavar="S",
+                   help="with --filter-separation: the margin kept beyond D (default 0.001)")
+    p.add_argument("--filter-sweeps", type=int, default=3, metavar="K",
+                   help="with --filter-separation: projection sweeps per step (default 3)")
     p.add_argument("-n", type=int, default=275, metavar="N", help="initial states (default 275, the paper's)")
     from strelc.seeds import HELD_OUT
 
@@ -48,6 +56,14 @@ def run(args: argparse.Namespace) -> int:
     from strelc.learn.evaluate import evaluate, evaluate_mpc
     from strelc.learn.executors import LocalExecutor
 
+    shield = None
+    if args.filter_separation is not None:
+        if args.controller == "mpc":
+            raise StrelError("strelc evaluate: --filter-separation filters the rnn controller, not --controller mpc")
+        from strelc.agents.separation import SeparationFilter
+
+        shield = SeparationFilter(args.filter_separation, args.filter_slack, args.filter_sweeps)
+
     if args.controller == "mpc":
         s = evaluate_mpc(args.paths[0], args.out, n=args.n, first_seed=args.seed, noise=args.noise,
                          compare=args.compare, executor=LocalExecutor(args.workers), plot=args.plot,
@@ -63,10 +79,12 @@ def run(args: argparse.Namespace) -> int:
         return 0
     s = evaluate(args.paths[0], args.paths[1], args.out, n=args.n, first_seed=args.seed, compare=args.compare,
                  batch_teams=args.batch_teams, executor=LocalExecutor(args.workers) if args.compare else None,
-                 plot=args.plot, progress=not args.quiet, noise=args.noise)
+                 plot=args.plot, progress=not args.quiet, noise=args.noise, shield=shield)
     keys = ("success_rate", "success_rate_smooth", "mean_robustness", "ms_per_step", "ms_per_trajectory",
             "cpu_ms_per_step")
-    print(f"RNN ({s['n']} teams): " + json.dumps({k: round(s[k], 5) for k in keys}))
+    name = "RNN" if shield is None else (f"RNN + separation filter {shield.separation:g} (changed "
+                                          f"{s['filter']['changed_team_steps']:.2%} of team steps)")
+    print(f"{name} ({s['n']} teams): " + json.dumps({k: round(s[k], 5) for k in keys}))
     if s.get("batched"):
         b = s["batched"]
         print(f"batched, {b['teams']} teams at once: {b['ms_per_step']:.3f} ms per step ({b['ms_per_team_step']:.5f} "

@@ -25,6 +25,7 @@ from strelc.threads import blas_threads
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
+    from strelc.agents.separation import Projection, SeparationFilter
     from strelc.learn.controller import Controller
 
 
@@ -38,25 +39,39 @@ def check_fits(scenario: Scenario, ctl: Controller, model_name: str = "the model
                          f"{scenario._where()} ({'; '.join(diffs)})")
 
 
-def closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray,
-                disturbance: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray, disturbance: np.ndarray | None = None,
+                shield: SeparationFilter | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Positions (B, H+1, N, 2) and admissible controls (B, H, nc, 2) from ``initial`` (B, N, 2):
     :func:`strelc.agents.simulate.simulate` of the controller's :class:`LSTMPolicy`.
 
     ``disturbance`` (B, H, nc, 2) is added to the controlled agents' positions after each step,
     (B, H, nc, S) to their state (``strelc.synth.mpc.disturbance`` draws the one a start meets).
+    ``shield``: the separation filter after the network (:mod:`strelc.agents.separation`).
     BLAS runs on one thread: the products are small, and threads only add contention."""
-    run = simulate_controller(scenario, ctl, initial, disturbance)
+    run = simulate_controller(scenario, ctl, initial, disturbance, shield=shield)
     return run.positions, run.controls
 
 
+def controller_policy(scenario: Scenario, ctl: Controller, shield: SeparationFilter | None = None) -> Any:
+    """The controller's :class:`LSTMPolicy`, behind the separation filter when ``shield`` is given."""
+    policy = LSTMPolicy(scenario, ctl)
+    if shield is None:
+        return policy
+    from strelc.agents.separation import Filtered
+
+    return Filtered(scenario, policy, shield)
+
+
 def simulate_controller(scenario: Scenario, ctl: Controller, initial: np.ndarray,
-                        disturbance: np.ndarray | None = None, fast: bool = True) -> Any:
-    """The :class:`strelc.agents.simulate.Run` of the controller from ``initial`` (one BLAS thread)."""
+                        disturbance: np.ndarray | None = None, fast: bool = True,
+                        shield: SeparationFilter | None = None, policy: Any = None) -> Any:
+    """The :class:`strelc.agents.simulate.Run` of the controller from ``initial`` (one BLAS thread);
+    ``policy``: one made by :func:`controller_policy` (to read its filter's counts after)."""
     from strelc.agents.simulate import simulate
 
     with blas_threads(1):
-        return simulate(scenario, LSTMPolicy(scenario, ctl), initial, disturbance, fast=fast)
+        return simulate(scenario, policy or controller_policy(scenario, ctl, shield), initial, disturbance,
+                        fast=fast)
 
 
 class LSTMPolicy:
@@ -116,10 +131,21 @@ def _fast_applies(scenario: Scenario, policy: Any) -> bool:
                 and (dyn.bounds is None or dyn.bounds.mode == "clip"))
 
 
-def _fast_loop(scenario: Scenario, policy: LSTMPolicy, q: np.ndarray,
-               disturbance: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _filtered_applies(scenario: Scenario, policy: Any) -> bool:
+    return isinstance(policy.policy, LSTMPolicy) and _fast_applies(scenario, policy.policy)
+
+
+def _filtered_loop(scenario: Scenario, policy: Any, q: np.ndarray,
+                   disturbance: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_fast_loop` of a :class:`strelc.agents.separation.Filtered` LSTM policy."""
+    return _fast_loop(scenario, policy.policy, q, disturbance, policy.projection)
+
+
+def _fast_loop(scenario: Scenario, policy: LSTMPolicy, q: np.ndarray, disturbance: np.ndarray | None,
+               projection: Projection | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`strelc.agents.simulate.simulate` of a folded :class:`LSTMPolicy` on the single integrator
-    with clipped (or no) bounds, in preallocated buffers: the same values, bit for bit (tests)."""
+    with clipped (or no) bounds, in preallocated buffers: the same values, bit for bit (tests);
+    ``projection``: the separation filter after the clip."""
     B, H, ctrl = len(q), scenario.horizon, policy.ctrl
     nc, dyn = len(ctrl), scenario.dynamics
     lo, hi = (np.asarray(-np.inf), np.asarray(np.inf)) if dyn.bounds is None else \
@@ -134,6 +160,7 @@ def _fast_loop(scenario: Scenario, policy: LSTMPolicy, q: np.ndarray,
     moving[:, 0] = qc
     pairs = None if prep.pair_matrix is None else (prep.pair_matrix, prep.pair_offsets(q))
     x = np.empty((B, prep.n_inputs))  # what the folded first layer reads
+    team = q.copy()  # the whole team now, for the filter
     for k in range(H):
         x[:, : 2 * nc] = qc.reshape(B, 2 * nc)
         if pairs is not None:  # pair_distances of the team now, as one small product on the moving agents
@@ -143,6 +170,9 @@ def _fast_loop(scenario: Scenario, policy: LSTMPolicy, q: np.ndarray,
         y = step(x, biases[:, k]).reshape(B, nc, 2)
         # the clip in as few calls as the step allows (two ufuncs: np.clip's wrapper costs more)
         np.minimum(np.maximum(y, lo, out=controls[:, k]), hi, out=controls[:, k])
+        if projection is not None:
+            team[:, ctrl] = qc
+            controls[:, k] = projection(_np(), team, controls[:, k])
         np.add(qc, controls[:, k] if dyn.dt == 1 else dyn.dt * controls[:, k], out=moving[:, k + 1])
         if disturbance is not None:
             moving[:, k + 1] += disturbance[:, k]
@@ -243,9 +273,11 @@ def _np() -> Any:
 
 
 def _register() -> None:
+    from strelc.agents.separation import Filtered
     from strelc.agents.simulate import register_fast_form
 
     register_fast_form(LSTMPolicy, _fast_applies, _fast_loop)  # type: ignore[arg-type]
+    register_fast_form(Filtered, _filtered_applies, _filtered_loop)
 
 
 _register()
@@ -288,7 +320,8 @@ def rates(robustness: np.ndarray, exact: np.ndarray, satisfied: np.ndarray, fail
             "mean_exact_robustness": float(np.mean(ex)) if len(ex) else float("nan")}
 
 
-def time_single(scenario: Scenario, ctl: Controller, initial: np.ndarray, repeat: int = 3) -> tuple[float, float]:
+def time_single(scenario: Scenario, ctl: Controller, initial: np.ndarray, repeat: int = 3,
+                shield: SeparationFilter | None = None) -> tuple[float, float]:
     """Seconds per closed-loop trajectory of one team, wall clock and CPU time of this process
     (each the best of ``repeat`` passes over ``initial``; CPU time is what a shared machine's load
     does not inflate)."""
@@ -296,18 +329,19 @@ def time_single(scenario: Scenario, ctl: Controller, initial: np.ndarray, repeat
     for _ in range(repeat):
         t0, c0 = time.perf_counter(), time.process_time()
         for q0 in initial:
-            closed_loop(scenario, ctl, q0[None])
+            closed_loop(scenario, ctl, q0[None], shield=shield)
         wall = min(wall, (time.perf_counter() - t0) / len(initial))
         cpu = min(cpu, (time.process_time() - c0) / len(initial))
     return float(wall), float(cpu)
 
 
-def time_batched(scenario: Scenario, ctl: Controller, initial: np.ndarray, repeat: int = 3) -> tuple[float, float]:
+def time_batched(scenario: Scenario, ctl: Controller, initial: np.ndarray, repeat: int = 3,
+                 shield: SeparationFilter | None = None) -> tuple[float, float]:
     """Seconds (wall, CPU) for one closed-loop pass of all teams in ``initial`` at once (best of ``repeat``)."""
     wall, cpu = np.inf, np.inf
     for _ in range(repeat):
         t0, c0 = time.perf_counter(), time.process_time()
-        closed_loop(scenario, ctl, initial)
+        closed_loop(scenario, ctl, initial, shield=shield)
         wall = min(wall, time.perf_counter() - t0)
         cpu = min(cpu, time.process_time() - c0)
     return float(wall), float(cpu)

@@ -9,7 +9,16 @@ from typing import Any
 
 import numpy as np
 
-from strelc.learn.closed_loop import check_fits, closed_loop, initial_states, rates, score, time_batched, time_single
+from strelc.learn.closed_loop import (
+    check_fits,
+    controller_policy,
+    initial_states,
+    rates,
+    score,
+    simulate_controller,
+    time_batched,
+    time_single,
+)
 from strelc.seeds import HELD_OUT
 from strelc.traces import atomic_write
 
@@ -18,31 +27,38 @@ EVAL_FIRST_SEED = HELD_OUT.first  # held-out initial states, never learnt from (
 
 def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str], out: str | os.PathLike[str],
              n: int = 275, first_seed: int = EVAL_FIRST_SEED, compare: bool = False, batch_teams: int = 1000,
-             executor: Any = None, plot: int = 3, progress: bool = True, noise: float = 0.0) -> dict[str, Any]:
+             executor: Any = None, plot: int = 3, progress: bool = True, noise: float = 0.0,
+             shield: Any = None) -> dict[str, Any]:
     """Write ``out``/summary.json, rollouts.npz and trajectories.png; return the summary.
 
     ``noise`` > 0: every start meets its disturbance (``strelc.synth.mpc.disturbance``), the RNN in
-    closed loop and, with ``compare``, the PSO+SQP plan run blind (open loop)."""
+    closed loop and, with ``compare``, the PSO+SQP plan run blind (open loop).  ``shield``: a
+    :class:`strelc.agents.separation.SeparationFilter` after the network (the summary's ``filter``
+    says so; timings include it); PSO+SQP is never filtered."""
     from strelc.agents.scenario import load_scenario
     from strelc.learn.controller import load_controller
 
     scenario = load_scenario(Path(scenario_path))
     ctl = load_controller(model)
     check_fits(scenario, ctl, str(model))
+    policy = controller_policy(scenario, ctl, shield)  # a filter for other dynamics fails here, before any work
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     seeds = np.arange(first_seed, first_seed + n)
     q0 = initial_states(scenario, seeds)
     pushes = _disturbances(scenario, seeds, noise)
-    positions, controls = closed_loop(scenario, ctl, q0, pushes)
+    run = simulate_controller(scenario, ctl, q0, pushes, policy=policy)
+    positions, controls = run.positions, run.controls
     sc = score(scenario, positions)
     H = scenario.horizon
-    per_traj, per_traj_cpu = time_single(scenario, ctl, q0[: min(n, 100)])
+    per_traj, per_traj_cpu = time_single(scenario, ctl, q0[: min(n, 100)], shield=shield)
     big = initial_states(scenario, np.arange(first_seed, first_seed + batch_teams)) if batch_teams else None
-    batch_s, batch_cpu = time_batched(scenario, ctl, big) if big is not None else (None, None)
+    batch_s, batch_cpu = time_batched(scenario, ctl, big, shield=shield) if big is not None else (None, None)
     trained = ctl.info.get("dataset", {}).get("seeds", [0, -1])
     summary: dict[str, Any] = {
-        "controller": "rnn", "model": str(model), "scenario": str(scenario_path), "n": n, "noise": noise,
+        "controller": "rnn", "filter": None if shield is None else {
+            **shield.to_dict(), "changed_team_steps": policy.projection.changed / (n * H)},
+        "model": str(model), "scenario": str(scenario_path), "n": n, "noise": noise,
         "seeds": [int(seeds[0]), int(seeds[-1])],
         "held_out": bool(seeds[0] > trained[1] or seeds[-1] < trained[0]),
         **rates(sc["robustness"], sc["exact_robustness"], sc["satisfied"]),
