@@ -28,6 +28,7 @@ docs/learning.md, "The separation filter".
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -37,6 +38,7 @@ import numpy as np
 from strelc.diagnostics import StrelError
 
 if TYPE_CHECKING:
+    from strelc.agents.dynamics import Bounds
     from strelc.agents.scenario import Scenario
     from strelc.agents.simulate import Observation, Policy
 
@@ -91,18 +93,9 @@ class Projection:
             raise StrelError(f"the separation filter needs clipped control bounds; scenario '{scenario.name}' has "
                              f"bound_mode = '{dyn.bounds.mode}'")
         self.settings, self.scenario = settings, scenario
-        n, ctrl = scenario.n_agents, list(scenario.controlled)
+        ctrl = list(scenario.controlled)
         self.ctrl, self.dt, self.bounds, self.r = ctrl, float(dyn.dt), dyn.bounds, settings.radius
-        place = np.zeros((n, len(ctrl)))
-        place[ctrl, np.arange(len(ctrl))] = 1.0
-        weight = np.ones((len(ctrl), n))  # the share of a pair's correction agent i takes
-        weight[:, ctrl] = 0.5
-        weight[np.arange(len(ctrl)), ctrl] = 0.0
-        free = np.ones((n, 1))
-        free[ctrl] = 0.0
-        self._np = {"place": place, "fixed": np.where(weight == 1.0, 1.0, 0.0),
-                    "pair": np.where(weight == 0.5, 0.5, 0.0), "free": free,
-                    "self": np.where(weight > 0, 0.0, np.inf)}  # +inf on a controlled agent's own column
+        self._np = _constants(scenario.n_agents, tuple(ctrl), dyn.bounds)
         self._consts: dict[Any, dict[str, Array]] = {}
         self.team_steps = 0
         self.changed = 0
@@ -135,45 +128,42 @@ class Projection:
         a fixed agent moves the control to the nearest one in the box that clears that agent
         (:meth:`_clear`); two controlled agents each take half the radial correction; then the box."""
         violated = self.r - d > 0
-        target = self._clear(B, u[:, :, None, :], (q[:, None, :, :] - qc[:, :, None, :]) / self.dt)
+        target = self._clear(B, c, u[:, :, None, :], (q[:, None, :, :] - qc[:, :, None, :]) / self.dt)
         fixed = B.where(violated, c["fixed"], 0.0)[..., None] * (target - u[:, :, None, :])
         pair = (B.maximum(self.r - d, 0.0) * c["pair"] / d)[..., None] * diff / self.dt
         u = u + B.sum(fixed + pair, axis=-2)
         return u if self.bounds is None else self.bounds.apply(B, u)
 
-    def _clear(self, B: Any, w: Array, e: Array) -> Array:
+    def _clear(self, B: Any, c: dict[str, Array], w: Array, e: Array) -> Array:
         """The control nearest ``w`` (..., 2) in the box and at least r / dt from ``e`` (..., 2) (one fixed
         agent in control units): the radial projection, or where that leaves the box the nearest of
         the circle's crossings with the box's edges, the feet of ``w`` on the edges and the corners
-        that clear it; ``w`` where none does."""
+        that clear it (the first of equally near ones); ``w`` where none does."""
         rho = self.r / self.dt
         w = w + 0.0 * e  # both to the pairs' shape
         g = w - e
         n = B.sqrt(g[..., 0] * g[..., 0] + g[..., 1] * g[..., 1] + EPS)
-        candidates = [e + g * (rho / n)[..., None]]
-        if self.bounds is not None:
-            lo, hi = self.bounds.lo, self.bounds.hi
-            zero = 0.0 * w[..., 0]
-            for a in (0, 1):
-                f = 1 - a
-                for edge in (lo[a], hi[a]):
-                    h = B.sqrt(B.maximum(rho * rho - (edge - e[..., a]) ** 2, 0.0) + EPS)
-                    along = [e[..., f] + h, e[..., f] - h, B.maximum(B.minimum(w[..., f], hi[f]), lo[f])]
-                    candidates += [B.stack([zero + edge, x] if a == 0 else [x, zero + edge], axis=-1) for x in along]
-            candidates += [B.stack([zero + x, zero + y], axis=-1) for x in (lo[0], hi[0]) for y in (lo[1], hi[1])]
-        best, best_d = w, None
-        for p in candidates:
-            off = p - e
-            ok = off[..., 0] * off[..., 0] + off[..., 1] * off[..., 1] >= rho * rho * (1 - 1e-12)
-            if self.bounds is not None:
-                for a in (0, 1):
-                    ok = B.logical_and(ok, B.logical_and(p[..., a] >= lo[a] - 1e-12, p[..., a] <= hi[a] + 1e-12))
-            step = p - w
-            dd = B.where(ok, step[..., 0] * step[..., 0] + step[..., 1] * step[..., 1], np.inf)
-            take = dd < np.inf if best_d is None else dd < best_d
-            best = B.where(take[..., None], p, best)
-            best_d = dd if best_d is None else B.minimum(dd, best_d)
-        return best
+        radial = e + g * (rho / n)[..., None]
+        if self.bounds is None:
+            return radial
+        (lo0, lo1), (hi0, hi1) = self.bounds.lo, self.bounds.hi
+        sides = []  # on each axis: the two edges, each with the circle's two crossings and w's foot
+        for a, lo, hi in ((0, lo1, hi1), (1, lo0, hi0)):
+            edges, across, foot = c["edges"][a], e[..., 1 - a: 2 - a], w[..., 1 - a: 2 - a]
+            h = B.sqrt(B.maximum(rho * rho - (edges - e[..., a: a + 1]) ** 2, 0.0) + EPS)  # (..., 2)
+            other = B.concat([across + h, across - h, B.maximum(B.minimum(foot, hi), lo) + 0.0 * h], axis=-1)
+            on = c["edges3"][a] + 0.0 * other
+            sides.append(B.stack([on, other] if a == 0 else [other, on], axis=-1))  # (..., 6, 2)
+        cands = B.concat([radial[..., None, :], *sides, c["corners"] + 0.0 * radial[..., None, :]], axis=-2)
+        off = cands - e[..., None, :]
+        ok = off[..., 0] * off[..., 0] + off[..., 1] * off[..., 1] >= rho * rho * (1 - 1e-12)
+        for k, lo, hi in ((0, lo0, hi0), (1, lo1, hi1)):
+            ok = B.logical_and(ok, B.logical_and(cands[..., k] >= lo - 1e-12, cands[..., k] <= hi + 1e-12))
+        step = cands - w[..., None, :]
+        dd = B.where(ok, step[..., 0] * step[..., 0] + step[..., 1] * step[..., 1], np.inf)
+        pick = B.argmax(-dd, axis=-1)  # the first of the nearest
+        best = B.take_along_axis(cands, pick[..., None, None], axis=-2)[..., 0, :]
+        return B.where((B.min(dd, axis=-1) < np.inf)[..., None], best, w)
 
     def _brake(self, B: Any, c: dict[str, Array], q: Array, qc: Array, u: Array) -> Array:
         """t u with the largest t in [0, 1] (one per team) that no pair's straight path meets before:
@@ -229,6 +219,26 @@ class Projection:
         cur = self._brake(B, c, positions, qc, u)  # no sweep got every pair apart: stop at first contact
         v = self._worst(B, c, self._pairs(B, c, positions, qc + self.dt * cur)[1])
         return B.where((v > best_v)[:, None, None], cur, best_u)
+
+
+@functools.lru_cache(maxsize=64)
+def _constants(n: int, ctrl: tuple[int, ...], bounds: Bounds | None) -> dict[str, np.ndarray]:
+    """The arrays a team's filter reads (made once per team shape and box)."""
+    nc = len(ctrl)
+    place = np.zeros((n, nc))
+    place[list(ctrl), np.arange(nc)] = 1.0
+    weight = np.ones((nc, n))  # the share of a pair's correction agent i takes
+    weight[:, list(ctrl)] = 0.5
+    weight[np.arange(nc), list(ctrl)] = 0.0
+    free = np.ones((n, 1))
+    free[list(ctrl)] = 0.0
+    out = {"place": place, "fixed": np.where(weight == 1.0, 1.0, 0.0), "pair": np.where(weight == 0.5, 0.5, 0.0),
+           "free": free, "self": np.where(weight > 0, 0.0, np.inf)}  # +inf on a controlled agent's own column
+    if bounds is not None:
+        (lo0, lo1), (hi0, hi1) = bounds.lo, bounds.hi
+        out |= {"edges": np.array([[lo0, hi0], [lo1, hi1]]), "edges3": np.array([[lo0, hi0] * 3, [lo1, hi1] * 3]),
+                "corners": np.array([[x, y] for x in (lo0, hi0) for y in (lo1, hi1)])}
+    return out
 
 
 def _backend_of(x: Array) -> Any:

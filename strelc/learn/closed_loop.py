@@ -160,7 +160,7 @@ def _fast_loop(scenario: Scenario, policy: LSTMPolicy, q: np.ndarray, disturbanc
     moving[:, 0] = qc
     pairs = None if prep.pair_matrix is None else (prep.pair_matrix, prep.pair_offsets(q))
     x = np.empty((B, prep.n_inputs))  # what the folded first layer reads
-    team = q.copy()  # the whole team now, for the filter
+    team, numpy = q.copy(), _np()  # the whole team now, for the filter
     for k in range(H):
         x[:, : 2 * nc] = qc.reshape(B, 2 * nc)
         if pairs is not None:  # pair_distances of the team now, as one small product on the moving agents
@@ -172,7 +172,7 @@ def _fast_loop(scenario: Scenario, policy: LSTMPolicy, q: np.ndarray, disturbanc
         np.minimum(np.maximum(y, lo, out=controls[:, k]), hi, out=controls[:, k])
         if projection is not None:
             team[:, ctrl] = qc
-            controls[:, k] = projection(_np(), team, controls[:, k])
+            controls[:, k] = projection(numpy, team, controls[:, k])
         np.add(qc, controls[:, k] if dyn.dt == 1 else dyn.dt * controls[:, k], out=moving[:, k + 1])
         if disturbance is not None:
             moving[:, k + 1] += disturbance[:, k]
