@@ -108,14 +108,39 @@ class JaxBackend(NumpyBackend):
 
     def host(self, fn: Callable[..., tuple[np.ndarray, ...]], *args: Array | None,
              shapes: Sequence[tuple[tuple[int, ...], Any]] = ()) -> tuple[Array, ...]:
-        specs = tuple(jax.ShapeDtypeStruct(s, d) for s, d in shapes)  # static: a jit needs them
-        return tuple(jax.pure_callback(fn, specs, *args, vmap_method="broadcast_all"))
+        """float64 crosses as its bits (uint32 pairs): the callback may run on one of XLA's threads, where
+        a ``jax.enable_x64`` context of the caller is off, and jax would hand it (and check its results
+        as) float32."""
+        wide_in = [a is not None and a.dtype == jnp.float64 for a in args]
+        wide_out = [np.dtype(d) == np.float64 for _, d in shapes]
+        specs = tuple(jax.ShapeDtypeStruct((*s, 2), jnp.uint32) if w else jax.ShapeDtypeStruct(s, d)  # static
+                      for (s, d), w in zip(shapes, wide_out, strict=True))
+
+        def call(*xs: Any) -> tuple[np.ndarray, ...]:
+            got = fn(*(_from_bits(x) if w else x for x, w in zip(xs, wide_in, strict=True)))
+            return tuple(_to_bits(o) if w else o for o, w in zip(got, wide_out, strict=True))
+
+        sent = (lax.bitcast_convert_type(a, jnp.uint32) if a is not None and w else a
+                for a, w in zip(args, wide_in, strict=True))
+        out = jax.pure_callback(call, specs, *sent, vmap_method="broadcast_all")
+        return tuple(lax.bitcast_convert_type(o, jnp.float64) if w else o for o, w in zip(out, wide_out, strict=True))
 
     def to_numpy(self, x: Array) -> np.ndarray:
         return np.asarray(x)
 
     def float64(self) -> Any:
         return jax.enable_x64(True)
+
+
+def _from_bits(x: Any) -> np.ndarray:
+    """float64 (...) from its bits (..., 2) uint32."""
+    return np.ascontiguousarray(np.asarray(x, dtype=np.uint32)).view(np.float64)[..., 0]
+
+
+def _to_bits(x: Any) -> np.ndarray:
+    """The bits (..., 2) uint32 of float64 ``x`` (...)."""
+    a = np.ascontiguousarray(np.asarray(x, dtype=np.float64))
+    return a.view(np.uint32).reshape(*a.shape, 2)
 
 
 def _float() -> Any:

@@ -368,7 +368,7 @@ def _reach_ball(B: Any, a: ReachArgs, p: ReachProblem) -> Parts:
         best = B.argmax(B.where(mask, exact, exact * 0.0 - BIG), -1)
         f = _at_slot(B, out[2], best)
         if routes:
-            f = B.linearized(lambda D0, f, best: f, _ball_route_length(B, tgt, me, out[3], out[4]), a.D0, f, best)
+            f = B.linearized(lambda D0, f, *_: f, _ball_route_length(B), a.D0, f, best, tgt, me, out[3], out[4])
     return Parts(value, anyok, r_plus, r_minus, f)
 
 
@@ -377,16 +377,17 @@ def _at_slot(B: Any, x: Array, slot: Array) -> Array:
     return B.take_along_axis(x, B.expand_dims(slot, -1), -1)[..., 0]
 
 
-def _ball_route_length(B: Any, tgt: Array, me: Array, pred: Array, pslot: Array) -> Any:
+def _ball_route_length(B: Any) -> Any:
     """d_S(l, tgt at slot best(l)) with the gradient of the edge lengths on one shortest route: the
     route walked back slot by slot (``pslot``), each edge pred -> tgt's length gathered from D0 and
     their sum added as sum - stop_gradient(sum) (:func:`strelc.lower.route_grad.route_lengths`, on
-    the ball).  A route within the ball has at most K - 1 edges."""
-    head_n_k = B.shape(tgt)
-    n, K = head_n_k[-2], head_n_k[-1]
-    head = head_n_k[:-2]
+    the ball).  A route within the ball has at most K - 1 edges.  The route's structure (tgt, me, pred,
+    pslot) comes in as arguments: jax's custom JVP must not close over the traced values of its jit."""
 
-    def lin(D0: Array, f: Array, best: Array) -> Array:
+    def lin(D0: Array, f: Array, best: Array, tgt: Array, me: Array, pred: Array, pslot: Array) -> Array:
+        head_n_k = B.shape(tgt)
+        n, K = head_n_k[-2], head_n_k[-1]
+        head = head_n_k[:-2]
         e = B.take_along_axis(B.reshape(D0, (*head, n * n)), B.reshape(pred * n + tgt, (*head, n * K)), -1)
         e = B.reshape(e, (*head, n, K))
         e = B.where(me, e * 0.0, e)
