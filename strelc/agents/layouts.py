@@ -117,14 +117,16 @@ class Ring:
                                  f"{self.separation} apart on the start annulus (widen depth)")
         return np.concatenate([np.asarray(placed), infra])
 
-    def scenario_dict(self, spec_file: str | Path, horizon: int = CASE_HORIZON, seed: int = 0) -> dict[str, Any]:
-        """The layout as a scenario (the dict a scenario file parses to) with the starts of ``seed``."""
+    def scenario_dict(self, spec_file: str | Path, horizon: int = CASE_HORIZON, seed: int = 0,
+                      ball: int | str | None = None) -> dict[str, Any]:
+        """The layout as a scenario (the dict a scenario file parses to) with the starts of ``seed``;
+        ``ball``: its ``[semantics] ball`` (None: unset)."""
         k = CASE_HORIZON / horizon
         return {
             "name": f"ring{self.n_agents}",
             "horizon": horizon,
             "spec": {"file": str(spec_file), "name": "phi", "params": {**windows(horizon), "goal": self.goal}},
-            "semantics": dict(SEMANTICS),
+            "semantics": dict(SEMANTICS) | ({} if ball is None else {"ball": ball}),
             "agents": {"controlled": list(range(1, self.n_controlled + 1)), "attributes": {"role": self.roles}},
             "initial": {"positions": self.starts(seed).tolist()},
             "dynamics": {"model": "single_integrator", "bounds": [-0.2 * k, 0.2 * k], "bound_mode": "clip"},
@@ -133,11 +135,12 @@ class Ring:
             "cost": {"control": 0.01},
         }
 
-    def scenario(self, spec_file: str | Path, horizon: int = CASE_HORIZON, seed: int = 0) -> Scenario:
+    def scenario(self, spec_file: str | Path, horizon: int = CASE_HORIZON, seed: int = 0,
+                 ball: int | str | None = None) -> Scenario:
         """:meth:`scenario_dict` loaded (``spec_file``: ``examples/ring/scaled.strel``)."""
         from strelc.agents.scenario import scenario_from_dict
 
-        return scenario_from_dict(self.scenario_dict(spec_file, horizon, seed), f"<ring {self.n_agents}>")
+        return scenario_from_dict(self.scenario_dict(spec_file, horizon, seed, ball), f"<ring {self.n_agents}>")
 
 
 def fine(data: dict[str, Any], horizon: int, spec_file: str | Path) -> dict[str, Any]:

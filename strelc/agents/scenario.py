@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from strelc.agents.ball import AUTO, BallRequest
 from strelc.agents.costs import Cost, Limits, Target
 from strelc.agents.dynamics import BOUND_MODES, Bounds, Dynamics, get_model
 from strelc.agents.graphs import EDGE_ATTRIBUTES, AllOf, Delaunay, NoEdges, Proximity, Rule, Voronoi
@@ -116,6 +117,7 @@ class Scenario:
     path: Path | None = None
     search_box: tuple[tuple[float, float], tuple[float, float]] = ((-1.0, -1.0), (1.0, 1.0))  # (lo, hi) per component
     min_robustness: float | None = None  # [synth] min_robustness: smooth robustness >= this as a hard constraint
+    ball: BallRequest = None  # [semantics] ball: the torch/jax monitors' ball capacity, "auto" or unset (ball.py)
     _monitors: dict[tuple[str, tuple[tuple[str, Any], ...]], Any] = field(default_factory=dict, repr=False,
                                                                           compare=False)
     # what consumers compile for this scenario (see ``cached``); not an init field, so that
@@ -175,11 +177,21 @@ class Scenario:
             import strelc
 
             kwargs = self.semantics_kwargs() | overrides
+            if "ball" not in kwargs and backend != "numpy":
+                kwargs["ball"] = self.ball_capacity
             if kwargs.get("semantics") != "counting":
                 kwargs.pop("k_link", None)  # an option of the counting semantics (the verdict never reads it)
             self._monitors[key] = strelc.compile(str(self.spec_file), backend=backend, spec=self.spec_name,
                                                  params=dict(self.spec_params), **kwargs)
         return self._monitors[key]
+
+    @cached_property
+    def ball_capacity(self) -> int | None:
+        """The ``Params.ball`` of this scenario's torch and jax monitors: ``[semantics] ball``, "auto"
+        resolved by probing the scenario (:func:`strelc.agents.ball.capacity`)."""
+        from strelc.agents.ball import capacity
+
+        return capacity(self, self.ball)
 
     def semantics_kwargs(self) -> dict[str, Any]:
         p = self.params
@@ -515,7 +527,11 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
         if not _num(v):
             raise r.fail(f"spec.params.{k}", "a number (the value of the spec's parameter)", v)
     reads = None if spec_file is None else _read_spec(r, spec_file, spec_name, spec_params)
-    sem = r.table(data, "semantics", ("name", "beta", "rho_max", "k_d", "k_R", "k_ag", "route_count", "k_link"))
+    sem = r.table(data, "semantics", ("name", "beta", "rho_max", "k_d", "k_R", "k_ag", "route_count", "k_link",
+                                      "ball"))
+    ball = sem.get("ball")
+    if ball is not None and ball != AUTO and (isinstance(ball, bool) or not isinstance(ball, int) or ball < 1):
+        raise r.fail("semantics.ball", 'a positive whole number of agents or "auto"', ball)
     try:
         params = Params(
             semantics=r.string(sem, "name", "semantics.name", default="robust", choices=SEMANTICS),
@@ -601,7 +617,7 @@ def scenario_from_dict(data: Mapping[str, Any], file: str = "<scenario>", base: 
                     signals=signals, horizon=horizon, params=params, costs=costs, limits=limits,
                     spec_file=spec_file, spec_name=spec_name, spec_params=spec_params, sampler=sampler,
                     headings=headings, velocities=velocities, path=path, search_box=search,
-                    min_robustness=margin)
+                    min_robustness=margin, ball=ball)
 
 
 def _cost(r: _Reader, data: Mapping[str, Any], model: str) -> Cost:

@@ -11,7 +11,10 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from strelc.agents.ball import BallRequest
 
 HELP = "synthesise controls that satisfy the scenario's spec (PSO, SQP, SCP, their chains, L-BFGS); write the run"
 
@@ -33,6 +36,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="where sqp, scp and lbfgs start: zero controls (default), straight lines towards the goal "
                         "region the spec states, or a draw from the search box")
     p.add_argument("--backend", choices=("jax", "torch"), default="jax", help="autodiff backend (default: jax)")
+    p.add_argument("--ball", default=None, metavar="N|auto|dense",
+                   help="capacity of the sparse spatial forms (agents within a reach's bound of one agent), 'auto' "
+                        "to size it by the scenario, 'dense' for the dense forms (default: the scenario's "
+                        "[semantics] ball)")
     p.add_argument("--particles", type=int, default=None,
                    help="PSO swarm size (default: 64; 32 below 32 decision variables)")
     p.add_argument("--iterations", type=int, default=None, help="iterations of the (first-stage) method")
@@ -44,6 +51,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--verbose", action="store_true",
                    help="let the convex solvers of scp and pso+scp print (OSQP, Clarabel); silent without it")
     p.add_argument("--out", metavar="DIR", required=True, help="output directory (created if needed)")
+
+
+def _ball(v: str) -> BallRequest:
+    from strelc.agents.ball import AUTO
+    from strelc.synth.problem import SynthError
+
+    if v in (AUTO, "dense"):
+        return None if v == "dense" else "auto"
+    if not v.isdigit() or int(v) < 1:
+        raise SynthError(f"--ball takes a positive whole number of agents, 'auto' or 'dense', got '{v}'")
+    return int(v)
+
+
+def _forms(form: str) -> str:
+    return "dense spatial forms" if form == "dense" else f"sparse spatial forms ({form})"
 
 
 def _options(args: argparse.Namespace, method: str) -> dict[str, Any]:
@@ -90,6 +112,10 @@ def run(args: argparse.Namespace) -> int:
         hint = "name one with --method" if args.method == AUTO else "PSO draws its own swarm"
         raise SynthError(f"--start applies to sqp, scp and lbfgs, not to {args.method} ({hint})")
     scenario = load_scenario(args.scenario)
+    if args.ball is not None:
+        import dataclasses
+
+        scenario = dataclasses.replace(scenario, ball=_ball(args.ball), _monitors={})
     draw = args.seed is not None and scenario.sampler is not None
     problem = Problem.from_scenario(scenario, seed=args.seed if draw else None, backend=args.backend)
     opt_seed = args.optimizer_seed if args.optimizer_seed is not None else args.seed
@@ -107,7 +133,8 @@ def run(args: argparse.Namespace) -> int:
     quiet = args.quiet
     if not quiet:
         picked = f" (auto: {why})" if why else f", {problem.dim} decision variables"
-        print(f"{scenario.name}: {opt.name}{picked}, backend {args.backend} (compiling ...)", file=sys.stderr)
+        print(f"{scenario.name}: {opt.name}{picked}, backend {args.backend}, {_forms(problem.objective.form)} "
+              "(compiling ...)", file=sys.stderr)
     bar, callback = _progress(opt, quiet)
     try:
         result = solve(problem, opt, seed=opt_seed, callback=callback, x0=x0)

@@ -20,6 +20,9 @@ backend); tests/test_forms.py compares them with the definition.
 
 from __future__ import annotations
 
+import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -492,6 +495,33 @@ def np_ball_rows(ball: Ball, x: np.ndarray, mask: np.ndarray) -> tuple[np.ndarra
 # ----------------------------------------------------------------------------------------------
 # the structure of the ball reach, for the differentiable backends (spatial._reach_ball)
 
+class BallOverflow(ValueError):
+    """A row of the ball reach needs more slots than ``Params.ball`` gives: never a truncated value."""
+
+
+_NEED = re.compile(r"ball capacity \d+ is too small.*?compile with ball=(\d+) or more")
+_NEEDS: list[list[int]] = []  # the open :func:`ball_needs` recorders
+
+
+def ball_overflow_need(e: BaseException) -> int | None:
+    """The capacity a :class:`BallOverflow` asks for, also when jax re-raised it from its host callback as
+    its own runtime error (the message kept, the type lost); None for any other error."""
+    m = _NEED.search(str(e)) if isinstance(e, BallOverflow) or type(e).__name__ == "JaxRuntimeError" else None
+    return None if m is None else int(m.group(1))
+
+
+@contextmanager
+def ball_needs() -> Iterator[list[int]]:
+    """Record the largest ball each ball reach computed inside the block needs (a list of ints): what a
+    capacity is sized by."""
+    got: list[int] = []
+    _NEEDS.append(got)
+    try:
+        yield got
+    finally:
+        _NEEDS.remove(got)
+
+
 #: ``piv`` codes of :func:`np_reach_ball`: the empty route (bottleneck +BIG), no admissible route.
 EMPTY_ROUTE = -1
 NO_ROUTE = -2
@@ -559,10 +589,12 @@ def np_reach_ball(r1: np.ndarray | None, D0: np.ndarray, bound: Any, capacity: i
     count = np.diff(start)
     need = int(count.max()) if len(count) else 1
     K = need if capacity is None else int(capacity)
+    for got in _NEEDS:
+        got.append(need)
     if need > K:
         worst = int(np.argmax(count))
-        raise ValueError(f"ball capacity {K} is too small: agent {worst % n} has {need} agents within the reach's "
-                         f"bound {cap:g} (at flat step {worst // n}); compile with ball={need} or more")
+        raise BallOverflow(f"ball capacity {K} is too small: agent {worst % n} has {need} agents within the "
+                           f"reach's bound {cap:g} (at flat step {worst // n}); compile with ball={need} or more")
     slot = np.arange(len(keys)) - start[row]
     at = row * K + slot
     tgt = np.broadcast_to(np.arange(n, dtype=np.int32)[:, None], (M, n, K)).copy().reshape(-1)

@@ -88,7 +88,8 @@ def solve(problem: Problem, method: str | Optimizer = "pso+sqp", seed: int | Non
           callback: Callback | None = None, x0: Any = None, **options: Any) -> Result:
     """Compile the objective (and the method's own set-up, e.g. SCP's subproblem) apart from the timed
     run, start the clock, run ``method``; its end lifted to a synthesis :class:`Result`.  ``"auto"`` picks
-    the method by ``problem.dim`` and says so in the result's ``info["auto"]`` (summary.json's ``auto``)."""
+    the method by ``problem.dim`` and says so in the result's ``info["auto"]`` (summary.json's ``auto``);
+    ``info["spatial"]`` names the spatial forms the objective compiled (``dense`` or ``ball K``)."""
     why = None
     if method == AUTO:
         method, why = choose(problem.dim)
@@ -102,4 +103,7 @@ def solve(problem: Problem, method: str | Optimizer = "pso+sqp", seed: int | Non
     result = end if isinstance(end, Result) else lift(problem, end)  # an optimiser may lift its own end
     if why is not None:
         result.info["auto"] = why
+    result.info["spatial"] = problem.objective.form  # the form at the end (a ball overflow grows it)
+    if problem.objective.regrown:
+        result.info["ball_regrown"] = problem.objective.regrown
     return result

@@ -15,9 +15,12 @@ boolean verdict on NumPy.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 import weakref
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
@@ -44,7 +47,11 @@ class Objective:
     """J(u) compiled once per (scenario, backend): batched value and single value+gradient.
 
     The initial state is an argument, not a constant, so one compilation serves every initial
-    configuration of a benchmark (jax recompiles only for a new batch size).
+    configuration of a benchmark (jax recompiles only for a new batch size).  With a ball capacity
+    (``[semantics] ball``), a plan whose graph needs more slots than it gives raises
+    :class:`~strelc.lower.spatial_sparse.BallOverflow` inside the call: the capacity grows to what
+    that plan needs (:func:`strelc.agents.ball.grown`), the objective compiles again and the call is
+    repeated, so a capacity too small costs a compilation, never a wrong value (``regrown`` counts them).
     """
 
     def __init__(self, scenario: Scenario, backend: str) -> None:
@@ -59,18 +66,47 @@ class Objective:
             from strelc.backends.jax_cache import inline_dispatch
 
             inline_dispatch()  # before the monitor's first jax computation creates jax's CPU client
-        self.monitor = scenario.monitor(backend)
+        self.ball = scenario.ball_capacity
+        self.regrown = 0
         self.compile_seconds = 0.0
+        self._build()
+
+    def _build(self) -> None:
+        """The monitor at the current ball capacity, and (jax) the jitted batch and gradient forms."""
+        s = self.scenario
+        self.monitor = s.monitor(self.backend, ball=self.ball)
         self._compiled: set[tuple[str, int]] = set()
         self._B = self.monitor._B
-        if backend == "jax":
+        if self.backend == "jax":
             import jax
 
             from strelc.backends.jax_cache import jit_cached
             from strelc.cache import digest
 
-            self._batch = jit_cached(self._value, digest("objective", scenario, "batch"))
-            self._single = jit_cached(jax.value_and_grad(self._value), digest("objective", scenario, "grad"))
+            self._batch = jit_cached(self._value, digest("objective", s, "batch", self.ball))
+            self._single = jit_cached(jax.value_and_grad(self._value), digest("objective", s, "grad", self.ball))
+
+    @property
+    def form(self) -> str:
+        """The spatial forms compiled: ``ball K`` (the sparse forms at capacity K) or ``dense``."""
+        return "dense" if self.ball is None else f"ball {self.ball}"
+
+    def _regrowing(self, call: Any) -> Any:
+        """``call()``, again at a grown capacity after each ball overflow (class doc)."""
+        from strelc.agents.ball import grown
+        from strelc.lower.spatial_sparse import ball_overflow_need
+
+        while True:
+            try:
+                with _quiet_overflow():
+                    return call()
+            except Exception as e:
+                need = ball_overflow_need(e)
+                if need is None or self.ball is None or need <= self.ball:
+                    raise
+                self.ball = grown(need, self.scenario.n_agents)
+                self.regrown += 1
+                self._build()
 
     def _value(self, u: Any, q0: Any) -> Any:
         s = self.scenario
@@ -90,6 +126,9 @@ class Objective:
 
     def values(self, U: np.ndarray, q0: np.ndarray) -> np.ndarray:
         """J of a batch of controls (P, H, n_controlled, 2) -> (P,)."""
+        return self._regrowing(lambda: self._values(U, q0))  # type: ignore[no-any-return]
+
+    def _values(self, U: np.ndarray, q0: np.ndarray) -> np.ndarray:
         if self.backend == "jax":
             with self._B.float64():  # synthesis runs in float64 whatever the user's jax setting
                 return self._timed("batch", len(U), lambda: np.asarray(self._batch(U, q0)))
@@ -101,6 +140,9 @@ class Objective:
 
     def value_and_grad(self, u: np.ndarray, q0: np.ndarray) -> tuple[float, np.ndarray]:
         """J and dJ/du of one control sequence (H, n_controlled, 2)."""
+        return self._regrowing(lambda: self._value_and_grad(u, q0))  # type: ignore[no-any-return]
+
+    def _value_and_grad(self, u: np.ndarray, q0: np.ndarray) -> tuple[float, np.ndarray]:
         if self.backend == "jax":
             with self._B.float64():
                 v, g = self._timed("grad", 1, lambda: self._single(u, q0))
@@ -122,6 +164,25 @@ class Objective:
         self.values(np.zeros((batch, *u.shape)), q0)
         self.value_and_grad(u, q0)
         return self.compile_seconds - before
+
+
+class _DropOverflow(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        from strelc.lower.spatial_sparse import BallOverflow
+
+        return not (record.exc_info and isinstance(record.exc_info[1], BallOverflow))
+
+
+@contextmanager
+def _quiet_overflow() -> Iterator[None]:
+    """jax logs every exception of a host callback with its traceback before re-raising it: not a ball
+    overflow, which the objective handles."""
+    log, drop = logging.getLogger("jax._src.callback"), _DropOverflow()
+    log.addFilter(drop)
+    try:
+        yield
+    finally:
+        log.removeFilter(drop)
 
 
 _OBJECTIVES: weakref.WeakKeyDictionary[Any, dict[str, Objective]] = weakref.WeakKeyDictionary()

@@ -128,7 +128,7 @@ class Satisfy:
 
         beta = self.beta
         sharp = s.cached(("satisfy-beta", beta), lambda: dataclasses.replace(
-            s, params=dataclasses.replace(s.params, beta=beta), _monitors={}))
+            s, params=dataclasses.replace(s.params, beta=beta), _monitors={}, ball=s.ball_capacity))
         return Problem(sharp, problem.initial, objective_for(sharp, problem.objective.backend), problem.seed)
 
     def minimize(self, problem: Any, seed: int | None = None, callback: Callback | None = None,
