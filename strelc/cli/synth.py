@@ -150,6 +150,8 @@ def run(args: argparse.Namespace) -> int:
     if opt_seed is not None and opt_seed != result.seed:
         start += f", optimiser seed {opt_seed}"
     name = result.method if why is None else f"auto: {result.method}"
+    if result.info.get("spatial", "dense") != "dense":
+        name += f", {result.info['spatial']}"
     print(f"{scenario.name} [{name}, {start}]: {verdict}; robustness {fixed(result.robustness)} "
           f"(smooth), {fixed(result.exact_robustness)} (exact); cost {fixed(result.cost)}; {result.seconds:.3f} s "
           f"(+ {result.compile_seconds:.1f} s compile)")
