@@ -197,3 +197,23 @@ def test_bad_input_is_one_line(hard, tmp_path: Path, capsys: pytest.CaptureFixtu
         assert main(["evaluate", *argv, "--out", str(tmp_path / "e")]) == 1
         err = capsys.readouterr().err.strip()
         assert "\n" not in err and "Traceback" not in err and match in err, err
+
+
+def test_the_torch_loop_filters_as_numpy_does_and_the_robustness_has_a_gradient(hard) -> None:  # type: ignore[no-untyped-def]
+    torch = pytest.importorskip("torch")
+    from strelc.learn.closed_loop import closed_loop, initial_states
+    from strelc.learn.controller import load_controller
+    from strelc.learn.finetune import TorchLSTMPolicy
+
+    ctl = load_controller(ROOT / "examples" / "manet" / "hard-rnn.pt")
+    q0 = initial_states(hard, range(1_000_000, 1_000_012))
+    f = SeparationFilter(0.15)
+    expect = closed_loop(hard, ctl, q0, shield=f)[0]
+    policy = Filtered(hard, TorchLSTMPolicy(hard, ctl.torch_model, ctl.normalizer), f)
+    run = simulate(hard, policy, torch.as_tensor(q0), backend="torch")
+    np.testing.assert_allclose(run.positions.detach().numpy(), expect, atol=1e-5)  # the float32 network's rounding
+    assert not np.array_equal(expect, closed_loop(hard, ctl, q0)[0])  # the filter acted on these starts
+    rho = hard.monitor("torch")(run.trace).team[..., 0].sum()
+    rho.backward()
+    grads = [p.grad for p in ctl.torch_model.parameters()]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads) and any(g.abs().sum() > 0 for g in grads)
