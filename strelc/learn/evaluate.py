@@ -85,17 +85,20 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
         from strelc.learn.plot import plot_trajectories
 
         pick = list(range(min(plot, n)))
+        rnn = "RNN" if shield is None else "RNN + filter"
         titles = [_title(int(seeds[i]), sc["exact_robustness"][i],
-                         None if opt_positions is None else arrays["pso_sqp_exact_robustness"][i]) for i in pick]
+                         None if opt_positions is None else arrays["pso_sqp_exact_robustness"][i], rnn) for i in pick]
         plot_trajectories(scenario, positions[pick], None if opt_positions is None else opt_positions[pick], titles,
-                          out / "trajectories.png")
+                          out / "trajectories.png",
+                          names=("learned (RNN)" if shield is None else
+                                 f"learned (RNN), separation filter {shield.separation:g}", "PSO+SQP"))
     text = json.dumps(summary, indent=1)
     atomic_write(out / "summary.json", lambda f: f.write(text + "\n"), mode="w")
     return summary
 
 
-def _title(seed: int, rnn: float, opt: float | None) -> str:
-    t = f"seed {seed}: RNN rho {rnn:+.3f}"
+def _title(seed: int, rnn: float, opt: float | None, name: str = "RNN") -> str:
+    t = f"seed {seed}: {name} rho {rnn:+.3f}"
     return t if opt is None or np.isnan(opt) else f"{t}, PSO+SQP {opt:+.3f}"
 
 
