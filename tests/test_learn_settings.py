@@ -63,7 +63,8 @@ def test_a_recipe_of_settings_reads_back_as_them(tmp_path: Path) -> None:
 @pytest.mark.parametrize(("text", "where", "message"), [
     ("[fit]\nepochs = 10\n\n[finetune]\nsteps = 3\nlearning_rate = 0.1\n", ":6:1:",
      "unknown key 'finetune.learning_rate' (the keys of [finetune]: batch, every,"),
-    ("[fitting]\nepochs = 3\n", ":1:2:", "unknown section 'fitting' (expected one of model, fit, finetune, dagger)"),
+    ("[fitting]\nepochs = 3\n", ":1:2:",
+     "unknown section 'fitting' (expected one of model, fit, finetune, dagger, filter)"),
     ("[dagger]\nrounds = 2\n  focus = 0\n", ":3:3:", "dagger.focus (--dagger-focus) must be >= 1, got 0"),
     ("[fit]\nepochs = \"many\"\n", ":2:1:", "fit.epochs (--epochs) must be an integer, got 'many'"),
     ("[fit]\nkeep = \"all\"\n", ":2:1:", "fit.keep (--keep) must be one of smooth, strict, got 'all'"),
@@ -104,7 +105,7 @@ def test_a_flag_per_setting_with_the_one_default() -> None:
                   "--finetune-starts --finetune-validate --finetune-batch --finetune-margin --finetune-explore "
                   "--finetune-explore-weight --dagger --dagger-starts --dagger-epochs --dagger-lr --dagger-copies "
                   "--dagger-noise --dagger-window --dagger-focus --dagger-successes --dagger-batch-size "
-                  "--dagger-finetune-steps --threads --start --workers --executor --scheduler "
-                  "--restart --quiet --recipe --out").split()
+                  "--dagger-finetune-steps --filter-separation --filter-slack --filter-sweeps --threads --start "
+                  "--workers --executor --scheduler --restart --quiet --recipe --out").split()
     assert set(documented) <= set(helps)
     assert "700" not in inspect.getsource(cli_train) and "2000" not in inspect.getsource(cli_train)

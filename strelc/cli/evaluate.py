@@ -24,6 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="pass the RNN's controls through the separation filter: the least change that keeps every "
                         "controlled agent D (+ slack) from every other agent at the next step (single integrator; "
                         "beyond the paper; the summary's filter key records it)")
+    p.add_argument("--no-filter", action="store_true",
+                   help="a model trained behind the separation filter ([filter] of its recipe) runs behind it; "
+                        "this scores its bare network instead")
     p.add_argument("--filter-slack", type=float, default=1e-3, metavar="S",
                    help="with --filter-separation: the margin kept beyond D (default 0.001)")
     p.add_argument("--filter-sweeps", type=int, default=3, metavar="K",
@@ -57,6 +60,9 @@ def run(args: argparse.Namespace) -> int:
     from strelc.learn.executors import LocalExecutor
 
     shield = None
+    if args.no_filter and (args.filter_separation is not None or args.controller == "mpc"):
+        raise StrelError("strelc evaluate: --no-filter scores a filtered model's bare network; not with "
+                         + ("--filter-separation" if args.controller == "rnn" else "--controller mpc"))
     if args.filter_separation is not None:
         if args.controller == "mpc":
             raise StrelError("strelc evaluate: --filter-separation filters the rnn controller, not --controller mpc")
@@ -79,11 +85,14 @@ def run(args: argparse.Namespace) -> int:
         return 0
     s = evaluate(args.paths[0], args.paths[1], args.out, n=args.n, first_seed=args.seed, compare=args.compare,
                  batch_teams=args.batch_teams, executor=LocalExecutor(args.workers) if args.compare else None,
-                 plot=args.plot, progress=not args.quiet, noise=args.noise, shield=shield)
+                 plot=args.plot, progress=not args.quiet, noise=args.noise, shield=shield,
+                 bare=args.no_filter)
     keys = ("success_rate", "success_rate_smooth", "mean_robustness", "ms_per_step", "ms_per_trajectory",
             "cpu_ms_per_step")
-    name = "RNN" if shield is None else (f"RNN + separation filter {shield.separation:g} (changed "
-                                          f"{s['filter']['changed_team_steps']:.2%} of team steps)")
+    f = s["filter"]
+    name = "RNN" if f is None else (f"RNN + separation filter {f['separation']:g}"
+                                    f"{' (trained behind it)' if f['trained'] else ''} (changed "
+                                    f"{f['changed_team_steps']:.2%} of team steps)")
     print(f"{name} ({s['n']} teams): " + json.dumps({k: round(s[k], 5) for k in keys}))
     if s.get("batched"):
         b = s["batched"]

@@ -16,8 +16,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="MODEL.pt", required=True,
                    help="the trained model (MODEL.loss.png beside it; MODEL.pt.ckpt while training)")
     p.add_argument("--recipe", metavar="FILE.toml", default=None,
-                   help="the settings from a recipe file ([model], [fit], [finetune], [dagger] tables with the "
-                        "keys below, e.g. examples/manet/hard-dagger.toml); flags given as well override it")
+                   help="the settings from a recipe file ([model], [fit], [finetune], [dagger], [filter] tables with "
+                        "the keys below, e.g. examples/manet/hard-dagger.toml); flags given as well override it")
     p.add_argument("--start", metavar="MODEL.pt",
                    help="reuse this model's imitation (trained on the same dataset): only fine-tune it")
     g = p.add_argument_group("where the DAgger relabelling runs")
@@ -54,6 +54,9 @@ def run(args: argparse.Namespace) -> int:
     data = load_dataset(args.dataset)  # one-line error before torch is imported
     if settings.fit.keep == "smooth":
         _warn_few_kept(data)
+    shield = settings.filter.shield()
+    if shield is not None:  # a filter the dynamics cannot take: one line, before any work
+        shield.bind(data.scenario())
     if args.start is not None:  # and for a missing or mismatched model, before any progress bar
         from strelc.learn.controller import start_model
 

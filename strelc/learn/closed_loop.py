@@ -46,15 +46,18 @@ def closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray, distur
 
     ``disturbance`` (B, H, nc, 2) is added to the controlled agents' positions after each step,
     (B, H, nc, S) to their state (``strelc.synth.mpc.disturbance`` draws the one a start meets).
-    ``shield``: the separation filter after the network (:mod:`strelc.agents.separation`).
+    ``shield``: the separation filter after the network (:mod:`strelc.agents.separation`); unset, the
+    controller's own (``ctl.shield``, the filter it was trained behind), if any.
     BLAS runs on one thread: the products are small, and threads only add contention."""
     run = simulate_controller(scenario, ctl, initial, disturbance, shield=shield)
     return run.positions, run.controls
 
 
 def controller_policy(scenario: Scenario, ctl: Controller, shield: SeparationFilter | None = None) -> Any:
-    """The controller's :class:`LSTMPolicy`, behind the separation filter when ``shield`` is given."""
+    """The controller's :class:`LSTMPolicy`, behind the separation filter ``shield``, or where none is
+    given the one the controller was trained behind (:meth:`Controller.bare` has none)."""
     policy = LSTMPolicy(scenario, ctl)
+    shield = shield if shield is not None else ctl.shield
     if shield is None:
         return policy
     from strelc.agents.separation import Filtered

@@ -4,9 +4,9 @@ the file format: :mod:`strelc.learn.modelfile`)."""
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -18,6 +18,9 @@ from strelc.learn.settings import TrainSettings
 from strelc.learn.store import DatasetError, load_dataset
 from strelc.learn.trainer import SequenceData, Trainer, TrainError, adam, cosine, plot_history
 from strelc.threads import torch_threads
+
+if TYPE_CHECKING:
+    from strelc.agents.separation import SeparationFilter
 
 
 def sequences(dataset_dir: str | os.PathLike[str], keep: str = "smooth") -> tuple[Any, dict[str, np.ndarray]]:
@@ -87,7 +90,7 @@ def train_controller(dataset_dir: str | os.PathLike[str], out: str | os.PathLike
             "dataset": {"dir": str(dataset_dir), "settings": data.manifest["settings"],
                         "train_seeds": [int(s) for s in train.ids], "val_seeds": [int(s) for s in val.ids],
                         "seeds": [int(min(data.manifest["seeds"])), int(max(data.manifest["seeds"]))]},
-            "train": settings.to_dict(), "history": history}
+            "train": settings.to_dict(), "history": history, "filter": filter_entry(settings.filter.shield())}
     write_model(out, file)
     plot_history(history, out.with_suffix(".loss.png"))
     ckpt.unlink(missing_ok=True)
@@ -112,11 +115,13 @@ def _tune(data: Any, model: LSTMController, norm: Normalizer, settings: TrainSet
 def tune_model(scenario: Any, model: LSTMController, norm: Normalizer, settings: TrainSettings, out: Path,
                 callback: Any, meta: dict[str, Any], seeds: np.ndarray | None = None) -> dict[str, Any]:
     """:func:`strelc.learn.finetune.finetune` with ``settings.finetune``, seeded by ``settings.fit.seed``,
-    checkpointed to ``out``.tune.ckpt (``seeds``: the dataset's starts, for ``starts = "dataset"``)."""
+    checkpointed to ``out``.tune.ckpt (``seeds``: the dataset's starts, for ``starts = "dataset"``), behind
+    ``settings.filter``'s separation filter where one is set."""
     from strelc.learn.finetune import finetune
 
     return finetune(scenario, model, norm, seeds, settings.finetune, callback=callback,
-                    checkpoint=out.with_name(out.name + ".tune.ckpt"), meta=meta, seed=settings.fit.seed)
+                    checkpoint=out.with_name(out.name + ".tune.ckpt"), meta=meta, seed=settings.fit.seed,
+                    shield=settings.filter.shield())
 
 
 def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], settings: TrainSettings,
@@ -134,7 +139,8 @@ def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], se
     if settings.finetune.steps:
         tuned = history["finetune"] = _tune(data, model, base.normalizer, settings, out, restart, callback, meta)
     file = {**d, "state_dict": model.state_dict(), "history": history,
-            "train": tuned_train_settings(d, settings), "start": str(start)}
+            "train": tuned_train_settings(d, settings), "start": str(start),
+            "filter": filter_entry(settings.filter.shield())}
     write_model(out, file)
     if history.get("train"):
         plot_history(history, out.with_suffix(".loss.png"))
@@ -145,11 +151,12 @@ def _retune(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], se
 
 
 def tuned_train_settings(d: dict[str, Any], settings: TrainSettings) -> dict[str, Any]:
-    """A stored model's ``train`` settings with the fine-tuning ones of ``settings``: what a model
-    fine-tuned again (``--start``, or a DAgger round) was last trained with (a model stored before the
-    settings were nested keeps its flat keys, less the ``finetune_*`` ones)."""
+    """A stored model's ``train`` settings with the fine-tuning and filter ones of ``settings``: what a
+    model fine-tuned again (``--start``, or a DAgger round) was last trained with (a model stored before
+    the settings were nested keeps its flat keys, less the ``finetune_*`` ones)."""
     kept = {k: v for k, v in d.get("train", {}).items() if not k.startswith("finetune")}
-    return kept | {"finetune": settings.to_dict()["finetune"]}
+    new = settings.to_dict()
+    return kept | {"finetune": new["finetune"], "filter": new["filter"]}
 
 
 def start_model(start: str | os.PathLike[str], data: Any) -> dict[str, Any]:
@@ -171,7 +178,12 @@ class Controller:
     scenario: dict[str, Any]
     info: dict[str, Any]
     torch_model: torch.nn.Module
+    shield: SeparationFilter | None = None  # the separation filter it was trained behind, applied in every closed loop
     cache: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)  # closed loop's folded network
+
+    def bare(self) -> Controller:
+        """The same network without its filter (what ``strelc evaluate --no-filter`` scores)."""
+        return replace(self, shield=None)
 
 
 def load_controller(path: str | os.PathLike[str]) -> Controller:
@@ -186,4 +198,22 @@ def controller_from_dict(d: dict[str, Any]) -> Controller:
     model.eval()
     assert isinstance(model, LSTMController)
     info: dict[str, Any] = {k: d[k] for k in ("dataset", "train", "history") if k in d}
-    return Controller(NumpyLSTM(model), Normalizer.from_dict(d["normalizer"]), d["scenario"], info, model)
+    return Controller(NumpyLSTM(model), Normalizer.from_dict(d["normalizer"]), d["scenario"], info, model,
+                      shield_of(d))
+
+
+def filter_entry(shield: SeparationFilter | None) -> dict[str, Any] | None:
+    """What MODEL.pt keeps as ``filter``: the separation filter's settings, or None."""
+    return None if shield is None else shield.to_dict()
+
+
+def shield_of(d: dict[str, Any]) -> SeparationFilter | None:
+    """The separation filter a MODEL.pt dict records (None: a bare network)."""
+    f = d.get("filter")
+    if f is None:
+        return None
+    from strelc.agents.separation import SeparationFilter
+
+    if not isinstance(f, dict) or f.get("kind") != "separation":
+        raise TrainError(f"the model's filter is not one strelc knows: {f!r}")
+    return SeparationFilter(f["separation"], f["slack"], f["sweeps"])

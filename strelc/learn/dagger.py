@@ -204,7 +204,7 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
     rounds = settings.dagger
     seeds_.relabel_starts(rounds.rounds, rounds.starts)  # every round's starts fit the relabel seeds: fail before work
 
-    from strelc.learn.controller import start_model, train_controller, tuned_train_settings
+    from strelc.learn.controller import filter_entry, start_model, train_controller, tuned_train_settings
     from strelc.learn.generate import generate
     from strelc.learn.modelfile import model_from_bytes, read_model, write_model
     from strelc.learn.store import load_dataset
@@ -220,8 +220,8 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
         shutil.rmtree(work)
     work.mkdir(parents=True, exist_ok=True)
     if not first.exists():
-        if start is not None:
-            shutil.copyfile(start, first)
+        if start is not None:  # the starting controller, behind this run's filter (if any)
+            write_model(first, {**read_model(start), "filter": filter_entry(settings.filter.shield())})
         else:
             train_controller(dataset_dir, first, settings, callbacks=callbacks, finetune_callback=finetune_callback)
     src = data.manifest["sources"]
@@ -250,6 +250,7 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
         d["state_dict"] = entry.pop("_state_dict")
         d["dagger"] = asdict(rounds)  # what this round ran (the settings may change between runs)
         d["train"] = tuned_train_settings(d, round_settings(settings))
+        d["filter"] = filter_entry(settings.filter.shield())
         write_model(model_path, d)
         log.append(entry)
     return _choose(work, out, log, scenario, settings)
@@ -279,8 +280,9 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
     val = validation_starts(scenario, settings)
     entry: dict[str, Any] = {"round": r, "sequences": len(q), "imitation_seconds": imitation,
                              "train_loss": history["train"][-1]}
+    shield = settings.filter.shield()
     if val is not None:
-        entry["val_success_imitation"] = validation_success(scenario, model, norm, val)
+        entry["val_success_imitation"] = validation_success(scenario, model, norm, val, shield)
     t0 = time.perf_counter()
     if settings.finetune.steps:
         with torch_threads(settings.fit.threads):
@@ -288,7 +290,7 @@ def _train_round(scenario: Scenario, work: Path, r: int, previous: dict[str, Any
         entry["finetune_best_step"] = tuned["best_step"]
     entry["finetune_seconds"] = time.perf_counter() - t0
     if val is not None:
-        entry["val_success"] = validation_success(scenario, model, norm, val)
+        entry["val_success"] = validation_success(scenario, model, norm, val, shield)
         entry["val_starts"] = len(val)
     (work / f"r{r}.pt.ckpt").unlink(missing_ok=True)
     (work / f"r{r}.pt.tune.ckpt").unlink(missing_ok=True)
@@ -360,7 +362,7 @@ def _choose(work: Path, out: Path, log: list[dict[str, Any]], scenario: Scenario
         if r and log[r - 1].get("val_starts") == len(val):
             return float(log[r - 1]["val_success"])
         c = controller_from_dict(read_model(work / f"r{r}.pt"))
-        return validation_success(scenario, _lstm(c), c.normalizer, val)
+        return validation_success(scenario, _lstm(c), c.normalizer, val, settings.filter.shield())
 
     rates = [rate(r) for r in range(len(log) + 1)]
     best = int(np.argmax(rates)) if val is not None else len(log)

@@ -28,19 +28,29 @@ EVAL_FIRST_SEED = HELD_OUT.first  # held-out initial states, never learnt from (
 def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str], out: str | os.PathLike[str],
              n: int = 275, first_seed: int = EVAL_FIRST_SEED, compare: bool = False, batch_teams: int = 1000,
              executor: Any = None, plot: int = 3, progress: bool = True, noise: float = 0.0,
-             shield: Any = None) -> dict[str, Any]:
+             shield: Any = None, bare: bool = False) -> dict[str, Any]:
     """Write ``out``/summary.json, rollouts.npz and trajectories.png; return the summary.
 
     ``noise`` > 0: every start meets its disturbance (``strelc.synth.mpc.disturbance``), the RNN in
     closed loop and, with ``compare``, the PSO+SQP plan run blind (open loop).  ``shield``: a
     :class:`strelc.agents.separation.SeparationFilter` after the network (the summary's ``filter``
-    says so; timings include it); PSO+SQP is never filtered."""
+    says so; timings include it); PSO+SQP is never filtered.  A model trained behind a filter runs behind
+    it (the summary's ``filter.trained`` is true), unless ``bare``: its network alone; ``shield`` is for a
+    model without one (a one-line error otherwise)."""
     from strelc.agents.scenario import load_scenario
     from strelc.learn.controller import load_controller
 
     scenario = load_scenario(Path(scenario_path))
     ctl = load_controller(model)
     check_fits(scenario, ctl, str(model))
+    if shield is not None and ctl.shield is not None and not bare:
+        from strelc.diagnostics import StrelError
+
+        raise StrelError(f"{model} was trained behind the separation filter {ctl.shield.separation:g} and runs "
+                         "behind it; --filter-separation is for a model without one (--no-filter: its bare network)")
+    trained = ctl.shield is not None and shield is None and not bare
+    ctl = ctl.bare() if bare else ctl
+    shield = shield if shield is not None else ctl.shield
     policy = controller_policy(scenario, ctl, shield)  # a filter for other dynamics fails here, before any work
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -54,13 +64,13 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
     per_traj, per_traj_cpu = time_single(scenario, ctl, q0[: min(n, 100)], shield=shield)
     big = initial_states(scenario, np.arange(first_seed, first_seed + batch_teams)) if batch_teams else None
     batch_s, batch_cpu = time_batched(scenario, ctl, big, shield=shield) if big is not None else (None, None)
-    trained = ctl.info.get("dataset", {}).get("seeds", [0, -1])
+    learnt = ctl.info.get("dataset", {}).get("seeds", [0, -1])
     summary: dict[str, Any] = {
         "controller": "rnn", "filter": None if shield is None else {
-            **shield.to_dict(), "changed_team_steps": policy.projection.changed / (n * H)},
+            **shield.to_dict(), "changed_team_steps": policy.projection.changed / (n * H), "trained": trained},
         "model": str(model), "scenario": str(scenario_path), "n": n, "noise": noise,
         "seeds": [int(seeds[0]), int(seeds[-1])],
-        "held_out": bool(seeds[0] > trained[1] or seeds[-1] < trained[0]),
+        "held_out": bool(seeds[0] > learnt[1] or seeds[-1] < learnt[0]),
         **rates(sc["robustness"], sc["exact_robustness"], sc["satisfied"]),
         "ms_per_step": 1e3 * per_traj / H, "ms_per_trajectory": 1e3 * per_traj,
         "cpu_ms_per_step": 1e3 * per_traj_cpu / H, "cpu_ms_per_trajectory": 1e3 * per_traj_cpu,

@@ -40,6 +40,7 @@ from strelc.traces import atomic_write
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
+    from strelc.agents.separation import SeparationFilter
     from strelc.learn.model import LSTMController
 
 
@@ -55,11 +56,11 @@ class Loop(NamedTuple):
     states: torch.Tensor
 
 
-def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalizer,
-                      q0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def torch_closed_loop(scenario: Scenario, model: LSTMController, norm: Normalizer, q0: torch.Tensor,
+                      shield: SeparationFilter | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Positions (B, T, N, 2) and admissible controls (B, H, nc, 2) of the closed loop, differentiable
     (:func:`run_loop`)."""
-    loop = run_loop(scenario, model, norm, q0)
+    loop = run_loop(scenario, model, norm, q0, shield=shield)
     return loop.positions, loop.controls
 
 
@@ -74,6 +75,7 @@ class TorchLSTMPolicy:
         self.scenario, self.model, self.norm, self.sigma, self.generator = scenario, model, norm, sigma, generator
         self.spec = scenario.dynamics.spec
         self.nc = scenario.n_controlled
+        self.dtype = next(model.parameters()).dtype  # float32 as trained (float64: the tests' exact reference)
 
     def reset(self, batch: int, initial: Any) -> None:
         self.state: Any = None
@@ -86,7 +88,7 @@ class TorchLSTMPolicy:
 
         q = observation.positions
         z = self.norm.inputs(q, k, self.spec.observe(get_backend("torch"), observation.state))
-        y, self.state = self.model(z[:, None].float(), self.state)
+        y, self.state = self.model(z[:, None].to(self.dtype), self.state)
         wanted = y[:, 0].double().reshape(len(q), self.nc, 2) * self.scale
         self.inputs.append(z)
         if self.sigma > 0:  # only then: the plain loop (fine-tuning's and validation's) adds nothing
@@ -96,13 +98,20 @@ class TorchLSTMPolicy:
 
 
 def run_loop(scenario: Scenario, model: LSTMController, norm: Normalizer, q0: torch.Tensor, sigma: float = 0.0,
-             generator: torch.Generator | None = None) -> Loop:
+             generator: torch.Generator | None = None, shield: SeparationFilter | None = None) -> Loop:
     """:func:`strelc.agents.simulate.simulate` of :class:`TorchLSTMPolicy` from ``q0`` (B, N, 2) on torch,
-    any dynamics model; with ``sigma`` > 0 the exploration noise of :func:`exploration_objective`."""
+    any dynamics model; with ``sigma`` > 0 the exploration noise of :func:`exploration_objective`.
+    ``shield``: the network's (noisy) controls pass the separation filter, and the gradient through its
+    projection (the loop's controls are the filtered ones; ``inputs`` and ``noise`` the network's)."""
     from strelc.agents.simulate import simulate
 
     policy = TorchLSTMPolicy(scenario, model, norm, sigma, generator)
-    run = simulate(scenario, policy, q0, backend="torch")
+    if shield is None:
+        run = simulate(scenario, policy, q0, backend="torch")
+    else:
+        from strelc.agents.separation import Filtered
+
+        run = simulate(scenario, Filtered(scenario, policy, shield), q0, backend="torch")
     noise = torch.stack(policy.noise, dim=1) if policy.noise else torch.zeros_like(run.controls)
     return Loop(run.positions, run.controls, torch.stack(policy.inputs, dim=1), noise, run.states)
 
@@ -160,16 +169,19 @@ class Target:
 
 
 def exploration_objective(scenario: Scenario, model: LSTMController, norm: Normalizer, target: Target,
-                          q0: torch.Tensor, cfg: TuneSettings, generator: torch.Generator) -> torch.Tensor:
+                          q0: torch.Tensor, cfg: TuneSettings, generator: torch.Generator,
+                          shield: SeparationFilter | None = None) -> torch.Tensor:
     """The exploration term of the fine-tuning objective: ``cfg.explore_runs`` noisy closed loops from
     each start of ``q0`` (std ``cfg.explore``), each rewarded with its ``target`` R, and
     :func:`score_function_objective` of them.  Where the robustness is flat in the positions (a
-    route that is missing, not short) the pathwise gradient is zero; this one is not."""
+    route that is missing, not short) the pathwise gradient is zero; this one is not.  ``shield``: each
+    noisy control passes the separation filter (part of the environment: the score is of the noise
+    drawn around the network's output)."""
     runs = cfg.explore_runs
     with torch.no_grad():
-        loop = run_loop(scenario, model, norm, q0.repeat_interleave(runs, 0), cfg.explore, generator)
+        loop = run_loop(scenario, model, norm, q0.repeat_interleave(runs, 0), cfg.explore, generator, shield)
         rewards = target(loop.positions)[0].reshape(len(q0), runs)
-    y, _ = model(loop.inputs.float())  # the same inputs, now with gradient
+    y, _ = model(loop.inputs.to(next(model.parameters()).dtype))  # the same inputs, now with gradient
     scale = torch.as_tensor(norm.u_scale, dtype=torch.float64)
     mean = y.double().reshape(loop.noise.shape) * scale
     shape = (len(q0), runs, *loop.noise.shape[1:])
@@ -179,13 +191,15 @@ def exploration_objective(scenario: Scenario, model: LSTMController, norm: Norma
 def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds: np.ndarray | None = None,
              settings: TuneSettings | None = None, callback: Callable[[int, dict[str, float]], None] | None = None,
              checkpoint: str | os.PathLike[str] | None = None, meta: dict[str, Any] | None = None,
-             seed: int = 0) -> dict[str, Any]:
+             seed: int = 0, shield: SeparationFilter | None = None) -> dict[str, Any]:
     """Fine-tune ``model`` in place (see the module doc); the history of the objective and of the
     validation success.  ``seeds``: the dataset's starts (used when ``settings.starts == "dataset"``);
     ``seed`` draws each step's starts and noise.
     Every ``settings.every`` steps the closed loop is scored on ``settings.validate`` fixed starts
     (the validation seeds 900000..) and the weights with the highest strict success are the ones returned;
-    the state is saved to ``checkpoint`` then, so an interrupted run resumes where it was."""
+    the state is saved to ``checkpoint`` then, so an interrupted run resumes where it was.  ``shield``:
+    every closed loop here (the objective's, the exploration's, the validation's) runs behind that
+    separation filter."""
     from strelc.learn.closed_loop import initial_states
     from strelc.learn.trainer import TrainError
 
@@ -195,11 +209,13 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
     target = Target.of(scenario, cfg)
     pool = None if cfg.starts == "fresh" else torch.as_tensor(initial_states(scenario, seeds), dtype=torch.float64)
     val = initial_states(scenario, seeds_.validation_starts(cfg.validate)) if cfg.validate else None
+    meta = {**(meta or {}), **({"filter": shield.to_dict()} if shield is not None else {})}
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.LambdaLR(opt,
         lambda i: 0.5 * (1 + math.cos(math.pi * min(i, cfg.steps) / cfg.steps)))
     history: dict[str, Any] = {"objective": [], **{f"{k}_success": [] for k in target.monitors}, "val_step": [],
-                               "val_success": [], "best_step": None, "settings": asdict(cfg) | {"seed": seed}}
+                               "val_success": [], "best_step": None, "settings": asdict(cfg) | {"seed": seed},
+                               "filter": None if shield is None else shield.to_dict()}
     best: dict[str, torch.Tensor] | None = None
     ckpt = Path(checkpoint) if checkpoint else None
     begin = 0
@@ -211,7 +227,7 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
         nonlocal best
         if val is None or (history["val_step"] and history["val_step"][-1] == step):
             return
-        rate = validation_success(scenario, model, norm, val)
+        rate = validation_success(scenario, model, norm, val, shield)
         history["val_step"].append(step)
         history["val_success"].append(rate)
         if best is None or rate > max(history["val_success"][:-1], default=-1.0):
@@ -230,12 +246,12 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
 
     for step in range(begin, cfg.steps):
         rng = np.random.default_rng([seed, step])
-        objective, rob = tuning_objective(scenario, model, norm, target, draw(rng, cfg.batch))
+        objective, rob = tuning_objective(scenario, model, norm, target, draw(rng, cfg.batch), shield)
         total = objective
         if cfg.explore > 0:
             noise = torch.Generator().manual_seed(int(rng.integers(2 ** 62)))
             total = total + cfg.explore_weight * exploration_objective(
-                scenario, model, norm, target, draw(rng, cfg.explore_starts), cfg, noise)
+                scenario, model, norm, target, draw(rng, cfg.explore_starts), cfg, noise, shield)
         opt.zero_grad()
         (-total).backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -265,11 +281,12 @@ def finetune(scenario: Scenario, model: LSTMController, norm: Normalizer, seeds:
 
 
 def tuning_objective(scenario: Scenario, model: LSTMController, norm: Normalizer, target: Target,
-                     q0: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+                     q0: torch.Tensor, shield: SeparationFilter | None = None
+                     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The fine-tuning objective (differentiable) of the closed loop from ``q0`` (B, N, 2): the mean of the
     ``target``'s R minus the scenario's ``[cost]`` of each run (its controls and, for the state terms,
-    its states), and the robustness values (B,) the target computed."""
-    loop = run_loop(scenario, model, norm, q0)
+    its states), and the robustness values (B,) the target computed; ``shield``: behind that filter."""
+    loop = run_loop(scenario, model, norm, q0, shield=shield)
     reward, rob = target(loop.positions)
     cost = scenario.cost(loop.controls, backend="torch", states=loop.states)
     return (reward - cost).mean(), rob
@@ -288,12 +305,15 @@ def batch_success(rob: dict[str, torch.Tensor]) -> dict[str, float]:
     return out
 
 
-def validation_success(scenario: Scenario, model: LSTMController, norm: Normalizer, starts: np.ndarray) -> float:
-    """Strict success (the boolean verdict) of the closed loop from ``starts`` (M, N, 2)."""
+def validation_success(scenario: Scenario, model: LSTMController, norm: Normalizer, starts: np.ndarray,
+                       shield: SeparationFilter | None = None) -> float:
+    """Strict success (the boolean verdict) of the closed loop from ``starts`` (M, N, 2), behind the
+    separation filter ``shield`` if given."""
     from strelc.learn.closed_loop import score
 
     with torch.no_grad():
-        positions, _ = torch_closed_loop(scenario, model, norm, torch.as_tensor(starts, dtype=torch.float64))
+        positions, _ = torch_closed_loop(scenario, model, norm, torch.as_tensor(starts, dtype=torch.float64),
+                                         shield)
     return float(np.mean(score(scenario, positions.numpy())["satisfied"]))
 
 

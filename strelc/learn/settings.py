@@ -7,6 +7,7 @@ written once, here.
       fit       FitSettings      imitation: epochs, batch, Adam, the split, which runs, seed, threads
       finetune  TuneSettings     closed-loop fine-tuning (steps = 0: off)
       dagger    DaggerSettings   DAgger rounds (rounds = 0: off)
+      filter    FilterSettings   the separation filter the controller runs behind (separation unset: none)
 
 A field's flag is ``--NAME`` for model and fit and ``--SECTION-NAME`` for the others (``_`` as
 ``-``); the switch of a stage is the section's own name (``--finetune STEPS``, ``--dagger
@@ -182,8 +183,31 @@ class DaggerSettings(_Section):
                                          "round 0's training runs)", ">=0", metavar="STEPS")
 
 
+@dataclass(frozen=True)
+class FilterSettings(_Section):
+    """The separation filter (:mod:`strelc.agents.separation`) as part of the controller: with
+    ``separation`` set, fine-tuning, its exploration and validation, DAgger's screening and its
+    relabelling run the filtered closed loop, and the model file records the filter, so every
+    closed loop of the model applies it (docs/learning.md, "Training through the filter")."""
+
+    SECTION: ClassVar[str] = "filter"
+    separation: float | None = setting(None, "train and run the controller behind the separation filter: every "
+                                       "controlled agent kept D + slack from every other at the next step (single "
+                                       "integrator; unset: no filter)", ">0", metavar="D")
+    slack: float = setting(1e-3, "the filter's margin kept beyond the separation", ">=0", metavar="S")
+    sweeps: int = setting(3, "the filter's projection sweeps per step", ">=1", metavar="K")
+
+    def shield(self) -> Any:
+        """The :class:`strelc.agents.separation.SeparationFilter` of these settings (None: no filter)."""
+        if self.separation is None:
+            return None
+        from strelc.agents.separation import SeparationFilter
+
+        return SeparationFilter(self.separation, self.slack, self.sweeps)
+
+
 SECTIONS: dict[str, type[Any]] = {"model": ModelSettings, "fit": FitSettings, "finetune": TuneSettings,
-                                  "dagger": DaggerSettings}
+                                  "dagger": DaggerSettings, "filter": FilterSettings}
 
 
 @dataclass(frozen=True)
@@ -194,6 +218,7 @@ class TrainSettings:
     fit: FitSettings = field(default_factory=FitSettings)
     finetune: TuneSettings = field(default_factory=TuneSettings)
     dagger: DaggerSettings = field(default_factory=DaggerSettings)
+    filter: FilterSettings = field(default_factory=FilterSettings)
 
     def __post_init__(self) -> None:
         for name, cls in SECTIONS.items():
@@ -304,7 +329,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """One flag per field, grouped by section; a flag not given is absent from the namespace (so that
     a recipe's value stands), and its help shows the one default."""
     titles = {"model": "the network", "fit": "imitation", "finetune": "fine-tuning (docs/learning.md, \"Fine-tuning\")",
-              "dagger": "DAgger rounds (docs/learning.md, \"DAgger\")"}
+              "dagger": "DAgger rounds (docs/learning.md, \"DAgger\")",
+              "filter": "the separation filter (docs/learning.md, \"Training through the filter\")"}
     for name, cls in SECTIONS.items():
         group = parser.add_argument_group(titles[name])
         for f in fields(cls):
