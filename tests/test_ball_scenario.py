@@ -68,7 +68,7 @@ def _needed(ring: Ring) -> int:
     return max(got)
 
 
-@pytest.mark.parametrize("backend", ["torch", "jax"])
+@pytest.mark.parametrize("backend", ["torch", pytest.param("jax", marks=pytest.mark.slow)])
 def test_a_capacity_too_small_grows_and_gives_the_dense_value(backend: str) -> None:
     """ball = 2 on a 7-agent ring: the first call overflows inside the monitor (jax: inside its host
     callback), the objective grows the capacity to what the plan needs and compiles again, and the
@@ -179,3 +179,28 @@ def test_jax_host_callbacks_keep_float64_where_the_x64_context_is_off() -> None:
     twice, big = run(x)
     assert seen == [np.float64] and twice.dtype == jnp.float64
     assert np.asarray(twice).tolist() == [2.0, 2e-300, 2 / 3] and np.asarray(big).tolist() == [1, 0, 0]
+
+
+def test_an_overflow_inside_a_jax_host_callback_is_recognised() -> None:
+    """jax re-raises a host callback's exception as its own runtime error: the capacity asked for is
+    still read from it (what the objective grows to), and any other callback error is not taken for one."""
+    jax = pytest.importorskip("jax")
+    import jax.numpy as jnp
+
+    from strelc.backends import get_backend
+    from strelc.lower.spatial_sparse import BallOverflow, ball_overflow_need
+
+    B = get_backend("jax")
+
+    def boom(exc: Exception) -> object:
+        def fn(x: np.ndarray) -> tuple[np.ndarray]:
+            raise exc
+        return jax.jit(lambda x: B.host(fn, x, shapes=[((2,), np.int32)]))
+
+    with pytest.raises(Exception) as e:
+        boom(BallOverflow("ball capacity 3 is too small: agent 1 has 5 agents within the reach's bound 2 (at "
+                          "flat step 0); compile with ball=5 or more"))(jnp.zeros(2))
+    assert type(e.value).__name__ == "JaxRuntimeError" and ball_overflow_need(e.value) == 5
+    with pytest.raises(Exception) as e:
+        boom(RuntimeError("something else"))(jnp.zeros(2))
+    assert ball_overflow_need(e.value) is None

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 AUTO = "auto"
 BallRequest = int | Literal["auto"] | None
 #: ``ball = "auto"`` keeps the dense forms below this many agents (benchmarks/synth_scale.py --ball).
-AUTO_MIN_AGENTS = 40
+AUTO_MIN_AGENTS = 64
 MARGIN = 1.25  # the capacity over the largest ball seen (probe or overflow)
 PROBE_STARTS = 4  # sampled starts probed besides the fixed one, when the scenario has a sampler
 
