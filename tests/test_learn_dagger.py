@@ -153,15 +153,19 @@ def test_a_round_relabels_the_controllers_runs_and_resumes(tmp_path: Path) -> No
     assert (tmp_path / "m.dagger.png").stat().st_size > 1000
 
 
-def test_a_screened_round_relabels_the_failures_and_a_drawn_share_of_the_successes(tmp_path: Path) -> None:
-    """``[dagger] successes`` < 1 end to end: the round's relabel set is round 0's failures on the
-    round's starts and the seeded draw of its successes, and the round records the screened rate."""
+def test_a_screened_round_relabels_the_failures_and_a_drawn_share_of_the_successes(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``[dagger] successes`` < 1 end to end, through ``strelc train``: the round's relabel set is round
+    0's failures on the round's starts and the seeded draw of its successes, the round records the
+    screened rate, and the progress bar counts the round's own fine-tuning steps."""
     ds = straight_line_dataset(tmp_path / "ds")
-    rounds = DaggerSettings(rounds=1, starts=8, epochs=2, copies=1, iterations=10, fallback="none",
-                            successes=0.5, finetune_steps=0)
-    settings = TrainSettings(ModelSettings(hidden=16, layers=2), FitSettings(epochs=10, lr=1e-2, seed=3),
-                             TuneSettings(validate=4), rounds)
-    dagger(ds, tmp_path / "m.pt", settings, start=ROOT / "examples" / "manet" / "rnn.pt", progress=False)
+    start = str(ROOT / "examples" / "manet" / "rnn.pt")
+    assert main(["train", str(ds), "--out", str(tmp_path / "m.pt"), "--start", start,
+                 "--dagger", "1", "--dagger-starts", "8", "--dagger-epochs", "2", "--dagger-copies", "1",
+                 "--dagger-iterations", "10", "--dagger-fallback", "none", "--dagger-successes", "0.5",
+                 "--finetune", "5", "--dagger-finetune-steps", "2", "--finetune-validate", "4", "--seed", "3"]) == 0
+    bars = [line for line in capsys.readouterr().err.replace("\r", "\n").splitlines() if line.startswith("finetune")]
+    assert any(" 2/2 " in b for b in bars) and not any("/5 " in b for b in bars)
     work = tmp_path / "m.pt.dagger"
     s = load_scenario(SCENARIO)
     block = [FIRST_SEED + i for i in range(8)]

@@ -79,15 +79,17 @@ def run(args: argparse.Namespace) -> int:
         bar.set_postfix(shown, refresh=False)
         bar.refresh()
 
-    tune = tqdm(total=steps, disable=args.quiet or not steps, unit="step", desc="finetune",
+    each = steps if settings.dagger.finetune_steps is None else settings.dagger.finetune_steps  # a round's
+    first = each if rounds and args.start is not None else steps  # round 0 is --start's model: no fine-tuning
+    tune = tqdm(total=first, disable=args.quiet or not (steps or (rounds and each)), unit="step", desc="finetune",
                 dynamic_ncols=True, delay=1e-3)
 
     last: dict[str, str] = {}  # the latest validation, shown until the next
 
     def tuning(step: int, logs: dict[str, float]) -> None:
-        if step < tune.n or "tune" not in begun:  # a fine-tuning begins
+        if step < tune.n or "tune" not in begun:  # a fine-tuning begins: round 0's, or a round's own steps
+            tune.reset(total=each if "tune" in begun else first)
             begun.add("tune")
-            tune.reset()
         tune.n = step
         if "val_success" in logs:
             last["val_strict"] = f"{logs['val_success']:.3f}"
