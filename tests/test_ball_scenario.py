@@ -204,3 +204,26 @@ def test_an_overflow_inside_a_jax_host_callback_is_recognised() -> None:
     with pytest.raises(Exception) as e:
         boom(RuntimeError("something else"))(jnp.zeros(2))
     assert ball_overflow_need(e.value) is None
+
+
+@pytest.mark.slow
+def test_the_receding_horizon_tail_objective_grows_its_capacity_too() -> None:
+    """MPC's tail objective (jax) of a ball = 2 ring: the first call overflows, the capacity grows, and
+    -J and its gradient in the tail are the dense forms'."""
+    pytest.importorskip("jax")
+    from strelc.backends import get_backend
+    from strelc.synth.mpc import TailObjective
+
+    ring = Ring(7, 2)
+    q0 = ring.starts(0)
+    small, dense = TailObjective(ring.scenario(SPEC, ball=2)), TailObjective(ring.scenario(SPEC))
+    s = ring.scenario(SPEC)
+    H, k = s.horizon, 2
+    past = np.repeat(q0[None], H + 1, axis=0)
+    states = np.repeat(np.asarray(s.initial_state(get_backend("numpy"), q0))[None], H + 1, axis=0)
+    tail = _plans(s, 1, seed=7)[0, k:].ravel()
+    v, g = small.loss_and_grad(tail, past, k, states)
+    vd, gd = dense.loss_and_grad(tail, past, k, states)
+    assert small.regrown >= 1 and small.ball is not None and small.ball > 2 and dense.ball is None
+    assert abs(v - vd) <= 1e-9 and np.abs(gd).max() > 1e-4
+    np.testing.assert_allclose(g, gd, rtol=0, atol=1e-9)

@@ -17,8 +17,11 @@ the ball by the data from 200 agents (``BALL_MIN_N``).
 
 from __future__ import annotations
 
+import logging
 import math
-from typing import TYPE_CHECKING, Literal
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import numpy as np
 
@@ -36,6 +39,55 @@ PROBE_STARTS = 4  # sampled starts probed besides the fixed one, when the scenar
 def grown(need: int, n_agents: int) -> int:
     """The capacity for a largest ball of ``need``: a quarter more, at most the team."""
     return min(n_agents, max(need, math.ceil(MARGIN * need)))
+
+
+class Regrowable(Protocol):
+    """A compiled consumer of a scenario's monitor that can compile again at another capacity."""
+
+    scenario: Scenario
+    ball: int | None
+    regrown: int
+
+    def _build(self) -> None: ...
+
+
+def regrowing(owner: Regrowable, call: Callable[[], Any]) -> Any:
+    """``call()``; after a ball overflow inside it, ``owner.ball`` grows to what the failing call needs
+    (:func:`grown`), ``owner._build()`` compiles again and the call is repeated: a capacity too small
+    costs a compilation, never a wrong value.  Any other error, or an overflow with the dense forms,
+    propagates."""
+    from strelc.lower.spatial_sparse import ball_overflow_need
+
+    while True:
+        try:
+            with _quiet_overflow():
+                return call()
+        except Exception as e:
+            need = ball_overflow_need(e)
+            if need is None or owner.ball is None or need <= owner.ball:
+                raise
+            owner.ball = grown(need, owner.scenario.n_agents)
+            owner.regrown += 1
+            owner._build()
+
+
+class _DropOverflow(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        from strelc.lower.spatial_sparse import BallOverflow
+
+        return not (record.exc_info and isinstance(record.exc_info[1], BallOverflow))
+
+
+@contextmanager
+def _quiet_overflow() -> Iterator[None]:
+    """jax logs every exception of a host callback with its traceback before re-raising it: not a ball
+    overflow, which :func:`regrowing` handles."""
+    log, drop = logging.getLogger("jax._src.callback"), _DropOverflow()
+    log.addFilter(drop)
+    try:
+        yield
+    finally:
+        log.removeFilter(drop)
 
 
 def capacity(scenario: Scenario, request: BallRequest) -> int | None:

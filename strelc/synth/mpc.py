@@ -43,8 +43,14 @@ class TailObjective:
     scenario: Scenario
     _vg: Any = field(default=None, repr=False)
     _float64: Any = field(default=None, repr=False)
+    ball: int | None = field(default=None, init=False)  # the ball capacity compiled (grows on an overflow)
+    regrown: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
+        self.ball = self.scenario.ball_capacity
+        self._build()
+
+    def _build(self) -> None:
         import jax
         import jax.numpy as jnp
 
@@ -52,7 +58,7 @@ class TailObjective:
         from strelc.agents.rollout import trace_of
 
         s = self.scenario
-        monitor = s.monitor("jax")
+        monitor = s.monitor("jax", ball=self.ball)
         B = monitor._B
         H = s.horizon
 
@@ -69,7 +75,7 @@ class TailObjective:
         from strelc.backends.jax_cache import jit_cached
         from strelc.cache import digest
 
-        self._vg = jit_cached(jax.value_and_grad(value), digest("mpc-tail", s))
+        self._vg = jit_cached(jax.value_and_grad(value), digest("mpc-tail", s, self.ball))
         self._float64 = B.float64
 
     def loss_and_grad(self, tail: np.ndarray, past: np.ndarray, k: int,
@@ -79,9 +85,14 @@ class TailObjective:
         H, nc = self.scenario.horizon, self.scenario.n_controlled
         u = np.zeros((H, nc, 2))
         u[k:] = tail.reshape(H - k, nc, 2)
-        with self._float64():  # float64 whatever the user's jax setting
-            v, g = self._vg(u, past, states, k)
-            return -float(v), -np.asarray(g)[k:].ravel()
+        from strelc.agents.ball import regrowing
+
+        def run() -> tuple[float, np.ndarray]:
+            with self._float64():  # float64 whatever the user's jax setting
+                v, g = self._vg(u, past, states, k)
+                return -float(v), -np.asarray(g)[k:].ravel()
+
+        return regrowing(self, run)  # type: ignore[no-any-return]
 
 
 class TailStates(StateMap):

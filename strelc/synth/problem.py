@@ -15,18 +15,16 @@ boolean verdict on NumPy.
 
 from __future__ import annotations
 
-import logging
 import math
 import time
 import weakref
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from strelc.agents.ball import regrowing
 from strelc.checker.horizon import unbounded_future
 from strelc.synth.errors import SynthError, non_finite
 from strelc.synth.optimize import Constraint, Decisions, FunctionProblem, OptimizeResult, result_at
@@ -51,7 +49,8 @@ class Objective:
     (``[semantics] ball``), a plan whose graph needs more slots than it gives raises
     :class:`~strelc.lower.spatial_sparse.BallOverflow` inside the call: the capacity grows to what
     that plan needs (:func:`strelc.agents.ball.grown`), the objective compiles again and the call is
-    repeated, so a capacity too small costs a compilation, never a wrong value (``regrown`` counts them).
+    repeated, so a capacity too small costs a compilation, never a wrong value (``regrown`` counts them;
+    :func:`strelc.agents.ball.regrowing`).
     """
 
     def __init__(self, scenario: Scenario, backend: str) -> None:
@@ -91,23 +90,6 @@ class Objective:
         """The spatial forms compiled: ``ball K`` (the sparse forms at capacity K) or ``dense``."""
         return "dense" if self.ball is None else f"ball {self.ball}"
 
-    def _regrowing(self, call: Any) -> Any:
-        """``call()``, again at a grown capacity after each ball overflow (class doc)."""
-        from strelc.agents.ball import grown
-        from strelc.lower.spatial_sparse import ball_overflow_need
-
-        while True:
-            try:
-                with _quiet_overflow():
-                    return call()
-            except Exception as e:
-                need = ball_overflow_need(e)
-                if need is None or self.ball is None or need <= self.ball:
-                    raise
-                self.ball = grown(need, self.scenario.n_agents)
-                self.regrown += 1
-                self._build()
-
     def _value(self, u: Any, q0: Any) -> Any:
         s = self.scenario
         r = s.rollout(u, backend=self._B, initial=q0)
@@ -126,7 +108,7 @@ class Objective:
 
     def values(self, U: np.ndarray, q0: np.ndarray) -> np.ndarray:
         """J of a batch of controls (P, H, n_controlled, 2) -> (P,)."""
-        return self._regrowing(lambda: self._values(U, q0))  # type: ignore[no-any-return]
+        return regrowing(self, lambda: self._values(U, q0))  # type: ignore[no-any-return]
 
     def _values(self, U: np.ndarray, q0: np.ndarray) -> np.ndarray:
         if self.backend == "jax":
@@ -140,7 +122,7 @@ class Objective:
 
     def value_and_grad(self, u: np.ndarray, q0: np.ndarray) -> tuple[float, np.ndarray]:
         """J and dJ/du of one control sequence (H, n_controlled, 2)."""
-        return self._regrowing(lambda: self._value_and_grad(u, q0))  # type: ignore[no-any-return]
+        return regrowing(self, lambda: self._value_and_grad(u, q0))  # type: ignore[no-any-return]
 
     def _value_and_grad(self, u: np.ndarray, q0: np.ndarray) -> tuple[float, np.ndarray]:
         if self.backend == "jax":
@@ -164,25 +146,6 @@ class Objective:
         self.values(np.zeros((batch, *u.shape)), q0)
         self.value_and_grad(u, q0)
         return self.compile_seconds - before
-
-
-class _DropOverflow(logging.Filter):
-    def filter(self, record: logging.LogRecord) -> bool:
-        from strelc.lower.spatial_sparse import BallOverflow
-
-        return not (record.exc_info and isinstance(record.exc_info[1], BallOverflow))
-
-
-@contextmanager
-def _quiet_overflow() -> Iterator[None]:
-    """jax logs every exception of a host callback with its traceback before re-raising it: not a ball
-    overflow, which the objective handles."""
-    log, drop = logging.getLogger("jax._src.callback"), _DropOverflow()
-    log.addFilter(drop)
-    try:
-        yield
-    finally:
-        log.removeFilter(drop)
 
 
 _OBJECTIVES: weakref.WeakKeyDictionary[Any, dict[str, Objective]] = weakref.WeakKeyDictionary()
