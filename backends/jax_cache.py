@@ -1,5 +1,5 @@
 """The compile cache on jax: jax's persistent compilation cache in strelc's cache directory, and
-jitted functions whose traced programs are kept there too (:mod:`strelc.cache`).
+jitted functions whose compiled executables are kept there too (:mod:`strelc.cache`).
 
 Not part of :class:`strelc.backends.jax.JaxBackend` (whose source ``strelc compile`` copies into
 standalone modules): the compile points of strelc (synthesis objectives, the receding-horizon
@@ -9,11 +9,17 @@ controller) call :func:`jit_cached`.  A cache directory the user gave jax is lef
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+import pickle
+import platform
+import zlib
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from functools import lru_cache
 from typing import Any
 
 import jax
 import jax.numpy as jnp
+import jaxlib
 import numpy as np
 
 from strelc import cache
@@ -62,9 +68,9 @@ def use_compile_cache() -> None:
 
 
 def jit_cached(fn: Callable[..., Any], key: str | None) -> Callable[..., Any]:
-    """``jax.jit(fn)`` whose traced program is kept in the cache under ``key`` (a
-    :func:`strelc.cache.digest` of everything ``fn`` depends on) and the argument shapes, so a later
-    process loads it instead of tracing again; ``key`` None or the cache off: a plain jit."""
+    """``jax.jit(fn)`` whose executable is kept in the cache under ``key`` (a :func:`strelc.cache.digest`
+    of everything ``fn`` depends on) and the argument shapes, so a later process loads it instead of
+    tracing and compiling again; ``key`` None or the cache off: a plain jit."""
     inline_dispatch()
     use_compile_cache()
     jitted = jax.jit(fn)
@@ -87,7 +93,7 @@ def jit_cached(fn: Callable[..., Any], key: str | None) -> Callable[..., Any]:
         sig = (x64, *((np.shape(a), _dtype(a)) for a in args))
         f = programs.get(sig)
         if f is None:
-            f = programs[sig] = _exported(jitted, key, sig)
+            f = programs[sig] = _executable(jitted, key, sig)
         return f
 
     return run
@@ -102,28 +108,75 @@ def _dtype(a: Any) -> str:
     return str(jax.dtypes.canonicalize_dtype(d).name)
 
 
-def _exported(jitted: Any, key: str, sig: tuple[Any, ...]) -> Callable[..., Any]:
-    """The program of ``jitted`` at argument shapes ``sig``: loaded, or traced, exported and stored; a
-    program jax cannot serialise (or a jax without flatbuffers) stays a plain jit."""
-    import jaxlib
-    from jax import export
+def _executable(jitted: Any, key: str, sig: tuple[Any, ...]) -> Callable[..., Any]:
+    """The compiled program of ``jitted`` at argument shapes ``sig``: loaded, or traced, compiled and stored.
 
-    name = cache.digest("jax-export", key, sig, jax.__version__, jaxlib.__version__, jax.default_backend())
+    What is kept is XLA's executable itself (``jax.experimental.serialize_executable``), so a later
+    process neither traces nor lowers nor looks the program up in jax's cache: it reads one file
+    and loads the executable (the case study's two: 0.1 CPU s less than loading a ``jax.export``
+    program and having jax lower it and fetch its executable).  A program jax cannot serialise stays
+    the compiled one; a compile error surfaces from the plain jit, at the caller."""
+    from jax.experimental import serialize_executable
+
+    name = cache.digest("jax-executable", key, sig, jax.__version__, jaxlib.__version__, _machine())
     if name is None:
         return jitted  # type: ignore[no-any-return]
-    blob = cache.load("export", name)
+    specs = tuple(jax.ShapeDtypeStruct(shape, dtype) for shape, dtype in sig[1:])
+    blob = cache.load("exec", name)
     if blob is not None:
         try:
-            return jax.jit(export.deserialize(bytearray(blob)).call)
-        except Exception as e:  # a foreign or damaged entry that passed the checksum: trace afresh
-            cache.bad_entry("export", name, e)
+            data, out_tree = pickle.loads(zlib.decompress(blob))
+            return serialize_executable.deserialize_and_load(  # type: ignore[no-any-return]
+                data, jax.tree_util.tree_structure((specs, {})), out_tree)
+        except Exception as e:  # a foreign or damaged entry that passed the checksum: compile afresh
+            cache.bad_entry("exec", name, e)
     try:
-        exp = export.export(jitted)(*(jax.ShapeDtypeStruct(shape, dtype) for shape, dtype in sig[1:]))
-        data = bytes(exp.serialize())
+        with _fresh_compile():
+            compiled = jitted.lower(*specs).compile()
     except Exception:
-        return jitted  # type: ignore[no-any-return]  # a real error surfaces from the plain jit, at the caller
-    cache.store("export", name, data)
-    return jax.jit(exp.call)
+        return jitted  # type: ignore[no-any-return]
+    try:
+        data, _, out_tree = serialize_executable.serialize(compiled)
+        blob = zlib.compress(pickle.dumps((data, out_tree)), 1)  # a quarter of the size, for 5 ms
+    except Exception:  # e.g. a program with constants jax does not serialise: compiled, not kept
+        return compiled  # type: ignore[no-any-return]
+    cache.store("exec", name, blob)
+    return compiled  # type: ignore[no-any-return]
+
+
+@contextmanager
+def _fresh_compile() -> Iterator[None]:
+    """jax's persistent cache off for one compile: on XLA:CPU (jaxlib 0.10) an executable jax loaded
+    from its cache serialises without its kernels ('Function ... not found' when the copy runs), so what
+    strelc keeps is always compiled here; nor is it kept twice."""
+    if not jax.config.values.get("jax_enable_compilation_cache", True):
+        yield
+        return
+    from jax._src import compilation_cache
+
+    jax.config.update("jax_enable_compilation_cache", False)
+    compilation_cache.reset_cache()
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_compilation_cache", True)
+        compilation_cache.reset_cache()
+
+
+@lru_cache(maxsize=1)
+def _machine() -> tuple[str, ...]:
+    """What an executable is built for besides jax's version: the backend (platform, version, device
+    kind), XLA's flags, and the host CPU's instruction sets (a cache directory shared between machines
+    must not hand one an executable with instructions it lacks)."""
+    dev = jax.devices()[0]
+    flags = ""
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = next((line.split(":", 1)[1].strip() for line in f if line.startswith(("flags", "Features"))), "")
+    except OSError:
+        pass
+    return (dev.platform, dev.client.platform_version, dev.device_kind, os.environ.get("XLA_FLAGS", ""),
+            platform.machine(), platform.processor(), flags)
 
 
 def prune_damaged() -> int:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -60,17 +59,18 @@ def _close(a: tuple[np.ndarray, float, np.ndarray], b: tuple[np.ndarray, float, 
     np.testing.assert_allclose(a[2], b[2], rtol=1e-10, atol=1e-12)
 
 
-def test_a_second_objective_loads_the_traced_programs_and_agrees(tmp_path: Path, cache_dir: Path,
+def test_a_second_objective_loads_the_executables_and_agrees(tmp_path: Path, cache_dir: Path,
                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     f = _scenario(tmp_path)
     first = _values(f)
-    assert len(list((cache_dir / "export").iterdir())) == 2  # the batched value and the value+gradient
-    assert any((cache_dir / "jax").glob("*-cache"))  # and jax's executables
+    assert len(list((cache_dir / "exec").iterdir())) == 2  # the batched value and the value+gradient
+    assert not any((cache_dir / "jax").glob("*-cache"))  # compiled afresh, not through jax's own cache
 
-    def no_tracing(*a: object, **k: object) -> None:
-        raise AssertionError("traced again despite the cache")
+    def no_compiling(*a: object, **k: object) -> None:
+        raise AssertionError("compiled again despite the cache")
 
-    monkeypatch.setattr(jax.export, "export", no_tracing)
+    monkeypatch.setattr(jax.stages.Traced, "lower", no_compiling)
+    monkeypatch.setattr(jax.stages.Lowered, "compile", no_compiling)
     second = _values(f)
     _close(second, first)
     _close(first, _reference(f))
@@ -84,7 +84,7 @@ def test_the_key_follows_the_scenario(tmp_path: Path, cache_dir: Path) -> None:
     fa, fb = _scenario(a), _scenario(b, gamma=0.5)
     va = _values(fa)
     vb = _values(fb)
-    assert len(list((cache_dir / "export").iterdir())) == 4
+    assert len(list((cache_dir / "exec").iterdir())) == 4
     _close(vb, _reference(fb))
     assert va[1] - vb[1] > 0.05  # the cost term, not the old program
     assert cache.digest("x", load_scenario(fa)) == cache.digest("x", load_scenario(fa))
@@ -95,7 +95,7 @@ def test_damaged_entries_warn_once_and_compile_afresh(tmp_path: Path, cache_dir:
                                                       capsys: pytest.CaptureFixture[str]) -> None:
     f = _scenario(tmp_path)
     first = _values(f)
-    for entry in (cache_dir / "export").iterdir():
+    for entry in (cache_dir / "exec").iterdir():
         entry.write_bytes(entry.read_bytes()[:-7] + b"garbage")
     capsys.readouterr()
     _close(_values(f), first)
@@ -174,23 +174,79 @@ def test_processes_filling_the_cache_at_once_agree(tmp_path: Path, cache_dir: Pa
         _close(r, ref)
 
 
+PLAIN_JIT = """
+import argparse, sys
+import jax, numpy as np
+from strelc.agents import load_scenario
+from strelc.backends.jax_cache import use_compile_cache
+from strelc.cli._cache import configure
+from strelc.synth.problem import Objective
+configure(argparse.Namespace())  # what the command line does: jax's cache warnings as one line
+use_compile_cache()
+obj = Objective(load_scenario(sys.argv[1]), "jax")
+with jax.enable_x64(True):
+    print(float(jax.jit(obj._value)(np.array({u}), np.array({q0}))))
+"""
+
+
 def test_damaged_jax_entries_warn_one_line_and_are_written_anew(tmp_path: Path, cache_dir: Path) -> None:
+    """jax's own cache (the programs of a process other than the objectives, which strelc keeps itself)."""
     from jax._src.compilation_cache import decompress_executable
 
     f = _scenario(tmp_path)
-    _values(f)  # fills the cache in this process
-    entries = sorted((cache_dir / "jax").glob("*-cache"))
-    assert entries
-    for e in entries:
-        e.write_bytes(b"garbage")
-    shutil.rmtree(cache_dir / "export")  # so the next process compiles (and reads jax's entries)
     env = os.environ | {"PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
                         "OMP_NUM_THREADS": "1"}
-    run = subprocess.run([sys.executable, "-c", "import sys; from strelc.cli import main; sys.exit(main())", "synth",
-                          str(f), "--method", "pso", "--particles", "4", "--iterations", "2", "--quiet", "--no-plot",
-                          "--out", str(tmp_path / "out")], env=env, capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr
-    lines = run.stderr.strip().splitlines()
+
+    def run() -> subprocess.CompletedProcess[str]:
+        done = subprocess.run([sys.executable, "-c", PLAIN_JIT.format(u=U.tolist(), q0=Q0.tolist()), str(f)], env=env,
+                              capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        return done
+
+    first = run()  # fills jax's cache
+    entries = sorted((cache_dir / "jax").glob("*-cache"))
+    assert entries and first.stderr == ""
+    for e in entries:
+        e.write_bytes(b"garbage")
+    again = run()
+    lines = again.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("strelc: warning: Error reading persistent compilation cache"), lines
+    assert float(again.stdout) == float(first.stdout)
     for e in sorted((cache_dir / "jax").glob("*-cache")):
         decompress_executable(e.read_bytes())  # every entry is whole again
+
+
+JAX_FILL = """
+import sys
+import jax, numpy as np
+from strelc.agents import load_scenario
+from strelc.backends.jax_cache import use_compile_cache
+from strelc.synth.problem import Objective
+use_compile_cache()
+obj = Objective(load_scenario(sys.argv[1]), "jax")
+U, q0 = np.array({u}), np.array({q0})
+with jax.enable_x64(True):
+    jax.jit(obj._value)(np.stack([U, -U]), q0)
+    jax.jit(jax.value_and_grad(obj._value))(U, q0)
+"""
+
+
+def test_objectives_in_jax_cache_already_are_compiled_afresh_for_ours(tmp_path: Path, cache_dir: Path) -> None:
+    """A cache where jax's own entries hold the objective's programs (as an earlier strelc left it): an
+    executable jax loads from there serialises without its kernels, so strelc compiles its own, and the
+    process after it loads one that runs and agrees."""
+    f = _scenario(tmp_path)
+    env = os.environ | {"PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+                        "OMP_NUM_THREADS": "1"}
+    fill = subprocess.run([sys.executable, "-c", JAX_FILL.format(u=U.tolist(), q0=Q0.tolist()), str(f)], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert fill.returncode == 0, fill.stderr
+    assert len(list((cache_dir / "jax").glob("*-cache"))) == 2
+    code = WORKER.format(u=U.tolist(), q0=Q0.tolist())
+    ref = _reference(f)
+    for _ in range(2):  # writes ours, then loads it
+        run = subprocess.run([sys.executable, "-c", code, str(f)], env=env, capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr
+        batch, v, g = json.loads(run.stdout)
+        _close((np.asarray(batch), v, np.asarray(g)), ref)
+    assert len(list((cache_dir / "exec").iterdir())) == 2
