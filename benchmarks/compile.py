@@ -13,7 +13,8 @@ instrumented process of the same kind (import strelc+jax, load the scenario, bui
 objective, compile it, solve).  Scenarios: the case study (7 agents, H = 13) and a 3-agent,
 20-step drone scenario written here.  ``--against DIR`` runs every process of the table with
 another checkout of strelc too (e.g. a worktree of an earlier commit), interleaved with this one's,
-so both see the same load.
+so both see the same load; ``--against-python PY`` runs that checkout with another interpreter (a virtual
+environment with other versions of strelc's dependencies, e.g. the one before a pin).
 
 ``--programs``: in one process per scenario, without the cache, the traced objective's size
 (jaxpr equations, nested ones counted) and the CPU seconds of tracing and lowering and of XLA's
@@ -154,6 +155,13 @@ def _scenarios(work: Path) -> dict[str, Path]:
     return {"manet": ROOT / "examples/manet/scenario.toml", "drones3": work / "drones.toml"}
 
 
+PYTHONS: dict[Path, str] = {}  # checkout -> the interpreter it runs with (default: this one)
+
+
+def _python(root: Path) -> str:
+    return PYTHONS.get(root, sys.executable)
+
+
 def _env(cache_dir: Path, root: Path = ROOT) -> dict[str, str]:
     drop = ("STRELC_NO_CACHE", "PYTHONDONTWRITEBYTECODE")  # bytecode cached, as in an installed package
     env = {k: v for k, v in os.environ.items() if k not in drop}
@@ -164,7 +172,7 @@ def _env(cache_dir: Path, root: Path = ROOT) -> dict[str, str]:
 def _synth(scenario: Path, cache_dir: Path, out: Path, no_cache: bool, root: Path = ROOT) -> dict[str, float]:
     """One `strelc synth` process (the console script's entry point): its wall and CPU time and the compile
     seconds it reports."""
-    cmd = [sys.executable, "-c", "from strelc.cli import entry; entry()", "synth", str(scenario),
+    cmd = [_python(root), "-c", "from strelc.cli import entry; entry()", "synth", str(scenario),
            "--seed", "1", "--quiet", "--no-plot", "--out", str(out), *(["--no-cache"] if no_cache else [])]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
@@ -177,7 +185,7 @@ def _synth(scenario: Path, cache_dir: Path, out: Path, no_cache: bool, root: Pat
 
 
 def _phases(scenario: Path, cache_dir: Path, root: Path = ROOT) -> dict[str, float]:
-    r = subprocess.run([sys.executable, "-c", PHASES, str(scenario)], env=_env(cache_dir, root), check=True, cwd=root,
+    r = subprocess.run([_python(root), "-c", PHASES, str(scenario)], env=_env(cache_dir, root), check=True, cwd=root,
                        capture_output=True, text=True)
     return dict(zip(PHASE_NAMES, map(float, r.stdout.split()), strict=True))
 
@@ -185,14 +193,14 @@ def _phases(scenario: Path, cache_dir: Path, root: Path = ROOT) -> dict[str, flo
 def _program(name: str, drones: Path, root: Path) -> dict[str, float]:
     """The traced objective of scenario ``name`` with checkout ``root``: size and compile seconds."""
     args = [str(root / "examples/manet/scenario.toml"), str(drones), str(root / "examples/ring/scaled.strel")]
-    r = subprocess.run([sys.executable, "-c", PROGRAM, name, *args], env=_env(Path(os.devnull), root), check=True,
+    r = subprocess.run([_python(root), "-c", PROGRAM, name, *args], env=_env(Path(os.devnull), root), check=True,
                        cwd=root, capture_output=True, text=True)
     return dict(ast.literal_eval(r.stdout.strip().splitlines()[-1]))
 
 
 def _bytecode(root: Path) -> None:
     """Write the checkout's bytecode first, so that no measured process compiles strelc's sources."""
-    subprocess.run([sys.executable, "-m", "compileall", "-q", str(root / "strelc")], env=_env(Path(os.devnull), root),
+    subprocess.run([_python(root), "-m", "compileall", "-q", str(root / "strelc")], env=_env(Path(os.devnull), root),
                    check=False, capture_output=True)
 
 
@@ -225,9 +233,12 @@ def main() -> None:
     ap.add_argument("--programs", default=None, metavar="NAMES",
                     help="instead: the traced objective's size and compile seconds (manet, drones3, H52, ring46, ...)")
     ap.add_argument("--against", default=None, metavar="DIR", help="another strelc checkout, run interleaved")
+    ap.add_argument("--against-python", default=None, metavar="PY", help="the interpreter of --against's checkout")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     roots = {"this": ROOT} | ({"against": Path(args.against).resolve()} if args.against else {})
+    if args.against and args.against_python:
+        PYTHONS[roots["against"]] = args.against_python
     for root in roots.values():
         _bytecode(root)
     if args.programs:
@@ -273,7 +284,8 @@ def main() -> None:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     out.write_text(json.dumps({"repeat": args.repeat, "loadavg_1min": load, "checkouts": {k: str(v) for k, v in
                                                                                           roots.items()},
-                               "results": results}, indent=1) + "\n")
+                               "pythons": {k: _python(v) for k, v in roots.items()}, "results": results},
+                              indent=1) + "\n")
     print(f"wrote {out} (load average {load})")
 
 
