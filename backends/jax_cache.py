@@ -113,9 +113,9 @@ def _executable(jitted: Any, key: str, sig: tuple[Any, ...]) -> Callable[..., An
 
     What is kept is XLA's executable itself (``jax.experimental.serialize_executable``), so a later
     process neither traces nor lowers nor looks the program up in jax's cache: it reads one file
-    and loads the executable (the case study's two: 0.1 CPU s less than loading a ``jax.export``
-    program and having jax lower it and fetch its executable).  A program jax cannot serialise stays
-    the compiled one; a compile error surfaces from the plain jit, at the caller."""
+    and loads the executable.  A program that calls back into Python (``jax.pure_callback``: a
+    pointer into this process) or that jax cannot serialise stays the compiled one, not kept; a
+    compile error surfaces from the plain jit, at the caller."""
     from jax.experimental import serialize_executable
 
     name = cache.digest("jax-executable", key, sig, jax.__version__, jaxlib.__version__, _machine())
@@ -135,6 +135,8 @@ def _executable(jitted: Any, key: str, sig: tuple[Any, ...]) -> Callable[..., An
             compiled = jitted.lower(*specs).compile()
     except Exception:
         return jitted  # type: ignore[no-any-return]
+    if getattr(getattr(compiled._executable, "_unloaded_executable", None), "host_callbacks", ()):
+        return compiled  # type: ignore[no-any-return]  # calls back into this process (jax.pure_callback)
     try:
         data, _, out_tree = serialize_executable.serialize(compiled)
         blob = zlib.compress(pickle.dumps((data, out_tree)), 1)  # a quarter of the size, for 5 ms

@@ -250,3 +250,18 @@ def test_objectives_in_jax_cache_already_are_compiled_afresh_for_ours(tmp_path: 
         batch, v, g = json.loads(run.stdout)
         _close((np.asarray(batch), v, np.asarray(g)), ref)
     assert len(list((cache_dir / "exec").iterdir())) == 2
+
+
+def test_a_program_calling_back_into_python_is_compiled_but_not_kept(cache_dir: Path) -> None:
+    """jax.pure_callback (the Voronoi graph, the ball's overflow check) is a pointer into this process."""
+    from strelc.backends.jax_cache import jit_cached
+
+    def double(x: np.ndarray) -> np.ndarray:
+        return np.asarray(x) * 2.0
+
+    def f(x: object) -> object:
+        return jax.pure_callback(double, jax.ShapeDtypeStruct((3,), np.float32), x) + 1.0
+
+    run = jit_cached(f, cache.digest("test-callback"))
+    np.testing.assert_array_equal(np.asarray(run(np.arange(3, dtype=np.float32))), [1.0, 3.0, 5.0])
+    assert not (cache_dir / "exec").exists() or not any((cache_dir / "exec").iterdir())
