@@ -184,6 +184,8 @@ def test_the_recipe_and_flags_of_the_filter(tmp_path: Path, capsys: pytest.Captu
     (tmp_path / "ok.toml").write_text("[filter]\nseparation = 0.15\nsweeps = 4\n")
     assert load_recipe(tmp_path / "ok.toml").filter.shield() == SeparationFilter(0.15, sweeps=4)
     assert TrainSettings().filter.shield() is None  # off by default
+    shipped = load_recipe(ROOT / "examples" / "manet" / "hard-filter-dagger.toml")  # the documented recipe
+    assert shipped.filter.shield() == F and (shipped.dagger.iterations, shipped.dagger.fallback) == (15, "none")
     for text, match in (("[filter]\nseparation = 0\n", "filter.separation (--filter-separation) must be > 0, got 0.0"),
                         ("[filter]\nsweeps = 0\n", "filter.sweeps (--filter-sweeps) must be >= 1"),
                         ("[filter]\nseperation = 0.1\n", "unknown key 'filter.seperation'")):
