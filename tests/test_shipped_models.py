@@ -1,4 +1,4 @@
-"""The shipped controllers (examples/manet/hard-rnn.pt, rnn.pt) load, fit their layouts and reproduce
+"""The shipped controllers (examples/manet/hard-rnn.pt, rnn.pt, hard-filter.pt) load, fit their layouts and reproduce
 the numbers docs/results.md gives for them ("The shipped controllers")."""
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ MANET = ROOT / "examples" / "manet"
 DOCUMENTED = [
     ("hard-rnn.pt", "hard.toml", 212, (-0.071463, -0.009334, 0.1058)),
     ("rnn.pt", "scenario.toml", 192, (0.122742, -0.038538, 0.053609)),
+    ("hard-filter.pt", "hard.toml", 266, (0.104831, 0.047883, 0.158692)),  # runs behind its separation filter
 ]
 
 
@@ -53,3 +54,24 @@ def test_each_shipped_model_was_trained_with_its_recipe(model: str) -> None:
         (recipe.fit.epochs, recipe.finetune.steps, recipe.finetune.explore) == (200, 1000, 0.03)
     assert (ran["hidden"], ran["layers"], ran["distances"], ran["lr"]) == \
         (recipe.model.hidden, recipe.model.layers, recipe.model.distances, recipe.fit.lr)
+
+
+def test_the_filtered_model_was_trained_with_its_recipe_and_runs_behind_its_filter() -> None:
+    import torch
+
+    from strelc.agents.separation import SeparationFilter
+    from strelc.learn.settings import load_recipe
+
+    recipe = load_recipe(MANET / "hard-filter.toml")
+    d = torch.load(MANET / "hard-filter.pt", weights_only=True)
+    assert d["train"]["dagger"] == recipe.to_dict()["dagger"]
+    assert d["train"]["fit"]["epochs"] == recipe.fit.epochs == 100
+    assert d["train"]["filter"] == recipe.to_dict()["filter"]
+    assert d["history"]["dagger_best_round"] == 10
+    ctl = load_controller(MANET / "hard-filter.pt")
+    assert recipe.filter.shield() == SeparationFilter(0.15)
+    s = load_scenario(MANET / "hard.toml")
+    q0 = initial_states(s, HELD_OUT.take(40))
+    bare = score(s, closed_loop(s, ctl.bare(), q0)[0])["exact_robustness"]
+    filtered = score(s, closed_loop(s, ctl, q0)[0])["exact_robustness"]
+    assert not np.allclose(bare, filtered)  # the filter is on by default, and changes some runs
