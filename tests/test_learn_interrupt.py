@@ -41,7 +41,9 @@ def test_ctrl_c_during_the_workers_compilation_ends_quickly_and_says_what_was_ke
     cmd = [sys.executable, "-c", "from strelc.cli import entry; entry()", "dataset", str(SCENARIO), "-n", "6",
            "--out", str(out), "--method", "pso", "--backend", "jax", "--option", "iterations=2",
            "--option", "particles=6", "--workers", "2", "--quiet"]
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    # no compile cache: the workers compile for seconds, where the interrupt is meant to land (a warm
+    # cache loads their programs in a fraction of a second)
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1", STRELC_NO_CACHE="1")
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env)
     try:

@@ -154,9 +154,9 @@ def test_the_learned_controller_batched_equals_per_team_and_the_plain_loop(hard)
     together, u = closed_loop(hard, ctl, q0, shield=f)
     alone = np.concatenate([closed_loop(hard, ctl, q[None], shield=f)[0] for q in q0])
     np.testing.assert_allclose(together, alone, atol=1e-5)  # float32 BLAS rounds one team and many apart
-    plain = simulate(hard, controller_policy(hard, ctl, f), q0, fast=False)  # the fast form, bit for bit
-    np.testing.assert_array_equal(plain.positions, together)
-    np.testing.assert_array_equal(plain.controls, u)
+    plain = simulate(hard, controller_policy(hard, ctl, f), q0, fast=False)  # the fast form: float32 rounding
+    np.testing.assert_allclose(plain.positions, together, atol=1e-5)  # (bit for bit on one BLAS thread only)
+    np.testing.assert_allclose(plain.controls, u, atol=1e-5)
     bare = closed_loop(hard, ctl, q0)[0]
     d = np.linalg.norm(together[:, :, :, None] - together[:, :, None], axis=-1)
     d[:, :, np.arange(7), np.arange(7)] = np.inf
