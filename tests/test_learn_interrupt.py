@@ -45,13 +45,22 @@ def test_ctrl_c_during_the_workers_compilation_ends_quickly_and_says_what_was_ke
     # cache loads their programs in a fraction of a second)
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1", STRELC_NO_CACHE="1")
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env)
+                            env=env, preexec_fn=as_from_a_terminal)
     try:
         interrupt_and_check(proc, out, how)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+
+
+def as_from_a_terminal() -> None:
+    """The child's SIGINT and SIGTERM as a shell's foreground command gets them (default, unblocked),
+    whatever the test process inherited: a child started with SIGINT ignored or blocked (as inside a
+    pytest-xdist worker of the full run) never sees Ctrl-C, by POSIX, and the test would measure that."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
 
 
 def interrupt_and_check(proc: subprocess.Popen[str], out: Path, how: str = "ctrl-c") -> None:
