@@ -115,12 +115,13 @@ def probe(scenario: Scenario) -> int:
     limit = float(np.max(np.abs(scenario.dynamics.bounds.hi))) if scenario.dynamics.bounds is not None else 1.0
     from strelc.backends import get_backend
 
-    with ball_needs() as needs, get_backend(backend).float64():
+    B = get_backend(backend)
+    with ball_needs() as needs, B.float64():
         for q0 in starts:
             centre = np.broadcast_to(q0.mean(axis=0), (len(c), 2))
             lines = heading_controls(scenario, centre, scenario.horizon, limit=limit, initial=q0)
             for u in (scenario.zero_controls(), lines):
-                monitor(scenario.rollout(_as(backend, u), initial=_as(backend, q0)))
+                monitor(scenario.rollout(B.asarray(u), initial=B.asarray(q0)))  # float64 arrays of the backend
     return max(needs, default=1)
 
 
@@ -132,12 +133,3 @@ def _eager() -> str:
         return "jax"
     return "torch"
 
-
-def _as(backend: str, x: np.ndarray) -> object:
-    if backend == "torch":
-        import torch
-
-        return torch.as_tensor(x, dtype=torch.float64)
-    import jax.numpy as jnp
-
-    return jnp.asarray(x)

@@ -241,13 +241,6 @@ def _constants(n: int, ctrl: tuple[int, ...], bounds: Bounds | None) -> dict[str
     return out
 
 
-def _backend_of(x: Array) -> Any:
-    from strelc.backends import get_backend
-
-    root = type(x).__module__.split(".")[0]
-    return get_backend("torch" if root == "torch" else "jax" if root in ("jax", "jaxlib") else "numpy")
-
-
 class Filtered:
     """A :class:`strelc.agents.simulate.Policy` whose controls pass the separation filter: ``policy``'s
     raw controls, made admissible by the bounds, then filtered (idempotent under the loop's clip)."""
@@ -260,8 +253,10 @@ class Filtered:
         self.policy.reset(batch, initial)
 
     def act(self, observation: Observation, k: int) -> Array:
+        from strelc.backends import backend_of, get_backend
+
         u = self.policy.act(observation, k)
-        B = _backend_of(u)
+        B = get_backend(backend_of(u))
         if isinstance(u, list | tuple):
             u = B.asarray(np.asarray(u, dtype=np.float64))
         return self.projection(B, observation.positions, self.scenario.dynamics.admissible(B, u))
