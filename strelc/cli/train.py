@@ -79,7 +79,9 @@ def run(args: argparse.Namespace) -> int:
         bar.set_postfix(shown, refresh=False)
         bar.refresh()
 
-    each = steps if settings.dagger.finetune_steps is None else settings.dagger.finetune_steps  # a round's
+    from strelc.learn.dagger import round_settings
+
+    each = round_settings(settings).finetune.steps  # a DAgger round's own ([dagger] finetune_steps)
     first = each if rounds and args.start is not None else steps  # round 0 is --start's model: no fine-tuning
     tune = tqdm(total=first, disable=args.quiet or not (steps or (rounds and each)), unit="step", desc="finetune",
                 dynamic_ncols=True, delay=1e-3)

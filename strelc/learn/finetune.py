@@ -103,15 +103,12 @@ def run_loop(scenario: Scenario, model: LSTMController, norm: Normalizer, q0: to
     any dynamics model; with ``sigma`` > 0 the exploration noise of :func:`exploration_objective`.
     ``shield``: the network's (noisy) controls pass the separation filter, and the gradient through its
     projection (the loop's controls are the filtered ones; ``inputs`` and ``noise`` the network's)."""
+    from strelc.agents.separation import Filtered
     from strelc.agents.simulate import simulate
 
     policy = TorchLSTMPolicy(scenario, model, norm, sigma, generator)
-    if shield is None:
-        run = simulate(scenario, policy, q0, backend="torch")
-    else:
-        from strelc.agents.separation import Filtered
-
-        run = simulate(scenario, Filtered(scenario, policy, shield), q0, backend="torch")
+    acting = policy if shield is None else Filtered(scenario, policy, shield)
+    run = simulate(scenario, acting, q0, backend="torch")
     noise = torch.stack(policy.noise, dim=1) if policy.noise else torch.zeros_like(run.controls)
     return Loop(run.positions, run.controls, torch.stack(policy.inputs, dim=1), noise, run.states)
 
