@@ -15,6 +15,7 @@ from strelc.env.teams import Teams
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
+    from strelc.agents.separation import SeparationFilter
 
 SEED_RANGE = 2**31  # a start seed drawn when reset() was never given one
 
@@ -28,6 +29,12 @@ def action_box(teams: Teams, shape: tuple[int, ...]) -> spaces.Box:
 
 def observation_box(teams: Teams, shape: tuple[int, ...]) -> spaces.Box:
     return spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32)
+
+
+def filter_info(correction: np.ndarray | None) -> dict[str, np.ndarray]:
+    """Behind a separation filter, ``filter_correction``: per team (B,), the norm of the change the filter
+    made to its controls this step (0 where it left them as proposed); nothing without one."""
+    return {} if correction is None else {"filter_correction": np.linalg.norm(correction, axis=-1)}
 
 
 class Seeds:
@@ -55,13 +62,16 @@ class TeamEnv(gym.Env[np.ndarray, np.ndarray]):
     it terminates after the last, whose ``info`` has the trajectory's ``robustness`` (smooth),
     ``exact_robustness`` and ``satisfied``.  ``reset(seed=s)`` starts from the scenario's sampler
     with seed s, as the dataset's job s and ``strelc evaluate --seed s``'s first team do; each
-    later ``reset()`` from the next seed.
+    later ``reset()`` from the next seed.  With ``shield`` (a ``SeparationFilter``) every step's
+    bounded action passes the filter before the dynamics, and ``info["filter_correction"]`` is the
+    norm of the change it made.
     """
 
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (an instance attribute in gymnasium)
 
-    def __init__(self, scenario: Scenario | str | os.PathLike[str], reward: str = "sparse", model: Any = None) -> None:
-        self.teams = Teams(scenario, 1, reward, model)
+    def __init__(self, scenario: Scenario | str | os.PathLike[str], reward: str = "sparse", model: Any = None,
+                 shield: SeparationFilter | None = None) -> None:
+        self.teams = Teams(scenario, 1, reward, model, shield)
         t = self.teams
         self.action_space = action_box(t, (t.nc, 2))
         self.observation_space = observation_box(t, (t.n_obs,))
@@ -83,6 +93,7 @@ class TeamEnv(gym.Env[np.ndarray, np.ndarray]):
         info: dict[str, Any] = {"step": self.teams.k}
         if out.scores is not None:
             info |= {k: v[0].item() for k, v in out.scores.items()}
+        info |= {k: v[0].item() for k, v in filter_info(out.correction).items()}
         return out.obs[0], float(out.reward[0]), out.done, False, info
 
 
@@ -93,14 +104,16 @@ class TeamVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     at once (Gymnasium's same-step autoreset: that step's ``infos`` has ``final_obs`` and the
     trajectory scores ``robustness``, ``exact_robustness``, ``satisfied``, each (num_envs,)).
     ``reset(seed=s)`` gives team j the start seed s + j, as ``strelc evaluate --seed s -n num_envs``
-    does; each autoreset draws the next num_envs seeds.
+    does; each autoreset draws the next num_envs seeds.  With ``shield`` all teams' actions pass the
+    separation filter in one call each step, and ``infos["filter_correction"]`` (num_envs,) says how far
+    it moved each team's controls.
     """
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}  # noqa: RUF012 (an instance attribute in gymnasium)
 
     def __init__(self, scenario: Scenario | str | os.PathLike[str], num_envs: int, reward: str = "sparse",
-                 model: Any = None) -> None:
-        self.teams = Teams(scenario, num_envs, reward, model)
+                 model: Any = None, shield: SeparationFilter | None = None) -> None:
+        self.teams = Teams(scenario, num_envs, reward, model, shield)
         t = self.teams
         self.num_envs = t.n
         self.single_action_space = action_box(t, (t.nc, 2))
@@ -119,12 +132,12 @@ class TeamVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         out = self.teams.step(actions)
         done = np.full(self.num_envs, out.done)
-        infos: dict[str, Any] = {}
+        infos: dict[str, Any] = filter_info(out.correction)
         obs = out.obs
         if out.scores is not None:
             final = np.empty(self.num_envs, dtype=object)
             final[:] = list(out.obs)
-            infos = {"final_obs": final, "_final_obs": done.copy(), **out.scores}
+            infos |= {"final_obs": final, "_final_obs": done.copy(), **out.scores}
             obs = self.teams.reset(self._seeds.take(None, self.num_envs, self.np_random))
             infos["seed"] = self.teams.seeds.copy()
         return obs, out.reward, done, np.zeros(self.num_envs, dtype=bool), infos

@@ -9,11 +9,12 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from strelc.env.gym import Seeds, action_box, observation_box
+from strelc.env.gym import Seeds, action_box, filter_info, observation_box
 from strelc.env.teams import EnvError, Teams
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
+    from strelc.agents.separation import SeparationFilter
 
 
 class TeamParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
@@ -23,13 +24,16 @@ class TeamParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
     control (2,) (bounds as in :class:`strelc.env.gym.TeamEnv`), sees the whole team's
     observation (the LSTM's input: the spec couples the agents, so each needs everyone's state)
     and gets the team's reward: the task is cooperative.  All agents end together after the
-    horizon's H steps; seeding is :class:`TeamEnv`'s.
+    horizon's H steps; seeding is :class:`TeamEnv`'s.  With ``shield`` the joint action passes the
+    separation filter, and each agent's ``info`` has the team's ``filter_correction`` (as
+    :class:`TeamEnv`'s) and ``filter_agent_correction``, how far it moved that agent's own control.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"name": "strelc_team_v0", "render_modes": []}
 
-    def __init__(self, scenario: Scenario | str | os.PathLike[str], reward: str = "sparse", model: Any = None) -> None:
-        self.teams = Teams(scenario, 1, reward, model)
+    def __init__(self, scenario: Scenario | str | os.PathLike[str], reward: str = "sparse", model: Any = None,
+                 shield: SeparationFilter | None = None) -> None:
+        self.teams = Teams(scenario, 1, reward, model, shield)
         t = self.teams
         self.possible_agents = [f"agent_{c + 1}" for c in t.ctrl]
         self.agents: list[str] = []
@@ -70,10 +74,14 @@ class TeamParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         info: dict[str, Any] = {"step": self.teams.k}
         if out.scores is not None:
             info |= {k: v[0].item() for k, v in out.scores.items()}
+        info |= {k: v[0].item() for k, v in filter_info(out.correction).items()}
         agents = self.agents
         obs = out.obs[0]
+        own = {} if out.correction is None else {a: {"filter_agent_correction": float(out.correction[0, i])}
+                                                 for i, a in enumerate(agents)}
         result = ({a: obs.copy() for a in agents}, dict.fromkeys(agents, float(out.reward[0])),
-                  dict.fromkeys(agents, out.done), dict.fromkeys(agents, False), {a: dict(info) for a in agents})
+                  dict.fromkeys(agents, out.done), dict.fromkeys(agents, False),
+                  {a: {**info, **own.get(a, {})} for a in agents})
         if out.done:
             self.agents = []
         return result

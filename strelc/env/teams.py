@@ -22,24 +22,28 @@ from strelc.diagnostics import StrelError
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
+    from strelc.agents.separation import Projection, SeparationFilter
     from strelc.learn.features import Normalizer
 
 REWARDS: tuple[str, ...] = ("sparse", "dense")
 
 
 class EnvError(StrelError):
-    """A bad argument to an environment: wrong action shape, unknown reward mode, foreign model."""
+    """A bad argument to an environment: wrong action shape, unknown reward mode, foreign model, a filter
+    the dynamics cannot take."""
 
 
 @dataclass(frozen=True)
 class Outcome:
     """What one step returns for the B teams: observation (B, F) float32, reward (B,), and, after
-    the last step, the trajectory's scores (each (B,)); ``done`` is True after step H - 1."""
+    the last step, the trajectory's scores (each (B,)); ``done`` is True after step H - 1; behind a
+    separation filter, ``correction`` (B, nc): how far it moved each controlled agent's control."""
 
     obs: np.ndarray
     reward: np.ndarray
     done: bool
     scores: dict[str, np.ndarray] | None = None
+    correction: np.ndarray | None = None
 
 
 def load(scenario: Scenario | str | os.PathLike[str]) -> Scenario:
@@ -87,10 +91,15 @@ class Teams:
     subtract each step's share of the scenario's ``[cost]`` (:meth:`strelc.agents.costs.Cost.steps`:
     its control, velocity and position terms, and the terminal term at the last step), so a sparse
     episode's return is the synthesis objective rho~ - cost.
+
+    ``shield``: a :class:`strelc.agents.separation.SeparationFilter` between the actions and the
+    dynamics (a shield, beyond the paper): each step's admissible controls of all B teams pass it in
+    one call, as :class:`strelc.agents.separation.Filtered` passes a policy's; the rewards and costs
+    are those of the filtered controls, which ``controls`` holds.
     """
 
     def __init__(self, scenario: Scenario | str | os.PathLike[str], n: int = 1, reward: str = "sparse",
-                 model: Any = None) -> None:
+                 model: Any = None, shield: SeparationFilter | None = None) -> None:
         if reward not in REWARDS:
             raise EnvError(f"unknown reward mode {reward!r} (expected one of: {', '.join(REWARDS)})")
         if int(n) < 1:
@@ -102,6 +111,7 @@ class Teams:
         if not self.scenario.controlled:
             raise EnvError(f"{self.scenario._where()}: the scenario controls no agent")
         self.n, self.reward_mode = int(n), reward
+        self.shield, self.projection = shield, projection(self.scenario, shield)
         self.encoder = encoder(self.scenario, model)
         s = self.scenario
         self.ctrl = list(s.controlled)
@@ -110,6 +120,7 @@ class Teams:
         self.k = 0
         self.positions = np.zeros((self.n, self.H + 1, self.N, 2))
         self.controls = np.zeros((self.n, self.H, self.nc, 2))
+        self.corrections = np.zeros((self.n, self.H, self.nc))  # |filtered - admissible| per control (0 unfiltered)
         self.seeds = np.zeros(self.n, dtype=np.int64)
         self._phi = np.zeros(self.n)
         self.states = np.zeros((self.n, self.H + 1, self.nc, self.scenario.dynamics.state_size))
@@ -136,6 +147,7 @@ class Teams:
         self._state = self.scenario.initial_state(_numpy(), self.positions[:, 0])
         self.states[:, 0] = self._state
         self.controls[:] = 0.0
+        self.corrections[:] = 0.0
         self.k = 0
         if self.reward_mode == "dense":
             self._phi = self.value(self.positions[:, :1])
@@ -162,12 +174,16 @@ class Teams:
 
     def step(self, u: Any, batched: bool = True) -> Outcome:
         """Apply controls (B, nc, 2) (``batched``) or one team's (nc, 2) at step k, clipped or squashed by
-        the dynamics' bounds as in every strelc loop; after the horizon's last step the episode is over
-        and must be reset."""
+        the dynamics' bounds as in every strelc loop (then filtered, behind a shield); after the horizon's
+        last step the episode is over and must be reset."""
         if self.k >= self.H:
             raise EnvError(f"the episode ended after {self.H} steps; call reset() first")
         a = self.scenario.dynamics.admissible(_numpy(), self.check_action(u, batched))
         k = self.k
+        if self.projection is not None:
+            safe = np.asarray(self.projection(_numpy(), self.positions[:, k], a))
+            self.corrections[:, k] = np.linalg.norm(safe - a, axis=-1)
+            a = safe
         self.controls[:, k] = a
         self.positions[:, k + 1] = self._advance(k)
         self.k = k + 1
@@ -185,7 +201,8 @@ class Teams:
             scores = score(self.scenario, self.positions)
             if self.reward_mode == "sparse":
                 reward = scores["robustness"].copy()
-        return Outcome(self.observe(), reward - cost, done, scores)
+        return Outcome(self.observe(), reward - cost, done, scores,
+                       None if self.projection is None else self.corrections[:, k].copy())
 
     def step_cost(self, k: int, final: bool) -> np.ndarray:
         """Step k's share (B,) of the scenario's ``[cost]``, from its controls and the states at k and k + 1."""
@@ -209,6 +226,22 @@ class Teams:
 
         return np.asarray(self.scenario.monitor("numpy")(trace_of(self.scenario, positions)).team[..., 0],
                           dtype=np.float64)
+
+
+def projection(scenario: Scenario, shield: SeparationFilter | None) -> Projection | None:
+    """``shield`` bound to ``scenario`` (None without one), or a one-line error: not a filter, or dynamics
+    it cannot filter."""
+    if shield is None:
+        return None
+    from strelc.agents.separation import SeparationFilter
+
+    if not isinstance(shield, SeparationFilter):
+        raise EnvError(f"shield must be a strelc.agents.separation.SeparationFilter, got {type(shield).__name__} "
+                       f"{shield!r}")
+    try:
+        return shield.bind(scenario)
+    except StrelError as e:
+        raise EnvError(e.message) from None
 
 
 def _numpy() -> Any:
