@@ -72,3 +72,55 @@ def test_evaluate_mpc_is_a_resumable_closed_loop_run_under_each_starts_disturban
                          progress=False)  # resumed: nothing re-run, the same summary
     assert (tmp_path / "e" / "mpc" / "jobs" / "seed-1000000.npz").stat().st_mtime_ns == stamp
     assert again == s
+
+
+def test_behind_the_separation_filter_every_applied_step_keeps_its_distance(hard) -> None:  # type: ignore[no-untyped-def]
+    """Seed 4 without noise: the receding horizon brings an endDevice 0.404 from another agent (the spec's
+    0.15 is kept by the objective alone: the synthesis problem has no separation constraint); behind a
+    filter of 0.45 every realised step keeps 0.451.  Step 0 is the same PSO+SQP plan, filtered."""
+    from strelc.agents.separation import SeparationFilter
+    from strelc.backends import get_backend
+
+    mpc = RecedingHorizon(first=PSOSQP(PSO(particles=32, iterations=40)))
+    shield = SeparationFilter(0.45)
+    bare, safe = mpc.run(hard, seed=4), mpc.run(hard, seed=4, shield=shield)
+
+    def closest(p: np.ndarray) -> float:
+        d = np.linalg.norm(p[:, :2, None] - p[:, None], axis=-1)
+        d[:, [0, 1], [0, 1]] = np.inf
+        return float(d[1:].min())
+
+    assert bare.filter_changed is None and closest(bare.positions) < 0.451
+    assert safe.filter_changed is not None and 0 < safe.filter_changed < hard.horizon
+    assert closest(safe.positions) >= 0.451 - 1e-12
+    step0 = shield.bind(hard)(get_backend("numpy"), bare.positions[:1], bare.controls[:1])[0]
+    np.testing.assert_array_equal(safe.controls[0], step0)
+    np.testing.assert_array_equal(safe.open_loop_controls, bare.open_loop_controls)  # the blind plan: unfiltered
+
+
+def test_strelc_evaluate_runs_the_receding_horizon_behind_the_filter(tmp_path: Path,  # type: ignore[no-untyped-def]
+                                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from strelc.cli import main
+    from strelc.learn import load_dataset
+
+    out = tmp_path / "e"
+    argv = ["evaluate", str(HARD), "--controller", "mpc", "-n", "2", "--seed", "4", "--workers", "1", "--plot", "0",
+            "--quiet", "--out", str(out)]
+    assert main([*argv, "--filter-separation", "0.45", "--filter-slack", "0.002"]) == 0
+    assert "receding horizon + separation filter 0.45 (changed " in capsys.readouterr().out
+    s = json.loads((out / "summary.json").read_text())
+    recs = load_dataset(out / "mpc").records()
+    changed = sum(r["filter_changed"] for r in recs)
+    assert s["filter"] == {"kind": "separation", "separation": 0.45, "slack": 0.002, "sweeps": 3,
+                           "changed_team_steps": changed / (2 * 13), "trained": False} and changed > 0
+    for r in recs:
+        p = r["positions"]
+        d = np.linalg.norm(p[:, :2, None] - p[:, None], axis=-1)
+        d[:, [0, 1], [0, 1]] = np.inf
+        assert d[1:].min() >= 0.452 - 1e-12
+    # the filtered runs are their own dataset: the same folder without the filter is refused, in one line
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "other settings" in err, err

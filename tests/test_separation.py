@@ -192,11 +192,19 @@ def test_bad_input_is_one_line(hard, tmp_path: Path, capsys: pytest.CaptureFixtu
         SeparationFilter(0.15).bind(tanh)
     model = str(ROOT / "examples" / "manet" / "hard-rnn.pt")
     for argv, match in (([model, str(HARD), "--filter-separation", "-1"], "separation must be a positive number"),
-                        ([str(HARD), "--controller", "mpc", "--filter-separation", "0.15"],
-                         "--filter-separation filters the rnn controller")):
+                        ([str(HARD), "--controller", "mpc", "--filter-separation", "0"],
+                         "separation must be a positive number, got 0.0")):
         assert main(["evaluate", *argv, "--out", str(tmp_path / "e")]) == 1
         err = capsys.readouterr().err.strip()
         assert "\n" not in err and "Traceback" not in err and match in err, err
+    uni = tmp_path / "unicycle.toml"  # the receding horizon behind the filter on dynamics it refuses: before any solve
+    uni.write_text(HARD.read_text().replace('"single_integrator"', '"unicycle"')
+                   .replace('"../manet.strel"', f'"{(HARD.parent.parent / "manet.strel").as_posix()}"'))
+    assert main(["evaluate", str(uni), "--controller", "mpc", "--filter-separation", "0.15", "--out",
+                 str(tmp_path / "u")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "needs position control" in err and "unicycle dynamics" in err, err
+    assert not (tmp_path / "u").exists()
 
 
 def test_the_torch_loop_filters_as_numpy_does_and_the_robustness_has_a_gradient(hard) -> None:  # type: ignore[no-untyped-def]

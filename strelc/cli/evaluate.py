@@ -21,9 +21,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="add N(0, SIGMA^2) to each controlled position at every step, the same draw for every "
                         "controller from a start (default 0)")
     p.add_argument("--filter-separation", type=float, default=None, metavar="D",
-                   help="pass the RNN's controls through the separation filter: the least change that keeps every "
-                        "controlled agent D (+ slack) from every other agent at the next step (single integrator; "
-                        "beyond the paper; the summary's filter key records it)")
+                   help="pass the controller's controls (the RNN's, or with --controller mpc each applied step's) "
+                        "through the separation filter: the least change that keeps every controlled agent D "
+                        "(+ slack) from every other agent at the next step (single integrator; beyond the paper; "
+                        "the summary's filter key records it)")
     p.add_argument("--no-filter", action="store_true",
                    help="a model trained behind the separation filter ([filter] of its recipe) runs behind it; "
                         "this scores its bare network instead")
@@ -64,8 +65,6 @@ def run(args: argparse.Namespace) -> int:
         raise StrelError("strelc evaluate: --no-filter scores a filtered model's bare network; not with "
                          + ("--filter-separation" if args.controller == "rnn" else "--controller mpc"))
     if args.filter_separation is not None:
-        if args.controller == "mpc":
-            raise StrelError("strelc evaluate: --filter-separation filters the rnn controller, not --controller mpc")
         from strelc.agents.separation import SeparationFilter
 
         shield = SeparationFilter(args.filter_separation, args.filter_slack, args.filter_sweeps)
@@ -73,10 +72,13 @@ def run(args: argparse.Namespace) -> int:
     if args.controller == "mpc":
         s = evaluate_mpc(args.paths[0], args.out, n=args.n, first_seed=args.seed, noise=args.noise,
                          compare=args.compare, executor=LocalExecutor(args.workers), plot=args.plot,
-                         progress=not args.quiet)
+                         progress=not args.quiet, shield=shield)
         keys: tuple[str, ...] = ("success_rate", "success_rate_smooth", "mean_robustness", "ms_per_replan",
                                  "ms_per_trajectory")
-        print(f"receding horizon ({s['n']} teams, noise {args.noise}): " +
+        f = s["filter"]
+        name = "receding horizon" if f is None else (f"receding horizon + separation filter {f['separation']:g} "
+                                                    f"(changed {f['changed_team_steps']:.2%} of team steps)")
+        print(f"{name} ({s['n']} teams, noise {args.noise}): " +
               json.dumps({k: round(s[k], 5) for k in keys}))
         if "compare" in s:
             c = s["compare"]

@@ -159,10 +159,12 @@ def _compare(scenario: Any, scenario_path: Any, folder: Path, seeds: np.ndarray,
 
 def evaluate_mpc(scenario_path: str | os.PathLike[str], out: str | os.PathLike[str], n: int = 30,
                  first_seed: int = EVAL_FIRST_SEED, noise: float = 0.0, compare: bool = False, executor: Any = None,
-                 plot: int = 3, progress: bool = True) -> dict[str, Any]:
+                 plot: int = 3, progress: bool = True, shield: Any = None) -> dict[str, Any]:
     """The receding-horizon controller (``strelc.synth.mpc``) in closed loop from the same held-out
     starts and under the same disturbances as :func:`evaluate`; runs are a resumable dataset in
-    ``out``/mpc.  ``compare`` adds its step-0 PSO+SQP plan run blind (open loop)."""
+    ``out``/mpc.  ``compare`` adds its step-0 PSO+SQP plan run blind (open loop).  ``shield``: a
+    :class:`strelc.agents.separation.SeparationFilter` after the controller, each applied control filtered
+    (the summary's ``filter`` says so; the blind plan is not filtered)."""
     from strelc.agents.scenario import load_scenario
     from strelc.learn.generate import generate
     from strelc.learn.jobs import JobSpec
@@ -170,10 +172,12 @@ def evaluate_mpc(scenario_path: str | os.PathLike[str], out: str | os.PathLike[s
     from strelc.learn.store import load_dataset
 
     scenario = load_scenario(Path(scenario_path))
+    if shield is not None:
+        shield.bind(scenario)  # a filter for other dynamics fails here, before any work
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     seeds = np.arange(first_seed, first_seed + n)
-    spec = JobSpec.from_file(Path(scenario_path), Receding(float(noise)))
+    spec = JobSpec.from_file(Path(scenario_path), Receding(float(noise), shield=shield))
     generate(spec, out / "mpc", seeds.tolist(), executor, progress=progress, desc="receding horizon")
     recs = load_dataset(out / "mpc").records(seeds.tolist())
     ok = [r for r in recs if r["status"] == "ok"]
@@ -181,12 +185,15 @@ def evaluate_mpc(scenario_path: str | os.PathLike[str], out: str | os.PathLike[s
         from strelc.diagnostics import StrelError
 
         raise StrelError(f"{out}/mpc: every receding-horizon run failed ({recs[0]['error']})")
+    H = scenario.horizon
     col = {k: np.array([r[k] for r in ok]) for k in ("robustness", "exact_robustness", "satisfied", "seconds",
                                                    "replan_seconds", "first_seconds", "open_loop_robustness",
                                                    "open_loop_exact_robustness", "open_loop_satisfied")}
-    H = scenario.horizon
     summary: dict[str, Any] = {
-        "controller": "mpc", "scenario": str(scenario_path), "n": n, "noise": noise, "failed": len(recs) - len(ok),
+        "controller": "mpc", "filter": None if shield is None else {
+            **shield.to_dict(), "changed_team_steps": sum(r["filter_changed"] for r in ok) / (len(ok) * H),
+            "trained": False},
+        "scenario": str(scenario_path), "n": n, "noise": noise, "failed": len(recs) - len(ok),
         "seeds": [int(seeds[0]), int(seeds[-1])],
         **rates(col["robustness"], col["exact_robustness"], col["satisfied"], failed=len(recs) - len(ok)),
         "ms_per_step": 1e3 * float(np.mean(col["seconds"])) / H,
@@ -206,7 +213,9 @@ def evaluate_mpc(scenario_path: str | os.PathLike[str], out: str | os.PathLike[s
         titles = [f"seed {r['seed']}: MPC rho {r['exact_robustness']:+.3f}" +
                   (f", open loop {r['open_loop_exact_robustness']:+.3f}" if compare else "") for r in pick]
         plot_trajectories(scenario, np.stack([r["positions"] for r in pick]), blind, titles,
-                          out / "trajectories.png", names=("receding horizon", "PSO+SQP, open loop"))
+                          out / "trajectories.png",
+                          names=("receding horizon" if shield is None else
+                                 f"receding horizon, separation filter {shield.separation:g}", "PSO+SQP, open loop"))
     text = json.dumps(summary, indent=1)
     atomic_write(out / "summary.json", lambda f: f.write(text + "\n"), mode="w")
     return summary

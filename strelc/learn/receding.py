@@ -13,6 +13,7 @@ from strelc.synth.mpc import RecedingHorizon
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
+    from strelc.agents.separation import SeparationFilter
 
 
 @register
@@ -20,12 +21,15 @@ if TYPE_CHECKING:
 class Receding:
     """One closed-loop receding-horizon run from seed ``seed``'s initial state, under the disturbance
     ``strelc.synth.mpc.disturbance(seed, noise, ...)``; the step-0 plan run blind under the same
-    disturbance is kept beside it (``open_loop_*``)."""
+    disturbance is kept beside it (``open_loop_*``).  ``shield``: every applied control passes this
+    separation filter (the record's ``filter_changed``: the steps it changed; the blind plan is not
+    filtered)."""
 
     kind: ClassVar[str] = "mpc"
     noise: float = 0.0
     backend: str = "jax"
     controller: RecedingHorizon = field(default_factory=RecedingHorizon, compare=False)
+    shield: SeparationFilter | None = None
 
     @property
     def name(self) -> str:
@@ -35,7 +39,7 @@ class Receding:
         from strelc.synth import EPS_MIN
 
         t0 = time.perf_counter()
-        run = self.controller.run(scenario, seed=seed, noise=self.noise)
+        run = self.controller.run(scenario, seed=seed, noise=self.noise, shield=self.shield)
         seconds = time.perf_counter() - t0
         smooth, exact, verdict = run.robustness, run.exact_robustness, run.satisfied
         blind = run.open_loop_robustness, run.open_loop_exact_robustness, run.open_loop_satisfied
@@ -53,10 +57,12 @@ class Receding:
                 "replan_seconds": float(np.mean(run.step_seconds)) if run.step_seconds else 0.0,
                 "open_loop_robustness": float(blind[0]), "open_loop_exact_robustness": float(blind[1]),
                 "open_loop_satisfied": bool(blind[2]),
-                "open_loop_positions": np.asarray(run.open_loop_positions, dtype=np.float64)}
+                "open_loop_positions": np.asarray(run.open_loop_positions, dtype=np.float64),
+                **({} if run.filter_changed is None else {"filter_changed": run.filter_changed})}
 
     def config(self) -> Any:
         return self.controller.config()
 
     def settings(self) -> dict[str, Any]:
-        return kind_settings(self, {"noise": float(self.noise)})
+        filtered = {} if self.shield is None else {"filter": self.shield.to_dict()}  # unfiltered: as before
+        return kind_settings(self, {"noise": float(self.noise), **filtered})

@@ -30,6 +30,7 @@ from strelc.synth.states import constraints as state_constraints
 
 if TYPE_CHECKING:
     from strelc.agents.scenario import Scenario
+    from strelc.agents.separation import SeparationFilter
 
 
 @dataclass
@@ -163,6 +164,7 @@ class MPCRun:
     open_loop_robustness: float | None = None  # smooth and exact values of the blind run
     open_loop_exact_robustness: float | None = None
     states: np.ndarray | None = None  # (H+1, n_controlled, S): the controlled agents' realised states
+    filter_changed: int | None = None  # behind a separation filter: the steps whose control it changed
 
 
 @dataclass
@@ -183,19 +185,28 @@ class RecedingHorizon:
         return RecedingHorizonPolicy(self, scenario, seeds)
 
     def run(self, scenario: Scenario, initial: np.ndarray | None = None, seed: int | None = None,
-            noise: float = 0.0, open_loop: bool = True) -> MPCRun:
+            noise: float = 0.0, open_loop: bool = True, shield: SeparationFilter | None = None) -> MPCRun:
+        """One closed-loop run; ``shield``: each step's control (the plan's, in the box) then passes the
+        separation filter (:class:`strelc.agents.separation.Filtered`) and the next re-plan starts from
+        where the filtered step went.  The step-0 plan run blind (``open_loop``) is never filtered."""
         from strelc.agents.simulate import OpenLoop, simulate
 
         q0 = Problem.from_scenario(scenario, seed=seed, initial=initial).initial
         H, nc = scenario.horizon, scenario.n_controlled
         push = disturbance(seed, noise, H, nc)
         policy = self.policy(scenario, [seed])
-        run = simulate(scenario, policy, q0[None], push[None])
+        loop: Any = policy
+        if shield is not None:
+            from strelc.agents.separation import Filtered
+
+            loop = Filtered(scenario, policy, shield)  # a filter for other dynamics fails here, before any solve
+        run = simulate(scenario, loop, q0[None], push[None])
         past, applied = np.asarray(run.positions[0]), np.asarray(run.controls[0])
         smooth, exact, verdict = _values(scenario, past)
         team = policy.teams[0]
         out = MPCRun(past, applied, exact, verdict, team.first_seconds, team.step_seconds, robustness=smooth,
-                     states=np.asarray(run.states[0]))
+                     states=np.asarray(run.states[0]),
+                     filter_changed=None if shield is None else int(loop.projection.changed))
         if open_loop:
             plan = team.first_plan
             blind = np.asarray(simulate(scenario, OpenLoop(plan[None]), q0[None], push[None]).positions[0])
