@@ -173,3 +173,19 @@ def test_bad_filters_are_one_line(scenario) -> None:  # type: ignore[no-untyped-
         scenario.dynamics, bounds=dataclasses.replace(scenario.dynamics.bounds, mode="tanh")), _monitors={})
     with pytest.raises(EnvError, match="needs clipped control bounds"):
         strelc.env.make(tanh, shield=SHIELD)
+
+
+def test_the_straight_lines_behind_the_filter_pass_257_of_the_held_out_starts(scenario) -> None:  # type: ignore[no-untyped-def]
+    """docs/rl.md's (and benchmarks/env_filter.py's) numbers: the baseline through the vector env from
+    strelc evaluate's 275 held-out starts, bare and behind SeparationFilter(0.15)."""
+    seeds = np.arange(1_000_000, 1_000_275)
+    q0 = initial_states(scenario, seeds)
+    plan = np.stack([straight(scenario, q) for q in q0])
+    wins = []
+    for shield in (None, SHIELD):
+        vec = strelc.env.make_vector(scenario, len(seeds), shield=shield)
+        vec.reset(seed=int(seeds[0]))
+        for k in range(scenario.horizon):
+            *_, infos = vec.step(plan[:, k])
+        wins.append(int(np.sum(infos["exact_robustness"] > 0)))
+    assert wins == [130, 257]
