@@ -3,6 +3,7 @@
 >>> env = strelc.env.make("examples/manet/hard.toml")              # gymnasium.Env, the whole team
 >>> envs = strelc.env.make_vector("examples/manet/hard.toml", 64)  # 64 teams stepped in one call
 >>> par = strelc.env.make_parallel("examples/manet/hard.toml")     # PettingZoo ParallelEnv, one agent each
+>>> from strelc.agents.separation import SeparationFilter
 >>> safe = strelc.env.make("examples/manet/hard.toml", shield=SeparationFilter(0.15))  # behind the filter
 
 Needs gymnasium and pettingzoo (``pip install 'strelc[rl]'``); ``import strelc`` does not load them.
