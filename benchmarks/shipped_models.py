@@ -26,7 +26,8 @@ from strelc.learn.controller import load_controller
 from strelc.seeds import HELD_OUT, HELD_OUT_2
 
 ROOT = Path(__file__).resolve().parents[1]
-MODELS = {"hard-rnn.pt": "hard.toml", "rnn.pt": "scenario.toml"}
+# the filtered models (hard-filter.pt, filter.pt) run behind the separation filter they were trained behind
+MODELS = {"hard-rnn.pt": "hard.toml", "rnn.pt": "scenario.toml", "hard-filter.pt": "hard.toml", "filter.pt": "scenario.toml"}
 
 
 def main() -> None:

@@ -1,4 +1,4 @@
-"""The shipped controllers (examples/manet/hard-rnn.pt, rnn.pt, hard-filter.pt) load, fit their layouts and reproduce
+"""The shipped controllers (examples/manet/hard-rnn.pt, rnn.pt, hard-filter.pt, filter.pt) load, fit their layouts and reproduce
 the numbers docs/results.md gives for them ("The shipped controllers")."""
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ DOCUMENTED = [
     ("hard-rnn.pt", "hard.toml", 212, (-0.071463, -0.009334, 0.1058)),
     ("rnn.pt", "scenario.toml", 192, (0.122742, -0.038538, 0.053609)),
     ("hard-filter.pt", "hard.toml", 266, (0.104831, 0.047883, 0.158692)),  # runs behind its separation filter
+    ("filter.pt", "scenario.toml", 231, (0.171429, 0.026098, 0.060274)),  # the same recipe on the shipped layout
 ]
 
 
@@ -56,21 +57,25 @@ def test_each_shipped_model_was_trained_with_its_recipe(model: str) -> None:
         (recipe.model.hidden, recipe.model.layers, recipe.model.distances, recipe.fit.lr)
 
 
-def test_the_filtered_model_was_trained_with_its_recipe_and_runs_behind_its_filter() -> None:
+@pytest.mark.parametrize(("model", "layout", "best_round"), [("hard-filter.pt", "hard.toml", 10),
+                                                             ("filter.pt", "scenario.toml", 14)])
+def test_the_filtered_models_were_trained_with_their_recipe_and_run_behind_their_filter(
+        model: str, layout: str, best_round: int) -> None:
     import torch
 
     from strelc.agents.separation import SeparationFilter
     from strelc.learn.settings import load_recipe
 
     recipe = load_recipe(MANET / "hard-filter.toml")
-    d = torch.load(MANET / "hard-filter.pt", weights_only=True)
+    d = torch.load(MANET / model, weights_only=True)
     assert d["train"]["dagger"] == recipe.to_dict()["dagger"]
     assert d["train"]["fit"]["epochs"] == recipe.fit.epochs == 100
     assert d["train"]["filter"] == recipe.to_dict()["filter"]
-    assert d["history"]["dagger_best_round"] == 10
-    ctl = load_controller(MANET / "hard-filter.pt")
+    assert d["history"]["dagger_best_round"] == best_round
+    assert d["scenario"]["file"].endswith(layout)
+    ctl = load_controller(MANET / model)
     assert recipe.filter.shield() == SeparationFilter(0.15)
-    s = load_scenario(MANET / "hard.toml")
+    s = load_scenario(MANET / layout)
     q0 = initial_states(s, HELD_OUT.take(40))
     bare = score(s, closed_loop(s, ctl.bare(), q0)[0])["exact_robustness"]
     filtered = score(s, closed_loop(s, ctl, q0)[0])["exact_robustness"]
