@@ -27,7 +27,8 @@ from strelc.seeds import HELD_OUT, HELD_OUT_2
 
 ROOT = Path(__file__).resolve().parents[1]
 # the filtered models (hard-filter.pt, filter.pt) run behind the separation filter they were trained behind
-MODELS = {"hard-rnn.pt": "hard.toml", "rnn.pt": "scenario.toml", "hard-filter.pt": "hard.toml", "filter.pt": "scenario.toml"}
+MODELS = {"hard-rnn.pt": "hard.toml", "rnn.pt": "scenario.toml",
+          "hard-filter.pt": "hard.toml", "filter.pt": "scenario.toml"}
 
 
 def main() -> None:

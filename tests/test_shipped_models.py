@@ -1,5 +1,5 @@
-"""The shipped controllers (examples/manet/hard-rnn.pt, rnn.pt, hard-filter.pt, filter.pt) load, fit their layouts and reproduce
-the numbers docs/results.md gives for them ("The shipped controllers")."""
+"""The shipped controllers (examples/manet/hard-rnn.pt, rnn.pt, hard-filter.pt, filter.pt) load, fit their layouts
+and reproduce the numbers docs/results.md gives for them ("The shipped controllers")."""
 
 from __future__ import annotations
 
