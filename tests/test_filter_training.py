@@ -190,6 +190,8 @@ def test_the_recipe_and_flags_of_the_filter(tmp_path: Path, capsys: pytest.Captu
     assert fresh.filter.shield() == F
     assert (fresh.fit.epochs, fresh.finetune.steps) == (100, 300)
     assert (fresh.dagger.rounds, fresh.dagger.finetune_steps) == (14, 300)
+    long = load_recipe(ROOT / "examples" / "manet" / "hard-filter-long.toml")  # the same, twice the fine-tuning
+    assert long.but(finetune={"validate": 1024, "every": 25}, dagger={"finetune_steps": 300}) == fresh
     for text, match in (("[filter]\nseparation = 0\n", "filter.separation (--filter-separation) must be > 0, got 0.0"),
                         ("[filter]\nsweeps = 0\n", "filter.sweeps (--filter-sweeps) must be >= 1"),
                         ("[filter]\nseperation = 0.1\n", "unknown key 'filter.seperation'")):
