@@ -14,26 +14,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+sys.path.insert(0, str(Path(__file__).parent))
+from separation_filter import baseline_plans
+
 import strelc.env
-from strelc.agents import heading_controls, load_scenario
+from strelc.agents import load_scenario
 from strelc.agents.separation import Filtered, SeparationFilter
 from strelc.agents.simulate import OpenLoop, simulate
 from strelc.learn.closed_loop import initial_states, score
 from strelc.seeds import HELD_OUT
-
-
-def plans(s: Any, q0: np.ndarray) -> np.ndarray:
-    """``table1.baseline``'s controls (B, H, nc, 2) from each start: straight to 0.2 from the origin, at step 12."""
-    c = q0[:, list(s.controlled)]
-    targets = 0.2 * c / np.linalg.norm(c, axis=-1, keepdims=True)
-    return np.stack([heading_controls(s, t, 12, initial=q) for t, q in zip(targets, q0, strict=True)])
 
 
 def main() -> None:
@@ -46,7 +42,7 @@ def main() -> None:
     s = load_scenario(Path(args.scenario))
     seeds = np.arange(HELD_OUT.first, HELD_OUT.first + args.n)
     q0 = initial_states(s, seeds)
-    plan = plans(s, q0)
+    plan = baseline_plans(s, q0)
     shield = SeparationFilter(args.separation)
     rows = []
     for name, f in (("bare", None), (f"separation filter {args.separation:g}", shield)):
