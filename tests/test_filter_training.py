@@ -194,6 +194,8 @@ def test_the_recipe_and_flags_of_the_filter(tmp_path: Path, capsys: pytest.Captu
     assert long.but(finetune={"validate": 1024, "every": 25}, dagger={"finetune_steps": 300}) == fresh
     wide = load_recipe(ROOT / "examples" / "manet" / "hard-filter-wide.toml")  # the same, a wider LSTM, 9 rounds
     assert wide.but(model={"hidden": 64}, dagger={"rounds": 14}) == fresh
+    select = load_recipe(ROOT / "examples" / "manet" / "hard-select.toml")  # the same, the 3 best rounds kept
+    assert select.dagger.select == 3 and select.but(dagger={"select": 1}) == fresh
     for text, match in (("[filter]\nseparation = 0\n", "filter.separation (--filter-separation) must be > 0, got 0.0"),
                         ("[filter]\nsweeps = 0\n", "filter.sweeps (--filter-sweeps) must be >= 1"),
                         ("[filter]\nseperation = 0.1\n", "unknown key 'filter.seperation'")):

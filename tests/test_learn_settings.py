@@ -68,7 +68,7 @@ def test_a_recipe_of_settings_reads_back_as_them(tmp_path: Path) -> None:
     ("[dagger]\nrounds = 2\n  focus = 0\n", ":3:3:", "dagger.focus (--dagger-focus) must be >= 1, got 0"),
     ("[fit]\nepochs = \"many\"\n", ":2:1:", "fit.epochs (--epochs) must be an integer, got 'many'"),
     ("[fit]\nkeep = \"all\"\n", ":2:1:", "fit.keep (--keep) must be one of smooth, strict, got 'all'"),
-    ("[dagger]\nrounds = 2\nfocs = 3\n", ":3:1:", "noise, rounds, starts, successes, window); did you mean 'focus'?"),
+    ("[dagger]\nrounds = 2\nfocs = 3\n", ":3:1:", "select, starts, successes, window); did you mean 'focus'?"),
     ("[fit]\nepochs = \n", ":2:10: error: not valid TOML", "Invalid value"),
 ])
 def test_a_bad_recipe_is_a_one_line_error_at_its_key(tmp_path: Path, text: str, where: str, message: str) -> None:

@@ -68,7 +68,7 @@ def test_the_filtered_models_were_trained_with_their_recipe_and_run_behind_their
 
     recipe = load_recipe(MANET / "hard-filter.toml")
     d = torch.load(MANET / model, weights_only=True)
-    assert d["train"]["dagger"] == recipe.to_dict()["dagger"]
+    assert {"select": 1, **d["train"]["dagger"]} == recipe.to_dict()["dagger"]  # made before select existed: 1
     assert d["train"]["fit"]["epochs"] == recipe.fit.epochs == 100
     assert d["train"]["filter"] == recipe.to_dict()["filter"]
     assert d["history"]["dagger_best_round"] == best_round

@@ -92,9 +92,11 @@ def run(args: argparse.Namespace) -> int:
     keys = ("success_rate", "success_rate_smooth", "mean_robustness", "ms_per_step", "ms_per_trajectory",
             "cpu_ms_per_step")
     f = s["filter"]
-    name = "RNN" if f is None else (f"RNN + separation filter {f['separation']:g}"
-                                    f"{' (trained behind it)' if f['trained'] else ''} (changed "
-                                    f"{f['changed_team_steps']:.2%} of team steps)")
+    sel = s["selection"]
+    rnn = "RNN" if sel is None else f"RNN selection of {sel['networks']} networks (chosen {sel['chosen']})"
+    name = rnn if f is None else (f"{rnn} + separation filter {f['separation']:g}"
+                                  f"{' (trained behind it)' if f['trained'] else ''} (changed "
+                                  f"{f['changed_team_steps']:.2%} of team steps)")
     print(f"{name} ({s['n']} teams): " + json.dumps({k: round(s[k], 5) for k in keys}))
     if s.get("batched"):
         b = s["batched"]

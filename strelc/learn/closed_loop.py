@@ -54,15 +54,37 @@ def closed_loop(scenario: Scenario, ctl: Controller, initial: np.ndarray, distur
 
 
 def controller_policy(scenario: Scenario, ctl: Controller, shield: SeparationFilter | None = None) -> Any:
-    """The controller's :class:`LSTMPolicy`, behind the separation filter ``shield``, or where none is
-    given the one the controller was trained behind (:meth:`Controller.bare` has none)."""
-    policy = LSTMPolicy(scenario, ctl)
+    """The controller's :class:`LSTMPolicy` (:class:`strelc.learn.selection.Selection` where it has
+    alternatives), behind the separation filter ``shield``, or where none is given the one the
+    controller was trained behind (:meth:`Controller.bare` has none)."""
     shield = shield if shield is not None else ctl.shield
+    if ctl.alternatives:
+        from strelc.learn.selection import Selection, members
+
+        policy: Any = Selection([LSTMPolicy(scenario, m) for m in members(ctl)],
+                                lambda q0: predicted_robustness(scenario, ctl, q0, shield))
+    else:
+        policy = LSTMPolicy(scenario, ctl)
     if shield is None:
         return policy
     from strelc.agents.separation import Filtered
 
     return Filtered(scenario, policy, shield)
+
+
+def predicted_robustness(scenario: Scenario, ctl: Controller, initial: np.ndarray,
+                         shield: SeparationFilter | None) -> np.ndarray:
+    """Exact robustness (K, B) of the simulated closed loop from ``initial`` (B, N, 2) of each network
+    of a selection (:func:`strelc.learn.selection.members`), behind ``shield``."""
+    from strelc.agents.rollout import trace_of
+    from strelc.learn.selection import members
+
+    exact = scenario.monitor("numpy", beta=None)
+    out = []
+    for m in members(ctl):
+        positions = simulate_controller(scenario, m, initial, shield=shield).positions
+        out.append(np.asarray(exact(trace_of(scenario, np.asarray(positions))).team[..., 0], dtype=np.float64))
+    return np.stack(out)
 
 
 def simulate_controller(scenario: Scenario, ctl: Controller, initial: np.ndarray,

@@ -161,8 +161,10 @@ def tuned_train_settings(d: dict[str, Any], settings: TrainSettings) -> dict[str
 
 def start_model(start: str | os.PathLike[str], data: Any) -> dict[str, Any]:
     """The stored dict of the model ``--start`` names, checked to be made for ``data``'s scenario
-    (one-line errors for a missing, foreign or mismatched file)."""
+    (one-line errors for a missing, foreign or mismatched file).  Of a selection, its first (best)
+    network: training goes on from one network."""
     d = read_model(start)
+    d.pop("alternatives", None)
     if d["scenario"] != data.manifest["scenario"]:
         raise TrainError(f"{start} was trained for scenario '{d['scenario'].get('name')}', not for the dataset "
                          f"{data.root} ('{data.manifest['scenario'].get('name')}')")
@@ -180,10 +182,11 @@ class Controller:
     torch_model: torch.nn.Module
     shield: SeparationFilter | None = None  # the separation filter it was trained behind, applied in every closed loop
     cache: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)  # closed loop's folded network
+    alternatives: tuple[Controller, ...] = ()  # more networks to choose among per start (strelc.learn.selection)
 
     def bare(self) -> Controller:
-        """The same network without its filter (what ``strelc evaluate --no-filter`` scores)."""
-        return replace(self, shield=None)
+        """The same network(s) without the filter (what ``strelc evaluate --no-filter`` scores)."""
+        return replace(self, shield=None, alternatives=tuple(a.bare() for a in self.alternatives))
 
 
 def load_controller(path: str | os.PathLike[str]) -> Controller:
@@ -198,8 +201,19 @@ def controller_from_dict(d: dict[str, Any]) -> Controller:
     model.eval()
     assert isinstance(model, LSTMController)
     info: dict[str, Any] = {k: d[k] for k in ("dataset", "train", "history") if k in d}
+    shield = shield_of(d)
+    alternatives = tuple(controller_from_dict({**d, **m, "alternatives": [], "filter": d.get("filter")})
+                         for m in d.get("alternatives", []))
     return Controller(NumpyLSTM(model), Normalizer.from_dict(d["normalizer"]), d["scenario"], info, model,
-                      shield_of(d))
+                      shield, alternatives=alternatives)
+
+
+MEMBER_KEYS = ("model", "state_dict", "normalizer")  # what MODEL.pt keeps of each alternative network
+
+
+def member_entry(d: dict[str, Any]) -> dict[str, Any]:
+    """What MODEL.pt's ``alternatives`` keeps of another model's dict: its network and input scaling."""
+    return {k: d[k] for k in MEMBER_KEYS}
 
 
 def filter_entry(shield: SeparationFilter | None) -> dict[str, Any] | None:

@@ -221,7 +221,7 @@ def dagger(dataset_dir: str | os.PathLike[str], out: str | os.PathLike[str], set
     work.mkdir(parents=True, exist_ok=True)
     if not first.exists():
         if start is not None:  # the starting controller, behind this run's filter (if any)
-            write_model(first, {**read_model(start), "filter": filter_entry(settings.filter.shield())})
+            write_model(first, {**start_model(start, data), "filter": filter_entry(settings.filter.shield())})
         else:
             train_controller(dataset_dir, first, settings, callbacks=callbacks, finetune_callback=finetune_callback)
     src = data.manifest["sources"]
@@ -347,10 +347,11 @@ def validation_starts(scenario: Scenario, settings: TrainSettings) -> np.ndarray
 
 def _choose(work: Path, out: Path, log: list[dict[str, Any]], scenario: Scenario,
             settings: TrainSettings) -> dict[str, Any]:
-    """Copy the round with the best validation success (the last without validation) to ``out``; a round
+    """Copy the round with the best validation success (the last without validation) to ``out``, with the
+    next ``select - 1`` rounds' networks as its alternatives (:mod:`strelc.learn.selection`); a round
     validated on another number of starts (an earlier run's ``--finetune-validate``) is scored again."""
 
-    from strelc.learn.controller import controller_from_dict
+    from strelc.learn.controller import controller_from_dict, member_entry
     from strelc.learn.finetune import validation_success
     from strelc.learn.modelfile import read_model, write_model
 
@@ -365,18 +366,37 @@ def _choose(work: Path, out: Path, log: list[dict[str, Any]], scenario: Scenario
         return validation_success(scenario, _lstm(c), c.normalizer, val, settings.filter.shield())
 
     rates = [rate(r) for r in range(len(log) + 1)]
-    best = int(np.argmax(rates)) if val is not None else len(log)
+    # the rounds by validation, best first (the earliest first on ties); without validation, the latest first
+    order = sorted(range(len(rates)), key=lambda r: (-rates[r], r)) if val is not None else \
+        list(range(len(rates)))[::-1]
+    best = order[0]
     d = read_model(work / f"r{best}.pt")
     d["history"] = {**d.get("history", {}), "dagger": [{k: v for k, v in e.items() if not k.startswith("_")}
                                                        for e in log]}
     d["history"]["dagger_val_success"] = rates
     d["history"]["dagger_best_round"] = best
+    kept = order[: settings.dagger.select]
+    if len(kept) > 1:  # the selection (strelc.learn.selection): the best round's network first
+        d["alternatives"] = [member_entry(read_model(work / f"r{r}.pt")) for r in kept[1:]]
+        d["history"]["dagger_selection"] = kept
+        if val is not None:
+            d["history"]["dagger_selection_val_success"] = selection_success(scenario, d, val)
     write_model(out, d)
     plot_rounds(d["history"], out.with_suffix(".dagger.png"))
-    return {"rounds": len(log), "best_round": best, "val_success": rates,
+    return {"rounds": len(log), "best_round": best, "val_success": rates, "selection": kept,
+            "selection_val_success": d["history"].get("dagger_selection_val_success"),
             "policy_success": [e.get("policy_success") for e in log],
             "seconds": sum(e.get("relabel_seconds", 0.0) + e.get("imitation_seconds", 0.0)
                            + e.get("finetune_seconds", 0.0) for e in log)}
+
+
+def selection_success(scenario: Scenario, d: dict[str, Any], starts: np.ndarray) -> float:
+    """Strict success of a MODEL.pt dict's controller (a selection, behind its filter) from ``starts``."""
+    from strelc.learn.closed_loop import closed_loop, score
+    from strelc.learn.controller import controller_from_dict
+
+    q, _ = closed_loop(scenario, controller_from_dict(d), starts)
+    return float(np.mean(score(scenario, q)["satisfied"]))
 
 
 def plot_rounds(history: dict[str, Any], path: str | os.PathLike[str]) -> None:

@@ -66,7 +66,8 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
     batch_s, batch_cpu = time_batched(scenario, ctl, big, shield=shield) if big is not None else (None, None)
     learnt = ctl.info.get("dataset", {}).get("seeds", [0, -1])
     summary: dict[str, Any] = {
-        "controller": "rnn", "filter": None if shield is None else {
+        "controller": "rnn", "selection": _selection(policy, len(ctl.alternatives) + 1),
+        "filter": None if shield is None else {
             **shield.to_dict(), "changed_team_steps": policy.projection.changed / (n * H), "trained": trained},
         "model": str(model), "scenario": str(scenario_path), "n": n, "noise": noise,
         "seeds": [int(seeds[0]), int(seeds[-1])],
@@ -105,6 +106,14 @@ def evaluate(model: str | os.PathLike[str], scenario_path: str | os.PathLike[str
     text = json.dumps(summary, indent=1)
     atomic_write(out / "summary.json", lambda f: f.write(text + "\n"), mode="w")
     return summary
+
+
+def _selection(policy: Any, k: int) -> dict[str, Any] | None:
+    """How often each network of a selection (strelc.learn.selection) ran; None for one network."""
+    if k == 1:
+        return None
+    sel = getattr(policy, "policy", policy)  # behind the filter, or not
+    return {"networks": k, "chosen": np.bincount(sel.chosen, minlength=k).tolist()}
 
 
 def _title(seed: int, rnn: float, opt: float | None, name: str = "RNN") -> str:

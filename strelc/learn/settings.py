@@ -181,6 +181,8 @@ class DaggerSettings(_Section):
                                      ">=1")
     finetune_steps: int | None = setting(None, "fine-tuning steps of each round; unset: [finetune] steps (which "
                                          "round 0's training runs)", ">=0", metavar="STEPS")
+    select: int = setting(1, "MODEL.pt keeps the K rounds that validate best and, at each start, runs the one whose "
+                          "simulated run has the highest robustness (1: the best round alone)", ">=1", metavar="K")
 
 
 @dataclass(frozen=True)
