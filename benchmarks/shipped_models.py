@@ -26,9 +26,11 @@ from strelc.learn.controller import load_controller
 from strelc.seeds import HELD_OUT, HELD_OUT_2
 
 ROOT = Path(__file__).resolve().parents[1]
-# the filtered models (hard-filter.pt, filter.pt) run behind the separation filter they were trained behind
+# the filtered models (hard-filter.pt, filter.pt) run behind the separation filter they were trained behind;
+# the selections (hard-select.pt, select.pt) run the most robust of their three networks' simulated runs
 MODELS = {"hard-rnn.pt": "hard.toml", "rnn.pt": "scenario.toml",
-          "hard-filter.pt": "hard.toml", "filter.pt": "scenario.toml"}
+          "hard-filter.pt": "hard.toml", "filter.pt": "scenario.toml",
+          "hard-select.pt": "hard.toml", "select.pt": "scenario.toml"}
 
 
 def main() -> None:

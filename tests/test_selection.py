@@ -88,6 +88,7 @@ def test_dagger_keeps_the_k_best_rounds_as_a_selection(hard, tmp_path: Path) -> 
     assert rates[1:] == [0.9, 0.9] and 0.0 <= rates[0] <= 1.0
     want = sorted(range(3), key=lambda r: (-rates[r], r))[:2]  # the earlier round first on ties
     assert got["selection"] == d["history"]["dagger_selection"] == want and want[0] == got["best_round"]
+    assert d["train"]["dagger"]["select"] == 2  # the file says how it was kept
     kept = read_model(work / f"r{want[1]}.pt")["state_dict"]
     alt = d["alternatives"][0]["state_dict"]
     assert all(np.array_equal(alt[k].numpy(), kept[k].numpy()) for k in kept)

@@ -1,5 +1,6 @@
-"""The shipped controllers (examples/manet/hard-rnn.pt, rnn.pt, hard-filter.pt, filter.pt) load, fit their layouts
-and reproduce the numbers docs/results.md gives for them ("The shipped controllers")."""
+"""The shipped controllers (examples/manet/hard-rnn.pt, rnn.pt, hard-filter.pt, filter.pt and the selections
+hard-select.pt, select.pt) load, fit their layouts and reproduce the numbers docs/results.md gives for them
+("The shipped controllers")."""
 
 from __future__ import annotations
 
@@ -22,6 +23,8 @@ DOCUMENTED = [
     ("rnn.pt", "scenario.toml", 192, (0.122742, -0.038538, 0.053609)),
     ("hard-filter.pt", "hard.toml", 266, (0.104831, 0.047883, 0.158692)),  # runs behind its separation filter
     ("filter.pt", "scenario.toml", 231, (0.171429, 0.026098, 0.060274)),  # the same recipe on the shipped layout
+    ("hard-select.pt", "hard.toml", 271, (0.104831, 0.047883, 0.189531)),  # hard-filter.pt + two more rounds' networks
+    ("select.pt", "scenario.toml", 233, (0.2258, 0.026098, 0.060274)),  # filter.pt + two more rounds' networks
 ]
 
 
@@ -39,8 +42,11 @@ def test_shipped_model_reproduces_its_documented_numbers(model: str, layout: str
 
 
 def test_shipped_models_are_small() -> None:
+    import torch
+
     for model, *_ in DOCUMENTED:
-        assert (MANET / model).stat().st_size < 1_500_000
+        networks = 1 + len(torch.load(MANET / model, weights_only=True).get("alternatives", []))
+        assert (MANET / model).stat().st_size < 600_000 * networks
 
 
 @pytest.mark.parametrize("model", ["hard-rnn", "rnn"])
@@ -80,3 +86,20 @@ def test_the_filtered_models_were_trained_with_their_recipe_and_run_behind_their
     bare = score(s, closed_loop(s, ctl.bare(), q0)[0])["exact_robustness"]
     filtered = score(s, closed_loop(s, ctl, q0)[0])["exact_robustness"]
     assert not np.allclose(bare, filtered)  # the filter is on by default, and changes some runs
+
+
+@pytest.mark.parametrize(("model", "single", "rounds"), [("hard-select.pt", "hard-filter.pt", [10, 7, 11]),
+                                                         ("select.pt", "filter.pt", [14, 7, 1])])
+def test_the_selections_keep_their_recipes_three_best_rounds(model: str, single: str, rounds: list[int]) -> None:
+    import torch
+
+    from strelc.learn.settings import load_recipe
+
+    recipe = load_recipe(MANET / "hard-select.toml")
+    d = torch.load(MANET / model, weights_only=True)
+    assert d["train"]["dagger"] == recipe.to_dict()["dagger"] and recipe.dagger.select == 3
+    assert d["history"]["dagger_selection"] == rounds and len(d["alternatives"]) == 2
+    rates = d["history"]["dagger_val_success"]
+    assert sorted(range(len(rates)), key=lambda r: (-rates[r], r))[:3] == rounds
+    first = torch.load(MANET / single, weights_only=True)["state_dict"]  # the best round is the single-network model
+    assert all(torch.equal(d["state_dict"][k], first[k]) for k in first)

@@ -376,6 +376,8 @@ def _choose(work: Path, out: Path, log: list[dict[str, Any]], scenario: Scenario
     d["history"]["dagger_val_success"] = rates
     d["history"]["dagger_best_round"] = best
     kept = order[: settings.dagger.select]
+    if isinstance(d.get("train", {}).get("dagger"), dict):  # the file says how it was kept
+        d["train"] = {**d["train"], "dagger": {**d["train"]["dagger"], "select": settings.dagger.select}}
     if len(kept) > 1:  # the selection (strelc.learn.selection): the best round's network first
         d["alternatives"] = [member_entry(read_model(work / f"r{r}.pt")) for r in kept[1:]]
         d["history"]["dagger_selection"] = kept
