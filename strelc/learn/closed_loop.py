@@ -79,12 +79,8 @@ def predicted_robustness(scenario: Scenario, ctl: Controller, initial: np.ndarra
     from strelc.agents.rollout import trace_of
     from strelc.learn.selection import members
 
-    exact = scenario.monitor("numpy", beta=None)
-    out = []
-    for m in members(ctl):
-        positions = simulate_controller(scenario, m, initial, shield=shield).positions
-        out.append(np.asarray(exact(trace_of(scenario, np.asarray(positions))).team[..., 0], dtype=np.float64))
-    return np.stack(out)
+    runs = (simulate_controller(scenario, m, initial, shield=shield) for m in members(ctl))
+    return np.stack([exact_robustness(scenario, trace_of(scenario, np.asarray(r.positions))) for r in runs])
 
 
 def simulate_controller(scenario: Scenario, ctl: Controller, initial: np.ndarray,
@@ -319,9 +315,14 @@ def score(scenario: Scenario, positions: np.ndarray) -> dict[str, np.ndarray]:
 
     tr = trace_of(scenario, positions)
     smooth = np.asarray(scenario.monitor("numpy")(tr).team[..., 0], dtype=np.float64)
-    exact = np.asarray(scenario.monitor("numpy", beta=None)(tr).team[..., 0], dtype=np.float64)
+    exact = exact_robustness(scenario, tr)
     verdict = np.asarray(scenario.monitor("numpy", semantics="boolean", beta=None)(tr).team[..., 0], dtype=bool)
     return {"robustness": smooth, "exact_robustness": exact, "satisfied": verdict}
+
+
+def exact_robustness(scenario: Scenario, trace: Any) -> np.ndarray:
+    """The exact (beta = None) team robustness at t = 0 of a trace, per team (B,)."""
+    return np.asarray(scenario.monitor("numpy", beta=None)(trace).team[..., 0], dtype=np.float64)
 
 
 def rates(robustness: np.ndarray, exact: np.ndarray, satisfied: np.ndarray, failed: int = 0) -> dict[str, float]:

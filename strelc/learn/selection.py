@@ -1,7 +1,8 @@
 """A controller of several networks that picks one per start by simulating each (docs/learning.md, "Selection").
 
-Networks trained for the same scenario fail on different starts: of 6096 held-out starts of the
-hard layout, three DAgger rounds of one run each fail on 189-207 but all three on only 91.  The
+Networks trained for the same scenario fail on different starts: of 6096 further held-out starts
+of the hard layout, three DAgger rounds of one run fail on 213, 253 and 261 each, but all three on
+only 98 (docs/results.md, "97% within the hour").  The
 dynamics and the spec are known, so at the start of a run the controller can tell which of its
 networks would succeed:
 
@@ -63,5 +64,3 @@ class Selection:
         # on which teams chose which member, so a nominal run is its prediction bit for bit
         u = np.stack([np.asarray(p.act(observation, k)) for p in self.policies])
         return u[self.chosen, np.arange(u.shape[1])]
-
-
